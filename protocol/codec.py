@@ -1,0 +1,369 @@
+"""Encoding and validating protocol messages (SPEC.md, "Framing").
+
+A message is a list of ZeroMQ frames: frame 0 is a msgpack map (the header), frames 1..n are
+the raw little-endian bytes of the arrays that ``header["arrays"]`` describes, in that order.
+Everything that :func:`decode` accepts satisfies :mod:`protocol.schema`; everything else raises
+:class:`~protocol.errors.ProtocolError` with the code and a message naming the field or value.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import msgpack
+import numpy as np
+
+from .errors import ProtocolError
+from .schema import (
+    DTYPES,
+    FIELD_TYPES,
+    MAX_ARRAYS,
+    MAX_HEADER_BYTES,
+    MAX_NDIM,
+    PROTOCOL_NAME,
+    VERSION,
+    ErrorCode,
+    Field,
+    message_spec,
+)
+
+_ITEMSIZE = {d: np.dtype(d).itemsize for d in DTYPES}
+
+
+@dataclass
+class Msg:
+    """A decoded, validated message.
+
+    Arrays are read-only numpy views of the receive buffers (no copy); copy them if they must
+    outlive the next receive or be modified.
+    """
+
+    type: str
+    seq: int
+    version: tuple[int, int]
+    fields: dict = field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    re: int | None = None
+    header: dict = field(default_factory=dict, repr=False)
+
+    def __getitem__(self, key: str):
+        if key in self.arrays:
+            return self.arrays[key]
+        return self.fields[key]
+
+    def get(self, key: str, default=None):
+        try:
+            return self[key]
+        except KeyError:
+            return default
+
+
+# --------------------------------------------------------------------------------------------
+# encoding
+# --------------------------------------------------------------------------------------------
+
+
+def wire_array(a) -> np.ndarray:
+    """Return ``a`` as a C-contiguous little-endian array with a whitelisted dtype."""
+    a = np.asarray(a)
+    if a.dtype.byteorder == ">" or (a.dtype.byteorder == "=" and np.little_endian is False):
+        a = a.astype(a.dtype.newbyteorder("<"))
+    a = np.ascontiguousarray(a)
+    if a.dtype.str not in DTYPES:
+        raise TypeError(f"dtype {a.dtype.str} is not allowed on the wire (allowed: {DTYPES})")
+    return a
+
+
+def encode(
+    mtype: str,
+    seq: int,
+    fields: Mapping | None = None,
+    arrays: Mapping[str, np.ndarray] | None = None,
+    *,
+    re: int | None = None,
+    version: Sequence[int] = VERSION,
+    validate: bool = True,
+) -> list:
+    """Build the frames of one message.
+
+    Array frames are the arrays' own buffers (no copy): the caller must not modify them until
+    the peer's reply shows they were received (the protocol's lock-step guarantees this for
+    STEP and FORCES).
+    """
+    fields = dict(fields or {})
+    arrays = {k: wire_array(v) for k, v in (arrays or {}).items()}
+    if validate:
+        spec = message_spec(mtype)
+        if spec is None:
+            raise ValueError(f"unknown message type {mtype!r}")
+        _check_fields(spec, fields, outgoing=True)
+        _check_arrays(spec, {k: (v.dtype.str, v.shape) for k, v in arrays.items()})
+    header = {
+        "proto": PROTOCOL_NAME,
+        "version": list(version),
+        "type": mtype,
+        "seq": int(seq),
+        "fields": fields,
+        "arrays": [
+            {"name": k, "dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()
+        ],
+    }
+    if re is not None:
+        header["re"] = int(re)
+    return [msgpack.packb(header, use_bin_type=True)] + [
+        memoryview(v).cast("B") if v.size else b"" for v in arrays.values()
+    ]
+
+
+def encode_header(header: Mapping) -> bytes:
+    """Pack an arbitrary header map (for tests and tools that build non-conforming messages)."""
+    return msgpack.packb(dict(header), use_bin_type=True)
+
+
+# --------------------------------------------------------------------------------------------
+# decoding
+# --------------------------------------------------------------------------------------------
+
+
+def _buf(frame) -> memoryview:
+    b = getattr(frame, "buffer", None)
+    return b if b is not None else memoryview(frame)
+
+
+def peek_header(frames: Sequence) -> dict | None:
+    """Best-effort header decode (for error replies); None when frame 0 is not a msgpack map."""
+    try:
+        h = msgpack.unpackb(_buf(frames[0]), raw=False)
+    except Exception:
+        return None
+    return h if isinstance(h, dict) else None
+
+
+def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION[0]) -> Msg:
+    """Decode and validate one message. Raises ProtocolError (with ``seq`` when known)."""
+    if not frames:
+        raise ProtocolError("empty message", ErrorCode.BAD_FRAME)
+    bufs = [_buf(f) for f in frames]
+    total = sum(b.nbytes for b in bufs)
+    if bufs[0].nbytes > MAX_HEADER_BYTES:
+        raise ProtocolError(
+            f"header of {bufs[0].nbytes} bytes exceeds the limit of {MAX_HEADER_BYTES} bytes",
+            ErrorCode.TOO_LARGE,
+        )
+    try:
+        header = msgpack.unpackb(bufs[0], raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several types for garbage and truncation
+        raise ProtocolError(
+            f"header frame is not valid msgpack ({type(exc).__name__}: {exc})",
+            ErrorCode.BAD_FRAME,
+        ) from None
+    if not isinstance(header, dict):
+        raise ProtocolError(
+            f"header frame decodes to {type(header).__name__}, not a map", ErrorCode.BAD_FRAME
+        )
+    seq = header.get("seq")
+    seq = seq if isinstance(seq, int) and not isinstance(seq, bool) else None
+
+    def fail(msg: str, code: ErrorCode, fld: str | None = None):
+        raise ProtocolError(msg, code, field=fld, seq=seq)
+
+    for key in ("proto", "version", "type", "seq"):
+        if key not in header:
+            fail(f"header key '{key}' is missing", ErrorCode.MISSING_FIELD, key)
+    if header["proto"] != PROTOCOL_NAME:
+        fail(
+            f"header 'proto' is {header['proto']!r}, expected {PROTOCOL_NAME!r}",
+            ErrorCode.BAD_PROTOCOL,
+            "proto",
+        )
+    ver = header["version"]
+    if not (
+        isinstance(ver, list)
+        and len(ver) == 2
+        and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ver)
+    ):
+        fail(f"header 'version' is {ver!r}, expected [major, minor]", ErrorCode.BAD_FIELD,
+             "version")
+    if ver[0] != expect_major:
+        fail(
+            f"protocol major version {ver[0]} (message {ver[0]}.{ver[1]}) is not {expect_major}",
+            ErrorCode.VERSION_MISMATCH,
+            "version",
+        )
+    if seq is None or seq < 0:
+        fail(f"header 'seq' is {header['seq']!r}, expected an integer >= 0", ErrorCode.BAD_FIELD,
+             "seq")
+    mtype = header["type"]
+    if not isinstance(mtype, str):
+        fail(f"header 'type' is {mtype!r}, expected a string", ErrorCode.BAD_FIELD, "type")
+    re = header.get("re")
+    if re is not None and (not isinstance(re, int) or isinstance(re, bool) or re < 0):
+        fail(f"header 're' is {re!r}, expected an integer >= 0", ErrorCode.BAD_FIELD, "re")
+    if total > max_message_bytes:
+        fail(
+            f"{mtype} message of {total} bytes exceeds the limit of {max_message_bytes} bytes",
+            ErrorCode.TOO_LARGE,
+        )
+
+    fields = header.get("fields", {})
+    if not isinstance(fields, dict):
+        fail(f"header 'fields' is {type(fields).__name__}, expected a map", ErrorCode.BAD_FIELD,
+             "fields")
+    descs = header.get("arrays", [])
+    if not isinstance(descs, list):
+        fail(f"header 'arrays' is {type(descs).__name__}, expected a list", ErrorCode.BAD_FIELD,
+             "arrays")
+    if len(descs) > MAX_ARRAYS:
+        fail(f"{len(descs)} arrays exceed the limit of {MAX_ARRAYS}", ErrorCode.TOO_LARGE,
+             "arrays")
+    if len(descs) != len(frames) - 1:
+        fail(
+            f"header describes {len(descs)} arrays but {len(frames) - 1} array frames arrived",
+            ErrorCode.BAD_FRAME,
+            "arrays",
+        )
+    arrays: dict[str, np.ndarray] = {}
+    for i, d in enumerate(descs):
+        name, arr = _decode_array(d, bufs[i + 1], i, fail)
+        if name in arrays:
+            fail(f"array '{name}' appears twice", ErrorCode.BAD_FIELD, name)
+        arrays[name] = arr
+
+    spec = message_spec(mtype)
+    if spec is None:
+        fail(f"unknown message type {mtype!r}", ErrorCode.UNKNOWN_TYPE, "type")
+    try:
+        _check_fields(spec, fields)
+        _check_arrays(spec, {k: (v.dtype.str, v.shape) for k, v in arrays.items()})
+    except ProtocolError as exc:
+        exc.seq = seq
+        raise
+    return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, header)
+
+
+def _decode_array(d, buf: memoryview, i: int, fail):
+    if not isinstance(d, dict):
+        fail(f"array descriptor {i} is not a map", ErrorCode.BAD_FIELD, "arrays")
+    name, dtype, shape = d.get("name"), d.get("dtype"), d.get("shape")
+    if not isinstance(name, str) or not name:
+        fail(f"array descriptor {i} has no 'name'", ErrorCode.MISSING_FIELD, "arrays")
+    if not isinstance(dtype, str):
+        fail(f"array '{name}' has no 'dtype' string", ErrorCode.MISSING_FIELD, name)
+    if dtype not in DTYPES:
+        fail(
+            f"array '{name}' has dtype {dtype!r}; allowed: {', '.join(DTYPES)}",
+            ErrorCode.BAD_DTYPE,
+            name,
+        )
+    if not (
+        isinstance(shape, list)
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
+    ):
+        fail(f"array '{name}' has shape {shape!r}, expected a list of integers >= 0",
+             ErrorCode.BAD_SHAPE, name)
+    if len(shape) > MAX_NDIM:
+        fail(f"array '{name}' has {len(shape)} dimensions (limit {MAX_NDIM})",
+             ErrorCode.BAD_SHAPE, name)
+    expected = math.prod(shape) * _ITEMSIZE[dtype]
+    if expected != buf.nbytes:
+        fail(
+            f"array '{name}' of shape {shape} and dtype {dtype} needs {expected} bytes, "
+            f"its frame has {buf.nbytes}",
+            ErrorCode.BAD_SHAPE,
+            name,
+        )
+    arr = np.frombuffer(buf, dtype=dtype) if expected else np.empty(0, dtype=dtype)
+    return name, arr.reshape(shape)
+
+
+# --------------------------------------------------------------------------------------------
+# schema checks shared by encode and decode
+# --------------------------------------------------------------------------------------------
+
+
+def _type_ok(f: Field, v) -> bool:
+    if isinstance(v, bool) and f.type != "bool":
+        return False
+    if not isinstance(v, FIELD_TYPES[f.type]):
+        return False
+    if f.type == "float" and not math.isfinite(v):
+        return False
+    if f.type == "version":
+        return len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+    return True
+
+
+def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
+    for f in spec.fields:
+        if f.name not in fields:
+            if f.required:
+                raise ProtocolError(
+                    f"{spec.type} field '{f.name}' is missing", ErrorCode.MISSING_FIELD,
+                    field=f.name,
+                )
+            continue
+        v = fields[f.name]
+        if not _type_ok(f, v):
+            what = "a finite number" if f.type == "float" else f"of type {f.type}"
+            raise ProtocolError(
+                f"{spec.type} field '{f.name}' is {v!r}, expected {what}", ErrorCode.BAD_FIELD,
+                field=f.name,
+            )
+        if f.minimum is not None and v < f.minimum:
+            raise ProtocolError(
+                f"{spec.type} field '{f.name}' is {v!r}, must be >= {f.minimum}",
+                ErrorCode.BAD_FIELD,
+                field=f.name,
+            )
+        if f.choices is not None and v not in f.choices:
+            raise ProtocolError(
+                f"{spec.type} field '{f.name}' is {v!r}, allowed: {list(f.choices)}",
+                ErrorCode.BAD_FIELD,
+                field=f.name,
+            )
+
+
+def _check_arrays(spec, arrays: Mapping[str, tuple[str, tuple]]) -> None:
+    symbols: dict[str, tuple[int, str]] = {}
+    for a in spec.arrays:
+        if a.name not in arrays:
+            if a.required:
+                raise ProtocolError(
+                    f"{spec.type} array '{a.name}' is missing", ErrorCode.MISSING_FIELD,
+                    field=a.name,
+                )
+            continue
+        dtype, shape = arrays[a.name]
+        if dtype not in a.dtypes:
+            raise ProtocolError(
+                f"{spec.type} array '{a.name}' has dtype {dtype}; allowed: {', '.join(a.dtypes)}",
+                ErrorCode.BAD_DTYPE,
+                field=a.name,
+            )
+        if len(shape) != len(a.shape):
+            raise ProtocolError(
+                f"{spec.type} array '{a.name}' has shape {list(shape)}, expected "
+                f"[{', '.join(map(str, a.shape))}]",
+                ErrorCode.BAD_SHAPE,
+                field=a.name,
+            )
+        for n, s in zip(shape, a.shape, strict=True):
+            if isinstance(s, int):
+                if n != s:
+                    raise ProtocolError(
+                        f"{spec.type} array '{a.name}' has shape {list(shape)}, expected "
+                        f"[{', '.join(map(str, a.shape))}]",
+                        ErrorCode.BAD_SHAPE,
+                        field=a.name,
+                    )
+            elif s in symbols and symbols[s][0] != n:
+                raise ProtocolError(
+                    f"{spec.type} array '{a.name}' has {s} = {n} but array "
+                    f"'{symbols[s][1]}' has {s} = {symbols[s][0]}",
+                    ErrorCode.BAD_SHAPE,
+                    field=a.name,
+                )
+            else:
+                symbols.setdefault(s, (n, a.name))

@@ -1,0 +1,1 @@
+"""pytest plugin (registered by the package): options of the conformance suite."""

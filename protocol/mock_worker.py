@@ -1,0 +1,166 @@
+"""Mock worker: an analytic "fluid" behind the real worker role.
+
+The fluid is linear drag towards a uniform stream ``U`` (m/s): each surface node carries the
+force of its tributary length ``l_i`` (half of each adjacent segment),
+
+    f_i = c * l_i * (U - v_i)            [N per unit depth]
+
+with ``c`` a drag coefficient in N s/m^3 (force per unit depth, per unit length of surface,
+per unit velocity). Its exact linearisation is ``d f_i / d v_i = -c l_i I``. SETUP selects it
+with ``fluid = {"model": "mock-drag", "U": [ux, uy], "c": c, "dt": dt}``; the keys are
+validated like any case input.
+
+Run it as ``python -m protocol.mock_worker --connect HOST[:PORT]`` (or ``fsic-mock-worker``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import click
+import numpy as np
+
+from .codec import Msg
+from .errors import SetupError, SolverFailure
+from .roles import WorkerHandler, run_worker
+from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+
+MOCK_MODEL = "mock-drag"
+
+
+def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
+    """Half the length of every segment, accumulated on its two nodes (m)."""
+    seg_len = np.linalg.norm(x[segments[:, 1]] - x[segments[:, 0]], axis=1)
+    lengths = np.zeros(len(x))
+    np.add.at(lengths, segments[:, 0], 0.5 * seg_len)
+    np.add.at(lengths, segments[:, 1], 0.5 * seg_len)
+    return lengths
+
+
+def drag_forces(x, v, segments, U, c) -> tuple[np.ndarray, np.ndarray]:
+    """Nodal forces and the per-node derivative ``-c l_i`` of the linear-drag fluid."""
+    lengths = tributary_lengths(x, segments)
+    f = c * lengths[:, None] * (np.asarray(U)[None, :] - v)
+    return f, -c * lengths
+
+
+def parse_mock_fluid(fluid: dict) -> dict:
+    """Validate SETUP.fluid for the mock model; raise SetupError naming the bad key."""
+    allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s"}
+    unknown = sorted(set(fluid) - allowed)
+    if unknown:
+        raise SetupError(f"SETUP fluid key {unknown[0]!r} is not known to {MOCK_MODEL} "
+                         f"(known: {', '.join(sorted(allowed))})")
+    U = fluid.get("U", [0.0, 0.0])
+    if not (isinstance(U, list) and len(U) == 2 and all(isinstance(u, int | float) for u in U)):
+        raise SetupError(f"SETUP fluid 'U' is {U!r}, expected [ux, uy] in m/s")
+    c = fluid.get("c", 1.0)
+    if not isinstance(c, int | float) or c < 0:
+        raise SetupError(f"SETUP fluid 'c' is {c!r}, expected a number >= 0 (N s/m^3)")
+    dt = fluid.get("dt", 1e-3)
+    if not isinstance(dt, int | float) or dt <= 0:
+        raise SetupError(f"SETUP fluid 'dt' is {dt!r}, expected a number > 0 (s)")
+    return {"U": np.array(U, float), "c": float(c), "dt": float(dt),
+            "fail_at_step": fluid.get("fail_at_step"), "delay_s": float(fluid.get("delay_s", 0))}
+
+
+class MockDragWorker(WorkerHandler):
+    """The analytic linear-drag fluid as a :class:`WorkerHandler`."""
+
+    name = "fsi-cosim mock-worker"
+    impl_version = "1.0"
+    capabilities = ("linearization", "snapshot", "checkpoint")
+
+    def __init__(self, outdir: str | None = None):
+        self.outdir = outdir
+        self.params: dict = {}
+        self.segments = np.zeros((0, 2), np.int64)
+        self.x = self.v = None
+        self.step_done = 0
+
+    def setup(self, msg: Msg) -> dict:
+        fluid = msg["fluid"]
+        if fluid.get("model") != MOCK_MODEL:
+            raise SetupError(f"SETUP fluid 'model' is {fluid.get('model')!r}; this worker "
+                             f"implements only {MOCK_MODEL!r}", ErrorCode.UNSUPPORTED)
+        self.params = parse_mock_fluid(fluid)
+        self.segments = np.array(msg["segments"], dtype=np.int64)
+        self.x, self.v = np.array(msg["x"]), np.array(msg["v"])
+        if "restart" in msg.fields:
+            self.step_done = self._restore(msg["restart"])
+        dt_stable = self.params["dt"]
+        dt = msg["dt"] if msg["dt"] > 0 else dt_stable
+        return {"dt": dt, "dt_stable": dt_stable, "n_particles": 0, "step": self.step_done,
+                "info": {"model": MOCK_MODEL, "c": self.params["c"],
+                         "U": self.params["U"].tolist()}}
+
+    def step(self, msg: Msg) -> dict:
+        p = self.params
+        if p["fail_at_step"] is not None and msg["step"] >= p["fail_at_step"]:
+            raise SolverFailure(f"mock fluid told to fail at step {p['fail_at_step']}")
+        if p["delay_s"]:
+            import time
+
+            time.sleep(p["delay_s"])
+        self.x[...] = msg["x"]
+        self.v[...] = msg["v"]
+        f, dfdv_diag = drag_forces(self.x, self.v, self.segments, p["U"], p["c"])
+        self.step_done = msg["step"]
+        out = {"f": f}
+        if msg.get("linearization"):
+            n = len(f)
+            idx = np.arange(n, dtype=np.int32)
+            out["dfdv_rows"] = idx
+            out["dfdv_cols"] = idx
+            out["dfdv"] = dfdv_diag[:, None, None] * np.eye(2)[None, :, :]
+        return out
+
+    def snapshot(self, msg: Msg):
+        files = []
+        if self.outdir:
+            path = os.path.join(self.outdir, f"mock_snapshot_{msg['index']:05d}.npz")
+            np.savez(path, x=self.x, v=self.v, t=msg["t"])
+            files.append(path)
+        arrays = {}
+        if msg.get("inline"):
+            arrays = {"x": self.x, "v": self.v, "rho": np.zeros(len(self.x)),
+                      "p": np.zeros(len(self.x))}
+        return files, arrays
+
+    def checkpoint(self, msg: Msg):
+        d = self.outdir or tempfile.gettempdir()
+        path = os.path.join(d, f"mock_checkpoint_{os.getpid()}_{msg['index']:05d}.json")
+        with open(path, "w") as fh:
+            json.dump({"step": self.step_done, "t": msg["t"]}, fh)
+        return path, os.path.getsize(path)
+
+    def _restore(self, ref: str) -> int:
+        try:
+            with open(ref) as fh:
+                return int(json.load(fh)["step"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise SetupError(f"SETUP 'restart' {ref!r} cannot be read: {exc}") from None
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--connect", "connect", default=DEFAULT_ENDPOINT, show_default=True,
+              help="server address: host, host:port or tcp://host:port")
+@click.option("--outdir", type=click.Path(file_okay=False), default=None,
+              help="where snapshots and checkpoints go")
+@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True, type=int)
+@click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=int)
+@click.option("--connect-timeout", default=60.0, show_default=True, type=float,
+              help="seconds to wait for the server's WELCOME")
+def main(connect, outdir, heartbeat_ms, timeout_ms, connect_timeout):
+    """Mock SPH worker: linear drag towards a uniform stream (protocol testing)."""
+    if outdir:
+        os.makedirs(outdir, exist_ok=True)
+    raise SystemExit(run_worker(MockDragWorker(outdir), connect, prog="mock-worker",
+                                connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
+                                timeout_ms=timeout_ms))
+
+
+if __name__ == "__main__":
+    main()

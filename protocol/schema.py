@@ -1,0 +1,644 @@
+"""The machine-readable message schema of the fsi-cosim protocol.
+
+This module is the single source of truth for protocol version 1: the message types, their
+fields and arrays (with units), the error codes, and the two roles' state machines. The codec
+(:mod:`protocol.codec`) validates against it, the role classes (:mod:`protocol.roles`) enforce
+its state tables, and the tables in ``protocol/SPEC.md`` and ``protocol/schema.json`` are
+generated from it (``python -m protocol.schema --markdown`` / ``--json``); a test checks that
+the committed copies are up to date.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import asdict, dataclass, field
+from enum import IntEnum
+
+PROTOCOL_NAME = "FSIC"
+VERSION_MAJOR = 1
+VERSION_MINOR = 0
+VERSION = (VERSION_MAJOR, VERSION_MINOR)
+
+DEFAULT_ENDPOINT = "tcp://127.0.0.1:5555"
+DEFAULT_PORT = 5555
+
+# Limits (section "Size limits" of SPEC.md).
+MAX_HEADER_BYTES = 1 << 20  # 1 MiB of msgpack header
+DEFAULT_MAX_MESSAGE_BYTES = 1 << 30  # 1 GiB for header plus all array frames
+MIN_MAX_MESSAGE_BYTES = 1 << 20  # a peer may not announce less than 1 MiB
+MAX_ARRAYS = 32
+MAX_NDIM = 4
+
+# Heartbeat defaults, milliseconds (section "Heartbeats" of SPEC.md).
+DEFAULT_HEARTBEAT_MS = 1000
+DEFAULT_TIMEOUT_MS = 30000
+MIN_HEARTBEAT_MS = 10
+MAX_HEARTBEAT_MS = 60000
+MIN_TIMEOUT_FACTOR = 3  # the peer time-out is at least 3 heartbeat intervals
+
+# Little-endian dtypes allowed on the wire, numpy ``dtype.str`` spelling.
+DTYPES = ("<f8", "<f4", "<i8", "<i4", "<u8", "<u4", "|u1", "|b1")
+
+
+class ErrorCode(IntEnum):
+    """Error codes carried by ERROR and REJECT messages (SPEC.md, "Error codes")."""
+
+    BAD_FRAME = 400  # undecodable or truncated frame, header not a map
+    MISSING_FIELD = 401  # a required header key, field or array is absent
+    BAD_FIELD = 402  # a field has the wrong type or an out-of-range value
+    BAD_DTYPE = 403  # an array dtype outside the whitelist or the schema
+    BAD_SHAPE = 404  # shape vs byte length, or shape vs the schema
+    BAD_SEQUENCE = 405  # sequence number out of order
+    ILLEGAL_STATE = 406  # message type not legal in the receiver's state
+    UNKNOWN_TYPE = 407  # message type not known to the receiver (not fatal)
+    TOO_LARGE = 408  # message above the negotiated size limit
+    VERSION_MISMATCH = 409  # protocol major versions differ
+    BUSY = 410  # the server already has a worker
+    TIMEOUT = 411  # peer silent past the negotiated time-out
+    PEER_GONE = 412  # connection to the peer lost
+    BAD_PROTOCOL = 413  # the header's protocol name is not FSIC
+    BAD_SETUP = 420  # SETUP is well formed but the worker cannot build the case
+    UNSUPPORTED = 421  # a requested capability or model is not implemented
+    SOLVER_FAILURE = 500  # the physics failed (divergence, NaN, non-convergence)
+    INTERNAL = 501  # an implementation error
+    INTERRUPTED = 502  # the peer was stopped by its user (Ctrl-C, SIGTERM)
+
+
+ERROR_DOCS = {
+    ErrorCode.BAD_FRAME: "Header frame is not valid msgpack, is truncated, or is not a map.",
+    ErrorCode.MISSING_FIELD: "A required header key, field or array is absent.",
+    ErrorCode.BAD_FIELD: "A header key or field has the wrong type or an illegal value.",
+    ErrorCode.BAD_DTYPE: "An array dtype is not in the whitelist or not allowed for that array.",
+    ErrorCode.BAD_SHAPE: "An array's shape disagrees with its byte length or with the schema.",
+    ErrorCode.BAD_SEQUENCE: "A sequence number is not the one expected.",
+    ErrorCode.ILLEGAL_STATE: "The message type is not legal in the receiver's current state.",
+    ErrorCode.UNKNOWN_TYPE: "The message type is unknown to the receiver (not fatal).",
+    ErrorCode.TOO_LARGE: "The message exceeds the negotiated size limit.",
+    ErrorCode.VERSION_MISMATCH: "Protocol major versions differ.",
+    ErrorCode.BUSY: "The server is already in a session with another worker.",
+    ErrorCode.TIMEOUT: "The peer was silent for longer than the negotiated time-out.",
+    ErrorCode.PEER_GONE: "The connection to the peer was lost.",
+    ErrorCode.BAD_PROTOCOL: "The header's protocol name is not 'FSIC'.",
+    ErrorCode.BAD_SETUP: "SETUP is well formed but describes a case the worker cannot build.",
+    ErrorCode.UNSUPPORTED: "A requested capability or model is not implemented by the receiver.",
+    ErrorCode.SOLVER_FAILURE: "The sender's solver failed (divergence, NaN, non-convergence).",
+    ErrorCode.INTERNAL: "An implementation error in the sender.",
+    ErrorCode.INTERRUPTED: "The sender was stopped by its user (SIGINT/SIGTERM).",
+}
+
+NON_FATAL_CODES = frozenset({ErrorCode.UNKNOWN_TYPE})
+
+
+# --------------------------------------------------------------------------------------------
+# Message specifications
+# --------------------------------------------------------------------------------------------
+
+#: field value types and the Python types that satisfy them (bool is not an int here)
+FIELD_TYPES = {
+    "int": (int,),
+    "float": (float, int),
+    "str": (str,),
+    "bool": (bool,),
+    "map": (dict,),
+    "list": (list,),
+    "version": (list,),
+}
+
+
+@dataclass(frozen=True)
+class Field:
+    """A scalar or structured header field of a message."""
+
+    name: str
+    type: str
+    unit: str = "-"
+    doc: str = ""
+    required: bool = True
+    minimum: float | None = None
+    choices: tuple | None = None
+
+
+@dataclass(frozen=True)
+class Array:
+    """An array payload: described in the header, carried as one raw frame.
+
+    ``shape`` uses symbols (e.g. ``"N"``) that must take the same value in every array of the
+    message, and integers that must match exactly.
+    """
+
+    name: str
+    dtypes: tuple[str, ...]
+    shape: tuple
+    unit: str = "-"
+    doc: str = ""
+    required: bool = True
+
+
+@dataclass(frozen=True)
+class Message:
+    type: str
+    sender: str  # "server", "worker" or "both"
+    doc: str
+    fields: tuple[Field, ...] = ()
+    arrays: tuple[Array, ...] = ()
+    reply_to: tuple[str, ...] = ()  # types this message answers (header key "re" applies)
+
+    def field(self, name: str) -> Field:
+        for f in self.fields:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+
+F8 = ("<f8",)
+IDX = ("<i4", "<i8")
+
+_caps_doc = (
+    "capability names; known in 1.0: 'linearization' (FORCES may carry dfdv), "
+    "'snapshot', 'checkpoint', 'subcycling'"
+)
+
+MESSAGES: dict[str, Message] = {}
+
+
+def _msg(m: Message) -> None:
+    MESSAGES[m.type] = m
+
+
+_msg(
+    Message(
+        "HELLO",
+        "worker",
+        "First message of a session: the worker introduces itself and proposes timing.",
+        fields=(
+            Field("name", "str", doc="implementation name, e.g. 'fsi-cosim sph-worker'"),
+            Field("impl_version", "str", doc="implementation version string", required=False),
+            Field("capabilities", "list", doc=_caps_doc),
+            Field("heartbeat_ms", "int", "ms", "proposed heartbeat interval", minimum=1),
+            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=1),
+            Field(
+                "max_message_bytes",
+                "int",
+                "B",
+                "largest message the worker accepts",
+                minimum=MIN_MAX_MESSAGE_BYTES,
+            ),
+            Field("host", "str", doc="host name, for logs", required=False),
+            Field("pid", "int", doc="process id, for logs", required=False),
+        ),
+    )
+)
+_msg(
+    Message(
+        "WELCOME",
+        "server",
+        "The server accepts the worker and states the negotiated session parameters.",
+        fields=(
+            Field("session", "str", doc="session identifier chosen by the server"),
+            Field("version", "version", doc="negotiated [major, minor]"),
+            Field("capabilities", "list", doc="capabilities the server will use (a subset)"),
+            Field("heartbeat_ms", "int", "ms", "negotiated heartbeat interval", minimum=1),
+            Field("timeout_ms", "int", "ms", "negotiated peer time-out", minimum=1),
+            Field(
+                "max_message_bytes",
+                "int",
+                "B",
+                "negotiated size limit, both directions",
+                minimum=MIN_MAX_MESSAGE_BYTES,
+            ),
+            Field("name", "str", doc="server implementation name", required=False),
+        ),
+        reply_to=("HELLO",),
+    )
+)
+_msg(
+    Message(
+        "REJECT",
+        "server",
+        "The server refuses the worker; the session ends.",
+        fields=(
+            Field("code", "int", doc="error code (VERSION_MISMATCH, BUSY, ...)"),
+            Field("message", "str", doc="human-readable reason"),
+            Field("versions", "list", doc="[major, minor] pairs the server speaks", required=False),
+        ),
+        reply_to=("HELLO",),
+    )
+)
+_msg(
+    Message(
+        "SETUP",
+        "server",
+        "Describes the fluid problem and the coupling surfaces; the worker builds its model.",
+        fields=(
+            Field("dim", "int", doc="spatial dimension; 2 in version 1.0", choices=(2,)),
+            Field("t0", "float", "s", "initial time"),
+            Field(
+                "dt",
+                "float",
+                "s",
+                "coupling step proposed by the server; 0 lets the worker choose",
+                minimum=0.0,
+            ),
+            Field(
+                "substeps",
+                "int",
+                doc="worker steps per coupling step (needs 'subcycling' if > 1)",
+                minimum=1,
+            ),
+            Field("fluid", "map", doc="the fluid part of the case, interpreted by the worker"),
+            Field(
+                "surfaces",
+                "list",
+                doc="one map per surface: name (str), body (str), closed (bool); nodes of "
+                "surface k are rows node_offsets[k]:node_offsets[k+1] of x and v",
+            ),
+            Field(
+                "restart",
+                "str",
+                doc="checkpoint reference from CHECKPOINT_DONE to resume from",
+                required=False,
+            ),
+        ),
+        arrays=(
+            Array("x", F8, ("N", "D"), "m", "surface node positions at t0"),
+            Array("v", F8, ("N", "D"), "m/s", "surface node velocities at t0"),
+            Array("node_offsets", IDX, ("S1",), "-", "first node of each surface, and N last"),
+            Array("segments", IDX, ("M", 2), "-", "node index pairs (global rows of x)"),
+        ),
+    )
+)
+_msg(
+    Message(
+        "READY",
+        "worker",
+        "The worker has built its model and is ready for the first STEP.",
+        fields=(
+            Field(
+                "dt",
+                "float",
+                "s",
+                "coupling step the worker will use (the server's, or its own)",
+                minimum=0.0,
+            ),
+            Field("dt_stable", "float", "s", "largest stable step of the worker's solver"),
+            Field(
+                "step",
+                "int",
+                doc="last completed step: 0, or the checkpoint's step after a restart",
+                required=False,
+                minimum=0,
+            ),
+            Field("n_particles", "int", doc="fluid particles or cells", required=False),
+            Field("info", "map", doc="free-form model summary", required=False),
+        ),
+        reply_to=("SETUP",),
+    )
+)
+_msg(
+    Message(
+        "STEP",
+        "server",
+        "Surface state at the end of the coupling step; the worker returns the forces.",
+        fields=(
+            Field("step", "int", doc="index of the step being completed, 1-based", minimum=1),
+            Field("t", "float", "s", "time at the end of the step, t_{n+1}"),
+            Field("dt", "float", "s", "length of this coupling step", minimum=0.0),
+            Field(
+                "linearization",
+                "bool",
+                doc="ask for dfdv in the reply (needs 'linearization')",
+                required=False,
+            ),
+        ),
+        arrays=(
+            Array("x", F8, ("N", "D"), "m", "surface node positions at t_{n+1}"),
+            Array("v", F8, ("N", "D"), "m/s", "surface node velocities at t_{n+1}"),
+        ),
+    )
+)
+_msg(
+    Message(
+        "FORCES",
+        "worker",
+        "Nodal fluid forces on the surfaces for the step; optionally their linearisation.",
+        fields=(
+            Field("step", "int", doc="the step answered", minimum=1),
+            Field("t", "float", "s", "time the forces belong to (the STEP's t)"),
+            Field("wall_fluid_s", "float", "s", "wall time of the fluid-only part", required=False),
+            Field("wall_fsi_s", "float", "s", "wall time of the FSI part", required=False),
+            Field("wall_wait_s", "float", "s", "wall time spent waiting for STEP", required=False),
+        ),
+        arrays=(
+            Array(
+                "f",
+                F8,
+                ("N", "D"),
+                "N (per unit depth in 2D: N/m)",
+                "force of the fluid on each surface node",
+            ),
+            Array(
+                "dfdv_rows",
+                IDX,
+                ("K",),
+                "-",
+                "row node i of each linearisation block",
+                required=False,
+            ),
+            Array(
+                "dfdv_cols",
+                IDX,
+                ("K",),
+                "-",
+                "column node j of each linearisation block",
+                required=False,
+            ),
+            Array(
+                "dfdv",
+                F8,
+                ("K", "D", "D"),
+                "N s/m (per unit depth in 2D: N s/m^2)",
+                "block K: d f_i / d v_j (added damping); duplicates are summed",
+                required=False,
+            ),
+        ),
+        reply_to=("STEP",),
+    )
+)
+_msg(
+    Message(
+        "SNAPSHOT",
+        "server",
+        "Ask the worker to write (and optionally send) a snapshot of its fluid fields.",
+        fields=(
+            Field("index", "int", doc="snapshot number, 0-based", minimum=0),
+            Field("step", "int", doc="step the snapshot belongs to", minimum=0),
+            Field("t", "float", "s", "time of the snapshot"),
+            Field(
+                "inline",
+                "bool",
+                doc="send the fields back as arrays in SNAPSHOT_DATA",
+                required=False,
+            ),
+        ),
+    )
+)
+_msg(
+    Message(
+        "SNAPSHOT_DATA",
+        "worker",
+        "Reply to SNAPSHOT: what was written, and the fields when inline was asked.",
+        fields=(
+            Field("index", "int", doc="the snapshot answered", minimum=0),
+            Field("t", "float", "s", "time of the snapshot"),
+            Field("files", "list", doc="paths written on the worker's host (may be empty)"),
+        ),
+        arrays=(
+            Array("x", F8, ("P", "D"), "m", "particle positions", required=False),
+            Array("v", F8, ("P", "D"), "m/s", "particle velocities", required=False),
+            Array("rho", F8, ("P",), "kg/m^3", "particle densities", required=False),
+            Array("p", F8, ("P",), "Pa", "particle pressures", required=False),
+        ),
+        reply_to=("SNAPSHOT",),
+    )
+)
+_msg(
+    Message(
+        "CHECKPOINT",
+        "server",
+        "Ask the worker to save its complete state so that a run can be resumed.",
+        fields=(
+            Field("index", "int", doc="checkpoint number, 0-based", minimum=0),
+            Field("step", "int", doc="last completed step", minimum=0),
+            Field("t", "float", "s", "time of the checkpoint"),
+        ),
+    )
+)
+_msg(
+    Message(
+        "CHECKPOINT_DONE",
+        "worker",
+        "Reply to CHECKPOINT: where the state was saved.",
+        fields=(
+            Field("index", "int", doc="the checkpoint answered", minimum=0),
+            Field("ref", "str", doc="reference to pass back in SETUP.restart (e.g. a path)"),
+            Field("bytes", "int", "B", "size of the saved state", minimum=0),
+        ),
+        reply_to=("CHECKPOINT",),
+    )
+)
+_msg(
+    Message(
+        "HEARTBEAT",
+        "both",
+        "Liveness signal, sent when the sender has sent nothing for one interval.",
+    )
+)
+_msg(
+    Message(
+        "ERROR",
+        "both",
+        "Reports a problem with a received message or with the sender itself.",
+        fields=(
+            Field("code", "int", doc="error code, see the table of codes"),
+            Field("name", "str", doc="symbolic name of the code, e.g. 'BAD_DTYPE'"),
+            Field("message", "str", doc="one line naming the field or value at fault"),
+            Field("fatal", "bool", doc="true: the sender ends the session after this"),
+            Field("field", "str", doc="offending field or array, if any", required=False),
+            Field("re_seq", "int", doc="seq of the offending message, if known", required=False),
+        ),
+    )
+)
+_msg(
+    Message(
+        "BYE",
+        "both",
+        "Orderly end of the session; the receiver answers BYE (if it has not sent one) and ends.",
+        fields=(
+            Field("reason", "str", doc="why the session ends, e.g. 'run complete'"),
+            Field("code", "int", doc="0 for a normal end, else an error code", required=False),
+        ),
+    )
+)
+
+
+def message_spec(mtype: str) -> Message | None:
+    return MESSAGES.get(mtype)
+
+
+# --------------------------------------------------------------------------------------------
+# State machines
+# --------------------------------------------------------------------------------------------
+# For each role: state -> {message type: next state}, separately for messages the role
+# receives and messages it sends. HEARTBEAT and ERROR (non-fatal) are legal in every state
+# after the handshake started and do not change the state; a fatal ERROR, BYE and connection
+# loss end the session (state CLOSED). They are therefore not listed per state.
+
+SERVER_STATES = ("LISTENING", "SETUP", "IDLE", "STEPPING", "SNAPSHOTTING", "CHECKPOINTING",
+                 "CLOSING", "CLOSED")
+WORKER_STATES = ("CONNECTING", "HANDSHAKE", "SETUP", "IDLE", "WORKING", "CLOSING", "CLOSED")
+
+# server: what it may receive in each state
+SERVER_RECV = {
+    "LISTENING": {"HELLO": "SETUP"},
+    "SETUP": {"READY": "IDLE"},
+    "IDLE": {},
+    "STEPPING": {"FORCES": "IDLE"},
+    "SNAPSHOTTING": {"SNAPSHOT_DATA": "IDLE"},
+    "CHECKPOINTING": {"CHECKPOINT_DONE": "IDLE"},
+    "CLOSING": {},
+    "CLOSED": {},
+}
+# server: what it may send in each state (WELCOME+SETUP go out together after HELLO)
+SERVER_SEND = {
+    "LISTENING": {"REJECT": "LISTENING"},
+    "SETUP": {"WELCOME": "SETUP", "SETUP": "SETUP"},
+    "IDLE": {"STEP": "STEPPING", "SNAPSHOT": "SNAPSHOTTING", "CHECKPOINT": "CHECKPOINTING"},
+    "STEPPING": {},
+    "SNAPSHOTTING": {},
+    "CHECKPOINTING": {},
+    "CLOSING": {},
+    "CLOSED": {},
+}
+WORKER_RECV = {
+    "CONNECTING": {},
+    "HANDSHAKE": {"WELCOME": "SETUP", "REJECT": "CLOSED"},
+    "SETUP": {"SETUP": "SETUP"},
+    "IDLE": {"STEP": "WORKING", "SNAPSHOT": "WORKING", "CHECKPOINT": "WORKING"},
+    "WORKING": {},
+    "CLOSING": {},
+    "CLOSED": {},
+}
+WORKER_SEND = {
+    "CONNECTING": {"HELLO": "HANDSHAKE"},
+    "HANDSHAKE": {},
+    "SETUP": {"READY": "IDLE"},
+    "IDLE": {},
+    "WORKING": {"FORCES": "IDLE", "SNAPSHOT_DATA": "IDLE", "CHECKPOINT_DONE": "IDLE"},
+    "CLOSING": {},
+    "CLOSED": {},
+}
+ANY_STATE_TYPES = ("HEARTBEAT", "ERROR", "BYE")
+
+# which request each reply answers (for the header key "re")
+REPLIES = {m.type: m.reply_to for m in MESSAGES.values() if m.reply_to}
+
+
+# --------------------------------------------------------------------------------------------
+# Exports: JSON and the Markdown tables of SPEC.md
+# --------------------------------------------------------------------------------------------
+
+
+def as_dict() -> dict:
+    return {
+        "protocol": PROTOCOL_NAME,
+        "version": list(VERSION),
+        "dtypes": list(DTYPES),
+        "limits": {
+            "max_header_bytes": MAX_HEADER_BYTES,
+            "default_max_message_bytes": DEFAULT_MAX_MESSAGE_BYTES,
+            "min_max_message_bytes": MIN_MAX_MESSAGE_BYTES,
+            "max_arrays": MAX_ARRAYS,
+            "max_ndim": MAX_NDIM,
+        },
+        "heartbeat": {
+            "default_heartbeat_ms": DEFAULT_HEARTBEAT_MS,
+            "default_timeout_ms": DEFAULT_TIMEOUT_MS,
+            "min_heartbeat_ms": MIN_HEARTBEAT_MS,
+            "max_heartbeat_ms": MAX_HEARTBEAT_MS,
+            "min_timeout_factor": MIN_TIMEOUT_FACTOR,
+        },
+        "errors": {c.name: {"code": int(c), "doc": ERROR_DOCS[c],
+                            "fatal": c not in NON_FATAL_CODES} for c in ErrorCode},
+        "messages": {k: asdict(m) for k, m in MESSAGES.items()},
+        "states": {
+            "server": {"recv": SERVER_RECV, "send": SERVER_SEND},
+            "worker": {"recv": WORKER_RECV, "send": WORKER_SEND},
+            "any_state": list(ANY_STATE_TYPES),
+        },
+    }
+
+
+def to_json() -> str:
+    return json.dumps(as_dict(), indent=1, sort_keys=False) + "\n"
+
+
+def _shape_str(shape: tuple) -> str:
+    return "[" + ", ".join(str(s) for s in shape) + "]"
+
+
+def to_markdown() -> str:
+    """The generated part of SPEC.md: one table per message, the error codes, the states."""
+    out: list[str] = []
+    for m in MESSAGES.values():
+        out.append(f"#### {m.type} (sent by {m.sender})\n")
+        out.append(m.doc + ("" if not m.reply_to else f" Answers {', '.join(m.reply_to)}.") + "\n")
+        if m.fields:
+            out.append("| field | type | unit | required | description |")
+            out.append("|---|---|---|---|---|")
+            for f in m.fields:
+                extra = []
+                if f.minimum is not None:
+                    extra.append(f">= {f.minimum}")
+                if f.choices is not None:
+                    extra.append("one of " + ", ".join(map(str, f.choices)))
+                desc = f.doc + (f" ({'; '.join(extra)})" if extra else "")
+                out.append(
+                    f"| `{f.name}` | {f.type} | {f.unit} | {'yes' if f.required else 'no'} "
+                    f"| {desc} |"
+                )
+            out.append("")
+        else:
+            out.append("No fields.\n")
+        if m.arrays:
+            out.append("| array | dtype | shape | unit | required | description |")
+            out.append("|---|---|---|---|---|---|")
+            for a in m.arrays:
+                out.append(
+                    f"| `{a.name}` | {' or '.join(f'`{d}`' for d in a.dtypes)} "
+                    f"| {_shape_str(a.shape)} | {a.unit} | {'yes' if a.required else 'no'} "
+                    f"| {a.doc} |"
+                )
+            out.append("")
+    out.append("#### Error codes\n")
+    out.append("| code | name | fatal | meaning |")
+    out.append("|---|---|---|---|")
+    for c in ErrorCode:
+        out.append(
+            f"| {int(c)} | `{c.name}` | {'no' if c in NON_FATAL_CODES else 'yes'} "
+            f"| {ERROR_DOCS[c]} |"
+        )
+    out.append("")
+    for role, recv, send in (
+        ("server", SERVER_RECV, SERVER_SEND),
+        ("worker", WORKER_RECV, WORKER_SEND),
+    ):
+        out.append(f"#### State table: {role}\n")
+        out.append("| state | may receive -> next state | may send -> next state |")
+        out.append("|---|---|---|")
+        for st in recv:
+            r = ", ".join(f"{k} -> {v}" for k, v in recv[st].items()) or "-"
+            s = ", ".join(f"{k} -> {v}" for k, v in send[st].items()) or "-"
+            out.append(f"| {st} | {r} | {s} |")
+        out.append("")
+    return "\n".join(out)
+
+
+SPEC_BEGIN = "<!-- BEGIN GENERATED: python -m protocol.schema --markdown -->"
+SPEC_END = "<!-- END GENERATED -->"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv == ["--json"]:
+        sys.stdout.write(to_json())
+    elif argv == ["--markdown"]:
+        sys.stdout.write(to_markdown())
+    else:
+        sys.stderr.write("usage: python -m protocol.schema --json | --markdown\n")
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,436 @@
+"""ZeroMQ transport: sockets, sequence numbers, heartbeats and dead-peer detection.
+
+The server binds a ROUTER socket, the worker connects a DEALER (SPEC.md, "Transport").
+A :class:`Channel` is one session's view of the wire: it numbers outgoing messages, checks the
+numbers of incoming ones, sends HEARTBEAT when the local side has been silent for one interval
+(also while the local side computes, from a background thread), and raises
+:class:`~protocol.errors.PeerTimeout` or :class:`~protocol.errors.PeerGone` when the peer is
+silent past the time-out or its connection drops.
+
+Threading: a Channel is used by one thread (the session's). The heartbeat thread sends only
+when it can take the channel's lock without waiting, i.e. while that thread is busy computing;
+so a compute kernel that holds the GIL for longer than the time-out (numba without
+``nogil=True``) starves the heartbeats. Long kernels release the GIL.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket as _socket
+import threading
+import time
+from collections.abc import Mapping
+from urllib.parse import urlsplit
+
+import zmq
+from zmq.utils.monitor import parse_monitor_message
+
+from .codec import Msg, decode, encode
+from .errors import PeerGone, PeerTimeout, ProtocolError
+from .schema import (
+    DEFAULT_HEARTBEAT_MS,
+    DEFAULT_MAX_MESSAGE_BYTES,
+    DEFAULT_PORT,
+    DEFAULT_TIMEOUT_MS,
+    VERSION,
+    ErrorCode,
+)
+
+log = logging.getLogger("fsic.transport")
+
+_LINGER_MS = 2000
+
+
+def normalize_endpoint(addr: str, *, bind: bool = False) -> str:
+    """Turn ``host``, ``host:port`` or a ZeroMQ endpoint into ``tcp://host:port``.
+
+    ``bind=True`` allows ``*`` / ``0.0.0.0`` as host. Raises ValueError with a clear message.
+    """
+    a = addr.strip()
+    if not a:
+        raise ValueError("empty address")
+    if a.startswith(("ipc://", "inproc://")):
+        return a
+    if "://" not in a:
+        a = "tcp://" + a
+    parts = urlsplit(a)
+    if parts.scheme != "tcp":
+        raise ValueError(f"address {addr!r}: only tcp://, ipc:// and inproc:// are supported")
+    host = parts.hostname or ""
+    if parts.netloc.startswith("*"):
+        host = "*"
+    if not host:
+        raise ValueError(f"address {addr!r} has no host")
+    if host == "*" and not bind:
+        raise ValueError(f"address {addr!r}: '*' is only valid for --bind")
+    port_str = parts.netloc.rsplit("]", 1)[-1].rpartition(":")[2] if ":" in parts.netloc else ""
+    if port_str == "*" or port_str == "0":
+        if not bind:
+            raise ValueError(f"address {addr!r}: a wildcard port is only valid for --bind")
+        port = "*"
+    else:
+        try:
+            port = parts.port
+        except ValueError:
+            raise ValueError(f"address {addr!r} has an invalid port") from None
+        port = DEFAULT_PORT if port is None else port
+    if ":" in host and host != "*":
+        host = f"[{host}]"
+    return f"tcp://{host}:{port}"
+
+
+def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes: int) -> None:
+    sock.linger = _LINGER_MS
+    sock.sndhwm = 64
+    sock.rcvhwm = 64
+    # Transport-level backstops: ZMTP heartbeats (answered by libzmq's own I/O thread) drop a
+    # connection whose peer host or process is gone; frames over twice the limit drop the
+    # connection instead of being buffered. The protocol's own checks come first.
+    sock.setsockopt(zmq.HEARTBEAT_IVL, heartbeat_ms)
+    sock.setsockopt(zmq.HEARTBEAT_TIMEOUT, timeout_ms)
+    sock.setsockopt(zmq.HEARTBEAT_TTL, min(timeout_ms, 6553500) // 100 * 100)
+    sock.setsockopt(zmq.MAXMSGSIZE, 2 * max_bytes)
+    sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
+
+
+class Channel:
+    """One session's message stream with a single peer.
+
+    Parameters
+    ----------
+    sock
+        A ROUTER (server) or DEALER (worker) socket, already bound or connected.
+    identity
+        For a ROUTER: the peer's routing identity; None for a DEALER.
+    heartbeat_ms, timeout_ms, max_message_bytes
+        Initial values; :meth:`negotiated` sets the values agreed in the handshake.
+    """
+
+    def __init__(self, sock: zmq.Socket, monitor: zmq.Socket, identity: bytes | None = None, *,
+                 heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
+                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES):
+        self.sock = sock
+        self.monitor = monitor
+        self.identity = identity
+        self.version = VERSION
+        self.heartbeat_s = heartbeat_ms / 1000.0
+        self.timeout_s = timeout_ms / 1000.0
+        self.max_message_bytes = max_message_bytes
+        self.send_seq = 0
+        self.recv_seq = 0
+        self.heartbeats_enabled = False
+        self.last_send = time.monotonic()
+        self.last_recv = time.monotonic()
+        self.heartbeats_sent = 0
+        self.heartbeats_received = 0
+        self.bytes_sent = 0
+        self.bytes_received = 0
+        self.closed = False
+        self._lock = threading.Lock()
+        self._poller = zmq.Poller()
+        self._poller.register(sock, zmq.POLLIN)
+        if monitor is not None:
+            self._poller.register(monitor, zmq.POLLIN)
+        self._connected = identity is not None  # a ROUTER channel starts on a live connection
+        self._hb_thread: threading.Thread | None = None
+        self._hb_stop = threading.Event()
+
+    # -- configuration ------------------------------------------------------------------------
+    def negotiated(self, version, heartbeat_ms: int, timeout_ms: int, max_message_bytes: int):
+        self.version = tuple(version)
+        self.heartbeat_s = heartbeat_ms / 1000.0
+        self.timeout_s = timeout_ms / 1000.0
+        self.max_message_bytes = max_message_bytes
+        self.last_recv = time.monotonic()
+        self.heartbeats_enabled = True
+        if self._hb_thread is None:
+            self._hb_thread = threading.Thread(target=self._heartbeat_loop, daemon=True,
+                                               name="fsic-heartbeat")
+            self._hb_thread.start()
+
+    # -- sending ------------------------------------------------------------------------------
+    def send(self, mtype: str, fields: Mapping | None = None, arrays: Mapping | None = None,
+             *, re: int | None = None) -> int:
+        """Send one message; returns its sequence number."""
+        with self._lock:
+            return self._send_locked(mtype, fields, arrays, re)
+
+    def send_frames(self, frames: list) -> None:
+        """Send pre-built frames as they are (tests and conformance tools). Consumes no seq."""
+        with self._lock:
+            self._send_raw(frames)
+
+    def _send_locked(self, mtype, fields, arrays, re) -> int:
+        seq = self.send_seq
+        frames = encode(mtype, seq, fields, arrays, re=re, version=self.version)
+        self._send_raw(frames)
+        self.send_seq += 1
+        return seq
+
+    def _send_raw(self, frames: list) -> None:
+        if self.closed:
+            raise PeerGone("channel already closed")
+        parts = [self.identity, *frames] if self.identity is not None else frames
+        try:
+            self.sock.send_multipart(parts, copy=False, flags=zmq.NOBLOCK)
+        except zmq.Again:
+            # high-water mark reached: the peer is not reading. Wait up to the time-out.
+            if not self.sock.poll(int(self.timeout_s * 1000), zmq.POLLOUT):
+                raise PeerTimeout(
+                    f"peer has not read its messages for {self.timeout_s:g} s"
+                ) from None
+            self.sock.send_multipart(parts, copy=False)
+        except zmq.ZMQError as exc:
+            if exc.errno == zmq.EHOSTUNREACH:
+                raise PeerGone("peer's connection is closed (host unreachable)") from None
+            raise PeerGone(f"send failed: {exc}") from None
+        self.bytes_sent += sum(len(f) if isinstance(f, bytes) else memoryview(f).nbytes
+                               for f in frames)
+        self.last_send = time.monotonic()
+
+    def _heartbeat_loop(self) -> None:
+        while not self._hb_stop.wait(max(self.heartbeat_s / 4, 0.002)):
+            if self.closed:
+                return
+            if time.monotonic() - self.last_send < self.heartbeat_s:
+                continue
+            if not self._lock.acquire(blocking=False):
+                continue  # the session thread is in the transport; it sends its own
+            try:
+                if not self.closed and time.monotonic() - self.last_send >= self.heartbeat_s:
+                    self._send_locked("HEARTBEAT", None, None, None)
+                    self.heartbeats_sent += 1
+            except Exception as exc:  # the session thread will see the same failure
+                log.debug("heartbeat send failed: %s", exc)
+            finally:
+                self._lock.release()
+
+    # -- receiving ----------------------------------------------------------------------------
+    def recv_frames(self, timeout_s: float | None) -> list | None:
+        """Wait for the next message from the peer; return its frames, or None on timeout.
+
+        Sends heartbeats while waiting, watches the connection, and raises PeerTimeout when
+        the peer is silent past the negotiated time-out (once heartbeats are enabled).
+        """
+        start = time.monotonic()
+        deadline = None if timeout_s is None else start + timeout_s
+        with self._lock:
+            while True:
+                now = time.monotonic()
+                waits = []
+                if deadline is not None:
+                    waits.append(deadline - now)
+                if self.heartbeats_enabled:
+                    waits.append(self.last_send + self.heartbeat_s - now)
+                    waits.append(self.last_recv + self.timeout_s - now)
+                wait = max(0.0, min(waits)) if waits else None
+                events = dict(self._poller.poll(None if wait is None else int(wait * 1000) + 1))
+                if self.monitor is not None and self.monitor in events:
+                    self._drain_monitor()
+                if self.sock in events:
+                    frames = self.sock.recv_multipart(copy=False)
+                    if self.identity is not None:
+                        ident = frames[0].bytes
+                        if ident != self.identity:
+                            self.stranger(ident, frames[1:])
+                            continue
+                        frames = frames[1:]
+                    self.last_recv = time.monotonic()
+                    self.bytes_received += sum(f.buffer.nbytes for f in frames)
+                    return frames
+                now = time.monotonic()
+                if self.heartbeats_enabled:
+                    if now - self.last_recv >= self.timeout_s:
+                        raise PeerTimeout(
+                            f"peer silent for {now - self.last_recv:.1f} s "
+                            f"(time-out {self.timeout_s * 1000:.0f} ms)"
+                        )
+                    if now - self.last_send >= self.heartbeat_s:
+                        self._send_locked("HEARTBEAT", None, None, None)
+                        self.heartbeats_sent += 1
+                if deadline is not None and now >= deadline:
+                    return None
+
+    def recv(self, timeout_s: float | None) -> Msg | None:
+        """Receive, decode and sequence-check the next non-heartbeat message (None: timeout).
+
+        Raises ProtocolError for a message that violates the protocol (its ``seq`` set when
+        the header could be read).
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            left = None if deadline is None else max(0.0, deadline - time.monotonic())
+            frames = self.recv_frames(left)
+            if frames is None:
+                return None
+            try:
+                msg = decode(frames, self.max_message_bytes, self.version[0])
+            except ProtocolError as exc:
+                if exc.code == ErrorCode.UNKNOWN_TYPE and exc.seq == self.recv_seq:
+                    self.recv_seq += 1  # a well-formed unknown message still takes its number
+                raise
+            if msg.seq != self.recv_seq:
+                raise ProtocolError(
+                    f"{msg.type} has seq {msg.seq}, expected {self.recv_seq}",
+                    ErrorCode.BAD_SEQUENCE,
+                    field="seq",
+                    seq=msg.seq,
+                )
+            self.recv_seq += 1
+            if msg.type == "HEARTBEAT":
+                self.heartbeats_received += 1
+                continue
+            return msg
+
+    def stranger(self, identity: bytes, frames: list) -> None:
+        """A message from a peer other than this channel's (ROUTER only): hook for roles."""
+        log.info("ignoring a message from a second peer")
+
+    def _drain_monitor(self) -> None:
+        while True:
+            try:
+                parts = self.monitor.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            ev = parse_monitor_message(parts)["event"]
+            if ev in (zmq.EVENT_CONNECTED, zmq.EVENT_ACCEPTED):
+                self._connected = True
+            elif ev == zmq.EVENT_DISCONNECTED:
+                self._on_disconnect()
+
+    def _on_disconnect(self) -> None:
+        if self.identity is None:
+            if self._connected:
+                raise PeerGone("connection to the server was lost")
+            return
+        # ROUTER: some connection dropped; probe ours (ROUTER_MANDATORY makes a send to a
+        # vanished identity fail with EHOSTUNREACH).
+        time.sleep(0.005)
+        self._send_locked("HEARTBEAT", None, None, None)
+        self.heartbeats_sent += 1
+
+    # -- teardown -----------------------------------------------------------------------------
+    def close(self) -> None:
+        self.closed = True
+        self._hb_stop.set()
+        if self._hb_thread is not None and self._hb_thread is not threading.current_thread():
+            self._hb_thread.join(timeout=1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# socket factories
+# --------------------------------------------------------------------------------------------
+
+
+def _monitor(sock: zmq.Socket) -> zmq.Socket:
+    return sock.get_monitor_socket(
+        zmq.EVENT_CONNECTED | zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED
+    )
+
+
+class ServerSocket:
+    """The server's bound ROUTER socket. Accepts one worker session at a time."""
+
+    def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+                 timeout_ms: int = DEFAULT_TIMEOUT_MS,
+                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+                 context: zmq.Context | None = None):
+        self.ctx = context or zmq.Context.instance()
+        self.sock = self.ctx.socket(zmq.ROUTER)
+        self.sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
+        _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+        self.monitor = _monitor(self.sock)
+        self.heartbeat_ms, self.timeout_ms = heartbeat_ms, timeout_ms
+        self.max_message_bytes = max_message_bytes
+        ep = normalize_endpoint(endpoint, bind=True)
+        try:
+            self.sock.bind(ep)
+        except zmq.ZMQError as exc:
+            self.close()
+            raise OSError(f"cannot bind {ep}: {exc}") from None
+        self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+
+    @property
+    def port(self) -> int:
+        return int(self.endpoint.rsplit(":", 1)[1])
+
+    def wait_first(self, timeout_s: float | None) -> tuple[bytes, list] | None:
+        """Wait for any peer's first message; return (identity, frames) or None on timeout."""
+        poller = zmq.Poller()
+        poller.register(self.sock, zmq.POLLIN)
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            left = None if deadline is None else max(0, deadline - time.monotonic())
+            events = dict(poller.poll(None if left is None else int(left * 1000) + 1))
+            self._drain_monitor_quietly()
+            if self.sock in events:
+                parts = self.sock.recv_multipart(copy=False)
+                return parts[0].bytes, parts[1:]
+            if deadline is not None and time.monotonic() >= deadline:
+                return None
+
+    def _drain_monitor_quietly(self) -> None:
+        while True:
+            try:
+                self.monitor.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+
+    def channel(self, identity: bytes) -> Channel:
+        return Channel(self.sock, self.monitor, identity, heartbeat_ms=self.heartbeat_ms,
+                       timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+
+    def send_to(self, identity: bytes, frames: list) -> None:
+        """Send frames to a peer outside any channel (REJECT, ERROR to strangers)."""
+        try:
+            self.sock.send_multipart([identity, *frames], flags=zmq.NOBLOCK)
+        except zmq.ZMQError as exc:
+            log.info("could not answer a stray peer: %s", exc)
+
+    def close(self) -> None:
+        try:
+            self.sock.disable_monitor()
+        except zmq.ZMQError:
+            pass
+        self.monitor.close(linger=0)
+        self.sock.close()
+
+
+class WorkerSocket:
+    """The worker's DEALER socket, connected to the server's endpoint."""
+
+    def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+                 timeout_ms: int = DEFAULT_TIMEOUT_MS,
+                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+                 context: zmq.Context | None = None):
+        self.ctx = context or zmq.Context.instance()
+        self.endpoint = normalize_endpoint(endpoint)
+        self.sock = self.ctx.socket(zmq.DEALER)
+        _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+        # One connection per session: after a loss the worker does not silently reconnect.
+        self.sock.setsockopt(zmq.RECONNECT_IVL, 100)
+        self.monitor = _monitor(self.sock)
+        self.heartbeat_ms, self.timeout_ms = heartbeat_ms, timeout_ms
+        self.max_message_bytes = max_message_bytes
+        try:
+            self.sock.connect(self.endpoint)
+        except zmq.ZMQError as exc:
+            self.close()
+            raise OSError(f"cannot connect to {self.endpoint}: {exc}") from None
+
+    def channel(self) -> Channel:
+        return Channel(self.sock, self.monitor, None, heartbeat_ms=self.heartbeat_ms,
+                       timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+
+    def close(self) -> None:
+        try:
+            self.sock.disable_monitor()
+        except zmq.ZMQError:
+            pass
+        self.monitor.close(linger=0)
+        self.sock.close()
+
+
+def host_info() -> dict:
+    return {"host": _socket.gethostname(), "pid": os.getpid()}
