@@ -30,7 +30,7 @@ import yaml
 from .errors import CosimError, PeerGone, PeerTimeout
 from .mock_worker import MOCK_MODEL, drag_forces
 from .roles import EXIT_FAILURE, EXIT_OK, ServerSession, die, interrupts_raise
-from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS
+from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from .transport import ServerSocket
 
 log = logging.getLogger("fsic.mock_server")
@@ -38,6 +38,8 @@ log = logging.getLogger("fsic.mock_server")
 
 class CheckFailed(CosimError):
     """A reply was well formed but its content is wrong."""
+
+    code = ErrorCode.BAD_FIELD
 
 
 @dataclass

@@ -133,6 +133,7 @@ class Channel:
         if monitor is not None:
             self._poller.register(monitor, zmq.POLLIN)
         self._connected = identity is not None  # a ROUTER channel starts on a live connection
+        self._lost: str | None = None  # reason, once the connection is known to be gone
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
 
@@ -183,7 +184,8 @@ class Channel:
             self.sock.send_multipart(parts, copy=False)
         except zmq.ZMQError as exc:
             if exc.errno == zmq.EHOSTUNREACH:
-                raise PeerGone("peer's connection is closed (host unreachable)") from None
+                self._lost = "connection to the worker was lost"
+                raise PeerGone(self._lost) from None
             raise PeerGone(f"send failed: {exc}") from None
         self.bytes_sent += sum(len(f) if isinstance(f, bytes) else memoryview(f).nbytes
                                for f in frames)
@@ -228,6 +230,9 @@ class Channel:
                 events = dict(self._poller.poll(None if wait is None else int(wait * 1000) + 1))
                 if self.monitor is not None and self.monitor in events:
                     self._drain_monitor()
+                if self._lost is not None and self.sock not in events:
+                    # deliver what the peer sent before it went (its ERROR, say) first
+                    raise PeerGone(self._lost)
                 if self.sock in events:
                     frames = self.sock.recv_multipart(copy=False)
                     if self.identity is not None:
@@ -300,15 +305,19 @@ class Channel:
                 self._on_disconnect()
 
     def _on_disconnect(self) -> None:
+        """Record a lost connection; :meth:`recv_frames` raises once the inbox is empty."""
         if self.identity is None:
             if self._connected:
-                raise PeerGone("connection to the server was lost")
+                self._lost = "connection to the server was lost"
             return
         # ROUTER: some connection dropped; probe ours (ROUTER_MANDATORY makes a send to a
         # vanished identity fail with EHOSTUNREACH).
         time.sleep(0.005)
-        self._send_locked("HEARTBEAT", None, None, None)
-        self.heartbeats_sent += 1
+        try:
+            self._send_locked("HEARTBEAT", None, None, None)
+            self.heartbeats_sent += 1
+        except PeerGone:
+            self._lost = "connection to the worker was lost"
 
     # -- teardown -----------------------------------------------------------------------------
     def close(self) -> None:
@@ -408,7 +417,8 @@ class WorkerSocket:
         self.endpoint = normalize_endpoint(endpoint)
         self.sock = self.ctx.socket(zmq.DEALER)
         _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
-        # One connection per session: after a loss the worker does not silently reconnect.
+        # libzmq retries the connection until the server is up (a worker may start first);
+        # once a session has begun, a lost connection ends it (Channel._on_disconnect).
         self.sock.setsockopt(zmq.RECONNECT_IVL, 100)
         self.monitor = _monitor(self.sock)
         self.heartbeat_ms, self.timeout_ms = heartbeat_ms, timeout_ms

@@ -1,1 +1,61 @@
-"""pytest plugin (registered by the package): options of the conformance suite."""
+"""pytest plugin of the conformance suite (registered through the ``pytest11`` entry point).
+
+Options
+-------
+``--worker-cmd CMD``
+    command that starts a worker under test; ``{endpoint}`` is replaced by the server endpoint
+    it must connect to, ``{python}`` by the interpreter. May be given several times.
+``--worker-fluid FILE``
+    YAML map sent as SETUP ``fluid`` to the workers under test (default: the mock drag fluid).
+``--server-cmd CMD``
+    command that starts a server under test; it must bind ``{endpoint}``, accept one worker,
+    run at least 5 coupling steps and exit 0 after BYE. ``{heartbeat_ms}`` and
+    ``{timeout_ms}``, where the template has them, are replaced by the liveness settings the
+    suite needs (the time-out test is skipped without ``{timeout_ms}``). May be given several
+    times.
+
+Without either option the suite runs against this package's mock peers. Given only one of
+them, the other role's tests are skipped.
+
+Example: ``pytest --pyargs protocol.conformance --worker-cmd "my-worker --connect {endpoint}"``
+"""
+
+from __future__ import annotations
+
+import pytest
+
+DEFAULT_WORKERS = {"mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}"}
+DEFAULT_SERVERS = {
+    "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 --wait 30 -q "
+    "--heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
+}
+
+
+def pytest_addoption(parser):
+    g = parser.getgroup("fsic-conformance", "fsi-cosim protocol conformance")
+    g.addoption("--worker-cmd", action="append", default=[], metavar="CMD",
+                help="worker under test; {endpoint} is replaced")
+    g.addoption("--worker-fluid", default=None, metavar="FILE",
+                help="YAML SETUP fluid map for the workers under test")
+    g.addoption("--server-cmd", action="append", default=[], metavar="CMD",
+                help="server under test; it must bind {endpoint}")
+
+
+def _targets(config, opt: str, defaults: dict) -> dict:
+    given = config.getoption(opt)
+    if given:
+        return {f"{opt[2:]}-{i}": c for i, c in enumerate(given)}
+    other = "--server-cmd" if opt == "--worker-cmd" else "--worker-cmd"
+    return {} if config.getoption(other) else dict(defaults)
+
+
+def pytest_generate_tests(metafunc):
+    for fixture, opt, defaults in (("worker_cmd", "--worker-cmd", DEFAULT_WORKERS),
+                                   ("server_cmd", "--server-cmd", DEFAULT_SERVERS)):
+        if fixture in metafunc.fixturenames:
+            targets = _targets(metafunc.config, opt, defaults)
+            if targets:
+                metafunc.parametrize(fixture, list(targets.values()), ids=list(targets))
+            else:
+                metafunc.parametrize(fixture, [pytest.param(None, marks=pytest.mark.skip(
+                    reason=f"no {opt} given"))], ids=["none"])

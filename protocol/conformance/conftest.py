@@ -1,0 +1,58 @@
+"""Fixtures of the conformance suite (options live in :mod:`protocol.conformance.plugin`)."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from ..mock_server import Script
+from .harness import FakeServer, FakeWorker, PeerProcess, free_port
+
+#: seconds allowed for a peer to start, answer or exit (a cold numba cache is slow)
+TIMEOUT = 60.0
+
+
+@pytest.fixture
+def worker_fluid(request) -> dict:
+    path = request.config.getoption("--worker-fluid")
+    if path is None:
+        return Script().fluid
+    with open(path) as fh:
+        return yaml.safe_load(fh)
+
+
+@pytest.fixture
+def start_worker(worker_cmd):
+    """start_worker(**FakeServer kwargs) -> (FakeServer, PeerProcess of the worker)."""
+    made: list = []
+
+    def start(**server_kw):
+        srv = FakeServer(**server_kw)
+        proc = PeerProcess(worker_cmd, srv.endpoint)
+        made.append((srv, proc))
+        return srv, proc
+
+    yield start
+    for srv, proc in made:
+        proc.kill()
+        srv.close()
+
+
+@pytest.fixture
+def start_server(server_cmd):
+    """start_server(**FakeWorker kwargs) -> (FakeWorker, PeerProcess of the server)."""
+    made: list = []
+
+    def start(server_heartbeat_ms=200, server_timeout_ms=10000, connect=True, **worker_kw):
+        endpoint = f"tcp://127.0.0.1:{free_port()}"
+        proc = PeerProcess(server_cmd, endpoint, heartbeat_ms=server_heartbeat_ms,
+                           timeout_ms=server_timeout_ms)
+        fw = FakeWorker(endpoint, **worker_kw) if connect else None
+        made.append((fw, proc))
+        return fw, proc, endpoint
+
+    yield start
+    for fw, proc in made:
+        proc.kill()
+        if fw is not None:
+            fw.close()
