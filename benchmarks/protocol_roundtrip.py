@@ -43,7 +43,7 @@ if str(REPO) not in sys.path:
 
 from protocol.codec import decode, encode  # noqa: E402
 from protocol.mock_server import Script, accept_with_child  # noqa: E402
-from protocol.mock_worker import MOCK_MODEL, MockDragWorker, drag_forces  # noqa: E402
+from protocol.mock_worker import MockDragWorker, drag_forces  # noqa: E402
 from protocol.roles import ServerSession  # noqa: E402
 from protocol.schema import DEFAULT_MAX_MESSAGE_BYTES, VERSION  # noqa: E402
 from protocol.transport import ServerSocket  # noqa: E402

@@ -275,7 +275,9 @@ def _decode_array(d, buf: memoryview, i: int, fail):
             name,
         )
     arr = np.frombuffer(buf, dtype=dtype) if expected else np.empty(0, dtype=dtype)
-    return name, arr.reshape(shape)
+    arr = arr.reshape(shape)
+    arr.flags.writeable = False  # a view of the receive buffer, whatever owns it
+    return name, arr
 
 
 # --------------------------------------------------------------------------------------------

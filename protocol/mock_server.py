@@ -27,8 +27,8 @@ import click
 import numpy as np
 import yaml
 
-from .errors import CosimError, PeerGone, PeerTimeout
-from .mock_worker import MOCK_MODEL, drag_forces
+from .errors import CosimError, Interrupted, PeerGone, PeerTimeout
+from .mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
 from .roles import EXIT_FAILURE, EXIT_OK, ServerSession, die, interrupts_raise
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from .transport import ServerSocket
@@ -134,7 +134,8 @@ def drive(session: ServerSession, script: Script, *, ready_timeout_s: float | No
 
 
 def _check_drag(msg, x, v, seg, script: Script, rep: Report, lin: bool) -> None:
-    U, c = np.asarray(script.fluid["U"], float), float(script.fluid["c"])
+    p = parse_mock_fluid(script.fluid)
+    U, c = p["U"], p["c"]
     f_ref, diag = drag_forces(x, v, seg, U, c)
     err = float(np.max(np.abs(msg["f"] - f_ref)))
     scale = float(np.max(np.abs(f_ref))) or 1.0
@@ -210,7 +211,8 @@ def load_fluid(path: str | None) -> dict | None:
 @click.option("--linearization", is_flag=True, help="ask for dfdv with every STEP")
 @click.option("--snapshot-every", default=0, type=click.IntRange(0), help="steps; 0: none")
 @click.option("--checkpoint-at", default=0, type=click.IntRange(0), help="step; 0: none")
-@click.option("--wait", "wait_s", default=60.0, show_default=True, type=float,
+@click.option("--wait", "wait_s", default=60.0, show_default=True,
+              type=click.FloatRange(0, min_open=True),
               help="seconds to wait for a worker")
 @click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True, type=int)
 @click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=int)
@@ -245,8 +247,14 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
             click.echo(f"mock-server: {rep.summary()}", err=True)
     except (CosimError, KeyboardInterrupt) as exc:
         if session.chan is not None and not session.chan.closed:
-            session.fail(exc if isinstance(exc, CosimError) else CheckFailed("interrupted"))
+            session.fail(exc if isinstance(exc, CosimError) else Interrupted("keyboard"))
         status = die("mock-server", exc)
+    except Exception as exc:  # a bug here: tell the worker, then one line (and the trace)
+        err = CosimError(f"{type(exc).__name__}: {exc}", ErrorCode.INTERNAL)
+        if session.chan is not None and not session.chan.closed:
+            session.fail(err)
+        log.debug("internal error", exc_info=True)
+        status = die("mock-server", err)
     finally:
         sock.close()
         if child is not None:

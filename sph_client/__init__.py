@@ -1,0 +1,3 @@
+"""fsi-cosim SPH worker: the fluid process (protocol worker role)."""
+
+__version__ = "0.1.0"

@@ -6,10 +6,12 @@ from __future__ import annotations
 
 import os
 import shlex
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Mapping
@@ -36,12 +38,15 @@ class PeerProcess:
     """The implementation under test, started from a command template.
 
     ``{endpoint}`` in the template is replaced by the endpoint to bind or connect to and
-    ``{python}`` by the running interpreter.
+    ``{python}`` by the running interpreter, ``{tmpdir}`` by a fresh folder for its outputs
+    (removed with the process).
     """
 
     def __init__(self, template: str, endpoint: str, extra_env: Mapping | None = None,
                  **placeholders):
-        cmd = template.replace("{endpoint}", endpoint).replace("{python}", PY)
+        self.tmpdir = tempfile.mkdtemp(prefix="fsic-peer-")
+        cmd = (template.replace("{endpoint}", endpoint).replace("{python}", PY)
+               .replace("{tmpdir}", shlex.quote(self.tmpdir)))
         for k, v in placeholders.items():
             cmd = cmd.replace("{" + k + "}", str(v))
         env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
@@ -90,12 +95,15 @@ class PeerProcess:
         return False
 
     def kill(self, sig: int = signal.SIGKILL) -> None:
+        """Stop the process if it still runs; remove its folder."""
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
             try:
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
+                self.proc.wait()
+        shutil.rmtree(self.tmpdir, ignore_errors=True)
 
     def assert_clean_failure(self, rc: int, *needles: str) -> None:
         """Non-zero status, a short reason on stderr naming one of ``needles``, no traceback."""

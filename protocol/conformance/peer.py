@@ -1,9 +1,10 @@
 """A model-agnostic worker for conformance tests of servers.
 
 ``python -m protocol.conformance.peer --connect ENDPOINT [--delay-s S]`` accepts whatever
-SETUP describes, answers every STEP with :func:`~protocol.conformance.harness.reference_forces`
-(the mock drag law for the mock fluid, zero otherwise) after ``--delay-s`` seconds, and prints ``step N`` on stdout after each reply, so that
-a test can kill it at a known point of the run.
+SETUP describes, answers every STEP with
+:func:`~protocol.conformance.harness.reference_forces` (the mock drag law for the mock fluid,
+zero otherwise) after ``--delay-s`` seconds, and prints ``step N`` on stdout after each reply,
+so that a test can kill it at a known point of the run.
 """
 
 from __future__ import annotations

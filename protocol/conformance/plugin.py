@@ -14,7 +14,8 @@ Options
     suite needs (the time-out test is skipped without ``{timeout_ms}``). May be given several
     times.
 
-Without either option the suite runs against this package's mock peers. Given only one of
+Without either option the suite runs against this package's own peers (the mocks and
+``sph-worker``). Given only one of
 them, the other role's tests are skipped.
 
 Example: ``pytest --pyargs protocol.conformance --worker-cmd "my-worker --connect {endpoint}"``
@@ -24,7 +25,10 @@ from __future__ import annotations
 
 import pytest
 
-DEFAULT_WORKERS = {"mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}"}
+DEFAULT_WORKERS = {
+    "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}",
+    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
+}
 DEFAULT_SERVERS = {
     "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 --wait 30 -q "
     "--heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"

@@ -1,0 +1,31 @@
+# fsi-cosim: the two set-up commands of the README, and a few helpers.
+#   make demo   run the main job (creates .venv on first use)
+#   make test   run the test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: demo test lint bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/fsic-mock-server --embedded --worker-cmd "$(BIN)/sph-worker --connect {endpoint} --outdir results/demo" \
+	    --steps 500 --nodes 128 --linearization --snapshot-every 100 --checkpoint-at 250
+
+test: $(STAMP)
+	$(BIN)/pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/protocol_roundtrip.py --out docs/benchmarks.md
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info results

@@ -1,0 +1,96 @@
+"""``sph-worker``: the fluid worker process.
+
+``sph-worker --connect HOST[:PORT]`` joins a server and serves one session. The fluid model
+is chosen by the server's SETUP (``fluid.model``) from :data:`FLUID_MODELS`; today that is the
+analytic ``mock-drag`` fluid; the SPH solver registers itself here when it lands.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import click
+
+from protocol.codec import Msg
+from protocol.errors import SetupError
+from protocol.mock_worker import MOCK_MODEL, MockDragWorker
+from protocol.roles import WorkerHandler, run_worker
+from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+
+from . import __version__
+
+#: fluid model name (SETUP ``fluid.model``) -> handler factory taking the output folder
+FLUID_MODELS = {MOCK_MODEL: MockDragWorker}
+
+
+class DispatchingWorker(WorkerHandler):
+    """Picks the fluid handler named by SETUP and forwards every call to it."""
+
+    name = "fsi-cosim sph-worker"
+    impl_version = __version__
+    capabilities = ("linearization", "snapshot", "checkpoint")
+
+    def __init__(self, outdir: str | None):
+        self.outdir = outdir
+        self.impl: WorkerHandler | None = None
+
+    def setup(self, msg: Msg) -> dict:
+        model = msg["fluid"].get("model")
+        if model not in FLUID_MODELS:
+            raise SetupError(f"SETUP fluid 'model' is {model!r}; available: "
+                             f"{', '.join(sorted(FLUID_MODELS))}", ErrorCode.UNSUPPORTED)
+        self.impl = FLUID_MODELS[model](self.outdir)
+        return self.impl.setup(msg)
+
+    def prepare_step(self) -> None:
+        if self.impl is not None:
+            self.impl.prepare_step()
+
+    def step(self, msg: Msg) -> dict:
+        return self.impl.step(msg)
+
+    def snapshot(self, msg: Msg):
+        return self.impl.snapshot(msg)
+
+    def checkpoint(self, msg: Msg):
+        return self.impl.checkpoint(msg)
+
+    def close(self) -> None:
+        if self.impl is not None:
+            self.impl.close()
+
+
+@click.group(invoke_without_command=True,
+             context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="sph-worker")
+@click.option("--connect", default=None, metavar="HOST[:PORT]",
+              help=f"server to join (host, host:port or tcp://host:port; port default "
+                   f"{DEFAULT_ENDPOINT.rsplit(':', 1)[1]})")
+@click.option("--outdir", type=click.Path(file_okay=False), default="results",
+              show_default=True, help="folder for snapshots and checkpoints")
+@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
+              type=click.IntRange(1), help="proposed heartbeat interval")
+@click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True,
+              type=click.IntRange(1), help="proposed peer time-out")
+@click.option("--connect-timeout", default=60.0, show_default=True,
+              type=click.FloatRange(0, min_open=True), help="seconds to wait for the server")
+@click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
+@click.pass_context
+def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, verbose):
+    """SPH fluid worker of fsi-cosim.
+
+    Join a server with --connect; the server's SETUP chooses the fluid model.
+    """
+    logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
+                        format="sph-worker: %(name)s: %(message)s")
+    if ctx.invoked_subcommand is not None:
+        return
+    if connect is None:
+        click.echo(ctx.get_help())
+        ctx.exit(2)
+    import os
+
+    os.makedirs(outdir, exist_ok=True)
+    ctx.exit(run_worker(DispatchingWorker(outdir), connect, prog="sph-worker",
+                        connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
+                        timeout_ms=timeout_ms))

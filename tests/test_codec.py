@@ -1,0 +1,173 @@
+"""Codec: every message round-trips, arrays are zero-copy, and each violation gets its code."""
+
+from __future__ import annotations
+
+import msgpack
+import numpy as np
+import pytest
+
+from protocol import schema
+from protocol.codec import decode, encode, wire_array
+from protocol.errors import ProtocolError
+from protocol.schema import DTYPES, ErrorCode
+
+BIG = 1 << 30
+
+
+def _example_fields(spec) -> dict:
+    vals = {"int": 1, "float": 0.5, "str": "s", "bool": True, "map": {"k": 1}, "list": [],
+            "version": [1, 0]}
+    out = {}
+    for f in spec.fields:
+        v = vals[f.type]
+        if f.choices:
+            v = f.choices[0]
+        if f.minimum is not None and v < f.minimum:
+            v = type(v)(f.minimum) if f.type != "bool" else v
+        out[f.name] = v
+    return out
+
+
+def _example_arrays(spec, n=5) -> dict:
+    sizes = {"N": n, "D": 2, "S1": 2, "M": 4, "K": 3, "P": 7}
+    out = {}
+    for a in spec.arrays:
+        shape = tuple(sizes[s] if isinstance(s, str) else s for s in a.shape)
+        out[a.name] = np.arange(np.prod(shape)).reshape(shape).astype(a.dtypes[0])
+    return out
+
+
+@pytest.mark.parametrize("mtype", list(schema.MESSAGES))
+def test_every_message_type_round_trips(mtype):
+    spec = schema.MESSAGES[mtype]
+    fields, arrays = _example_fields(spec), _example_arrays(spec)
+    frames = encode(mtype, 7, fields, arrays, re=3)
+    msg = decode(frames, BIG)
+    assert (msg.type, msg.seq, msg.re, msg.version) == (mtype, 7, 3, schema.VERSION)
+    assert msg.fields == fields
+    assert set(msg.arrays) == set(arrays)
+    for k, a in arrays.items():
+        np.testing.assert_array_equal(msg.arrays[k], a)
+        assert msg.arrays[k].dtype == a.dtype
+
+
+def test_arrays_are_sent_and_received_without_copies():
+    x = np.random.default_rng(1).random((1000, 2))
+    frames = encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, {"x": x, "v": x})
+    assert np.shares_memory(np.frombuffer(frames[1], dtype="<f8"), x)  # send: our buffer
+    msg = decode(frames, BIG)
+    assert np.shares_memory(msg["x"], np.frombuffer(frames[1], dtype="<f8"))  # recv: a view
+    assert not msg["x"].flags.writeable
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_every_whitelisted_dtype_round_trips(dtype):
+    a = np.ones((3, 2), dtype=dtype)
+    frames = encode("SNAPSHOT_DATA", 0, {"index": 0, "t": 0.0, "files": []}, {"extra": a})
+    assert decode(frames, BIG)["extra"].dtype == np.dtype(dtype)
+
+
+def test_wire_array_makes_little_endian_contiguous():
+    a = np.arange(12, dtype=">f8").reshape(3, 4)[:, ::2]
+    w = wire_array(a)
+    assert w.dtype.str == "<f8" and w.flags.c_contiguous
+    np.testing.assert_array_equal(w, a)
+    with pytest.raises(TypeError, match="not allowed"):
+        wire_array(np.zeros(2, complex))
+
+
+def test_zero_length_arrays():
+    z = np.zeros((0, 2))
+    msg = decode(encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 0.1}, {"x": z, "v": z}), BIG)
+    assert msg["x"].shape == (0, 2)
+
+
+def _h(**over):
+    h = {"proto": "FSIC", "version": [1, 0], "type": "HEARTBEAT", "seq": 0}
+    h.update(over)
+    return h
+
+
+def _code(frames, limit=BIG):
+    with pytest.raises(ProtocolError) as ei:
+        decode(frames, limit)
+    return ei.value
+
+
+@pytest.mark.parametrize("frames, code, field", [
+    ([b"\xc1"], ErrorCode.BAD_FRAME, None),
+    ([msgpack.packb(_h())[:-3]], ErrorCode.BAD_FRAME, None),
+    ([msgpack.packb([1, 2])], ErrorCode.BAD_FRAME, None),
+    ([msgpack.packb(_h(proto="HTTP"))], ErrorCode.BAD_PROTOCOL, "proto"),
+    ([msgpack.packb({"proto": "FSIC", "version": [1, 0], "type": "BYE"})],
+     ErrorCode.MISSING_FIELD, "seq"),
+    ([msgpack.packb(_h(version=[2, 0]))], ErrorCode.VERSION_MISMATCH, "version"),
+    ([msgpack.packb(_h(version="1.0"))], ErrorCode.BAD_FIELD, "version"),
+    ([msgpack.packb(_h(seq=-1))], ErrorCode.BAD_FIELD, "seq"),
+    ([msgpack.packb(_h(seq=True))], ErrorCode.BAD_FIELD, "seq"),
+    ([msgpack.packb(_h(type="NOPE"))], ErrorCode.UNKNOWN_TYPE, "type"),
+    ([msgpack.packb(_h(type="BYE", fields={}))], ErrorCode.MISSING_FIELD, "reason"),
+    ([msgpack.packb(_h(type="BYE", fields={"reason": 3}))], ErrorCode.BAD_FIELD, "reason"),
+    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1]}]))],
+     ErrorCode.BAD_FRAME, "arrays"),
+    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<c8", "shape": [1]}])), b"12345678"],
+     ErrorCode.BAD_DTYPE, "a"),
+    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [2]}])), b"12345678"],
+     ErrorCode.BAD_SHAPE, "a"),
+    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1, 1, 1, 1, 1]}])),
+      b"12345678"], ErrorCode.BAD_SHAPE, "a"),
+])
+def test_violations_get_their_code(frames, code, field):
+    err = _code(frames)
+    assert err.code == code, str(err)
+    assert err.field == field
+    assert "\n" not in str(err)
+
+
+def test_schema_dtype_and_shape_rules():
+    x = np.zeros((4, 2))
+    step = {"step": 1, "t": 1.0, "dt": 1.0}
+    f4 = encode("STEP", 0, step, {"x": x.astype("<f4"), "v": x}, validate=False)
+    assert _code(f4).code == ErrorCode.BAD_DTYPE
+    mism = encode("STEP", 0, step, {"x": x, "v": x[:3]}, validate=False)
+    err = _code(mism)
+    assert err.code == ErrorCode.BAD_SHAPE and "N = 3" in err.message
+    flat = encode("STEP", 0, step, {"x": x.ravel(), "v": x}, validate=False)
+    assert _code(flat).code == ErrorCode.BAD_SHAPE
+    missing = encode("STEP", 0, step, {"x": x}, validate=False)
+    assert _code(missing).code == ErrorCode.MISSING_FIELD
+
+
+def test_field_rules():
+    x = np.zeros((4, 2))
+    for fields, code in [({"step": 1, "t": float("nan"), "dt": 1.0}, ErrorCode.BAD_FIELD),
+                         ({"step": 0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
+                         ({"step": True, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
+                         ({"step": 1.0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD)]:
+        frames = encode("STEP", 0, fields, {"x": x, "v": x}, validate=False)
+        assert _code(frames).code == code, fields
+    setup3d = _example_fields(schema.MESSAGES["SETUP"]) | {"dim": 3}
+    frames = encode("SETUP", 0, setup3d, _example_arrays(schema.MESSAGES["SETUP"]),
+                    validate=False)
+    assert "allowed: [2]" in _code(frames).message
+
+
+def test_size_limit_counts_every_frame_and_keeps_seq():
+    a = np.zeros(200_000)
+    frames = encode("SNAPSHOT_DATA", 4, {"index": 0, "t": 0.0, "files": []}, {"pad": a})
+    err = _code(frames, limit=1 << 20)
+    assert err.code == ErrorCode.TOO_LARGE and err.seq == 4
+
+
+def test_unknown_header_keys_fields_and_arrays_are_ignored():
+    h = _h(type="BYE", fields={"reason": "done", "future": 1}, colour="red",
+           arrays=[{"name": "later", "dtype": "<f8", "shape": [1]}])
+    msg = decode([msgpack.packb(h), np.ones(1).tobytes()], BIG)
+    assert msg["reason"] == "done" and "later" in msg.arrays
+
+
+def test_encode_validates_outgoing_messages():
+    with pytest.raises(ProtocolError, match="'reason' is missing"):
+        encode("BYE", 0, {})
+    with pytest.raises(ValueError, match="unknown message type"):
+        encode("NOPE", 0)

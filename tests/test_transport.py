@@ -1,0 +1,129 @@
+"""Transport and roles: endpoints, negotiation, heartbeats from a busy thread, liveness."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from protocol.errors import PeerGone, PeerTimeout
+from protocol.roles import negotiate
+from protocol.schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR
+from protocol.transport import ServerSocket, WorkerSocket, normalize_endpoint
+
+
+@pytest.mark.parametrize("addr, bind, expected", [
+    ("server", False, "tcp://server:5555"),
+    ("server:6000", False, "tcp://server:6000"),
+    ("tcp://10.0.0.2:7", False, "tcp://10.0.0.2:7"),
+    ("tcp://*:5555", True, "tcp://*:5555"),
+    ("127.0.0.1:*", True, "tcp://127.0.0.1:*"),
+    ("ipc:///tmp/x", False, "ipc:///tmp/x"),
+    ("[::1]:5000", False, "tcp://[::1]:5000"),
+])
+def test_normalize_endpoint(addr, bind, expected):
+    assert normalize_endpoint(addr, bind=bind) == expected
+
+
+@pytest.mark.parametrize("addr, bind, match", [
+    ("", False, "empty"), ("udp://h:1", False, "only tcp"), ("tcp://*:5", False, "--bind"),
+    ("h:notaport", False, "invalid port"), ("h:*", False, "wildcard"),
+])
+def test_normalize_endpoint_errors(addr, bind, match):
+    with pytest.raises(ValueError, match=match):
+        normalize_endpoint(addr, bind=bind)
+
+
+def test_bind_conflict_is_a_clear_error():
+    a = ServerSocket("tcp://127.0.0.1:*")
+    try:
+        with pytest.raises(OSError, match=f"cannot bind tcp://127.0.0.1:{a.port}"):
+            ServerSocket(f"tcp://127.0.0.1:{a.port}")
+    finally:
+        a.close()
+
+
+def test_negotiation_rules():
+    s = {"version": [1, 3], "heartbeat_ms": 500, "timeout_ms": 2000,
+         "max_message_bytes": 1 << 24, "capabilities": ["linearization", "snapshot"]}
+    w = {"version": [1, 1], "heartbeat_ms": 800, "timeout_ms": 1000,
+         "max_message_bytes": 1 << 22, "capabilities": ["snapshot", "teleport"]}
+    n = negotiate(s, w)
+    assert n["version"] == [1, 1]  # the lower minor wins
+    assert n["heartbeat_ms"] == 800  # the longer interval wins
+    assert n["timeout_ms"] == max(2000, MIN_TIMEOUT_FACTOR * 800)
+    assert n["max_message_bytes"] == 1 << 22  # the smaller limit wins
+    assert n["capabilities"] == ["snapshot"]  # both must name it
+    assert negotiate(dict(s, heartbeat_ms=1), dict(w, heartbeat_ms=1))["heartbeat_ms"] == \
+        MIN_HEARTBEAT_MS
+    assert negotiate(dict(s, heartbeat_ms=10**9), w)["heartbeat_ms"] == MAX_HEARTBEAT_MS
+
+
+@pytest.fixture
+def pair():
+    srv = ServerSocket("tcp://127.0.0.1:*")
+    wrk = WorkerSocket(srv.endpoint)
+    wch = wrk.channel()
+    wch.send("HELLO", {"name": "t", "capabilities": [], "heartbeat_ms": 50,
+                       "timeout_ms": 400, "max_message_bytes": 1 << 20})
+    ident, frames = srv.wait_first(5)
+    sch = srv.channel(ident)
+    sch.recv_seq = 1
+    for ch in (sch, wch):
+        ch.negotiated((1, 0), 50, 400, 1 << 20)
+    yield srv, sch, wrk, wch
+    for ch in (sch, wch):
+        ch.close()
+    wrk.close()
+    srv.close()
+
+
+def test_heartbeats_flow_while_the_session_thread_computes(pair):
+    srv, sch, wrk, wch = pair
+    time.sleep(0.6)  # the worker "computes"; its heartbeat thread must keep it alive
+    assert wch.heartbeats_sent >= 4
+    assert sch.recv(0.05) is None  # only heartbeats arrived, all in sequence
+    assert sch.heartbeats_received >= 4
+
+
+def test_silent_peer_raises_timeout(pair):
+    srv, sch, wrk, wch = pair
+    wch._hb_stop.set()
+    wch.heartbeats_enabled = False
+    t0 = time.monotonic()
+    with pytest.raises(PeerTimeout, match="silent"):
+        sch.recv(None)
+    assert time.monotonic() - t0 >= 0.3
+
+
+def test_closed_peer_connection_raises_peer_gone_on_both_sides(pair):
+    srv, sch, wrk, wch = pair
+    x = np.zeros((3, 2))
+    sch.send("STEP", {"step": 1, "t": 1.0, "dt": 1.0}, {"x": x, "v": x})
+    msg = wch.recv(5)
+    assert msg.type == "STEP"
+    wch.close()
+    wrk.sock.close(linger=0)  # like a killed process: the TCP connection drops
+    with pytest.raises(PeerGone):
+        sch.recv(5)
+
+
+def test_server_death_is_seen_by_worker(pair):
+    srv, sch, wrk, wch = pair
+    got = []
+
+    def wait():
+        try:
+            wch.recv(5)
+        except PeerGone as exc:
+            got.append(exc)
+
+    t = threading.Thread(target=wait)
+    t.start()
+    time.sleep(0.1)
+    sch.close()
+    srv.sock.close(linger=0)
+    t.join(6)
+    assert got and "lost" in str(got[0])
