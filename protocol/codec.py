@@ -19,6 +19,7 @@ from .errors import ProtocolError
 from .schema import (
     DTYPES,
     FIELD_TYPES,
+    FROZEN_TYPES,
     MAX_ARRAYS,
     MAX_HEADER_BYTES,
     MAX_NDIM,
@@ -49,9 +50,9 @@ class Msg:
     header: dict = field(default_factory=dict, repr=False)
 
     def __getitem__(self, key: str):
-        if key in self.arrays:
-            return self.arrays[key]
-        return self.fields[key]
+        if key in self.fields:
+            return self.fields[key]
+        return self.arrays[key]
 
     def get(self, key: str, default=None):
         try:
@@ -186,18 +187,18 @@ def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION
     ):
         fail(f"header 'version' is {ver!r}, expected [major, minor]", ErrorCode.BAD_FIELD,
              "version")
-    if ver[0] != expect_major:
-        fail(
-            f"protocol major version {ver[0]} (message {ver[0]}.{ver[1]}) is not {expect_major}",
-            ErrorCode.VERSION_MISMATCH,
-            "version",
-        )
     if seq is None or seq < 0:
         fail(f"header 'seq' is {header['seq']!r}, expected an integer >= 0", ErrorCode.BAD_FIELD,
              "seq")
     mtype = header["type"]
     if not isinstance(mtype, str):
         fail(f"header 'type' is {mtype!r}, expected a string", ErrorCode.BAD_FIELD, "type")
+    if ver[0] != expect_major and mtype not in FROZEN_TYPES:
+        fail(
+            f"protocol major version {ver[0]} (message {ver[0]}.{ver[1]}) is not {expect_major}",
+            ErrorCode.VERSION_MISMATCH,
+            "version",
+        )
     re = header.get("re")
     if re is not None and (not isinstance(re, int) or isinstance(re, bool) or re < 0):
         fail(f"header 're' is {re!r}, expected an integer >= 0", ErrorCode.BAD_FIELD, "re")
@@ -293,8 +294,23 @@ def _type_ok(f: Field, v) -> bool:
     if f.type == "float" and not math.isfinite(v):
         return False
     if f.type == "version":
-        return len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+        return _is_version(v)
+    if f.items is not None:
+        check = _ITEM_CHECKS[f.items]
+        return all(check(x) for x in v)
     return True
+
+
+def _is_version(v) -> bool:
+    return (isinstance(v, list) and len(v) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v))
+
+
+_ITEM_CHECKS = {
+    "str": lambda x: isinstance(x, str),
+    "map": lambda x: isinstance(x, dict),
+    "version": _is_version,
+}
 
 
 def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
@@ -309,13 +325,16 @@ def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
         v = fields[f.name]
         if not _type_ok(f, v):
             what = "a finite number" if f.type == "float" else f"of type {f.type}"
+            if f.items is not None and isinstance(v, list):
+                what = f"a list of {f.items}"
             raise ProtocolError(
                 f"{spec.type} field '{f.name}' is {v!r}, expected {what}", ErrorCode.BAD_FIELD,
                 field=f.name,
             )
-        if f.minimum is not None and v < f.minimum:
+        if f.minimum is not None and (v <= f.minimum if f.exclusive else v < f.minimum):
             raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {v!r}, must be >= {f.minimum}",
+                f"{spec.type} field '{f.name}' is {v!r}, must be "
+                f"{'>' if f.exclusive else '>='} {f.minimum}",
                 ErrorCode.BAD_FIELD,
                 field=f.name,
             )

@@ -32,17 +32,47 @@ MOCK_MODEL = "mock-drag"
 
 def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Half the length of every segment, accumulated on its two nodes (m)."""
-    seg_len = np.linalg.norm(x[segments[:, 1]] - x[segments[:, 0]], axis=1)
-    lengths = np.zeros(len(x))
-    np.add.at(lengths, segments[:, 0], 0.5 * seg_len)
-    np.add.at(lengths, segments[:, 1], 0.5 * seg_len)
+    # Bit for bit the result of norm(x[s1] - x[s0], axis=1) and two np.add.at into zeros, but
+    # without 2-D fancy indexing and a reduction over a length-2 axis (both slow in numpy):
+    # take() gathers rows; for 2-D float64 points |d| = sqrt(dx*dx + dy*dy) is exactly what
+    # norm computes; bincount adds the first nodes' halves in order, starting from 0.0, as
+    # np.add.at into zeros does.
+    x = np.asarray(x)
+    segments = np.asarray(segments)
+    s0, s1 = segments[:, 0], segments[:, 1]
+    if x.ndim == 2 and x.shape[1] == 2 and x.dtype == np.float64:
+        d = x.take(s1, axis=0)
+        d -= x.take(s0, axis=0)
+        dx, dy = d[:, 0], d[:, 1]
+        seg_len = np.multiply(dx, dx)
+        seg_len += np.multiply(dy, dy)
+        np.sqrt(seg_len, out=seg_len)
+    else:
+        seg_len = np.linalg.norm(x[s1] - x[s0], axis=1)
+    half = 0.5 * seg_len
+    lengths = np.bincount(s0, weights=half, minlength=len(x)).astype(np.float64, copy=False)
+    if len(lengths) != len(x):
+        raise IndexError(f"segment node index {int(s0.max())} is out of bounds for "
+                         f"{len(x)} nodes")
+    np.add.at(lengths, s1, half)
     return lengths
 
 
 def drag_forces(x, v, segments, U, c) -> tuple[np.ndarray, np.ndarray]:
     """Nodal forces and the per-node derivative ``-c l_i`` of the linear-drag fluid."""
     lengths = tributary_lengths(x, segments)
-    f = c * lengths[:, None] * (np.asarray(U)[None, :] - v)
+    U, v = np.asarray(U), np.asarray(v)
+    if v.ndim == 2 and U.shape == (v.shape[1],):
+        # column by column: the same values as c * l[:, None] * (U[None, :] - v), without
+        # numpy's slow broadcasting over a length-2 inner axis
+        cl = c * lengths
+        f = np.empty(v.shape, np.result_type(cl, U, v))
+        for k in range(v.shape[1]):
+            fk = f[:, k]
+            np.subtract(U[k], v[:, k], out=fk)
+            fk *= cl
+    else:
+        f = c * lengths[:, None] * (U[None, :] - v)
     return f, -c * lengths
 
 
@@ -137,6 +167,14 @@ class MockDragWorker(WorkerHandler):
         return path, os.path.getsize(path)
 
     def _restore(self, ref: str) -> int:
+        """Read a checkpoint of ours: only files named like ours in our checkpoint folder."""
+        folder = os.path.realpath(self.outdir or tempfile.gettempdir())
+        path = os.path.realpath(ref)
+        name = os.path.basename(path)
+        if os.path.dirname(path) != folder or not (name.startswith("mock_checkpoint_")
+                                                   and name.endswith(".json")):
+            raise SetupError(f"SETUP 'restart' {ref!r} is not a checkpoint of this worker "
+                             f"(expected {folder}/mock_checkpoint_*.json)")
         try:
             with open(ref) as fh:
                 return int(json.load(fh)["step"])

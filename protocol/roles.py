@@ -288,6 +288,11 @@ class ServerSession(_Session):
                 else:
                     self._error_to(ident, exc)
                 continue
+            if msg.type == "HELLO" and msg.version[0] != VERSION[0]:
+                self._reject(ident, ErrorCode.VERSION_MISMATCH,
+                             f"worker speaks protocol {msg.version[0]}.{msg.version[1]}, this "
+                             f"server {VERSION[0]}.{VERSION[1]}: major versions must match")
+                continue
             if msg.type != "HELLO" or msg.seq != 0:
                 self._error_to(ident, ProtocolError(
                     f"first message must be HELLO with seq 0, got {msg.type} seq {msg.seq}",
@@ -301,7 +306,7 @@ class ServerSession(_Session):
         self.chan.stranger = self._stranger
         w = dict(msg.fields, version=list(msg.version))
         self.welcome = negotiate(self.offer, w)
-        self.state = "SETUP"
+        self.state = "HANDSHAKE"
         self._send("WELCOME", dict(self.welcome, session=self.session_id, name=self.name),
                    re=msg.seq)
         self.chan.negotiated(self.welcome["version"], self.welcome["heartbeat_ms"],
@@ -315,7 +320,7 @@ class ServerSession(_Session):
 
     def _error_to(self, ident: bytes, exc: ProtocolError) -> None:
         fields = {"code": int(exc.code), "name": exc.code.name, "message": exc.message,
-                  "fatal": True}
+                  "fatal": exc.fatal}
         if exc.field:
             fields["field"] = exc.field
         if exc.seq is not None:
@@ -335,7 +340,15 @@ class ServerSession(_Session):
         if fields.get("substeps", 1) > 1 and "subcycling" not in self.capabilities:
             raise ValueError("substeps > 1 needs a worker with the 'subcycling' capability")
         seq = self._send("SETUP", fields, arrays)
-        return self._expect(("READY",), timeout_s, re=seq)
+        ready = self._expect(("READY",), timeout_s, re=seq)
+        self.last_step = int(ready.get("step", 0))
+        if "restart" not in fields and self.last_step != 0:
+            exc = ProtocolError(f"READY field 'step' is {self.last_step} but SETUP asked for a "
+                                "fresh start", ErrorCode.BAD_FIELD, field="step", seq=ready.seq)
+            self._report(exc)
+            self._abort()
+            raise exc
+        return ready
 
     # -- stepping -----------------------------------------------------------------------------
     def send_step(self, step: int, t: float, dt: float, x: np.ndarray, v: np.ndarray,
@@ -531,6 +544,7 @@ class WorkerSession(_Session):
                            what=f"WELCOME from {self.sock.endpoint}")
         if msg.type == "REJECT":
             raise Rejected(f"server rejected us: {msg['message']}", _code(msg["code"]))
+        self._check_welcome(msg)
         self.welcome = msg
         self.chan.negotiated(msg["version"], msg["heartbeat_ms"], msg["timeout_ms"],
                              msg["max_message_bytes"])
@@ -541,16 +555,29 @@ class WorkerSession(_Session):
         ready = self._call(h.setup, msg)
         self.steps_done = int(ready.get("step", 0))
         self._send("READY", ready, re=msg.seq)
+        prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
         while True:
-            self._call(h.prepare_step)
+            if prepare:
+                self._call(h.prepare_step)
+                prepare = False
             t0 = time.perf_counter()
             msg = self._expect(("STEP", "SNAPSHOT", "CHECKPOINT", "BYE"), None)
             self.t_wait = time.perf_counter() - t0
             if msg.type == "BYE":
                 self._answer_bye()
+                code = msg.get("code", 0) or 0
+                if code:
+                    raise PeerError(f"server ended the session: {msg['reason']}", _code(code))
                 return
+            if msg.type != "STEP":
+                need = msg.type.lower()
+                if need not in self.capabilities:
+                    self._violation(ProtocolError(
+                        f"{msg.type} needs the '{need}' capability, which was not negotiated",
+                        ErrorCode.UNSUPPORTED, field="type", seq=msg.seq))
             if msg.type == "STEP":
                 self._reply_step(msg)
+                prepare = True
             elif msg.type == "SNAPSHOT":
                 files, arrays = self._call(h.snapshot, msg)
                 self._send("SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"],
@@ -587,6 +614,30 @@ class WorkerSession(_Session):
         self._report(exc)
         self._abort()
         raise exc
+
+    def _check_welcome(self, msg: Msg) -> None:
+        mine = set(self.handler.capabilities)
+        extra = [c for c in msg["capabilities"] if c not in mine]
+        problem = None
+        if extra:
+            problem = ("capabilities", f"WELCOME names capabilities {extra} that the worker "
+                       "did not offer")
+        elif msg["version"][0] != VERSION[0] or msg["version"][1] > VERSION[1]:
+            problem = ("version", f"WELCOME version {msg['version']} is not one this worker "
+                       f"offered ({VERSION[0]}.0 to {VERSION[0]}.{VERSION[1]})")
+        elif not MIN_HEARTBEAT_MS <= msg["heartbeat_ms"] <= MAX_HEARTBEAT_MS:
+            problem = ("heartbeat_ms", f"WELCOME heartbeat_ms {msg['heartbeat_ms']} is outside "
+                       f"[{MIN_HEARTBEAT_MS}, {MAX_HEARTBEAT_MS}]")
+        elif msg["timeout_ms"] < MIN_TIMEOUT_FACTOR * msg["heartbeat_ms"]:
+            problem = ("timeout_ms", f"WELCOME timeout_ms {msg['timeout_ms']} is less than "
+                       f"{MIN_TIMEOUT_FACTOR} heartbeat intervals")
+        elif msg["max_message_bytes"] > self.proposal["max_message_bytes"]:
+            problem = ("max_message_bytes", f"WELCOME max_message_bytes "
+                       f"{msg['max_message_bytes']} exceeds the worker's "
+                       f"{self.proposal['max_message_bytes']}")
+        if problem:
+            self._violation(ProtocolError(problem[1], ErrorCode.BAD_FIELD, field=problem[0],
+                                          seq=msg.seq))
 
     def _check_setup(self, msg: Msg) -> None:
         n, d = self.n_nodes, self.dim

@@ -117,6 +117,8 @@ class Field:
     required: bool = True
     minimum: float | None = None
     choices: tuple | None = None
+    exclusive: bool = False  # minimum is exclusive (value > minimum)
+    items: str | None = None  # element type of a list field: "str", "map" or "version"
 
 
 @dataclass(frozen=True)
@@ -174,9 +176,10 @@ _msg(
         fields=(
             Field("name", "str", doc="implementation name, e.g. 'fsi-cosim sph-worker'"),
             Field("impl_version", "str", doc="implementation version string", required=False),
-            Field("capabilities", "list", doc=_caps_doc),
-            Field("heartbeat_ms", "int", "ms", "proposed heartbeat interval", minimum=1),
-            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=1),
+            Field("capabilities", "list", doc=_caps_doc, items="str"),
+            Field("heartbeat_ms", "int", "ms", "proposed heartbeat interval",
+                  minimum=MIN_HEARTBEAT_MS),
+            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=MIN_HEARTBEAT_MS),
             Field(
                 "max_message_bytes",
                 "int",
@@ -197,9 +200,16 @@ _msg(
         fields=(
             Field("session", "str", doc="session identifier chosen by the server"),
             Field("version", "version", doc="negotiated [major, minor]"),
-            Field("capabilities", "list", doc="capabilities the server will use (a subset)"),
-            Field("heartbeat_ms", "int", "ms", "negotiated heartbeat interval", minimum=1),
-            Field("timeout_ms", "int", "ms", "negotiated peer time-out", minimum=1),
+            Field(
+                "capabilities",
+                "list",
+                doc="capabilities the server will use (a subset)",
+                items="str",
+            ),
+            Field("heartbeat_ms", "int", "ms", "negotiated heartbeat interval",
+                  minimum=MIN_HEARTBEAT_MS),
+            Field("timeout_ms", "int", "ms", "negotiated peer time-out",
+                  minimum=MIN_HEARTBEAT_MS),
             Field(
                 "max_message_bytes",
                 "int",
@@ -220,7 +230,13 @@ _msg(
         fields=(
             Field("code", "int", doc="error code (VERSION_MISMATCH, BUSY, ...)"),
             Field("message", "str", doc="human-readable reason"),
-            Field("versions", "list", doc="[major, minor] pairs the server speaks", required=False),
+            Field(
+                "versions",
+                "list",
+                doc="[major, minor] pairs the server speaks",
+                required=False,
+                items="version",
+            ),
         ),
         reply_to=("HELLO",),
     )
@@ -252,6 +268,7 @@ _msg(
                 "list",
                 doc="one map per surface: name (str), body (str), closed (bool); nodes of "
                 "surface k are rows node_offsets[k]:node_offsets[k+1] of x and v",
+                items="map",
             ),
             Field(
                 "restart",
@@ -280,8 +297,16 @@ _msg(
                 "s",
                 "coupling step the worker will use (the server's, or its own)",
                 minimum=0.0,
+                exclusive=True,
             ),
-            Field("dt_stable", "float", "s", "largest stable step of the worker's solver"),
+            Field(
+                "dt_stable",
+                "float",
+                "s",
+                "largest stable step of the worker's solver",
+                minimum=0.0,
+                exclusive=True,
+            ),
             Field(
                 "step",
                 "int",
@@ -303,7 +328,8 @@ _msg(
         fields=(
             Field("step", "int", doc="index of the step being completed, 1-based", minimum=1),
             Field("t", "float", "s", "time at the end of the step, t_{n+1}"),
-            Field("dt", "float", "s", "length of this coupling step", minimum=0.0),
+            Field("dt", "float", "s", "length of this coupling step", minimum=0.0,
+                  exclusive=True),
             Field(
                 "linearization",
                 "bool",
@@ -391,7 +417,10 @@ _msg(
         fields=(
             Field("index", "int", doc="the snapshot answered", minimum=0),
             Field("t", "float", "s", "time of the snapshot"),
-            Field("files", "list", doc="paths written on the worker's host (may be empty)"),
+            Field(
+                "files", "list", doc="paths written on the worker's host (may be empty)",
+                items="str",
+            ),
         ),
         arrays=(
             Array("x", F8, ("P", "D"), "m", "particle positions", required=False),
@@ -474,14 +503,17 @@ def message_spec(mtype: str) -> Message | None:
 # after the handshake started and do not change the state; a fatal ERROR, BYE and connection
 # loss end the session (state CLOSED). They are therefore not listed per state.
 
-SERVER_STATES = ("LISTENING", "SETUP", "IDLE", "STEPPING", "SNAPSHOTTING", "CHECKPOINTING",
-                 "CLOSING", "CLOSED")
-WORKER_STATES = ("CONNECTING", "HANDSHAKE", "SETUP", "IDLE", "WORKING", "CLOSING", "CLOSED")
+SERVER_STATES = ("LISTENING", "HANDSHAKE", "SETUP", "STARTING", "IDLE", "STEPPING",
+                 "SNAPSHOTTING", "CHECKPOINTING", "CLOSING", "CLOSED")
+WORKER_STATES = ("CONNECTING", "HANDSHAKE", "SETUP", "BUILDING", "IDLE", "WORKING", "CLOSING",
+                 "CLOSED")
 
 # server: what it may receive in each state
 SERVER_RECV = {
-    "LISTENING": {"HELLO": "SETUP"},
-    "SETUP": {"READY": "IDLE"},
+    "LISTENING": {"HELLO": "HANDSHAKE"},
+    "HANDSHAKE": {},
+    "SETUP": {},
+    "STARTING": {"READY": "IDLE"},
     "IDLE": {},
     "STEPPING": {"FORCES": "IDLE"},
     "SNAPSHOTTING": {"SNAPSHOT_DATA": "IDLE"},
@@ -489,10 +521,12 @@ SERVER_RECV = {
     "CLOSING": {},
     "CLOSED": {},
 }
-# server: what it may send in each state (WELCOME+SETUP go out together after HELLO)
+# server: what it may send in each state
 SERVER_SEND = {
-    "LISTENING": {"REJECT": "LISTENING"},
-    "SETUP": {"WELCOME": "SETUP", "SETUP": "SETUP"},
+    "LISTENING": {},
+    "HANDSHAKE": {"WELCOME": "SETUP", "REJECT": "LISTENING"},
+    "SETUP": {"SETUP": "STARTING"},
+    "STARTING": {},
     "IDLE": {"STEP": "STEPPING", "SNAPSHOT": "SNAPSHOTTING", "CHECKPOINT": "CHECKPOINTING"},
     "STEPPING": {},
     "SNAPSHOTTING": {},
@@ -503,7 +537,8 @@ SERVER_SEND = {
 WORKER_RECV = {
     "CONNECTING": {},
     "HANDSHAKE": {"WELCOME": "SETUP", "REJECT": "CLOSED"},
-    "SETUP": {"SETUP": "SETUP"},
+    "SETUP": {"SETUP": "BUILDING"},
+    "BUILDING": {},
     "IDLE": {"STEP": "WORKING", "SNAPSHOT": "WORKING", "CHECKPOINT": "WORKING"},
     "WORKING": {},
     "CLOSING": {},
@@ -512,12 +547,16 @@ WORKER_RECV = {
 WORKER_SEND = {
     "CONNECTING": {"HELLO": "HANDSHAKE"},
     "HANDSHAKE": {},
-    "SETUP": {"READY": "IDLE"},
+    "SETUP": {},
+    "BUILDING": {"READY": "IDLE"},
     "IDLE": {},
     "WORKING": {"FORCES": "IDLE", "SNAPSHOT_DATA": "IDLE", "CHECKPOINT_DONE": "IDLE"},
     "CLOSING": {},
     "CLOSED": {},
 }
+# Message types whose header and fields are frozen across major versions, so that peers of
+# different majors can still tell each other so (HELLO -> REJECT VERSION_MISMATCH).
+FROZEN_TYPES = ("HELLO", "REJECT")
 ANY_STATE_TYPES = ("HEARTBEAT", "ERROR", "BYE")
 
 # which request each reply answers (for the header key "re")
@@ -555,6 +594,7 @@ def as_dict() -> dict:
             "server": {"recv": SERVER_RECV, "send": SERVER_SEND},
             "worker": {"recv": WORKER_RECV, "send": WORKER_SEND},
             "any_state": list(ANY_STATE_TYPES),
+            "frozen_types": list(FROZEN_TYPES),
         },
     }
 
@@ -579,7 +619,9 @@ def to_markdown() -> str:
             for f in m.fields:
                 extra = []
                 if f.minimum is not None:
-                    extra.append(f">= {f.minimum}")
+                    extra.append(f"{'>' if f.exclusive else '>='} {f.minimum}")
+                if f.items is not None:
+                    extra.append(f"items: {f.items}")
                 if f.choices is not None:
                     extra.append("one of " + ", ".join(map(str, f.choices)))
                 desc = f.doc + (f" ({'; '.join(extra)})" if extra else "")
@@ -628,14 +670,29 @@ SPEC_BEGIN = "<!-- BEGIN GENERATED: python -m protocol.schema --markdown -->"
 SPEC_END = "<!-- END GENERATED -->"
 
 
+def write_generated(folder: str | None = None) -> None:
+    """Rewrite ``schema.json`` and the generated block of ``SPEC.md`` in ``folder``."""
+    from pathlib import Path
+
+    d = Path(folder) if folder else Path(__file__).parent
+    (d / "schema.json").write_text(to_json())
+    spec = d / "SPEC.md"
+    s = spec.read_text()
+    a = s.index("\n" + SPEC_BEGIN + "\n") + len(SPEC_BEGIN) + 2
+    b = s.index("\n" + SPEC_END + "\n") + 1
+    spec.write_text(s[:a] + to_markdown().strip("\n") + "\n" + s[b:])
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv == ["--json"]:
         sys.stdout.write(to_json())
     elif argv == ["--markdown"]:
         sys.stdout.write(to_markdown())
+    elif argv == ["--write"]:
+        write_generated()
     else:
-        sys.stderr.write("usage: python -m protocol.schema --json | --markdown\n")
+        sys.stderr.write("usage: python -m protocol.schema --json | --markdown | --write\n")
         return 2
     return 0
 

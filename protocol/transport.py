@@ -27,7 +27,7 @@ import zmq
 from zmq.utils.monitor import parse_monitor_message
 
 from .codec import Msg, decode, encode
-from .errors import PeerGone, PeerTimeout, ProtocolError
+from .errors import CosimError, PeerGone, PeerTimeout, ProtocolError
 from .schema import (
     DEFAULT_HEARTBEAT_MS,
     DEFAULT_MAX_MESSAGE_BYTES,
@@ -40,6 +40,9 @@ from .schema import (
 log = logging.getLogger("fsic.transport")
 
 _LINGER_MS = 2000
+ZMTP_MIN_TIMEOUT_MS = 60000
+_PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
+_PROBE_EVERY_S = 0.02
 
 
 def normalize_endpoint(addr: str, *, bind: bool = False) -> str:
@@ -87,9 +90,12 @@ def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes:
     # Transport-level backstops: ZMTP heartbeats (answered by libzmq's own I/O thread) drop a
     # connection whose peer host or process is gone; frames over twice the limit drop the
     # connection instead of being buffered. The protocol's own checks come first.
+    # The ZMTP time-out is at least ZMTP_MIN_TIMEOUT_MS: these options are fixed before the
+    # handshake, so they must not undercut a longer time-out negotiated later.
+    zmtp_timeout = max(timeout_ms, ZMTP_MIN_TIMEOUT_MS)
     sock.setsockopt(zmq.HEARTBEAT_IVL, heartbeat_ms)
-    sock.setsockopt(zmq.HEARTBEAT_TIMEOUT, timeout_ms)
-    sock.setsockopt(zmq.HEARTBEAT_TTL, min(timeout_ms, 6553500) // 100 * 100)
+    sock.setsockopt(zmq.HEARTBEAT_TIMEOUT, zmtp_timeout)
+    sock.setsockopt(zmq.HEARTBEAT_TTL, min(zmtp_timeout, 6553500) // 100 * 100)
     sock.setsockopt(zmq.MAXMSGSIZE, 2 * max_bytes)
     sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
 
@@ -134,6 +140,7 @@ class Channel:
             self._poller.register(monitor, zmq.POLLIN)
         self._connected = identity is not None  # a ROUTER channel starts on a live connection
         self._lost: str | None = None  # reason, once the connection is known to be gone
+        self._probe_until = 0.0
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
 
@@ -162,20 +169,29 @@ class Channel:
         with self._lock:
             self._send_raw(frames)
 
-    def _send_locked(self, mtype, fields, arrays, re) -> int:
+    def _send_locked(self, mtype, fields, arrays, re, block: bool = True) -> int:
         seq = self.send_seq
         frames = encode(mtype, seq, fields, arrays, re=re, version=self.version)
-        self._send_raw(frames)
+        nbytes = sum(memoryview(f).nbytes for f in frames)
+        if nbytes > self.max_message_bytes:
+            raise CosimError(
+                f"outgoing {mtype} of {nbytes} bytes exceeds the negotiated limit of "
+                f"{self.max_message_bytes} bytes", ErrorCode.TOO_LARGE)
+        if not self._send_raw(frames, block):
+            return -1
         self.send_seq += 1
         return seq
 
-    def _send_raw(self, frames: list) -> None:
+    def _send_raw(self, frames: list, block: bool = True) -> bool:
+        """Send; False when ``block`` is off and the peer's queue is full (nothing sent)."""
         if self.closed:
             raise PeerGone("channel already closed")
         parts = [self.identity, *frames] if self.identity is not None else frames
         try:
             self.sock.send_multipart(parts, copy=False, flags=zmq.NOBLOCK)
         except zmq.Again:
+            if not block:
+                return False
             # high-water mark reached: the peer is not reading. Wait up to the time-out.
             if not self.sock.poll(int(self.timeout_s * 1000), zmq.POLLOUT):
                 raise PeerTimeout(
@@ -187,9 +203,9 @@ class Channel:
                 self._lost = "connection to the worker was lost"
                 raise PeerGone(self._lost) from None
             raise PeerGone(f"send failed: {exc}") from None
-        self.bytes_sent += sum(len(f) if isinstance(f, bytes) else memoryview(f).nbytes
-                               for f in frames)
+        self.bytes_sent += sum(memoryview(f).nbytes for f in frames)
         self.last_send = time.monotonic()
+        return True
 
     def _heartbeat_loop(self) -> None:
         while not self._hb_stop.wait(max(self.heartbeat_s / 4, 0.002)):
@@ -201,8 +217,8 @@ class Channel:
                 continue  # the session thread is in the transport; it sends its own
             try:
                 if not self.closed and time.monotonic() - self.last_send >= self.heartbeat_s:
-                    self._send_locked("HEARTBEAT", None, None, None)
-                    self.heartbeats_sent += 1
+                    if self._send_locked("HEARTBEAT", None, None, None, block=False) >= 0:
+                        self.heartbeats_sent += 1
             except Exception as exc:  # the session thread will see the same failure
                 log.debug("heartbeat send failed: %s", exc)
             finally:
@@ -226,6 +242,9 @@ class Channel:
                 if self.heartbeats_enabled:
                     waits.append(self.last_send + self.heartbeat_s - now)
                     waits.append(self.last_recv + self.timeout_s - now)
+                if now < self._probe_until:
+                    self._probe()
+                    waits.append(_PROBE_EVERY_S)
                 wait = max(0.0, min(waits)) if waits else None
                 events = dict(self._poller.poll(None if wait is None else int(wait * 1000) + 1))
                 if self.monitor is not None and self.monitor in events:
@@ -272,7 +291,12 @@ class Channel:
             try:
                 msg = decode(frames, self.max_message_bytes, self.version[0])
             except ProtocolError as exc:
-                if exc.code == ErrorCode.UNKNOWN_TYPE and exc.seq == self.recv_seq:
+                if exc.code == ErrorCode.UNKNOWN_TYPE:
+                    if exc.seq != self.recv_seq:
+                        raise ProtocolError(
+                            f"message of unknown type has seq {exc.seq}, expected "
+                            f"{self.recv_seq}", ErrorCode.BAD_SEQUENCE, field="seq",
+                            seq=exc.seq) from None
                     self.recv_seq += 1  # a well-formed unknown message still takes its number
                 raise
             if msg.seq != self.recv_seq:
@@ -310,14 +334,19 @@ class Channel:
             if self._connected:
                 self._lost = "connection to the server was lost"
             return
-        # ROUTER: some connection dropped; probe ours (ROUTER_MANDATORY makes a send to a
-        # vanished identity fail with EHOSTUNREACH).
-        time.sleep(0.005)
+        # ROUTER: some connection dropped, perhaps ours. ROUTER_MANDATORY makes a send to a
+        # vanished identity fail with EHOSTUNREACH, but the socket may learn of the loss a
+        # little after the event: probe now and then every _PROBE_EVERY_S for a while.
+        self._probe_until = time.monotonic() + _PROBE_WINDOW_S
+        self._probe()
+
+    def _probe(self) -> None:
         try:
-            self._send_locked("HEARTBEAT", None, None, None)
-            self.heartbeats_sent += 1
+            if self._send_locked("HEARTBEAT", None, None, None, block=False) >= 0:
+                self.heartbeats_sent += 1
         except PeerGone:
             self._lost = "connection to the worker was lost"
+            self._probe_until = 0.0
 
     # -- teardown -----------------------------------------------------------------------------
     def close(self) -> None:
