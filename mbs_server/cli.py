@@ -1,23 +1,136 @@
 """``mbs-server``: the multibody server process.
 
-Subcommands today: ``protocol`` (what this build speaks). The coupled ``run case.yaml`` driver
-arrives with the multibody model; until then ``fsic-mock-server`` drives workers with
-prescribed surface motion.
+``mbs-server run case.yaml`` runs a coupled case. Without ``--bind`` it starts a local
+``sph-worker`` on loopback by itself (the embedded default); with ``--bind`` it waits for a
+worker started elsewhere (``sph-worker --connect host[:port]``).
 """
 
 from __future__ import annotations
 
+import logging
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
 import click
 
 from protocol import schema
+from protocol.errors import CosimError, Interrupted
+from protocol.mock_server import accept_with_child
+from protocol.roles import EXIT_FAILURE, EXIT_OK, ServerSession, die, interrupts_raise
+from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+from protocol.transport import ServerSocket
 
 from . import __version__
+from .case import build_system, load_case, output_path
+from .driver import CoupledRun, Progress
+from .integrator import ConvergenceError
+from .schema import CaseError
+
+PROG = "mbs-server"
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="mbs-server")
 def main():
     """Multibody server of fsi-cosim (owns the time loop; binds, workers connect)."""
+
+
+def _load(case_file: str):
+    try:
+        case = load_case(case_file)
+        system = build_system(case)
+    except (CaseError, ValueError) as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        raise SystemExit(2) from None
+    return case, system
+
+
+@main.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+def validate(case_file):
+    """Check a case file and print what it builds."""
+    case, s = _load(case_file)
+    click.echo(f"{case_file}: valid; {len(s.bodies)} bodies ({s.n_q} coordinates), "
+               f"{len(s.constraints)} constraints ({s.n_c} equations), "
+               f"{len(s.force_elements)} force elements, {len(s.surfaces)} surfaces "
+               f"({s.n_nodes} nodes); fluid model '{case['fluid']['model']}'")
+
+
+def default_worker_cmd(outdir: Path) -> str:
+    return (f"{shlex.quote(sys.executable)} -m sph_client --connect {{endpoint}} "
+            f"--outdir {shlex.quote(str(outdir))}")
+
+
+@main.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.option("--bind", default=None, metavar="ENDPOINT",
+              help="wait for an external worker on this endpoint (e.g. tcp://*:5555); "
+                   "default: start a local worker on loopback")
+@click.option("--worker-cmd", default=None,
+              help="command of the local worker; {endpoint} is replaced "
+                   "[default: sph-worker --connect {endpoint}]")
+@click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
+              help="results file [default: from the case, or results/<name>.h5]")
+@click.option("--wait", "wait_s", default=120.0, show_default=True,
+              type=click.FloatRange(0, min_open=True), help="seconds to wait for a worker")
+@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
+              type=click.IntRange(schema.MIN_HEARTBEAT_MS))
+@click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True,
+              type=click.IntRange(schema.MIN_HEARTBEAT_MS))
+@click.option("-q", "--quiet", is_flag=True, help="no progress line")
+def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, quiet):
+    """Run a coupled case."""
+    logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(name)s: %(message)s")
+    case, system = _load(case_file)
+    out = output_path(case, output)
+    embedded = bind is None
+    try:
+        sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
+                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
+    except (OSError, ValueError) as exc:
+        raise SystemExit(die(PROG, exc)) from None
+    if not quiet:
+        click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}", err=True)
+    session = ServerSession(sock, name=f"fsi-cosim mbs-server {__version__}",
+                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
+    child = None
+    if embedded:
+        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid")
+        child = subprocess.Popen(shlex.split(template.replace("{endpoint}", sock.endpoint)))
+    status = EXIT_OK
+    try:
+        with interrupts_raise():
+            accept_with_child(session, child, wait_s)
+            driver = CoupledRun(case, system, session, str(out),
+                                Progress(case["time"]["end"], enabled=not quiet))
+            summary = driver.run()
+            session.bye("run complete")
+        if not quiet:
+            click.echo(f"{PROG}: {summary.line()}", err=True)
+    except ConvergenceError as exc:
+        err = CosimError(str(exc), ErrorCode.SOLVER_FAILURE)
+        session.fail(err)
+        status = die(PROG, err)
+    except (CosimError, KeyboardInterrupt) as exc:
+        if isinstance(exc, KeyboardInterrupt):
+            exc = Interrupted("keyboard interrupt")
+        if session.chan is not None and not session.chan.closed:
+            session.fail(exc)
+        status = die(PROG, exc)
+    finally:
+        sock.close()
+        if child is not None:
+            try:
+                rc = child.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                rc = child.wait()
+            if rc not in (0, None) and status == EXIT_OK:
+                sys.stderr.write(f"{PROG}: error: worker exited with status {rc}\n")
+                status = EXIT_FAILURE
+    raise SystemExit(status)
 
 
 @main.command("protocol")

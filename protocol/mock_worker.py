@@ -32,24 +32,22 @@ MOCK_MODEL = "mock-drag"
 
 def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Half the length of every segment, accumulated on its two nodes (m)."""
-    # Bit for bit the result of norm(x[s1] - x[s0], axis=1) and two np.add.at into zeros, but
-    # without 2-D fancy indexing and a reduction over a length-2 axis (both slow in numpy):
-    # take() gathers rows; for 2-D float64 points |d| = sqrt(dx*dx + dy*dy) is exactly what
-    # norm computes; bincount adds the first nodes' halves in order, starting from 0.0, as
-    # np.add.at into zeros does.
+    # Bit for bit the result of 0.5 * norm(x[s1] - x[s0], axis=1) added with np.add.at into
+    # zeros, but without 2-D fancy indexing and numpy's slow reduction over a length-2 axis:
+    # take() gathers rows; for 2-D float64 points norm computes exactly sqrt(dx*dx + dy*dy);
+    # bincount adds the first nodes' halves in order starting from 0.0, as np.add.at does.
     x = np.asarray(x)
     segments = np.asarray(segments)
     s0, s1 = segments[:, 0], segments[:, 1]
     if x.ndim == 2 and x.shape[1] == 2 and x.dtype == np.float64:
         d = x.take(s1, axis=0)
         d -= x.take(s0, axis=0)
-        dx, dy = d[:, 0], d[:, 1]
-        seg_len = np.multiply(dx, dx)
-        seg_len += np.multiply(dy, dy)
-        np.sqrt(seg_len, out=seg_len)
+        d *= d
+        half = np.add(d[:, 0], d[:, 1])
+        np.sqrt(half, out=half)
+        half *= 0.5
     else:
-        seg_len = np.linalg.norm(x[s1] - x[s0], axis=1)
-    half = 0.5 * seg_len
+        half = 0.5 * np.linalg.norm(x[s1] - x[s0], axis=1)
     lengths = np.bincount(s0, weights=half, minlength=len(x)).astype(np.float64, copy=False)
     if len(lengths) != len(x):
         raise IndexError(f"segment node index {int(s0.max())} is out of bounds for "
@@ -124,7 +122,8 @@ class MockDragWorker(WorkerHandler):
         dt = msg["dt"] if msg["dt"] > 0 else dt_stable
         return {"dt": dt, "dt_stable": dt_stable, "n_particles": 0, "step": self.step_done,
                 "info": {"model": MOCK_MODEL, "c": self.params["c"],
-                         "U": self.params["U"].tolist()}}
+                         "U": self.params["U"].tolist()},
+                "arrays": self._forces(self.x, self.v, linearization=True)}
 
     def step(self, msg: Msg) -> dict:
         p = self.params
@@ -136,12 +135,14 @@ class MockDragWorker(WorkerHandler):
             time.sleep(p["delay_s"])
         self.x[...] = msg["x"]
         self.v[...] = msg["v"]
-        f, dfdv_diag = drag_forces(self.x, self.v, self.segments, p["U"], p["c"])
         self.step_done = msg["step"]
+        return self._forces(self.x, self.v, bool(msg.get("linearization")))
+
+    def _forces(self, x, v, linearization: bool) -> dict:
+        f, dfdv_diag = drag_forces(x, v, self.segments, self.params["U"], self.params["c"])
         out = {"f": f}
-        if msg.get("linearization"):
-            n = len(f)
-            idx = np.arange(n, dtype=np.int32)
+        if linearization:
+            idx = np.arange(len(f), dtype=np.int32)
             out["dfdv_rows"] = idx
             out["dfdv_cols"] = idx
             out["dfdv"] = dfdv_diag[:, None, None] * np.eye(2)[None, :, :]

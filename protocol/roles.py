@@ -342,6 +342,15 @@ class ServerSession(_Session):
         seq = self._send("SETUP", fields, arrays)
         ready = self._expect(("READY",), timeout_s, re=seq)
         self.last_step = int(ready.get("step", 0))
+        try:
+            if "f" in ready.arrays:
+                self._check_nodal(ready, "READY")
+            _check_linearization(ready, self.n_nodes, self.dim, required=False)
+        except ProtocolError as exc:
+            exc.seq = ready.seq
+            self._report(exc)
+            self._abort()
+            raise
         if "restart" not in fields and self.last_step != 0:
             exc = ProtocolError(f"READY field 'step' is {self.last_step} but SETUP asked for a "
                                 "fresh start", ErrorCode.BAD_FIELD, field="step", seq=ready.seq)
@@ -389,16 +398,19 @@ class ServerSession(_Session):
         if msg["step"] != step:
             raise ProtocolError(f"FORCES field 'step' is {msg['step']}, expected {step}",
                                 ErrorCode.BAD_FIELD, field="step")
-        f = msg["f"]
+        self._check_nodal(msg, "FORCES")
+        _check_linearization(msg, self.n_nodes, self.dim, required=lin)
+
+    def _check_nodal(self, msg: Msg, what: str) -> None:
+        f = msg.arrays["f"]
         if f.shape != (self.n_nodes, self.dim):
             raise ProtocolError(
-                f"FORCES array 'f' has shape {list(f.shape)}, SETUP declared "
+                f"{what} array 'f' has shape {list(f.shape)}, SETUP declared "
                 f"[{self.n_nodes}, {self.dim}]", ErrorCode.BAD_SHAPE, field="f")
         if not np.all(np.isfinite(f)):
             bad = int(np.flatnonzero(~np.isfinite(f).all(axis=1))[0])
-            raise ProtocolError(f"FORCES array 'f' is not finite at node {bad}",
+            raise ProtocolError(f"{what} array 'f' is not finite at node {bad}",
                                 ErrorCode.BAD_FIELD, field="f")
-        _check_linearization(msg, self.n_nodes, self.dim, required=lin)
 
     # -- outputs ------------------------------------------------------------------------------
     def snapshot(self, index: int, step: int, t: float, inline: bool = False,
@@ -426,7 +438,8 @@ def _check_linearization(msg: Msg, n: int, d: int, required: bool) -> None:
     have = [k in msg.arrays for k in names]
     if not any(have):
         if required:
-            raise ProtocolError("FORCES array 'dfdv' is missing (STEP asked for linearization)",
+            raise ProtocolError(f"{msg.type} array 'dfdv' is missing (STEP asked for "
+                                "linearization)",
                                 ErrorCode.MISSING_FIELD, field="dfdv")
         return
     if not all(have):
@@ -552,9 +565,10 @@ class WorkerSession(_Session):
         self.setup_msg = msg
         self.n_nodes, self.dim = msg["x"].shape
         self._check_setup(msg)
-        ready = self._call(h.setup, msg)
+        ready = dict(self._call(h.setup, msg))
+        arrays = ready.pop("arrays", None)
         self.steps_done = int(ready.get("step", 0))
-        self._send("READY", ready, re=msg.seq)
+        self._send("READY", ready, arrays, re=msg.seq)
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
         while True:
             if prepare:

@@ -317,6 +317,15 @@ _msg(
             Field("n_particles", "int", doc="fluid particles or cells", required=False),
             Field("info", "map", doc="free-form model summary", required=False),
         ),
+        arrays=(
+            Array("f", F8, ("N", "D"), "N (per unit depth in 2D: N/m)",
+                  "fluid force on each surface node in the SETUP state (for the first step)",
+                  required=False),
+            Array("dfdv_rows", IDX, ("K",), "-", "as in FORCES", required=False),
+            Array("dfdv_cols", IDX, ("K",), "-", "as in FORCES", required=False),
+            Array("dfdv", F8, ("K", "D", "D"), "N s/m (per unit depth in 2D: N s/m^2)",
+                  "as in FORCES, at the SETUP state", required=False),
+        ),
         reply_to=("SETUP",),
     )
 )

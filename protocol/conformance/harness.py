@@ -272,18 +272,21 @@ class FakeWorker:
         return reference_forces(self.setup["fluid"], step_msg["x"], step_msg["v"],
                                 self.setup["segments"])
 
-    def forces(self, step_msg: Msg, f: np.ndarray | None = None) -> None:
-        """Answer STEP with :func:`reference_forces` (or with ``f``)."""
+    def forces_arrays(self, step_msg: Msg, f: np.ndarray | None = None) -> dict:
+        """FORCES arrays answering STEP: :func:`reference_forces` (or ``f``), with the
+        linearisation when the STEP asks for it."""
         ref, diag = self.reference_forces(step_msg)
-        f = ref if f is None else f
-        fields = {"step": step_msg["step"], "t": step_msg["t"]}
-        arrays = {"f": f}
+        arrays = {"f": ref if f is None else f}
         if step_msg.get("linearization"):
-            n = len(f)
-            idx = np.arange(n, dtype=np.int32)
+            idx = np.arange(len(ref), dtype=np.int32)
             arrays.update(dfdv_rows=idx, dfdv_cols=idx,
                           dfdv=diag[:, None, None] * np.eye(2)[None])
-        self.chan.send("FORCES", fields, arrays, re=step_msg.seq)
+        return arrays
+
+    def forces(self, step_msg: Msg, f: np.ndarray | None = None) -> None:
+        """Answer STEP with :meth:`forces_arrays`."""
+        fields = {"step": step_msg["step"], "t": step_msg["t"]}
+        self.chan.send("FORCES", fields, self.forces_arrays(step_msg, f), re=step_msg.seq)
 
     def send_raw(self, frames: list) -> None:
         self.chan.send_frames(frames)

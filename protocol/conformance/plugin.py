@@ -23,13 +23,20 @@ Example: ``pytest --pyargs protocol.conformance --worker-cmd "my-worker --connec
 
 from __future__ import annotations
 
+import shlex
+from pathlib import Path
+
 import pytest
 
 DEFAULT_WORKERS = {
     "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}",
     "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
 }
+_MBS_CASE = Path(__file__).resolve().parents[2] / "mbs_server" / "cases" / "conformance.yaml"
 DEFAULT_SERVERS = {
+    "mbs-server": "{python} -m mbs_server run " + shlex.quote(str(_MBS_CASE))
+    + " --bind {endpoint} --wait 30 -q -o {tmpdir}/out.h5 "
+    "--heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}",
     "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 --wait 30 -q "
     "--heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
 }

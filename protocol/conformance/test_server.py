@@ -158,10 +158,10 @@ def test_unknown_type_gets_nonfatal_error_and_session_goes_on(start_server):
 def test_unknown_keys_are_ignored(start_server):
     fw, proc, _ = start_server()
     setup, step = _to_first_step(fw)
-    f, _ = fw.reference_forces(step)
+    arrays = dict(fw.forces_arrays(step), extra=np.ones(3))
     fw.send_raw(raw(header("FORCES", fw.chan.send_seq, {"step": 1, "t": step["t"], "mood": 1},
-                           re=step.seq, arrays=[desc("f", f), desc("extra", np.ones(3))],
-                           x_vendor=[1, 2]), f.tobytes(), np.ones(3).tobytes()))
+                           re=step.seq, arrays=[desc(k, a) for k, a in arrays.items()],
+                           x_vendor=[1, 2]), *(a.tobytes() for a in arrays.values())))
     nxt = fw.recv(TIMEOUT)
     assert nxt.type in ("STEP", "SNAPSHOT", "CHECKPOINT", "BYE")
     if nxt.type != "BYE":

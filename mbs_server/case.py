@@ -1,0 +1,303 @@
+"""Case files: the YAML schema (every field, unit and default), loading, and building the
+multibody :class:`~mbs_server.model.System` from a validated case.
+
+``python -m mbs_server.case`` writes docs/case-schema.md from :data:`CASE`.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .model import (
+    CoordinateConstraint,
+    Load,
+    Marker,
+    PointConstraint,
+    PrismaticJoint,
+    RigidBody2D,
+    SpringDamper,
+    Surface,
+    System,
+    TimeFunction,
+    circle_points,
+)
+from .schema import CaseError, Key, ListOf, Map, OneOf, to_markdown, validate
+
+COORDS = ("x", "y", "theta")
+
+_surface = OneOf({
+    "circle": Map({
+        "radius": Key("float", "radius of the circle", "m", minimum=0, exclusive=True),
+        "nodes": Key("int", "number of surface nodes (segments)", default=64, minimum=3),
+    }, "A circle about the body's reference point, nodes counter-clockwise from angle 0."),
+    "polyline": Map({
+        "points": Key("points", "node coordinates in the body frame", "m"),
+        "closed": Key("bool", "join the last node to the first", default=True),
+    }, "Nodes given explicitly, in the body frame (relative to the centre of mass)."),
+})
+
+_body = OneOf({
+    "rigid": Map({
+        "name": Key("str", "unique body name"),
+        "mass": Key("float", "mass per unit depth; omit to compute from density and a circle "
+                    "surface", "kg/m", default=None, minimum=0, exclusive=True),
+        "inertia": Key("float", "moment of inertia about the centre of mass per unit depth; "
+                       "omit to compute from density and a circle surface", "kg m^2/m",
+                       default=None, minimum=0, exclusive=True),
+        "density": Key("float", "density, used with a circle surface when mass/inertia are "
+                       "omitted (a uniform disc)", "kg/m^3", default=None, minimum=0,
+                       exclusive=True),
+        "position": Key("vector", "initial centre of mass", "m"),
+        "angle": Key("float", "initial angle theta, counter-clockwise", "rad", default=0.0),
+        "velocity": Key("vector", "initial velocity of the centre of mass", "m/s",
+                        default=[0.0, 0.0]),
+        "omega": Key("float", "initial angular velocity (+z)", "rad/s", default=0.0),
+        "surface": Key(_surface, "FSI surface of the body (none: no fluid forces)",
+                       default=None),
+    }, "A planar rigid body with coordinates (x, y, theta) of its centre of mass."),
+})
+
+_motion = Map({
+    "value": Key("float", "value at t = 0 (default: the initial coordinate)", "m or rad",
+                 default=None),
+    "rate": Key("float", "constant rate", "m/s or rad/s", default=0.0),
+    "amplitude": Key("float", "harmonic amplitude", "m or rad", default=0.0),
+    "omega": Key("float", "harmonic angular frequency", "rad/s", default=0.0),
+    "phase": Key("float", "harmonic phase", "rad", default=0.0),
+}, "f(t) = value + rate t + amplitude sin(omega t + phase).")
+
+_constraint = OneOf({
+    "fixed": Map({
+        "body": Key("str", "body whose point is held"),
+        "point": Key("vector", "the point, in the body frame", "m", default=[0.0, 0.0]),
+    }, "Holds a point of a body at its initial world position (2 equations)."),
+    "revolute": Map({
+        "body": Key("str", "first body"),
+        "other": Key("str", "second body, or 'ground'", default="ground"),
+        "point": Key("vector", "joint position in the world frame at t = 0", "m"),
+    }, "A pin joint at a world point (2 equations)."),
+    "prismatic": Map({
+        "body": Key("str", "the sliding body"),
+        "other": Key("str", "the guiding body, or 'ground'", default="ground"),
+        "axis": Key("vector", "sliding direction (world frame at t = 0)", "-"),
+    }, "The body slides along an axis through its centre; rotation relative to 'other' is "
+       "locked (2 equations)."),
+    "lock": Map({
+        "body": Key("str", "body"),
+        "coordinate": Key("str", "which coordinate", choices=COORDS),
+    }, "Keeps one coordinate at its initial value (1 equation)."),
+    "prescribed": Map({
+        "body": Key("str", "body"),
+        "coordinate": Key("str", "which coordinate", choices=COORDS),
+        "motion": Key(_motion, "the time function"),
+    }, "Drives one coordinate: q = f(t), e.g. theta = omega t or a piston stroke x(t)."),
+})
+
+_force = OneOf({
+    "spring": Map({
+        "body": Key("str", "first body"),
+        "point": Key("vector", "attachment in the first body's frame", "m", default=[0, 0]),
+        "other": Key("str", "second body, or 'ground'", default="ground"),
+        "other_point": Key("vector", "attachment: in the second body's frame, or world point "
+                           "for ground", "m"),
+        "stiffness": Key("float", "k per unit depth", "N/m^2", minimum=0),
+        "damping": Key("float", "c per unit depth", "N s/m^2", default=0.0, minimum=0),
+        "rest_length": Key("float", "L0 (default: initial distance)", "m", default=None,
+                           minimum=0),
+    }, "Linear spring-damper along the line of its two attachment points."),
+    "load": Map({
+        "body": Key("str", "body"),
+        "force": Key("vector", "constant force at the centre of mass, per unit depth", "N/m",
+                     default=[0.0, 0.0]),
+        "torque": Key("float", "constant torque per unit depth", "N m/m", default=0.0),
+    }, "A constant external load."),
+})
+
+CASE = Map({
+    "name": Key("str", "case name (used in outputs)"),
+    "description": Key("str", "free text", default=""),
+    "time": Key(Map({
+        "end": Key("float", "end time", "s", minimum=0, exclusive=True),
+        "dt": Key("float_or_auto", "coupling step; 'auto': the worker's step (READY.dt)", "s",
+                  default="auto", minimum=0, exclusive=True),
+        "substeps": Key("int", "worker steps per coupling step (needs worker sub-cycling)",
+                        default=1, minimum=1),
+    }, "Time span and coupling step.")),
+    "gravity": Key("vector", "gravitational acceleration acting on the bodies", "m/s^2",
+                   default=[0.0, 0.0]),
+    "bodies": Key(ListOf(_body, min_items=1), "the bodies"),
+    "constraints": Key(ListOf(_constraint), "joints and prescribed motions", default=[]),
+    "forces": Key(ListOf(_force), "springs and loads", default=[]),
+    "solver": Key(Map({
+        "rho_inf": Key("float", "spectral radius at infinity of generalized-alpha", default=0.9,
+                       minimum=0, maximum=1),
+        "formulation": Key("str", "constraint formulation", default="index3",
+                           choices=("index3", "index2-stabilized")),
+        "rtol": Key("float", "Newton tolerance on the relative residual", default=1e-10,
+                    minimum=0, exclusive=True),
+        "ctol": Key("float", "Newton tolerance on the constraints", "m or rad", default=1e-13,
+                    minimum=0, exclusive=True),
+        "max_iter": Key("int", "Newton iterations per step", default=25, minimum=1),
+        "coupling": Key("str", "explicit: forces of the last step held fixed (the paper's "
+                        "weak coupling); linearized: plus the worker's d f/d v in the "
+                        "implicit step", default="linearized",
+                        choices=("explicit", "linearized")),
+    }, "Structural integrator and coupling scheme."), default={}),
+    "fluid": Key("map", "the fluid, sent to the worker as SETUP.fluid (model: mock-drag, "
+                 "sph, ...); validated by the worker"),
+    "output": Key(Map({
+        "file": Key("str", "HDF5 results file (relative to the case file's folder, or "
+                    "absolute); default results/<name>.h5", default=None),
+        "every": Key("int", "record every n-th step", default=1, minimum=1),
+        "flush_every": Key("int", "write to disk every n records (a crash loses at most "
+                           "these)", default=100, minimum=1),
+        "snapshot_interval": Key("float", "fluid field snapshots (0: none)", "s", default=0.0,
+                                 minimum=0),
+        "checkpoint_interval": Key("float", "checkpoints of the worker (0: none)", "s",
+                                   default=0.0, minimum=0),
+    }, "What is written, and how often."), default={}),
+})
+CASE.doc = ("A case file is YAML. Every quantity is SI; in 2D, masses, forces and inertias "
+            "are per unit depth. Unknown keys are errors. Validated before anything starts.")
+
+
+def load_case(path: str | Path) -> dict:
+    """Read and validate a case file; raise CaseError with the file name and the field."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise CaseError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise CaseError(f"{path}:{where}: not valid YAML ({getattr(exc, 'problem', exc)})") \
+            from None
+    try:
+        case = validate(CASE, data)
+        _cross_check(case)
+    except CaseError as exc:
+        raise CaseError(f"{path}: {exc}") from None
+    case["_path"] = str(path.resolve())
+    case["_text"] = text
+    return case
+
+
+def _cross_check(case: dict) -> None:
+    names = [b["name"] for b in case["bodies"]]
+    dup = {n for n in names if names.count(n) > 1}
+    if dup:
+        raise CaseError(f"bodies: names must be unique, repeated: {', '.join(sorted(dup))}")
+    for kind in ("constraints", "forces"):
+        for i, c in enumerate(case[kind]):
+            for key in ("body", "other"):
+                if key in c and c[key] != "ground" and c[key] not in names:
+                    raise CaseError(f"{kind}[{i}].{key}: {c[key]!r} is not a body (bodies: "
+                                    f"{', '.join(names)}; or 'ground')")
+    for i, b in enumerate(case["bodies"]):
+        surf = b["surface"]
+        for q in ("mass", "inertia"):
+            if b[q] is None and not (b["density"] and surf and surf["type"] == "circle"):
+                raise CaseError(f"bodies[{i}].{q}: missing (give it, or a density with a "
+                                "circle surface)")
+    if not isinstance(case["fluid"].get("model"), str):
+        raise CaseError("fluid.model: missing (the fluid model the worker runs, e.g. 'sph')")
+
+
+def build_system(case: dict) -> System:
+    """The multibody system described by a validated case."""
+    s = System(gravity=case["gravity"])
+    bodies = {}
+    for b in case["bodies"]:
+        surf = b["surface"]
+        mass, inertia = b["mass"], b["inertia"]
+        if surf and surf["type"] == "circle" and b["density"]:
+            r = surf["radius"]
+            mass = mass if mass is not None else b["density"] * np.pi * r**2
+            inertia = inertia if inertia is not None else 0.5 * mass * r**2
+        body = s.add(RigidBody2D(b["name"], mass, inertia,
+                                 q0=(*b["position"], b["angle"]), v0=(*b["velocity"], b["omega"])))
+        bodies[b["name"]] = body
+        if surf:
+            pts = circle_points(surf["radius"], surf["nodes"]) if surf["type"] == "circle" \
+                else np.array(surf["points"])
+            s.add(Surface(b["name"], body, pts, closed=surf.get("closed", True)))
+
+    def world_to_local(body, p):
+        c, sn = np.cos(body.q0[2]), np.sin(body.q0[2])
+        d = np.asarray(p) - body.q0[:2]
+        return np.array([c * d[0] + sn * d[1], -sn * d[0] + c * d[1]])
+
+    for i, c in enumerate(case["constraints"]):
+        body = bodies[c["body"]]
+        name = f"constraints[{i}]:{c['type']}"
+        t = c["type"]
+        if t == "fixed":
+            loc = np.array(c["point"])
+            s.add(PointConstraint(Marker(body, loc), Marker(None, body.point(body.q0, loc)),
+                                  name=name))
+        elif t == "revolute":
+            other = None if c["other"] == "ground" else bodies[c["other"]]
+            mb = Marker(None, np.array(c["point"])) if other is None else \
+                Marker(other, world_to_local(other, c["point"]))
+            s.add(PointConstraint(Marker(body, world_to_local(body, c["point"])), mb,
+                                  name=name))
+        elif t == "prismatic":
+            other = None if c["other"] == "ground" else bodies[c["other"]]
+            ma = Marker(None, body.q0[:2].copy()) if other is None else \
+                Marker(other, world_to_local(other, body.q0[:2]))
+            s.add(PrismaticJoint(ma, Marker(body, np.zeros(2)), c["axis"], name=name))
+        elif t in ("lock", "prescribed"):
+            k = COORDS.index(c["coordinate"])
+            if t == "lock":
+                f = None
+            else:
+                m = c["motion"]
+                v0 = body.q0[k] if m["value"] is None else m["value"]
+                f = TimeFunction(v0, m["rate"], m["amplitude"], m["omega"], m["phase"])
+            s.add(CoordinateConstraint(body, k, f, name=name))
+    for i, f in enumerate(case["forces"]):
+        body = bodies[f["body"]]
+        name = f"forces[{i}]:{f['type']}"
+        if f["type"] == "spring":
+            other = None if f["other"] == "ground" else bodies[f["other"]]
+            s.add(SpringDamper(Marker(body, np.array(f["point"])),
+                               Marker(other, np.array(f["other_point"])), f["stiffness"],
+                               f["damping"], f["rest_length"], name=name))
+        else:
+            fx, fy = f["force"]
+            s.add(Load(Marker(body, np.zeros(2)), (TimeFunction(fx), TimeFunction(fy)),
+                       TimeFunction(f["torque"]), name=name))
+    s.assemble()
+    return s
+
+
+def output_path(case: dict, override: str | None = None) -> Path:
+    if override:
+        return Path(override)
+    f = case["output"]["file"]
+    base = Path(case["_path"]).parent
+    if f is None:
+        return Path("results") / f"{case['name']}.h5"
+    p = Path(f)
+    return p if p.is_absolute() else base / p
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    md = to_markdown(CASE, "Case file schema") + "\n"
+    if argv == ["--write"]:
+        Path(__file__).resolve().parent.parent.joinpath("docs", "case-schema.md").write_text(md)
+    else:
+        sys.stdout.write(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

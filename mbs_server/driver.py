@@ -1,0 +1,213 @@
+"""The co-simulation driver: the paper's weakly coupled partitioned scheme (section 2.4).
+
+Each coupling step the server integrates the multibody system implicitly with the fluid
+forces of the last step, sends the surface node positions and velocities at t_{n+1} (STEP),
+and receives the new nodal forces (FORCES). Meanwhile the worker has computed the fluid-only
+part of its step, so both processes compute at once::
+
+    server:  [MBS step n+1]--STEP-->[wait]          [MBS step n+2]--STEP-->
+    worker:  [fluid part n+1]......[FSI n+1]-FORCES->[fluid part n+2].....[FSI n+2]
+
+With ``coupling: linearized`` the worker's force linearisation d f / d v (the fluid's added
+damping) enters the implicit step: f(v) = f_n + D (v - v_n), which keeps light and neutrally
+buoyant bodies stable where the explicit scheme (``coupling: explicit``) is not.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from protocol.errors import CosimError, Interrupted
+from protocol.roles import ServerSession
+
+from .integrator import GeneralizedAlpha
+from .model import FluidLoad, RigidBody2D, System
+from .output import ResultsWriter
+
+
+class Progress:
+    """One status line on stderr: simulated time, steps per second, time left."""
+
+    def __init__(self, t_end: float, enabled: bool = True, stream=None):
+        self.t_end, self.enabled = t_end, enabled
+        self.stream = stream or sys.stderr
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self.t0 = self.last = time.monotonic()
+        self.every = 0.25 if self.tty else 10.0
+
+    def update(self, t: float, step: int, force: bool = False) -> None:
+        now = time.monotonic()
+        if not self.enabled or (now - self.last < self.every and not force):
+            return
+        self.last = now
+        el = now - self.t0
+        rate = step / el if el > 0 else 0.0
+        frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
+        eta = el * (1 - frac) / frac if frac > 0 else float("nan")
+        eta_s = "--:--:--" if not math.isfinite(eta) else time.strftime("%H:%M:%S",
+                                                                          time.gmtime(eta))
+        line = (f"[{100 * frac:5.1f}%] t = {t:.4e} / {self.t_end:.4e} s | step {step} | "
+                f"{rate:.0f} steps/s | left {eta_s}")
+        self.stream.write(("\r" + line) if self.tty else line + "\n")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.enabled and self.tty:
+            self.stream.write("\n")
+
+
+@dataclass
+class RunSummary:
+    steps: int = 0
+    t: float = 0.0
+    dt: float = 0.0
+    wall_s: float = 0.0
+    mbs_s: float = 0.0
+    wait_s: float = 0.0
+    worker: str = ""
+    output: str = ""
+    final_q: dict = field(default_factory=dict)
+
+    def line(self) -> str:
+        return (f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
+                f"'{self.worker}' in {self.wall_s:.1f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
+                f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s); "
+                f"results in {self.output}")
+
+
+def linearization_matrix(msg, n_nodes: int) -> sp.csr_matrix:
+    """The FORCES blocks d f_i / d v_j as a (2N x 2N) sparse matrix (duplicates summed)."""
+    rows, cols, blk = (np.asarray(msg["dfdv_rows"]), np.asarray(msg["dfdv_cols"]),
+                       np.asarray(msg["dfdv"]))
+    a = np.arange(2)
+    r = (2 * rows[:, None, None] + a[None, :, None]) + 0 * a[None, None, :]
+    c = (2 * cols[:, None, None] + a[None, None, :]) + 0 * a[None, :, None]
+    return sp.csr_matrix((blk.ravel(), (r.ravel(), c.ravel())), shape=(2 * n_nodes,) * 2)
+
+
+def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
+    """Fluid force (N/m) and torque about the centre of mass (N m/m) on each rigid body."""
+    out = {}
+    x = system.surface_nodes(q) if system.n_nodes else np.zeros((0, 2))
+    for s in system.surfaces:
+        sl = slice(s.node_offset, s.node_offset + s.n_nodes)
+        F = f[sl].sum(axis=0)
+        if isinstance(s.body, RigidBody2D):
+            c = q[s.body.offset:s.body.offset + 2]
+            r = x[sl] - c
+            T = float(np.sum(r[:, 0] * f[sl, 1] - r[:, 1] * f[sl, 0]))
+        else:
+            T = float("nan")
+        F0, T0 = out.get(s.body.name, (np.zeros(2), 0.0))
+        out[s.body.name] = (F0 + F, T0 + T)
+    return out
+
+
+class CoupledRun:
+    """One coupled run of ``case`` over an accepted :class:`ServerSession`."""
+
+    def __init__(self, case: dict, system: System, session: ServerSession, output: str,
+                 progress: Progress | None = None):
+        self.case, self.sys, self.session = case, system, session
+        self.output = output
+        self.progress = progress or Progress(case["time"]["end"], enabled=False)
+        sv = case["solver"]
+        self.linearized = sv["coupling"] == "linearized"
+        self.integ = GeneralizedAlpha(system, rho_inf=sv["rho_inf"], rtol=sv["rtol"],
+                                      ctol=sv["ctol"], max_iter=sv["max_iter"],
+                                      formulation=sv["formulation"])
+
+    def setup_message(self) -> tuple[dict, dict]:
+        s, case = self.sys, self.case
+        q0, v0 = s.q0(), s.v0()
+        dt = case["time"]["dt"]
+        fields = {"dim": 2, "t0": 0.0, "dt": 0.0 if dt == "auto" else float(dt),
+                  "substeps": case["time"]["substeps"], "fluid": case["fluid"],
+                  "surfaces": [{"name": x.name, "body": x.body.name, "closed": x.closed}
+                               for x in s.surfaces]}
+        arrays = {"x": s.surface_nodes(q0) if s.n_nodes else np.zeros((0, 2)),
+                  "v": s.surface_velocities(q0, v0) if s.n_nodes else np.zeros((0, 2)),
+                  "node_offsets": s.node_offsets(), "segments": s.surface_segments()}
+        return fields, arrays
+
+    def run(self) -> RunSummary:
+        s, case, sess = self.sys, self.case, self.session
+        fields, arrays = self.setup_message()
+        ready = sess.setup(fields, arrays)
+        dt = float(ready["dt"]) if case["time"]["dt"] == "auto" else float(case["time"]["dt"])
+        n_steps = max(1, math.ceil(case["time"]["end"] / dt - 1e-9))
+        lin = self.linearized and "linearization" in sess.capabilities and s.n_nodes > 0
+        out = case["output"]
+        meta = {"worker": sess.hello["name"], "dt": dt, "dt_stable": float(ready["dt_stable"]),
+                "n_particles": int(ready.get("n_particles", 0)),
+                "coupling": "linearized" if lin else "explicit",
+                "protocol_version": ".".join(map(str, sess.welcome["version"]))}
+        summary = RunSummary(dt=dt, worker=sess.hello["name"], output=str(self.output))
+        writer = ResultsWriter(self.output, case, s, flush_every=out["flush_every"], meta=meta)
+        complete = False
+        # forces in the initial state, when the worker sends them with READY
+        f = np.array(ready.arrays["f"]) if "f" in ready.arrays else np.zeros((s.n_nodes, 2))
+        D = vref = None
+        if lin and "dfdv" in ready.arrays:
+            D, vref = linearization_matrix(ready, s.n_nodes), arrays["v"]
+        s.fluid = FluidLoad(f, D, vref) if s.n_nodes else None
+        st = self.integ.initialize(0.0)  # consistent q''(0) includes the initial fluid force
+        snap_dt, ck_dt = out["snapshot_interval"], out["checkpoint_interval"]
+        next_snap, next_ck = (0.0 if snap_dt else math.inf), (ck_dt or math.inf)
+        n_snap = n_ck = 0
+        t_start = time.monotonic()
+        try:
+            writer.record(0, 0.0, st.q, st.v, st.lam, body_resultants(s, st.q, f), {})
+            for n in range(1, n_steps + 1):
+                t_prev = st.t
+                if next_snap <= t_prev + 1e-12 * dt and "snapshot" in sess.capabilities:
+                    rep = sess.snapshot(n_snap, n - 1, t_prev)
+                    writer.snapshot(n_snap, n - 1, t_prev, list(rep["files"]))
+                    n_snap += 1
+                    next_snap += snap_dt
+                c0 = time.perf_counter()
+                s.fluid = FluidLoad(f, D, vref) if s.n_nodes else None
+                st = self.integ.step(dt)
+                x = s.surface_nodes(st.q) if s.n_nodes else np.zeros((0, 2))
+                v = s.surface_velocities(st.q, st.v) if s.n_nodes else np.zeros((0, 2))
+                mbs_s = time.perf_counter() - c0
+                sess.send_step(n, st.t, dt, x, v, linearization=lin)
+                w0 = time.perf_counter()
+                msg = sess.recv_forces()
+                wait_s = time.perf_counter() - w0
+                f = np.array(msg["f"])
+                if lin:
+                    D, vref = linearization_matrix(msg, s.n_nodes), v
+                summary.mbs_s += mbs_s
+                summary.wait_s += wait_s
+                if n % out["every"] == 0 or n == n_steps:
+                    writer.record(n, st.t, st.q, st.v, st.lam, body_resultants(s, st.q, f), {
+                        "mbs_s": mbs_s, "wait_s": wait_s,
+                        "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
+                        "worker_fsi_s": msg.get("wall_fsi_s", np.nan)})
+                if st.t >= next_ck - 1e-12 * dt and "checkpoint" in sess.capabilities:
+                    sess.checkpoint(n_ck, n, st.t)
+                    n_ck += 1
+                    next_ck += ck_dt
+                summary.steps, summary.t = n, st.t
+                self.progress.update(st.t, n)
+            complete = True
+        except KeyboardInterrupt:
+            raise Interrupted("keyboard interrupt") from None
+        finally:
+            self.progress.update(st.t, summary.steps, force=True)
+            self.progress.done()
+            writer.close(complete)
+            summary.wall_s = time.monotonic() - t_start
+            summary.final_q = {b.name: st.q[b.offset:b.offset + b.ndof].tolist()
+                               for b in s.bodies}
+        return summary
+
+
+__all__ = ["CoupledRun", "Progress", "RunSummary", "CosimError"]

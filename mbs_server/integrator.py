@@ -1,0 +1,203 @@
+"""Implicit generalized-alpha integration of the index-3 DAE (Arnold & Brüls 2007).
+
+    M q'' + C_q^T lambda = Q(q, q', t),      C(q, t) = 0
+
+Arnold, M. and Brüls, O. (2007), "Convergence of the generalized-alpha scheme for constrained
+mechanical systems", Multibody System Dynamics 18, 185-202. With the acceleration-like
+variable a:
+
+    (1 - alpha_m) a_{n+1} + alpha_m a_n = (1 - alpha_f) q''_{n+1} + alpha_f q''_n
+    q_{n+1} = q_n + h v_n + h^2 (1/2 - beta) a_n + h^2 beta a_{n+1}
+    v_{n+1} = v_n + h (1 - gamma) a_n + h gamma a_{n+1}
+
+and the equations of motion and the position constraints enforced at t_{n+1}. Parameters from
+the spectral radius at infinity rho_inf (Chung & Hulbert 1993):
+
+    alpha_m = (2 rho - 1) / (rho + 1),  alpha_f = rho / (rho + 1),
+    gamma = 1/2 + alpha_f - alpha_m,    beta = (gamma + 1/2)^2 / 4.
+
+``formulation="index2-stabilized"`` adds the velocity constraints C_q v + C_t = 0 with a
+position correction q_{n+1} += C_q^T nu (Gear, Gupta & Leimkuhler 1985; for generalized-alpha:
+Arnold, Brüls & Cardona 2016, "Improved stability and transient behavior of generalized-alpha
+time integrators for constrained flexible systems", ECCOMAS/IMSD). The pure index-3 scheme with
+rho_inf = 1 (the trapezoidal rule) is unstable in the multipliers (Cardona & Géradin 1989); the
+stabilized formulation is stable there too.
+
+Newton's method solves for (q''_{n+1}, lambda_{n+1}) with the iteration matrix
+
+    [ M + c_q (K + K_c) + c_v D    s C_q^T ] [ dq''   ]     [ R            ]
+    [ s C_q                        0       ] [ dmu    ] = - [ s C / c_q    ],   dlambda = s dmu
+
+(c_q = h^2 beta c_a, c_v = h gamma c_a, c_a = (1 - alpha_f)/(1 - alpha_m), K = -dQ/dq,
+D = -dQ/dq', K_c = d(C_q^T lambda)/dq); the constraint rows are scaled by s / c_q with s the
+mean mass so that both blocks have the same magnitude (Bottasso, Bauchau & Cardona 2007).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .model import System
+
+
+class ConvergenceError(RuntimeError):
+    """Newton iterations of a step did not converge; the message names step, time, residual."""
+
+
+@dataclass
+class AlphaParameters:
+    alpha_m: float
+    alpha_f: float
+    gamma: float
+    beta: float
+
+    @classmethod
+    def from_rho(cls, rho_inf: float) -> AlphaParameters:
+        if not 0.0 <= rho_inf <= 1.0:
+            raise ValueError(f"rho_inf must lie in [0, 1], got {rho_inf}")
+        am = (2 * rho_inf - 1) / (rho_inf + 1)
+        af = rho_inf / (rho_inf + 1)
+        g = 0.5 + af - am
+        return cls(am, af, g, 0.25 * (g + 0.5) ** 2)
+
+
+@dataclass
+class State:
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    qdd: np.ndarray  # true acceleration q''
+    a: np.ndarray  # generalized-alpha acceleration variable
+    lam: np.ndarray  # Lagrange multipliers (constraint reactions)
+
+
+class GeneralizedAlpha:
+    """Integrator of a :class:`~mbs_server.model.System`.
+
+    Parameters
+    ----------
+    rho_inf : spectral radius at infinity (1: no numerical damping; default 0.9)
+    rtol : relative tolerance on the residual of the equations of motion
+    ctol : absolute tolerance on the position constraints (m or rad)
+    max_iter : Newton iterations per step before :class:`ConvergenceError`
+    """
+
+    FORMULATIONS = ("index3", "index2-stabilized")
+
+    def __init__(self, system: System, rho_inf: float = 0.9, rtol: float = 1e-10,
+                 ctol: float = 1e-13, max_iter: int = 25, formulation: str = "index3"):
+        if not system.assembled:
+            system.assemble()
+        if formulation not in self.FORMULATIONS:
+            raise ValueError(f"formulation must be one of {self.FORMULATIONS}, got "
+                             f"{formulation!r}")
+        self.ggl = formulation == "index2-stabilized"
+        self.sys = system
+        self.p = AlphaParameters.from_rho(rho_inf)
+        self.rtol, self.ctol, self.max_iter = rtol, ctol, max_iter
+        diag = system.M.diagonal()
+        self.scale = float(np.mean(diag[diag > 0])) if np.any(diag > 0) else 1.0
+        self.state: State | None = None
+        self.steps = 0
+        self.newton_iterations = 0
+
+    # -- initial conditions -------------------------------------------------------------------
+    def initialize(self, t0: float = 0.0, q0=None, v0=None) -> State:
+        """Consistent initial accelerations and multipliers from the index-1 system."""
+        s = self.sys
+        q = s.q0() if q0 is None else np.array(q0, float)
+        v = s.v0() if v0 is None else np.array(v0, float)
+        C = s.constraint_residual(q, t0)
+        if s.n_c and np.max(np.abs(C)) > 1e-9:
+            worst = int(np.argmax(np.abs(C)))
+            name = next(c.name for c in s.constraints if c.row <= worst < c.row + c.neq)
+            raise ValueError(f"initial state violates constraint '{name}' by "
+                             f"{np.max(np.abs(C)):.3e}")
+        Q = s.forces(q, v, t0)
+        Cq = s.constraint_jacobian(q, t0)
+        A = sp.bmat([[s.M, Cq.T], [Cq, None]], format="csc")
+        rhs = np.concatenate([Q, s.constraint_accel_rhs(q, v, t0)])
+        sol = spla.spsolve(A, rhs) if A.shape[0] else np.zeros(0)
+        qdd, lam = sol[: s.n_q], sol[s.n_q:]
+        self.state = State(t0, q, v, qdd.copy(), qdd.copy(), lam)
+        return self.state
+
+    # -- one step -----------------------------------------------------------------------------
+    def step(self, h: float) -> State:
+        """Advance by h (s); returns the new state (also kept as ``self.state``)."""
+        st, s, p = self.state, self.sys, self.p
+        t1 = st.t + h
+        ca = (1 - p.alpha_f) / (1 - p.alpha_m)
+        cq, cv = h * h * p.beta * ca, h * p.gamma * ca
+        a_base = (p.alpha_f * st.qdd - p.alpha_m * st.a) / (1 - p.alpha_m)
+        q_base = st.q + h * st.v + h * h * (0.5 - p.beta) * st.a
+        v_base = st.v + h * (1 - p.gamma) * st.a
+        x = st.qdd.copy()
+        lam = st.lam.copy()
+        nu = np.zeros(s.n_c)  # position correction q += C_q^T nu (stabilized index 2 only)
+        corr = np.zeros(s.n_q)
+        sc = self.scale
+        for it in range(1, self.max_iter + 1):
+            a1 = a_base + ca * x
+            q1 = q_base + h * h * p.beta * a1 + corr
+            v1 = v_base + h * p.gamma * a1
+            Q = s.forces(q1, v1, t1)
+            Cq = s.constraint_jacobian(q1, t1)
+            R = s.M @ x + Cq.T @ lam - Q
+            C = s.constraint_residual(q1, t1)
+            ref = max(float(np.max(np.abs(Q))) if len(Q) else 0.0,
+                      float(np.max(np.abs(s.M @ x))) if len(x) else 0.0,
+                      float(np.max(np.abs(Cq.T @ lam))) if s.n_c else 0.0, 1e-300)
+            res = float(np.max(np.abs(R))) / ref if len(R) else 0.0
+            cres = float(np.max(np.abs(C))) if len(C) else 0.0
+            if self.ggl and s.n_c:
+                G = Cq @ v1 + s.constraint_dt(q1, t1)  # velocity constraints
+                vres = float(np.max(np.abs(G))) * h  # as a position error over one step
+            else:
+                vres = 0.0
+            if it > 1 and res <= self.rtol and cres <= self.ctol and vres <= self.ctol:
+                break
+            K, D = s.force_tangents(q1, v1, t1)
+            Kc = s.constraint_hessian(q1, t1, lam) if s.n_c else None
+            Kt = K if Kc is None else K + Kc
+            S = s.M + cq * Kt + cv * D
+            if not s.n_c:
+                A, rhs = S.tocsc(), -R
+            elif not self.ggl:
+                A = sp.bmat([[S, sc * Cq.T], [sc * Cq, None]], format="csc")
+                rhs = -np.concatenate([R, sc * C / cq])
+            else:
+                CCt = Cq @ Cq.T
+                A = sp.bmat([[S, sc * Cq.T, cq * (Kt @ Cq.T)],
+                             [sc * Cq, None, sc * CCt],
+                             [sc * Cq, None, None]], format="csc")
+                rhs = -np.concatenate([R, sc * C / cq, sc * G / cv])
+            try:
+                dx = spla.spsolve(A, rhs)
+            except RuntimeError as exc:  # singular matrix
+                raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
+                                       f"matrix is singular ({exc})") from None
+            if not np.all(np.isfinite(dx)):
+                raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
+                                       "matrix is singular (non-finite update)")
+            x += dx[: s.n_q]
+            if s.n_c:
+                lam += sc * dx[s.n_q:s.n_q + s.n_c]
+            if self.ggl and s.n_c:
+                nu += cq * dx[s.n_q + s.n_c:]
+                corr = Cq.T @ nu
+            self.newton_iterations += 1
+        else:
+            raise ConvergenceError(
+                f"Newton did not converge in step {self.steps + 1} at t = {t1:.6e} s after "
+                f"{self.max_iter} iterations: relative residual {res:.3e} (tol {self.rtol:g}), "
+                f"constraint residual {cres:.3e} (tol {self.ctol:g})")
+        a1 = a_base + ca * x
+        self.state = State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1,
+                           x, a1, lam)
+        self.steps += 1
+        return self.state

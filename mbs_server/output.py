@@ -1,0 +1,144 @@
+"""HDF5 results of a coupled run, written incrementally and crash-safe.
+
+Layout (all SI; 2D forces per unit depth)::
+
+    /                      attrs: case (YAML text), case_name, fsi_cosim_version, created,
+                                  complete (bool), and the run's metadata (worker, dt, ...)
+    /time                  (n,) s
+    /step                  (n,) coupling step index
+    /bodies/<name>/q       (n, ndof) coordinates (rigid: x m, y m, theta rad)
+    /bodies/<name>/v       (n, ndof) velocities (m/s, rad/s)
+    /bodies/<name>/fsi_force   (n, 2) N/m, fluid force on the body
+    /bodies/<name>/fsi_torque  (n,) N m/m, about the centre of mass (+z)
+    /constraints/<name>/reaction  (n, neq) Lagrange multipliers (N/m or N m/m)
+    /timing/mbs_s, /timing/wait_s, /timing/worker_fluid_s, /timing/worker_fsi_s   (n,) s
+    /fluid/snapshot_index, snapshot_step, snapshot_time (s), snapshot_file (paths on the
+                           worker's host, ';'-separated)
+
+The file is opened in SWMR mode (single writer, multiple readers): rows are appended in
+chunks of ``flush_every`` records and flushed, so a reader can follow a running simulation
+and, after a crash or ``kill -9`` of either process, the file opens and holds everything up
+to the last flush.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import __version__
+
+
+class _Series:
+    """A growing dataset with an in-memory buffer of rows."""
+
+    def __init__(self, group: h5py.Group, name: str, shape: tuple, dtype="f8", unit: str = ""):
+        self.ds = group.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
+                                       dtype=dtype, chunks=(max(1, 4096 // max(1, int(
+                                           np.prod(shape) or 1))), *shape))
+        if unit:
+            self.ds.attrs["unit"] = unit
+        self.buf: list = []
+
+    def append(self, row) -> None:
+        self.buf.append(row)
+
+    def flush(self) -> None:
+        if not self.buf:
+            return
+        n0 = self.ds.shape[0]
+        data = np.asarray(self.buf, dtype=self.ds.dtype)
+        self.ds.resize(n0 + len(data), axis=0)
+        self.ds[n0:] = data
+        self.buf.clear()
+
+
+class ResultsWriter:
+    """Writes one run. Use as a context manager; :meth:`close` flushes and marks completion."""
+
+    def __init__(self, path: str | Path, case: dict, system, flush_every: int = 100,
+                 meta: dict | None = None):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = h5py.File(self.path, "w", libver="latest")
+        self.flush_every = flush_every
+        a = self.f.attrs
+        a["case"] = case.get("_text", "")
+        a["case_name"] = case["name"]
+        a["fsi_cosim_version"] = __version__
+        a["created"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+        a["complete"] = False
+        for k, v in (meta or {}).items():
+            a[k] = v
+        self.sys = system
+        self.series: dict[str, _Series] = {}
+        self._add(self.f, "time", (), unit="s")
+        self._add(self.f, "step", (), dtype="i8")
+        bg = self.f.create_group("bodies")
+        for b in system.bodies:
+            g = bg.create_group(b.name)
+            self._add(g, "q", (b.ndof,), unit="x, y: m; theta: rad")
+            self._add(g, "v", (b.ndof,), unit="m/s; rad/s")
+            self._add(g, "fsi_force", (2,), unit="N/m")
+            self._add(g, "fsi_torque", (), unit="N m/m")
+        cg = self.f.create_group("constraints")
+        for c in system.constraints:
+            self._add(cg.create_group(c.name.replace("/", "_")), "reaction", (c.neq,),
+                      unit="N/m or N m/m")
+        tg = self.f.create_group("timing")
+        for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
+            self._add(tg, k, (), unit="s")
+        fg = self.f.create_group("fluid")
+        self._add(fg, "snapshot_index", (), dtype="i8")
+        self._add(fg, "snapshot_step", (), dtype="i8")
+        self._add(fg, "snapshot_time", (), unit="s")
+        self._add(fg, "snapshot_file", (), dtype="S1024")
+        self.f.swmr_mode = True
+        self.records = 0
+
+    def _add(self, g, name, shape, dtype="f8", unit=""):
+        self.series[f"{g.name}/{name}".lstrip("/")] = _Series(g, name, shape, dtype, unit)
+
+    def snapshot(self, index: int, step: int, t: float, files: list[str]) -> None:
+        s = self.series
+        s["fluid/snapshot_index"].append(index)
+        s["fluid/snapshot_step"].append(step)
+        s["fluid/snapshot_time"].append(t)
+        s["fluid/snapshot_file"].append(";".join(files).encode()[:1024])
+
+    def record(self, step: int, t: float, q, v, lam, fsi_forces, timing: dict) -> None:
+        s = self.series
+        s["time"].append(t)
+        s["step"].append(step)
+        for b in self.sys.bodies:
+            sl = slice(b.offset, b.offset + b.ndof)
+            s[f"bodies/{b.name}/q"].append(q[sl])
+            s[f"bodies/{b.name}/v"].append(v[sl])
+            F, T = fsi_forces.get(b.name, (np.zeros(2), 0.0))
+            s[f"bodies/{b.name}/fsi_force"].append(F)
+            s[f"bodies/{b.name}/fsi_torque"].append(T)
+        for c in self.sys.constraints:
+            s[f"constraints/{c.name.replace('/', '_')}/reaction"].append(
+                lam[c.row:c.row + c.neq])
+        for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
+            s[f"timing/{k}"].append(timing.get(k, np.nan))
+        self.records += 1
+        if self.records % self.flush_every == 0:
+            self.flush()
+
+    def flush(self) -> None:
+        for ser in self.series.values():
+            ser.flush()
+        self.f.flush()
+
+    def close(self, complete: bool) -> None:
+        if not self.f.id.valid:
+            return
+        self.flush()
+        self.f.close()
+        if complete:  # attributes cannot change under SWMR: reopen briefly
+            with h5py.File(self.path, "r+", libver="latest") as f:
+                f.attrs["complete"] = True
