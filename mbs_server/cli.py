@@ -133,6 +133,20 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
     raise SystemExit(status)
 
 
+@main.command("recover")
+@click.argument("results", type=click.Path(exists=True, dir_okay=False))
+def recover_cmd(results):
+    """Make a results file left by a crashed run readable by every HDF5 tool."""
+    from .output import recover
+
+    try:
+        n = recover(results)
+    except OSError as exc:
+        sys.stderr.write(f"{PROG}: error: {results}: cannot recover ({exc})\n")
+        raise SystemExit(1) from None
+    click.echo(f"{results}: {n} records recovered")
+
+
 @main.command("protocol")
 @click.option("--json", "as_json", is_flag=True, help="the full machine-readable schema")
 def protocol_cmd(as_json: bool):

@@ -18,7 +18,9 @@ Layout (all SI; 2D forces per unit depth)::
 The file is opened in SWMR mode (single writer, multiple readers): rows are appended in
 chunks of ``flush_every`` records and flushed, so a reader can follow a running simulation
 and, after a crash or ``kill -9`` of either process, the file opens and holds everything up
-to the last flush.
+to the last flush. After a crash of the writer the file still carries HDF5's "open for write"
+flag: :func:`open_results` (SWMR read) opens it anyway, and :func:`recover` (``mbs-server
+recover FILE``) rewrites it as a clean file that every HDF5 tool opens.
 """
 
 from __future__ import annotations
@@ -142,3 +144,22 @@ class ResultsWriter:
         if complete:  # attributes cannot change under SWMR: reopen briefly
             with h5py.File(self.path, "r+", libver="latest") as f:
                 f.attrs["complete"] = True
+
+
+def open_results(path: str | Path) -> h5py.File:
+    """Open a results file for reading, also while it is written or after a crash."""
+    return h5py.File(path, "r", libver="latest", swmr=True)
+
+
+def recover(path: str | Path) -> int:
+    """Rewrite a results file left by a crashed writer as a clean file; returns its records."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".recovering")
+    with open_results(path) as src, h5py.File(tmp, "w", libver="latest") as dst:
+        for k, v in src.attrs.items():
+            dst.attrs[k] = v
+        for name in src:
+            src.copy(src[name], dst, name=name)
+        n = int(src["time"].shape[0]) if "time" in src else 0
+    tmp.replace(path)
+    return n

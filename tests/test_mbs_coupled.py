@@ -1,0 +1,156 @@
+"""End-to-end coupled runs of mbs-server with a real worker process over loopback."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from scipy.integrate import solve_ivp
+
+from mbs_server.output import open_results
+from protocol.conformance.harness import PeerProcess, free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "cases" / "demo_spring_disc.yaml"
+
+
+def _case(tmp_path: Path, name="case.yaml", **edits) -> Path:
+    c = yaml.safe_load(DEMO.read_text())
+    for path, value in edits.items():
+        node = c
+        keys = path.split("__")
+        for k in keys[:-1]:
+            node = node[int(k)] if k.isdigit() else node[k]
+        node[keys[-1]] = value
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(c))
+    return p
+
+
+def _run(case: Path, out: Path, *extra, timeout=300):
+    return subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(out),
+                           "-q", *extra], capture_output=True, text=True, timeout=timeout)
+
+
+def oscillator_reference(t, m, k=20.0, c=5.0, U=0.5, r=0.01, n=64):
+    """m x'' + c P x' + k x = c P U: the demo's exact solution (P: polygon perimeter)."""
+    P = 2 * n * r * np.sin(np.pi / n)
+    sol = solve_ivp(lambda _, y: [y[1], (-k * y[0] + c * P * (U - y[1])) / m], (0, t[-1]),
+                    [0.0, 0.0], rtol=1e-12, atol=1e-15, dense_output=True)
+    return sol.sol(t)[0], c * P * U / k
+
+
+def test_demo_case_matches_the_damped_oscillator(tmp_path):
+    out = tmp_path / "demo.h5"
+    r = _run(DEMO, out)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out, "r") as f:
+        assert f.attrs["complete"] and f.attrs["coupling"] == "linearized"
+        t, x = f["time"][:], f["bodies/disc/q"][:, 0]
+        vx = f["bodies/disc/v"][:, 0]
+        F = f["bodies/disc/fsi_force"][:]
+        assert "demo_spring_disc" in f.attrs["case"]
+        assert len(f["fluid/snapshot_time"]) == 5
+    ref, x_eq = oscillator_reference(t, m=0.05)
+    assert np.max(np.abs(x - ref)) < 2e-4 * np.max(np.abs(ref))
+    # the recorded fluid force is the drag of the recorded velocity: c P (U - v)
+    P = 2 * 64 * 0.01 * np.sin(np.pi / 64)
+    np.testing.assert_allclose(F[:, 0], 5.0 * P * (0.5 - vx), rtol=1e-10)
+    np.testing.assert_allclose(F[:, 1], 0.0, atol=1e-15)
+    assert x[-1] == pytest.approx(x_eq, rel=0.25)  # still ringing down around x_eq
+
+
+def test_explicit_coupling_of_a_light_disc_diverges_linearized_is_accurate(tmp_path):
+    """Added damping: with c P dt / m = 3.1 > 2 the explicit (lagged) drag is unstable."""
+    light = {"bodies__0__mass": 1e-4, "bodies__0__inertia": 5e-9, "time__end": 0.1}
+    results = {}
+    for scheme in ("explicit", "linearized"):
+        case = _case(tmp_path, f"{scheme}.yaml", solver__coupling=scheme, **light)
+        out = tmp_path / f"{scheme}.h5"
+        r = _run(case, out)
+        assert r.returncode == 0, r.stderr
+        with h5py.File(out, "r") as f:
+            results[scheme] = (f["time"][:], f["bodies/disc/q"][:, 0], f.attrs["coupling"])
+    t, x, how = results["linearized"]
+    assert how == "linearized"
+    ref, x_eq = oscillator_reference(t, m=1e-4)
+    # the drag relaxation time m / (c P) = 0.3 ms is shorter than dt = 1 ms: the first steps
+    # carry the under-resolved transient, then the run is exact to the integrator's error
+    assert np.max(np.abs(x - ref)) < 1e-2 * x_eq
+    assert np.max(np.abs(x - ref)[t > 5e-3]) < 1e-4 * x_eq
+    t, x, how = results["explicit"]
+    assert how == "explicit"
+    assert np.max(np.abs(x)) > 1e3 * x_eq  # grew without bound
+
+
+def _wait_for_records(path: Path, n: int, timeout: float) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open_results(path) as f:
+                k = f["time"].shape[0]
+                if k >= n:
+                    return k
+        except (OSError, KeyError):
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"{path} never reached {n} records")
+
+
+@pytest.mark.parametrize("victim", ["server", "worker"])
+def test_results_survive_kill9(tmp_path, victim):
+    case = _case(tmp_path, time__end=1000.0, output__flush_every=20)
+    out = tmp_path / "long.h5"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    server = PeerProcess(f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint} "
+                         "--timeout-ms 5000", endpoint)
+    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
+                         endpoint)
+    try:
+        _wait_for_records(out, 60, 60)
+        (server if victim == "server" else worker).kill(signal.SIGKILL)
+        survivor = worker if victim == "server" else server
+        rc = survivor.wait(30)
+        survivor.assert_clean_failure(rc, "PEER_GONE", "TIMEOUT")
+        with open_results(out) as f:
+            n = f["time"].shape[0]
+            t, q = f["time"][:], f["bodies/disc/q"][:]
+            assert n >= 60 and np.all(np.diff(t) > 0) and np.all(np.isfinite(q))
+            assert len(f["bodies/disc/fsi_force"]) == n
+            assert not f.attrs["complete"]
+        r = subprocess.run([sys.executable, "-m", "mbs_server", "recover", str(out)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0 and f"{n} records" in r.stdout, r.stderr
+        with h5py.File(out, "r") as f:  # a plain open works again
+            assert f["time"].shape[0] == n
+    finally:
+        server.kill()
+        worker.kill()
+
+
+def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
+    case = _case(tmp_path, time__end=1000.0)
+    out = tmp_path / "int.h5"
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    server = PeerProcess(f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint}",
+                         endpoint)
+    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
+                         endpoint)
+    try:
+        _wait_for_records(out, 150, 60)
+        server.kill(signal.SIGINT)
+        assert server.proc.returncode == 130, server.stderr
+        rc = worker.wait(30)
+        worker.assert_clean_failure(rc, "INTERRUPTED")
+        with open_results(out) as f:
+            assert f["time"].shape[0] >= 150  # everything, flushed on the way out
+    finally:
+        server.kill()
+        worker.kill()

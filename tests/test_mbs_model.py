@@ -1,0 +1,159 @@
+"""Multibody model and generalized-alpha integrator against analytic and ODE references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from mbs_server.integrator import AlphaParameters, ConvergenceError, GeneralizedAlpha
+from mbs_server.model import (
+    CoordinateConstraint,
+    Load,
+    Marker,
+    PointConstraint,
+    PrismaticJoint,
+    RigidBody2D,
+    SpringDamper,
+    System,
+    TimeFunction,
+)
+
+G, L, M = 9.81, 1.0, 1.0
+J = M * L**2 / 12  # slender bar about its centre
+
+
+def pendulum(theta0: float) -> System:
+    """A bar pinned at its upper end to the origin; theta measured from hanging down."""
+    s = System(gravity=(0.0, -G))
+    c = 0.5 * L * np.array([np.sin(theta0), -np.cos(theta0)])
+    b = s.add(RigidBody2D("bar", M, J, q0=(c[0], c[1], theta0)))
+    s.add(PointConstraint(Marker(b, (0.0, L / 2)), Marker(None, (0.0, 0.0)), name="pin"))
+    s.assemble()
+    return s
+
+
+def pendulum_reference(theta0: float, T: float):
+    JO = J + M * (L / 2) ** 2
+    return solve_ivp(lambda t, y: [y[1], -M * G * (L / 2) / JO * np.sin(y[0])], (0, T),
+                     [theta0, 0.0], rtol=1e-12, atol=1e-12, dense_output=True)
+
+
+def test_alpha_parameters_from_rho():
+    p = AlphaParameters.from_rho(1.0)
+    assert (p.alpha_m, p.alpha_f, p.gamma, p.beta) == pytest.approx((0.5, 0.5, 0.5, 0.25))
+    p = AlphaParameters.from_rho(0.0)
+    assert p.gamma == pytest.approx(0.5 + p.alpha_f - p.alpha_m)
+    with pytest.raises(ValueError, match="rho_inf"):
+        AlphaParameters.from_rho(1.5)
+
+
+@pytest.mark.parametrize("formulation", ["index3", "index2-stabilized"])
+def test_pendulum_converges_at_second_order_and_holds_the_pin(formulation):
+    T, theta0 = 1.0, np.pi / 2
+    ref = pendulum_reference(theta0, T).sol(T)[0]
+    errors = []
+    for n in (100, 200, 400):
+        s = pendulum(theta0)
+        it = GeneralizedAlpha(s, rho_inf=0.9, formulation=formulation)
+        it.initialize()
+        worst = 0.0
+        for _ in range(n):
+            st = it.step(T / n)
+            worst = max(worst, float(np.max(np.abs(s.constraint_residual(st.q, st.t)))))
+        assert worst <= 1e-12, f"pin drifted by {worst:.2e} m"
+        errors.append(abs(st.q[2] - ref))
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 1.9), f"errors {errors}, observed orders {orders}"
+    assert errors[-1] < 2e-5
+
+
+def test_index3_trapezoidal_is_unstable_and_the_stabilized_form_is_not():
+    """rho_inf = 1 on index 3 (Newmark trapezoidal) lets the multipliers oscillate with
+    growing amplitude (Cardona & Géradin 1989); the stabilized index-2 form stays bounded."""
+    h, n = 0.0193, 400  # ~ T/100 for the pendulum released horizontally
+    s = pendulum(np.pi / 2)
+    it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index3")
+    it.initialize()
+    with pytest.raises(ConvergenceError, match="did not converge"):
+        for _ in range(n):
+            it.step(h)
+    s = pendulum(np.pi / 2)
+    it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index2-stabilized")
+    it.initialize()
+    lam_max = 0.0
+    for _ in range(n):
+        lam_max = max(lam_max, float(np.max(np.abs(it.step(h).lam))))
+    assert lam_max < 4 * M * G  # the physical pin force stays below 2.5 m g here
+
+
+def _energy(st):
+    x, y, th = st.q
+    vx, vy, om = st.v
+    return 0.5 * M * (vx**2 + vy**2) + 0.5 * J * om**2 + M * G * y
+
+
+def test_energy_with_rho_one_is_conserved_and_drift_shrinks_with_h3():
+    import scipy.special as ss
+
+    JO = J + M * (L / 2) ** 2
+    th0 = np.pi / 2
+    Tp = 4 / np.sqrt(M * G * L / 2 / JO) * ss.ellipk(np.sin(th0 / 2) ** 2)
+    drifts = []
+    for n_per in (100, 200):
+        s = pendulum(th0)
+        it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index2-stabilized")
+        E0 = _energy(it.initialize())
+        for _ in range(10 * n_per):
+            st = it.step(Tp / n_per)
+        drifts.append(abs(_energy(st) - E0) / (M * G * L / 2))
+    assert drifts[0] < 5e-4
+    assert drifts[0] / drifts[1] > 6.0, drifts  # third order in h
+
+
+def test_prismatic_joint_slide_under_gravity():
+    alpha = np.deg2rad(30)
+    s = System(gravity=(0.0, -G))
+    b = s.add(RigidBody2D("block", 2.0, 0.1, q0=(0.0, 0.0, 0.0)))
+    s.add(PrismaticJoint(Marker(None, (0.0, 0.0)), Marker(b, (0.0, 0.0)),
+                         axis=(np.cos(alpha), -np.sin(alpha))))
+    s.assemble()
+    it = GeneralizedAlpha(s)
+    it.initialize()
+    for _ in range(100):
+        st = it.step(0.01)
+    d = 0.5 * G * np.sin(alpha) * st.t**2
+    assert st.q[0] == pytest.approx(d * np.cos(alpha), rel=1e-9)
+    assert st.q[1] == pytest.approx(-d * np.sin(alpha), rel=1e-9)
+    assert abs(st.q[2]) < 1e-13
+    # normal reaction: m g cos(alpha) along the axis normal
+    assert abs(st.lam[0]) == pytest.approx(2.0 * G * np.cos(alpha), rel=1e-9)
+
+
+def test_prescribed_rotation_and_spring_oscillator():
+    k, m, x0 = 50.0, 0.5, 0.1
+    s = System()
+    b = s.add(RigidBody2D("mass", m, 0.01, q0=(x0, 0.0, 0.0)))
+    s.add(CoordinateConstraint(b, 1))
+    s.add(CoordinateConstraint(b, 2, TimeFunction(rate=7.0)))
+    s.add(SpringDamper(Marker(b, (0.0, 0.0)), Marker(None, (-1.0, 0.0)), k, 0.0,
+                       rest_length=1.0))
+    s.assemble()
+    it = GeneralizedAlpha(s, rho_inf=0.9)
+    it.initialize()
+    for _ in range(1000):
+        st = it.step(1e-3)
+    w = np.sqrt(k / m)
+    assert st.q[0] == pytest.approx(x0 * np.cos(w * st.t), abs=2e-5)
+    assert st.q[2] == pytest.approx(7.0 * st.t, abs=1e-12)
+
+
+def test_load_and_initial_inconsistency_are_reported():
+    s = System()
+    b = s.add(RigidBody2D("b", 1.0, 1.0, q0=(0.0, 0.0, 0.0)))
+    s.add(Load(Marker(b, (0.0, 0.0)), (TimeFunction(2.0), TimeFunction(0.0)),
+               TimeFunction(0.5)))
+    s.add(PointConstraint(Marker(b, (1.0, 0.0)), Marker(None, (0.5, 0.0)), name="bad pin"))
+    s.assemble()
+    with pytest.raises(ValueError, match="violates constraint 'bad pin'"):
+        GeneralizedAlpha(s).initialize()
