@@ -14,6 +14,9 @@ COPY . /src
 RUN pip install --no-cache-dir /src \
     && rm -rf /src
 
+# The cases the containers run (the package itself is installed above).
+COPY cases /work/cases
+
 # Unprivileged runtime user; /work/results is where outputs go (volume in docker-compose.yml).
 RUN useradd --create-home --uid 1000 --user-group fsic \
     && mkdir -p /work/results \
@@ -24,5 +27,5 @@ WORKDIR /work
 # The server's ZeroMQ ROUTER port (protocol default).
 EXPOSE 5555
 
-# Default: the mock server with an embedded mock worker; needs nothing outside the image.
-CMD ["fsic-mock-server", "--embedded"]
+# Default: the demo case with its embedded local worker; needs nothing outside the image.
+CMD ["mbs-server", "run", "/work/cases/demo_spring_disc.yaml", "-o", "/work/results/demo.h5"]

@@ -15,8 +15,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/fsic-mock-server --embedded --worker-cmd "$(BIN)/sph-worker --connect {endpoint} --outdir results/demo" \
-	    --steps 500 --nodes 128 --linearization --snapshot-every 100 --checkpoint-at 250
+	$(BIN)/mbs-server run cases/demo_spring_disc.yaml
+	$(BIN)/mbs-server plot results/demo_spring_disc.h5
 
 test: $(STAMP)
 	$(BIN)/pytest

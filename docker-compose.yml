@@ -1,15 +1,16 @@
 # fsi-cosim: MBS server and SPH worker as two containers of one image.
 #
-# The mock peers (protocol.mock_server / protocol.mock_worker) run here until the real
-# `mbs-server run` / `sph-worker` commands land; then only the two `command:` lines change.
+# The server runs a case from cases/ (copied into the image at /work/cases) and waits for the
+# worker, which connects to it by the service name. Until the SPH solver lands the demo case
+# uses the analytic mock-drag fluid; the commands stay the same.
 #
 # Run (Compose v2 plugin; with the standalone v1 binary write `docker-compose`):
 #
 #   docker compose up --build --abort-on-container-exit --exit-code-from server
 #
 # `--abort-on-container-exit` stops both services when either exits; `--exit-code-from server`
-# makes the command's exit status the server's (0: all replies valid). Outputs land in
-# ./results on the host (created by the engine if missing; the image's user has uid 1000).
+# makes the command's exit status the server's. Results land in ./results on the host
+# (created by the engine if missing; the image's user has uid 1000).
 version: "3.8"
 
 x-cosim: &cosim
@@ -24,12 +25,13 @@ services:
   server:
     <<: *cosim
     command: >-
-      python -m protocol.mock_server --bind tcp://0.0.0.0:5555 --steps 200 --wait 120
+      mbs-server run /work/cases/demo_spring_disc.yaml --bind tcp://0.0.0.0:5555
+      --wait 120 -o /work/results/demo_spring_disc.h5
     expose:
       - "5555"
 
   worker:
     <<: *cosim
-    command: python -m protocol.mock_worker --connect tcp://server:5555
+    command: sph-worker --connect tcp://server:5555 --outdir /work/results/fluid
     depends_on:
       - server

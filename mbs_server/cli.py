@@ -133,6 +133,22 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
     raise SystemExit(status)
 
 
+@main.command()
+@click.argument("results", type=click.Path(exists=True, dir_okay=False))
+@click.option("--outdir", type=click.Path(file_okay=False), default=None,
+              help="where the PNGs go [default: beside the results file]")
+def plot(results, outdir):
+    """Draw the standard figures of a results file as PNG."""
+    from .plot import plot_results
+
+    try:
+        for p in plot_results(results, outdir):
+            click.echo(str(p))
+    except (OSError, KeyError) as exc:
+        sys.stderr.write(f"{PROG}: error: {results}: not a readable results file ({exc})\n")
+        raise SystemExit(1) from None
+
+
 @main.command("recover")
 @click.argument("results", type=click.Path(exists=True, dir_okay=False))
 def recover_cmd(results):

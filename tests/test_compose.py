@@ -166,3 +166,15 @@ def test_dockerignore_excludes_local_state() -> None:
     for needed in (".venv", ".git", "results", "*.h5"):
         assert needed in patterns, f".dockerignore lacks {needed}"
     assert patterns & {"__pycache__", "**/__pycache__"}, ".dockerignore lacks __pycache__"
+
+
+def test_server_case_ships_in_the_image() -> None:
+    """The case the server runs is a file of cases/, which the Dockerfile copies to
+    /work/cases, and it is a valid case."""
+    from mbs_server.case import load_case
+
+    argv = _argv(_resolved()["services"]["server"])
+    case = next(a for a in argv if a.endswith(".yaml"))
+    assert case.startswith("/work/cases/"), case
+    assert load_case(ROOT / "cases" / Path(case).name)
+    assert "COPY cases /work/cases" in DOCKERFILE.read_text()

@@ -154,3 +154,15 @@ def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
     finally:
         server.kill()
         worker.kill()
+
+
+def test_plot_writes_the_standard_figures(tmp_path):
+    out = tmp_path / "demo.h5"
+    case = _case(tmp_path, time__end=0.05, output__snapshot_interval=0.02)
+    assert _run(case, out).returncode == 0
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "plot", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    pngs = [Path(p) for p in r.stdout.split()]
+    assert {p.name for p in pngs} >= {"demo_forces.png", "demo_trajectory.png"}
+    assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)

@@ -1,0 +1,103 @@
+"""Standard figures of a results file: ``mbs-server plot results.h5`` writes PNGs beside it.
+
+- ``<stem>_forces.png``: fluid force (N/m) and torque (N m/m) on every body over time
+- ``<stem>_trajectory.png``: body coordinates over time and the path of each centre
+- ``<stem>_snapshot.png``: particle velocity magnitude of the last fluid snapshot, when its
+  file is on this host (HDF5 with datasets x and v, or the mock worker's .npz)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .output import open_results
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Path]:
+    path = Path(path)
+    outdir = Path(outdir) if outdir else path.parent
+    outdir.mkdir(parents=True, exist_ok=True)
+    plt = _mpl()
+    written = []
+    with open_results(path) as f:
+        t = f["time"][:]
+        names = list(f["bodies"])
+        fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+        for n in names:
+            F = f[f"bodies/{n}/fsi_force"][:]
+            T = f[f"bodies/{n}/fsi_torque"][:]
+            ax[0].plot(t, F[:, 0], label=n)
+            ax[1].plot(t, F[:, 1], label=n)
+            ax[2].plot(t, T, label=n)
+        for a, lab in zip(ax, ("f_x (N/m)", "f_y (N/m)", "torque (N m/m)"), strict=True):
+            a.set_ylabel(lab)
+            a.grid(alpha=0.3)
+        ax[0].legend()
+        ax[-1].set_xlabel("t (s)")
+        fig.suptitle(f"{f.attrs['case_name']}: fluid forces")
+        fig.tight_layout()
+        written.append(outdir / f"{path.stem}_forces.png")
+        fig.savefig(written[-1], dpi=120)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+        for n in names:
+            q = f[f"bodies/{n}/q"][:]
+            ax[0].plot(t, q[:, 0], label=f"{n} x")
+            ax[0].plot(t, q[:, 1], label=f"{n} y")
+            ax[1].plot(q[:, 0], q[:, 1], label=n)
+        ax[0].set_xlabel("t (s)")
+        ax[0].set_ylabel("m")
+        ax[1].set_xlabel("x (m)")
+        ax[1].set_ylabel("y (m)")
+        ax[1].set_aspect("equal", adjustable="datalim")
+        for a in ax:
+            a.grid(alpha=0.3)
+            a.legend()
+        fig.suptitle(f"{f.attrs['case_name']}: body trajectories")
+        fig.tight_layout()
+        written.append(outdir / f"{path.stem}_trajectory.png")
+        fig.savefig(written[-1], dpi=120)
+        plt.close(fig)
+
+        files = [b.decode() for b in f["fluid/snapshot_file"][:]] if \
+            "fluid/snapshot_file" in f else []
+    snap = next((Path(p) for s in reversed(files) for p in s.split(";")
+                 if p and Path(p).exists()), None)
+    if snap is not None:
+        x, v = _read_snapshot(snap)
+        if x is not None and len(x):
+            fig, ax = plt.subplots(figsize=(9, 3.5))
+            sc = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2, cmap="viridis")
+            fig.colorbar(sc, ax=ax, label="|v| (m/s)")
+            ax.set_aspect("equal")
+            ax.set_title(f"fluid velocity magnitude: {snap.name}")
+            fig.tight_layout()
+            written.append(outdir / f"{path.stem}_snapshot.png")
+            fig.savefig(written[-1], dpi=120)
+            plt.close(fig)
+    return written
+
+
+def _read_snapshot(p: Path):
+    if p.suffix == ".npz":
+        d = np.load(p)
+        return d["x"], d["v"]
+    import h5py
+
+    with h5py.File(p, "r") as f:
+        for xk, vk in (("x", "v"), ("position", "velocity")):
+            if xk in f and vk in f:
+                return f[xk][:], f[vk][:]
+    return None, None
