@@ -119,9 +119,8 @@ class GeneralizedAlpha:
                              f"{np.max(np.abs(C)):.3e}")
         Q = s.forces(q, v, t0)
         Cq = s.constraint_jacobian(q, t0)
-        A = sp.bmat([[s.M, Cq.T], [Cq, None]], format="csc")
         rhs = np.concatenate([Q, s.constraint_accel_rhs(q, v, t0)])
-        sol = spla.spsolve(A, rhs) if A.shape[0] else np.zeros(0)
+        sol = _solve(s, [[s.M, Cq.T], [Cq, None]], rhs) if len(rhs) else np.zeros(0)
         qdd, lam = sol[: s.n_q], sol[s.n_q:]
         self.state = State(t0, q, v, qdd.copy(), qdd.copy(), lam)
         return self.state
@@ -166,19 +165,18 @@ class GeneralizedAlpha:
             Kt = K if Kc is None else K + Kc
             S = s.M + cq * Kt + cv * D
             if not s.n_c:
-                A, rhs = S.tocsc(), -R
+                blocks, rhs = [[S]], -R
             elif not self.ggl:
-                A = sp.bmat([[S, sc * Cq.T], [sc * Cq, None]], format="csc")
+                blocks = [[S, sc * Cq.T], [sc * Cq, None]]
                 rhs = -np.concatenate([R, sc * C / cq])
             else:
-                CCt = Cq @ Cq.T
-                A = sp.bmat([[S, sc * Cq.T, cq * (Kt @ Cq.T)],
-                             [sc * Cq, None, sc * CCt],
-                             [sc * Cq, None, None]], format="csc")
+                blocks = [[S, sc * Cq.T, cq * (Kt @ Cq.T)],
+                          [sc * Cq, None, sc * (Cq @ Cq.T)],
+                          [sc * Cq, None, None]]
                 rhs = -np.concatenate([R, sc * C / cq, sc * G / cv])
             try:
-                dx = spla.spsolve(A, rhs)
-            except RuntimeError as exc:  # singular matrix
+                dx = _solve(s, blocks, rhs)
+            except (RuntimeError, np.linalg.LinAlgError) as exc:  # singular matrix
                 raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
                                        f"matrix is singular ({exc})") from None
             if not np.all(np.isfinite(dx)):
@@ -201,3 +199,16 @@ class GeneralizedAlpha:
                            x, a1, lam)
         self.steps += 1
         return self.state
+
+
+def _solve(system, blocks, rhs) -> np.ndarray:
+    """Solve the block system: LAPACK for a dense (small) system, SuperLU for a sparse one."""
+    if system.dense:
+        sizes_r = [next(b.shape[0] for b in row if b is not None) for row in blocks]
+        sizes_c = [next(row[j].shape[1] for row in blocks if row[j] is not None)
+                   for j in range(len(blocks[0]))]
+        A = np.block([[b if b is not None else np.zeros((r, c))
+                       for b, c in zip(row, sizes_c, strict=True)]
+                      for row, r in zip(blocks, sizes_r, strict=True)])
+        return np.linalg.solve(A, rhs)
+    return spla.spsolve(sp.bmat(blocks, format="csc"), rhs)

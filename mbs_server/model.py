@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+DENSE_LIMIT = 64  # unknowns (coordinates + constraint equations) below which matrices are dense
+
 # ============================================================================================
 # time functions (prescribed motion, loads)
 # ============================================================================================
@@ -577,8 +579,12 @@ class System:
             s.node_offset = node
             node += s.n_nodes
         self.n_nodes = node
+        # small systems use dense matrices (scipy.sparse overhead dominates below ~64
+        # unknowns); large ones (flexible bodies) stay sparse throughout
+        self.dense = self.n_q + self.n_c <= DENSE_LIMIT
         blocks = [sp.csr_matrix(b.mass_matrix()) for b in self.bodies]
-        self.M = sp.block_diag(blocks, format="csr") if blocks else sp.csr_matrix((0, 0))
+        M = sp.block_diag(blocks, format="csr") if blocks else sp.csr_matrix((0, 0))
+        self.M = M.toarray() if self.dense else M
         self.Q_gravity = np.concatenate([b.gravity_forces(self.gravity) for b in self.bodies]) \
             if self.bodies else np.zeros(0)
         self.assembled = True
@@ -609,7 +615,7 @@ class System:
                 rows.append(c.row + r)
                 cols.append(b.offset + k)
                 vals.append(blk[r, k])
-        return _coo(rows, cols, vals, (self.n_c, self.n_q))
+        return self._mat(rows, cols, vals, (self.n_c, self.n_q))
 
     def constraint_dt(self, q, t) -> np.ndarray:
         out = np.zeros(self.n_c)
@@ -625,7 +631,7 @@ class System:
             for i, j, blk in c.hessian([q[self._sl(b)] for b in bodies], t,
                                        lam[c.row:c.row + c.neq]):
                 _add_block(rows, cols, vals, bodies[i].offset, bodies[j].offset, blk)
-        return _coo(rows, cols, vals, (self.n_q, self.n_q))
+        return self._mat(rows, cols, vals, (self.n_q, self.n_q))
 
     def constraint_accel_rhs(self, q, v, t) -> np.ndarray:
         """gamma with C_q q'' = gamma: -(d/dt)(C_q v + C_t) at q'' = 0 (central differences)."""
@@ -669,8 +675,8 @@ class System:
                                           [v[self._sl(b)] for b in bodies], t):
                 _add_block(rk, ck, vk, bodies[i].offset, bodies[j].offset, K)
                 _add_block(rd, cd, vd, bodies[i].offset, bodies[j].offset, D)
-        K = _coo(rk, ck, vk, (self.n_q, self.n_q))
-        D = _coo(rd, cd, vd, (self.n_q, self.n_q))
+        K = self._mat(rk, ck, vk, (self.n_q, self.n_q))
+        D = self._mat(rd, cd, vd, (self.n_q, self.n_q))
         if self.fluid is not None:
             Kf, Df = self.fluid_tangents(q, v)
             K, D = K + Kf, D + Df
@@ -711,7 +717,7 @@ class System:
             rows.append(np.broadcast_to(r, J.shape).ravel())
             cols.append(np.broadcast_to(c, J.shape).ravel())
             vals.append(J.ravel())
-        return _coo(rows, cols, vals, (2 * self.n_nodes, self.n_q))
+        return self._mat(rows, cols, vals, (2 * self.n_nodes, self.n_q))
 
     def nodal_forces(self, q, v) -> np.ndarray:
         """Current fluid nodal forces (N, 2), with the linearisation applied."""
@@ -740,12 +746,12 @@ class System:
             sl = self._sl(s.body)
             H = s.body.point_hessian(q[sl], s.points, f[s.node_offset:s.node_offset + s.n_nodes])
             _add_block(rows, cols, vals, s.body.offset, s.body.offset, -H)
-        K = _coo(rows, cols, vals, (self.n_q, self.n_q))
+        K = self._mat(rows, cols, vals, (self.n_q, self.n_q))
         fl = self.fluid
         if fl.D is None:
-            return K, sp.csr_matrix((self.n_q, self.n_q))
+            return K, self._mat([], [], [], (self.n_q, self.n_q))
         J = self.surface_jacobian(q)
-        D = -(J.T @ fl.D @ J)
+        D = -(J.T @ (fl.D @ J))
         # dependence of the node velocities on q (rotation of the lever arms)
         rows, cols, vals = [], [], []
         for s in self.surfaces:
@@ -757,9 +763,18 @@ class System:
             rows.append(np.broadcast_to(r, Jv.shape).ravel())
             cols.append(np.broadcast_to(c, Jv.shape).ravel())
             vals.append(Jv.ravel())
-        Jvq = _coo(rows, cols, vals, (2 * self.n_nodes, self.n_q))
-        K = K - J.T @ fl.D @ Jvq
-        return K.tocsr(), D.tocsr()
+        Jvq = self._mat(rows, cols, vals, (2 * self.n_nodes, self.n_q))
+        K = K - J.T @ (fl.D @ Jvq)
+        return (K, D) if self.dense else (K.tocsr(), D.tocsr())
+
+    def _mat(self, rows, cols, vals, shape):
+        """Assemble triplet blocks (duplicates summed): dense or CSR, as the system is."""
+        if not self.dense:
+            return _coo(rows, cols, vals, shape)
+        out = np.zeros(shape)
+        if rows:
+            np.add.at(out, (np.concatenate(rows), np.concatenate(cols)), np.concatenate(vals))
+        return out
 
 
 def _add_block(rows, cols, vals, r0, c0, blk) -> None:

@@ -157,3 +157,19 @@ def test_load_and_initial_inconsistency_are_reported():
     s.assemble()
     with pytest.raises(ValueError, match="violates constraint 'bad pin'"):
         GeneralizedAlpha(s).initialize()
+
+
+def test_dense_and_sparse_linear_algebra_agree():
+    """Small systems take the dense path; large ones (flexible bodies) the sparse one."""
+    out = []
+    for dense in (True, False):
+        s = pendulum(1.0)
+        if not dense:
+            s.dense = False
+            s.M = __import__("scipy.sparse").sparse.csr_matrix(s.M)
+        it = GeneralizedAlpha(s, formulation="index2-stabilized")
+        it.initialize()
+        for _ in range(50):
+            st = it.step(0.01)
+        out.append(np.concatenate([st.q, st.v, st.lam]))
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-13)
