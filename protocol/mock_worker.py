@@ -8,7 +8,9 @@ force of its tributary length ``l_i`` (half of each adjacent segment),
 with ``c`` a drag coefficient in N s/m^3 (force per unit depth, per unit length of surface,
 per unit velocity). Its exact linearisation is ``d f_i / d v_i = -c l_i I``. SETUP selects it
 with ``fluid = {"model": "mock-drag", "U": [ux, uy], "c": c, "dt": dt}``; the keys are
-validated like any case input.
+validated like any case input. For tests and measurements, ``delay_s`` sleeps in every
+STEP, ``work_s`` spins the CPU in the fluid-only part (to measure the overlap with the
+server's step) and ``fail_at_step`` makes the solver fail.
 
 Run it as ``python -m protocol.mock_worker --connect HOST[:PORT]`` (or ``fsic-mock-worker``).
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import time
 
 import click
 import numpy as np
@@ -76,7 +79,7 @@ def drag_forces(x, v, segments, U, c) -> tuple[np.ndarray, np.ndarray]:
 
 def parse_mock_fluid(fluid: dict) -> dict:
     """Validate SETUP.fluid for the mock model; raise SetupError naming the bad key."""
-    allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s"}
+    allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s", "work_s"}
     unknown = sorted(set(fluid) - allowed)
     if unknown:
         raise SetupError(f"SETUP fluid key {unknown[0]!r} is not known to {MOCK_MODEL} "
@@ -90,8 +93,13 @@ def parse_mock_fluid(fluid: dict) -> dict:
     dt = fluid.get("dt", 1e-3)
     if not isinstance(dt, int | float) or dt <= 0:
         raise SetupError(f"SETUP fluid 'dt' is {dt!r}, expected a number > 0 (s)")
+    for key in ("delay_s", "work_s"):
+        val = fluid.get(key, 0.0)
+        if not isinstance(val, int | float) or val < 0:
+            raise SetupError(f"SETUP fluid {key!r} is {val!r}, expected a number >= 0 (s)")
     return {"U": np.array(U, float), "c": float(c), "dt": float(dt),
-            "fail_at_step": fluid.get("fail_at_step"), "delay_s": float(fluid.get("delay_s", 0))}
+            "fail_at_step": fluid.get("fail_at_step"), "delay_s": float(fluid.get("delay_s", 0)),
+            "work_s": float(fluid.get("work_s", 0))}
 
 
 class MockDragWorker(WorkerHandler):
@@ -125,13 +133,19 @@ class MockDragWorker(WorkerHandler):
                          "U": self.params["U"].tolist()},
                 "arrays": self._forces(self.x, self.v, linearization=True)}
 
+    def prepare_step(self) -> None:
+        """The mock's "fluid-only part": ``work_s`` seconds of busy CPU work (to measure
+        that it overlaps the server's structural step)."""
+        if self.params.get("work_s"):
+            end = time.perf_counter() + self.params["work_s"]
+            while time.perf_counter() < end:
+                pass
+
     def step(self, msg: Msg) -> dict:
         p = self.params
         if p["fail_at_step"] is not None and msg["step"] >= p["fail_at_step"]:
             raise SolverFailure(f"mock fluid told to fail at step {p['fail_at_step']}")
         if p["delay_s"]:
-            import time
-
             time.sleep(p["delay_s"])
         self.x[...] = msg["x"]
         self.v[...] = msg["v"]

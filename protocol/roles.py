@@ -526,7 +526,8 @@ class WorkerSession(_Session):
         self.n_nodes = 0
         self.dim = 2
         self.steps_done = 0
-        self.t_wait = 0.0
+        self.t_wait = 0.0  # wall times of the last step: waiting for STEP, fluid-only part
+        self.t_fluid = 0.0
 
     @property
     def capabilities(self) -> list[str]:
@@ -572,7 +573,9 @@ class WorkerSession(_Session):
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
         while True:
             if prepare:
+                t0 = time.perf_counter()
                 self._call(h.prepare_step)
+                self.t_fluid = time.perf_counter() - t0
                 prepare = False
             t0 = time.perf_counter()
             msg = self._expect(("STEP", "SNAPSHOT", "CHECKPOINT", "BYE"), None)
@@ -603,8 +606,10 @@ class WorkerSession(_Session):
 
     def _reply_step(self, msg: Msg) -> None:
         self._check_step(msg)
+        t0 = time.perf_counter()
         out = dict(self._call(self.handler.step, msg))
-        fields = {"step": msg["step"], "t": msg["t"], "wall_wait_s": self.t_wait}
+        fields = {"step": msg["step"], "t": msg["t"], "wall_wait_s": self.t_wait,
+                  "wall_fluid_s": self.t_fluid, "wall_fsi_s": time.perf_counter() - t0}
         fields.update(out.pop("fields", {}))
         self._send("FORCES", fields, out, re=msg.seq)
         self.steps_done = msg["step"]
