@@ -107,7 +107,7 @@ class MockDragWorker(WorkerHandler):
 
     name = "fsi-cosim mock-worker"
     impl_version = "1.0"
-    capabilities = ("linearization", "snapshot", "checkpoint")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
 
     def __init__(self, outdir: str | None = None):
         self.outdir = outdir
@@ -124,6 +124,7 @@ class MockDragWorker(WorkerHandler):
         self.params = parse_mock_fluid(fluid)
         self.segments = np.array(msg["segments"], dtype=np.int64)
         self.x, self.v = np.array(msg["x"]), np.array(msg["v"])
+        self.substeps = int(msg["substeps"])
         if "restart" in msg.fields:
             self.step_done = self._restore(msg["restart"])
         dt_stable = self.params["dt"]
@@ -134,10 +135,10 @@ class MockDragWorker(WorkerHandler):
                 "arrays": self._forces(self.x, self.v, linearization=True)}
 
     def prepare_step(self) -> None:
-        """The mock's "fluid-only part": ``work_s`` seconds of busy CPU work (to measure
-        that it overlaps the server's structural step)."""
+        """The mock's "fluid-only part": ``work_s`` seconds of busy CPU work per sub-step (to
+        measure that it overlaps the server's structural step)."""
         if self.params.get("work_s"):
-            end = time.perf_counter() + self.params["work_s"]
+            end = time.perf_counter() + self.params["work_s"] * self.substeps
             while time.perf_counter() < end:
                 pass
 
@@ -147,20 +148,40 @@ class MockDragWorker(WorkerHandler):
             raise SolverFailure(f"mock fluid told to fail at step {p['fail_at_step']}")
         if p["delay_s"]:
             time.sleep(p["delay_s"])
+        lin = bool(msg.get("linearization"))
+        k = self.substeps
+        if k == 1:
+            out = self._forces(msg["x"], msg["v"], lin)
+        else:  # SPEC 6.5: surfaces move linearly over the sub-steps, forces are averaged
+            x0, v0, x1, v1 = self.x, self.v, msg["x"], msg["v"]
+            out = {"f": np.zeros_like(x0)}
+            diag = np.zeros(len(x0))
+            for j in range(1, k + 1):
+                s = j / k
+                f, d = drag_forces(x0 + s * (x1 - x0), v0 + s * (v1 - v0), self.segments,
+                                   self.params["U"], self.params["c"])
+                out["f"] += f / k
+                diag += s * d / k
+            if lin:
+                out.update(self._blocks(diag))
         self.x[...] = msg["x"]
         self.v[...] = msg["v"]
         self.step_done = msg["step"]
-        return self._forces(self.x, self.v, bool(msg.get("linearization")))
+        return out
 
     def _forces(self, x, v, linearization: bool) -> dict:
         f, dfdv_diag = drag_forces(x, v, self.segments, self.params["U"], self.params["c"])
         out = {"f": f}
         if linearization:
-            idx = np.arange(len(f), dtype=np.int32)
-            out["dfdv_rows"] = idx
-            out["dfdv_cols"] = idx
-            out["dfdv"] = dfdv_diag[:, None, None] * np.eye(2)[None, :, :]
+            out.update(self._blocks(dfdv_diag))
         return out
+
+    @staticmethod
+    def _blocks(diag: np.ndarray) -> dict:
+        """dfdv arrays of a per-node isotropic derivative diag_i I."""
+        idx = np.arange(len(diag), dtype=np.int32)
+        return {"dfdv_rows": idx, "dfdv_cols": idx,
+                "dfdv": diag[:, None, None] * np.eye(2)[None, :, :]}
 
     def snapshot(self, msg: Msg):
         files = []

@@ -166,3 +166,22 @@ def test_plot_writes_the_standard_figures(tmp_path):
     pngs = [Path(p) for p in r.stdout.split()]
     assert {p.name for p in pngs} >= {"demo_forces.png", "demo_trajectory.png"}
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
+
+
+def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path):
+    """substeps = 4: the worker moves the surface linearly over 4 sub-steps and returns the
+    mean force. For the linear drag that mean is the drag of the mid-step velocity
+    (5/8 of the new one plus 3/8 of the old), a first-order lag: the run stays close to the
+    exact solution and converges as dt shrinks."""
+    errs = []
+    for dt in (2e-3, 1e-3):
+        case = _case(tmp_path, f"sub{dt}.yaml", time__substeps=4, time__dt=dt)
+        out = tmp_path / f"sub{dt}.h5"
+        r = _run(case, out)
+        assert r.returncode == 0, r.stderr
+        with h5py.File(out, "r") as f:
+            t, x = f["time"][:], f["bodies/disc/q"][:, 0]
+        ref, _ = oscillator_reference(t, m=0.05)
+        errs.append(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
+    assert errs[1] < 2e-2
+    assert 1.6 < errs[0] / errs[1] < 2.6, errs  # first order in dt
