@@ -66,8 +66,13 @@ class Msg:
 # --------------------------------------------------------------------------------------------
 
 
+_WIRE_DTYPES = {np.dtype(d) for d in DTYPES}
+
+
 def wire_array(a) -> np.ndarray:
     """Return ``a`` as a C-contiguous little-endian array with a whitelisted dtype."""
+    if type(a) is np.ndarray and a.dtype in _WIRE_DTYPES and a.flags.c_contiguous:
+        return a  # already fit for the wire (the common case): no copy, no checks
     a = np.asarray(a)
     if a.dtype.byteorder == ">" or (a.dtype.byteorder == "=" and np.little_endian is False):
         a = a.astype(a.dtype.newbyteorder("<"))
@@ -93,23 +98,23 @@ def encode(
     the peer's reply shows they were received (the protocol's lock-step guarantees this for
     STEP and FORCES).
     """
-    fields = dict(fields or {})
-    arrays = {k: wire_array(v) for k, v in (arrays or {}).items()}
+    fields = fields if type(fields) is dict else dict(fields or {})
+    arrays = {k: wire_array(v) for k, v in arrays.items()} if arrays else {}
+    descs = [{"name": k, "dtype": v.dtype.str, "shape": list(v.shape)}
+             for k, v in arrays.items()]
     if validate:
         spec = message_spec(mtype)
         if spec is None:
             raise ValueError(f"unknown message type {mtype!r}")
         _check_fields(spec, fields, outgoing=True)
-        _check_arrays(spec, {k: (v.dtype.str, v.shape) for k, v in arrays.items()})
+        _check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
     header = {
         "proto": PROTOCOL_NAME,
         "version": list(version),
         "type": mtype,
         "seq": int(seq),
         "fields": fields,
-        "arrays": [
-            {"name": k, "dtype": v.dtype.str, "shape": list(v.shape)} for k, v in arrays.items()
-        ],
+        "arrays": descs,
     }
     if re is not None:
         header["re"] = int(re)
@@ -258,16 +263,20 @@ def _decode_array(d, buf: memoryview, i: int, fail):
             ErrorCode.BAD_DTYPE,
             name,
         )
-    if not (
-        isinstance(shape, list)
-        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape)
-    ):
+    ok = type(shape) is list and len(shape) <= MAX_NDIM
+    expected = _ITEMSIZE[dtype]
+    if ok:
+        for n in shape:
+            if type(n) is not int or n < 0:  # type(True) is bool, not int
+                ok = False
+                break
+            expected *= n
+    if not ok:
+        if type(shape) is list and len(shape) > MAX_NDIM:
+            fail(f"array '{name}' has {len(shape)} dimensions (limit {MAX_NDIM})",
+                 ErrorCode.BAD_SHAPE, name)
         fail(f"array '{name}' has shape {shape!r}, expected a list of integers >= 0",
              ErrorCode.BAD_SHAPE, name)
-    if len(shape) > MAX_NDIM:
-        fail(f"array '{name}' has {len(shape)} dimensions (limit {MAX_NDIM})",
-             ErrorCode.BAD_SHAPE, name)
-    expected = math.prod(shape) * _ITEMSIZE[dtype]
     if expected != buf.nbytes:
         fail(
             f"array '{name}' of shape {shape} and dtype {dtype} needs {expected} bytes, "

@@ -10,7 +10,7 @@ per unit velocity). Its exact linearisation is ``d f_i / d v_i = -c l_i I``. SET
 with ``fluid = {"model": "mock-drag", "U": [ux, uy], "c": c, "dt": dt}``; the keys are
 validated like any case input. For tests and measurements, ``delay_s`` sleeps in every
 STEP, ``work_s`` spins the CPU in the fluid-only part (to measure the overlap with the
-server's step) and ``fail_at_step`` makes the solver fail.
+server's step), ``fsi_work_s`` in the FSI part, and ``fail_at_step`` makes the solver fail.
 
 Run it as ``python -m protocol.mock_worker --connect HOST[:PORT]`` (or ``fsic-mock-worker``).
 """
@@ -35,51 +35,77 @@ MOCK_MODEL = "mock-drag"
 
 def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
     """Half the length of every segment, accumulated on its two nodes (m)."""
-    # Bit for bit the result of 0.5 * norm(x[s1] - x[s0], axis=1) added with np.add.at into
-    # zeros, but without 2-D fancy indexing and numpy's slow reduction over a length-2 axis:
-    # take() gathers rows; for 2-D float64 points norm computes exactly sqrt(dx*dx + dy*dy);
-    # bincount adds the first nodes' halves in order starting from 0.0, as np.add.at does.
-    x = np.asarray(x)
-    segments = np.asarray(segments)
-    s0, s1 = segments[:, 0], segments[:, 1]
-    if x.ndim == 2 and x.shape[1] == 2 and x.dtype == np.float64:
-        d = x.take(s1, axis=0)
-        d -= x.take(s0, axis=0)
-        d *= d
-        half = np.add(d[:, 0], d[:, 1])
-        np.sqrt(half, out=half)
-        half *= 0.5
-    else:
-        half = 0.5 * np.linalg.norm(x[s1] - x[s0], axis=1)
-    lengths = np.bincount(s0, weights=half, minlength=len(x)).astype(np.float64, copy=False)
-    if len(lengths) != len(x):
-        raise IndexError(f"segment node index {int(s0.max())} is out of bounds for "
-                         f"{len(x)} nodes")
-    np.add.at(lengths, s1, half)
-    return lengths
+    x, segments = np.asarray(x, dtype=np.float64), np.asarray(segments)
+    if segments.size and (segments.min() < 0 or segments.max() >= len(x)):
+        raise IndexError(f"segment node index out of bounds for {len(x)} nodes")
+    d = x.take(segments[:, 1], axis=0)
+    d -= x.take(segments[:, 0], axis=0)
+    half = 0.5 * np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+    return (np.bincount(segments[:, 0], weights=half, minlength=len(x))
+            + np.bincount(segments[:, 1], weights=half, minlength=len(x)))
 
 
-def drag_forces(x, v, segments, U, c) -> tuple[np.ndarray, np.ndarray]:
-    """Nodal forces and the per-node derivative ``-c l_i`` of the linear-drag fluid."""
+#: above this many nodes the drag is computed by one compiled pass (numba is imported lazily:
+#: small runs, the tests' many short-lived workers, do not pay for its import)
+NUMBA_NODES = 20_000
+_drag_kernel = None
+
+
+def _compiled_drag():
+    global _drag_kernel
+    if _drag_kernel is None:
+        from numba import njit
+
+        @njit(cache=True, nogil=True)
+        def kernel(x, v, seg, ux, uy, c, f, dg):  # pragma: no cover - compiled
+            dg[:] = 0.0
+            for k in range(seg.shape[0]):
+                a, b = seg[k, 0], seg[k, 1]
+                dx = x[b, 0] - x[a, 0]
+                dy = x[b, 1] - x[a, 1]
+                h = 0.5 * np.sqrt(dx * dx + dy * dy)
+                dg[a] += h
+                dg[b] += h
+            for i in range(x.shape[0]):
+                cl = c * dg[i]
+                f[i, 0] = cl * (ux - v[i, 0])
+                f[i, 1] = cl * (uy - v[i, 1])
+                dg[i] = -cl
+
+        _drag_kernel = kernel
+    return _drag_kernel
+
+
+def drag_forces(x, v, segments, U, c, out=None) -> tuple[np.ndarray, np.ndarray]:
+    """Nodal forces f_i = c l_i (U - v_i) (N/m) and their derivative -c l_i (N s/m^2).
+
+    ``out``: optional (f, dg) buffers to fill (large runs reuse them: no page faults)."""
+    U = np.asarray(U, dtype=np.float64)
+    if len(x) >= NUMBA_NODES:
+        f, dg = out if out is not None else (np.empty((len(x), 2)), np.empty(len(x)))
+        _compiled_drag()(np.asarray(x, np.float64), np.asarray(v, np.float64),
+                         np.asarray(segments), float(U[0]), float(U[1]), float(c), f, dg)
+        return f, dg
     lengths = tributary_lengths(x, segments)
-    U, v = np.asarray(U), np.asarray(v)
-    if v.ndim == 2 and U.shape == (v.shape[1],):
-        # column by column: the same values as c * l[:, None] * (U[None, :] - v), without
-        # numpy's slow broadcasting over a length-2 inner axis
-        cl = c * lengths
-        f = np.empty(v.shape, np.result_type(cl, U, v))
-        for k in range(v.shape[1]):
-            fk = f[:, k]
-            np.subtract(U[k], v[:, k], out=fk)
-            fk *= cl
-    else:
-        f = c * lengths[:, None] * (U[None, :] - v)
-    return f, -c * lengths
+    cl = c * lengths
+    v = np.asarray(v)
+    f = np.empty((len(x), 2))
+    np.subtract(U[0], v[:, 0], out=f[:, 0])
+    np.subtract(U[1], v[:, 1], out=f[:, 1])
+    f *= cl[:, None]
+    return f, -cl
+
+
+def _spin(seconds: float) -> None:
+    """Busy CPU work (not a sleep): stands in for a solver's computation."""
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
 
 
 def parse_mock_fluid(fluid: dict) -> dict:
     """Validate SETUP.fluid for the mock model; raise SetupError naming the bad key."""
-    allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s", "work_s"}
+    allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s", "work_s", "fsi_work_s"}
     unknown = sorted(set(fluid) - allowed)
     if unknown:
         raise SetupError(f"SETUP fluid key {unknown[0]!r} is not known to {MOCK_MODEL} "
@@ -93,13 +119,14 @@ def parse_mock_fluid(fluid: dict) -> dict:
     dt = fluid.get("dt", 1e-3)
     if not isinstance(dt, int | float) or dt <= 0:
         raise SetupError(f"SETUP fluid 'dt' is {dt!r}, expected a number > 0 (s)")
-    for key in ("delay_s", "work_s"):
+    for key in ("delay_s", "work_s", "fsi_work_s"):
         val = fluid.get(key, 0.0)
         if not isinstance(val, int | float) or val < 0:
             raise SetupError(f"SETUP fluid {key!r} is {val!r}, expected a number >= 0 (s)")
     return {"U": np.array(U, float), "c": float(c), "dt": float(dt),
             "fail_at_step": fluid.get("fail_at_step"), "delay_s": float(fluid.get("delay_s", 0)),
-            "work_s": float(fluid.get("work_s", 0))}
+            "work_s": float(fluid.get("work_s", 0)),
+            "fsi_work_s": float(fluid.get("fsi_work_s", 0))}
 
 
 class MockDragWorker(WorkerHandler):
@@ -114,6 +141,7 @@ class MockDragWorker(WorkerHandler):
         self.params: dict = {}
         self.segments = np.zeros((0, 2), np.int64)
         self.x = self.v = None
+        self._buffers = None
         self.step_done = 0
 
     def setup(self, msg: Msg) -> dict:
@@ -123,7 +151,7 @@ class MockDragWorker(WorkerHandler):
                              f"implements only {MOCK_MODEL!r}", ErrorCode.UNSUPPORTED)
         self.params = parse_mock_fluid(fluid)
         self.segments = np.array(msg["segments"], dtype=np.int64)
-        self.x, self.v = np.array(msg["x"]), np.array(msg["v"])
+        self.x, self.v = msg["x"], msg["v"]  # read-only views of the received frames
         self.substeps = int(msg["substeps"])
         if "restart" in msg.fields:
             self.step_done = self._restore(msg["restart"])
@@ -137,10 +165,7 @@ class MockDragWorker(WorkerHandler):
     def prepare_step(self) -> None:
         """The mock's "fluid-only part": ``work_s`` seconds of busy CPU work per sub-step (to
         measure that it overlaps the server's structural step)."""
-        if self.params.get("work_s"):
-            end = time.perf_counter() + self.params["work_s"] * self.substeps
-            while time.perf_counter() < end:
-                pass
+        _spin(self.params.get("work_s", 0.0) * self.substeps)
 
     def step(self, msg: Msg) -> dict:
         p = self.params
@@ -148,6 +173,7 @@ class MockDragWorker(WorkerHandler):
             raise SolverFailure(f"mock fluid told to fail at step {p['fail_at_step']}")
         if p["delay_s"]:
             time.sleep(p["delay_s"])
+        _spin(p["fsi_work_s"])
         lin = bool(msg.get("linearization"))
         k = self.substeps
         if k == 1:
@@ -164,13 +190,17 @@ class MockDragWorker(WorkerHandler):
                 diag += s * d / k
             if lin:
                 out.update(self._blocks(diag))
-        self.x[...] = msg["x"]
-        self.v[...] = msg["v"]
+        self.x, self.v = msg["x"], msg["v"]  # kept by reference, no copy
         self.step_done = msg["step"]
         return out
 
     def _forces(self, x, v, linearization: bool) -> dict:
-        f, dfdv_diag = drag_forces(x, v, self.segments, self.params["U"], self.params["c"])
+        # Large runs reuse two output buffers: safe, because the server has received this
+        # FORCES before it sends the STEP that makes us overwrite them (lock-step).
+        if self._buffers is None and len(x) >= NUMBA_NODES:
+            self._buffers = (np.empty((len(x), 2)), np.empty(len(x)))
+        f, dfdv_diag = drag_forces(x, v, self.segments, self.params["U"], self.params["c"],
+                                   out=self._buffers)
         out = {"f": f}
         if linearization:
             out.update(self._blocks(dfdv_diag))

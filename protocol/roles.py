@@ -407,7 +407,7 @@ class ServerSession(_Session):
             raise ProtocolError(
                 f"{what} array 'f' has shape {list(f.shape)}, SETUP declared "
                 f"[{self.n_nodes}, {self.dim}]", ErrorCode.BAD_SHAPE, field="f")
-        if not np.all(np.isfinite(f)):
+        if not all_finite(f):
             bad = int(np.flatnonzero(~np.isfinite(f).all(axis=1))[0])
             raise ProtocolError(f"{what} array 'f' is not finite at node {bad}",
                                 ErrorCode.BAD_FIELD, field="f")
@@ -433,6 +433,16 @@ class ServerSession(_Session):
         self.sock.close()
 
 
+def all_finite(a: np.ndarray) -> bool:
+    """True when no entry is NaN or infinite. One pass of a sum (any NaN or inf makes the sum
+    non-finite), and the exact test only when the sum is not finite (overflow or a bad
+    value): several times faster than ``np.isfinite(a).all()`` on large arrays."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if np.isfinite(a.sum()):
+            return True
+    return bool(np.isfinite(a).all())
+
+
 def _check_linearization(msg: Msg, n: int, d: int, required: bool) -> None:
     names = ("dfdv_rows", "dfdv_cols", "dfdv")
     have = [k in msg.arrays for k in names]
@@ -455,7 +465,7 @@ def _check_linearization(msg: Msg, n: int, d: int, required: bool) -> None:
         if idx.size and (idx.min() < 0 or idx.max() >= n):
             raise ProtocolError(f"FORCES array '{k}' has node indices outside [0, {n})",
                                 ErrorCode.BAD_FIELD, field=k)
-    if not np.all(np.isfinite(blocks)):
+    if not all_finite(blocks):
         raise ProtocolError("FORCES array 'dfdv' is not finite", ErrorCode.BAD_FIELD,
                             field="dfdv")
 
@@ -681,7 +691,7 @@ class WorkerSession(_Session):
                                           ErrorCode.UNSUPPORTED, field="substeps",
                                           seq=msg.seq))
         for k in ("x", "v"):
-            if not np.all(np.isfinite(msg[k])):
+            if not all_finite(msg[k]):
                 self._violation(ProtocolError(f"SETUP array '{k}' is not finite",
                                               ErrorCode.BAD_FIELD, field=k, seq=msg.seq))
 
@@ -700,7 +710,7 @@ class WorkerSession(_Session):
                 "STEP asks for linearization, which was not negotiated", ErrorCode.UNSUPPORTED,
                 field="linearization", seq=msg.seq))
         for k in ("x", "v"):
-            if not np.all(np.isfinite(msg[k])):
+            if not all_finite(msg[k]):
                 self._violation(ProtocolError(f"STEP array '{k}' is not finite",
                                               ErrorCode.BAD_FIELD, field=k, seq=msg.seq))
 

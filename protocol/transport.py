@@ -177,12 +177,12 @@ class Channel:
             raise CosimError(
                 f"outgoing {mtype} of {nbytes} bytes exceeds the negotiated limit of "
                 f"{self.max_message_bytes} bytes", ErrorCode.TOO_LARGE)
-        if not self._send_raw(frames, block):
+        if not self._send_raw(frames, block, nbytes):
             return -1
         self.send_seq += 1
         return seq
 
-    def _send_raw(self, frames: list, block: bool = True) -> bool:
+    def _send_raw(self, frames: list, block: bool = True, nbytes: int | None = None) -> bool:
         """Send; False when ``block`` is off and the peer's queue is full (nothing sent)."""
         if self.closed:
             raise PeerGone("channel already closed")
@@ -203,7 +203,8 @@ class Channel:
                 self._lost = "connection to the worker was lost"
                 raise PeerGone(self._lost) from None
             raise PeerGone(f"send failed: {exc}") from None
-        self.bytes_sent += sum(memoryview(f).nbytes for f in frames)
+        self.bytes_sent += nbytes if nbytes is not None else sum(memoryview(f).nbytes
+                                                                 for f in frames)
         self.last_send = time.monotonic()
         return True
 
@@ -261,7 +262,7 @@ class Channel:
                             continue
                         frames = frames[1:]
                     self.last_recv = time.monotonic()
-                    self.bytes_received += sum(f.buffer.nbytes for f in frames)
+                    self.bytes_received += sum(len(f) for f in frames)
                     return frames
                 now = time.monotonic()
                 if self.heartbeats_enabled:
