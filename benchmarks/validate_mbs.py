@@ -71,7 +71,7 @@ def energy() -> list[str]:
     it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index3")
     it.initialize()
     try:
-        for k in range(100 * 100):
+        for _ in range(100 * 100):
             it.step(Tp / 100)
         rows.append("| index 3, T/100 | stable | | | |")
     except ConvergenceError as exc:
