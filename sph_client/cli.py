@@ -28,7 +28,9 @@ class DispatchingWorker(WorkerHandler):
 
     name = "fsi-cosim sph-worker"
     impl_version = __version__
-    capabilities = ("linearization", "snapshot", "checkpoint")
+    # HELLO comes before SETUP names the model: offer what any model may do; a model
+    # lacking a requested feature refuses it in SETUP (BAD_SETUP / UNSUPPORTED)
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
 
     def __init__(self, outdir: str | None):
         self.outdir = outdir
@@ -40,6 +42,9 @@ class DispatchingWorker(WorkerHandler):
             raise SetupError(f"SETUP fluid 'model' is {model!r}; available: "
                              f"{', '.join(sorted(FLUID_MODELS))}", ErrorCode.UNSUPPORTED)
         self.impl = FLUID_MODELS[model](self.outdir)
+        if msg["substeps"] > 1 and "subcycling" not in self.impl.capabilities:
+            raise SetupError(f"fluid model {model!r} does not sub-cycle (SETUP 'substeps' is "
+                             f"{msg['substeps']})", ErrorCode.UNSUPPORTED)
         return self.impl.setup(msg)
 
     def prepare_step(self) -> None:
