@@ -119,6 +119,12 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
         if session.chan is not None and not session.chan.closed:
             session.fail(exc)
         status = die(PROG, exc)
+    except Exception as exc:  # a bug: tell the worker, one line here, the trace with -v
+        err = CosimError(f"{type(exc).__name__}: {exc}", ErrorCode.INTERNAL)
+        if session.chan is not None and not session.chan.closed:
+            session.fail(err)
+        logging.getLogger("fsic.mbs").debug("internal error", exc_info=True)
+        status = die(PROG, err)
     finally:
         sock.close()
         if child is not None:

@@ -25,6 +25,7 @@ import scipy.sparse as sp
 
 from protocol.errors import CosimError, Interrupted
 from protocol.roles import ServerSession
+from protocol.schema import ErrorCode
 
 from .integrator import GeneralizedAlpha
 from .model import FluidLoad, RigidBody2D, System
@@ -138,6 +139,10 @@ class CoupledRun:
 
     def run(self) -> RunSummary:
         s, case, sess = self.sys, self.case, self.session
+        if case["time"]["substeps"] > 1 and "subcycling" not in sess.capabilities:
+            raise CosimError(f"case asks for time.substeps = {case['time']['substeps']} but "
+                             f"worker '{sess.hello['name']}' does not sub-cycle",
+                             ErrorCode.UNSUPPORTED)
         fields, arrays = self.setup_message()
         ready = sess.setup(fields, arrays)
         dt = float(ready["dt"]) if case["time"]["dt"] == "auto" else float(case["time"]["dt"])

@@ -185,3 +185,13 @@ def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path):
         errs.append(np.max(np.abs(x - ref)) / np.max(np.abs(ref)))
     assert errs[1] < 2e-2
     assert 1.6 < errs[0] / errs[1] < 2.6, errs  # first order in dt
+
+
+def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path):
+    case = _case(tmp_path, time__substeps=2)
+    out = tmp_path / "x.h5"
+    r = _run(case, out, "--worker-cmd",
+             f"{sys.executable} -m protocol.conformance.peer --connect {{endpoint}}")
+    assert r.returncode == 1
+    assert "Traceback" not in r.stderr
+    assert "UNSUPPORTED" in r.stderr and "substeps = 2" in r.stderr
