@@ -44,7 +44,7 @@ from .schema import (
     VERSION,
     ErrorCode,
 )
-from .transport import Channel, ServerSocket, WorkerSocket, host_info
+from .transport import Channel, ServerSocket, WorkerSocket, defer_or_raise, host_info
 
 log = logging.getLogger("fsic.roles")
 
@@ -725,7 +725,7 @@ def interrupts_raise():
     """Turn SIGTERM (and SIGINT) into :class:`Interrupted` for the duration of the block."""
 
     def handler(signum, frame):
-        raise Interrupted(f"received {signal.Signals(signum).name}")
+        defer_or_raise(Interrupted(f"received {signal.Signals(signum).name}"))
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
     try:

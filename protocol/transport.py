@@ -21,6 +21,7 @@ import socket as _socket
 import threading
 import time
 from collections.abc import Mapping
+from contextlib import contextmanager
 from urllib.parse import urlsplit
 
 import zmq
@@ -100,6 +101,37 @@ def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes:
     sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
 
 
+# --------------------------------------------------------------------------------------------
+# signal safety: a SIGINT/SIGTERM handler must not raise between sending a message's frames
+# and counting its sequence number (the next message would reuse the number, or a
+# half-sent multipart message would swallow the next one). Sections that must not be torn
+# apart run inside ``signal_safe()``; a handler calls ``defer_or_raise``.
+# --------------------------------------------------------------------------------------------
+
+_tls = threading.local()
+
+
+@contextmanager
+def signal_safe():
+    _tls.depth = getattr(_tls, "depth", 0) + 1
+    try:
+        yield
+    finally:
+        _tls.depth -= 1
+        pending = getattr(_tls, "pending", None)
+        if _tls.depth == 0 and pending is not None:
+            _tls.pending = None
+            raise pending
+
+
+def defer_or_raise(exc: BaseException) -> None:
+    """From a signal handler: raise ``exc`` now, or when the current section ends."""
+    if getattr(_tls, "depth", 0) > 0:
+        _tls.pending = exc
+        return
+    raise exc
+
+
 class Channel:
     """One session's message stream with a single peer.
 
@@ -170,6 +202,10 @@ class Channel:
             self._send_raw(frames)
 
     def _send_locked(self, mtype, fields, arrays, re, block: bool = True) -> int:
+        with signal_safe():
+            return self._send_numbered(mtype, fields, arrays, re, block)
+
+    def _send_numbered(self, mtype, fields, arrays, re, block: bool) -> int:
         seq = self.send_seq
         frames = encode(mtype, seq, fields, arrays, re=re, version=self.version)
         nbytes = sum(memoryview(f).nbytes for f in frames)

@@ -127,3 +127,16 @@ def test_server_death_is_seen_by_worker(pair):
     srv.sock.close(linger=0)
     t.join(6)
     assert got and "lost" in str(got[0])
+
+
+def test_a_signal_inside_a_send_is_deferred_until_the_message_is_numbered():
+    from protocol.transport import defer_or_raise, signal_safe
+
+    seen = []
+    with pytest.raises(KeyboardInterrupt):
+        with signal_safe():
+            defer_or_raise(KeyboardInterrupt())  # as a handler would, mid-send
+            seen.append("finished the section")
+    assert seen == ["finished the section"]
+    with pytest.raises(KeyboardInterrupt):
+        defer_or_raise(KeyboardInterrupt())  # outside a section: at once
