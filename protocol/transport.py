@@ -44,6 +44,7 @@ _LINGER_MS = 2000
 ZMTP_MIN_TIMEOUT_MS = 60000
 _PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
 _PROBE_EVERY_S = 0.02
+_ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
 
 
 def normalize_endpoint(addr: str, *, bind: bool = False) -> str:
@@ -202,8 +203,16 @@ class Channel:
             self._send_raw(frames)
 
     def _send_locked(self, mtype, fields, arrays, re, block: bool = True) -> int:
-        with signal_safe():
+        # signal_safe(), inlined: this is the hot path of every message
+        _tls.depth = getattr(_tls, "depth", 0) + 1
+        try:
             return self._send_numbered(mtype, fields, arrays, re, block)
+        finally:
+            _tls.depth -= 1
+            pending = getattr(_tls, "pending", None)
+            if _tls.depth == 0 and pending is not None:
+                _tls.pending = None
+                raise pending
 
     def _send_numbered(self, mtype, fields, arrays, re, block: bool) -> int:
         seq = self.send_seq
@@ -223,8 +232,10 @@ class Channel:
         if self.closed:
             raise PeerGone("channel already closed")
         parts = [self.identity, *frames] if self.identity is not None else frames
+        if nbytes is None:
+            nbytes = sum(memoryview(f).nbytes for f in frames)
         try:
-            self.sock.send_multipart(parts, copy=False, flags=zmq.NOBLOCK)
+            self._send_parts(parts, nbytes, zmq.NOBLOCK)
         except zmq.Again:
             if not block:
                 return False
@@ -233,16 +244,28 @@ class Channel:
                 raise PeerTimeout(
                     f"peer has not read its messages for {self.timeout_s:g} s"
                 ) from None
-            self.sock.send_multipart(parts, copy=False)
+            self._send_parts(parts, nbytes, 0)
         except zmq.ZMQError as exc:
             if exc.errno == zmq.EHOSTUNREACH:
                 self._lost = "connection to the worker was lost"
                 raise PeerGone(self._lost) from None
             raise PeerGone(f"send failed: {exc}") from None
-        self.bytes_sent += nbytes if nbytes is not None else sum(memoryview(f).nbytes
-                                                                 for f in frames)
+        self.bytes_sent += nbytes
         self.last_send = time.monotonic()
         return True
+
+    def _send_parts(self, parts: list, nbytes: int, flags: int) -> None:
+        """Small messages: frame by frame, copied (pyzmq's zero-copy machinery costs more
+        than the copy below ~64 KiB). Large ones: zero-copy. Either way the multipart
+        message is atomic: only the first frame can meet a full queue (EAGAIN)."""
+        sock = self.sock
+        if nbytes < _ZERO_COPY_BYTES:
+            more = flags | zmq.SNDMORE
+            for p in parts[:-1]:
+                sock.send(p, more)
+            sock.send(parts[-1], flags)
+        else:
+            sock.send_multipart(parts, copy=False, flags=flags)
 
     def _heartbeat_loop(self) -> None:
         while not self._hb_stop.wait(max(self.heartbeat_s / 4, 0.002)):
