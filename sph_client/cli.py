@@ -19,8 +19,20 @@ from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIME
 
 from . import __version__
 
-#: fluid model name (SETUP ``fluid.model``) -> handler factory taking the output folder
-FLUID_MODELS = {MOCK_MODEL: MockDragWorker}
+#: fluid model name (SETUP ``fluid.model``) -> handler class (or "module:Class", imported
+#: when first used: the SPH solver's numba import is paid only by runs that use it), called
+#: with the output folder
+FLUID_MODELS = {MOCK_MODEL: MockDragWorker, "sph": "sph_client.worker:SPHWorker"}
+
+
+def fluid_model(name: str):
+    cls = FLUID_MODELS[name]
+    if isinstance(cls, str):
+        import importlib
+
+        mod, _, attr = cls.partition(":")
+        cls = FLUID_MODELS[name] = getattr(importlib.import_module(mod), attr)
+    return cls
 
 
 class DispatchingWorker(WorkerHandler):
@@ -41,7 +53,7 @@ class DispatchingWorker(WorkerHandler):
         if model not in FLUID_MODELS:
             raise SetupError(f"SETUP fluid 'model' is {model!r}; available: "
                              f"{', '.join(sorted(FLUID_MODELS))}", ErrorCode.UNSUPPORTED)
-        self.impl = FLUID_MODELS[model](self.outdir)
+        self.impl = fluid_model(model)(self.outdir)
         if msg["substeps"] > 1 and "subcycling" not in self.impl.capabilities:
             raise SetupError(f"fluid model {model!r} does not sub-cycle (SETUP 'substeps' is "
                              f"{msg['substeps']})", ErrorCode.UNSUPPORTED)
@@ -99,3 +111,30 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, verbos
     ctx.exit(run_worker(DispatchingWorker(outdir), connect, prog="sph-worker",
                         connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
                         timeout_ms=timeout_ms))
+
+
+@main.command("run")
+@click.argument("case", type=click.Path(exists=True, dir_okay=False))
+@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
+              help="output folder (default: results/<case name>)")
+@click.option("--steps", type=click.IntRange(1), default=None, help="override run.steps")
+@click.option("--threads", type=click.IntRange(1), default=None, help="numba threads")
+def run_cmd(case, outdir, steps, threads):
+    """Run a fluid-only SPH case (the fluid map plus a 'run' section) standalone."""
+    import os
+
+    from protocol.errors import CosimError
+
+    from .standalone import load_case, run_case
+
+    try:
+        cfg, run = load_case(case)
+    except CosimError as exc:
+        raise click.ClickException(exc.message) from None
+    if steps is not None:
+        run["steps"] = steps
+    if threads is not None:
+        cfg.threads = threads
+    if outdir is None:
+        outdir = os.path.join("results", os.path.splitext(os.path.basename(case))[0])
+    run_case(cfg, run, outdir, echo=lambda s: click.echo(s, err=True))

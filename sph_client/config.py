@@ -1,0 +1,287 @@
+"""The fluid map: the ``fluid`` part of a case (SETUP ``fluid``), validated.
+
+Every key, its unit and its default is listed in :data:`SCHEMA` (and in docs/sph.md). A bad
+value raises :class:`protocol.errors.SetupError` naming the key, the value and what is
+allowed; unknown keys are refused, so that a misspelt key cannot pass silently.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+from protocol.errors import SetupError
+
+MODEL = "sph"
+
+#: key -> (unit, default, description); "required" marks keys without a default
+SCHEMA: dict[str, tuple[str, object, str]] = {
+    "model": ("-", "required", "must be 'sph'"),
+    "dx": ("m", "required", "lattice spacing of the initial particles"),
+    "domain": ("-", "required", "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}: the box; a "
+               "periodic direction repeats with the box length"),
+    "rho0": ("kg/m^3", 1000.0, "reference density"),
+    "mu": ("Pa s", 1.0e-3, "dynamic viscosity"),
+    "h_over_dx": ("-", 1.5, "smoothing length h / dx (kernel support 2h)"),
+    "c0": ("m/s", None, "speed of sound; default 10 v_ref"),
+    "v_ref": ("m/s", None, "expected peak speed (needed when c0 is not given)"),
+    "gravity": ("m/s^2", [0.0, 0.0], "body-force acceleration g (eq. 6's f_i)"),
+    "p_background": ("Pa", 0.0, "background pressure added to Tait's law"),
+    "viscosity": ("-", "morris", "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read "
+                  "in PHYSICS.md)"),
+    "eta_over_h": ("-", 0.01, "eta / h of the viscous term"),
+    "fill": ("-", None, "fluid regions: list of {box: [[x0, y0], [x1, y1]]} or "
+             "{polygon: [[x, y], ...]}; default: the whole domain"),
+    "exclude": ("-", [], "solid regions without a force field: list of {polygon: [...]} or "
+                "{circle: {center: [x, y], radius: r}}"),
+    "walls": ("-", [], "static force-field polylines: list of {name: str, points: [[x, y], "
+              "...], closed: bool (false), velocity: [vx, vy] (m/s, [0, 0])}"),
+    "wall_gap": ("dx", 0.5, "lattice points closer than wall_gap dx to a wall or surface are "
+                 "left out"),
+    "initial": ("-", {}, "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
+                "(umax, y0, y1)}, hydrostatic_level: y (m) or null}"),
+    "force_field": ("-", {}, "{k (N/m^2), t (N s/m^3), rc (m), rc_visc (m), frac, gauss}: "
+                    "any subset; the rest from the default rule"),
+    "dt": ("s", None, "fluid time step; default: the stable step"),
+    "threads": ("-", None, "numba threads; default: all"),
+}
+
+
+@dataclass
+class Wall:
+    name: str
+    points: list
+    closed: bool = False
+    velocity: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
+class FluidConfig:
+    """The validated fluid map (SI units)."""
+
+    dx: float
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    periodic: tuple[bool, bool]
+    rho0: float = 1000.0
+    mu: float = 1.0e-3
+    h_over_dx: float = 1.5
+    c0: float = 1.0
+    gravity: tuple[float, float] = (0.0, 0.0)
+    p_background: float = 0.0
+    viscosity: str = "morris"
+    eta_over_h: float = 0.01
+    boxes: list = field(default_factory=list)
+    polygons: list = field(default_factory=list)
+    exclude: list = field(default_factory=list)
+    walls: list = field(default_factory=list)
+    wall_gap: float = 0.5
+    velocity: dict = field(default_factory=lambda: {"type": "zero"})
+    hydrostatic_level: float | None = None
+    force_field: dict = field(default_factory=dict)
+    dt: float | None = None
+    threads: int | None = None
+
+    @property
+    def h(self) -> float:
+        return self.h_over_dx * self.dx
+
+
+def _fail(key: str, value, expected: str):
+    raise SetupError(f"SETUP fluid '{key}' is {value!r}, expected {expected}", field=key)
+
+
+def _num(d: Mapping, key: str, default=None, *, positive=False, nonneg=False, unit=""):
+    v = d.get(key, default)
+    if v is None:
+        return None
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    if not ok or (positive and v <= 0) or (nonneg and v < 0):
+        cond = "> 0" if positive else (">= 0" if nonneg else "finite")
+        _fail(key, v, f"a number {cond}" + (f" ({unit})" if unit else ""))
+    return float(v)
+
+
+def _vec(d: Mapping, key: str, default=None, unit=""):
+    v = d.get(key, default)
+    if v is None:
+        return None
+    if not (isinstance(v, list | tuple) and len(v) == 2 and all(
+            isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
+            for c in v)):
+        _fail(key, v, "[x, y]" + (f" ({unit})" if unit else ""))
+    return (float(v[0]), float(v[1]))
+
+
+def _points(key: str, v, closed_min=2) -> list:
+    if not (isinstance(v, list) and len(v) >= closed_min):
+        _fail(key, v, f"a list of at least {closed_min} [x, y] points (m)")
+    return [_vec({key: p}, key, unit="m") for p in v]
+
+
+def _check_keys(d: Mapping, allowed, where: str):
+    unknown = sorted(set(d) - set(allowed))
+    if unknown:
+        raise SetupError(f"SETUP fluid {where}key {unknown[0]!r} is not known to the sph model "
+                         f"(known: {', '.join(sorted(allowed))})", field=unknown[0])
+
+
+def parse(fluid: Mapping) -> FluidConfig:
+    """Validate the fluid map and fill in the defaults."""
+    if not isinstance(fluid, Mapping):
+        raise SetupError(f"SETUP fluid is {type(fluid).__name__}, expected a map", field="fluid")
+    _check_keys(fluid, SCHEMA, "")
+    if fluid.get("model") != MODEL:
+        _fail("model", fluid.get("model"), f"'{MODEL}'")
+    dx = _num(fluid, "dx", positive=True, unit="m")
+    if dx is None:
+        raise SetupError("SETUP fluid 'dx' is missing (lattice spacing, m)", field="dx")
+    dom = fluid.get("domain")
+    if not isinstance(dom, Mapping):
+        _fail("domain", dom, "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}")
+    _check_keys(dom, ("lo", "hi", "periodic"), "domain ")
+    lo = _vec(dom, "lo", unit="m")
+    hi = _vec(dom, "hi", unit="m")
+    if lo is None or hi is None or not (hi[0] > lo[0] and hi[1] > lo[1]):
+        _fail("domain", dom, "lo and hi with hi > lo in x and y (m)")
+    per = dom.get("periodic", [False, False])
+    if not (isinstance(per, list | tuple) and len(per) == 2
+            and all(isinstance(p, bool) for p in per)):
+        _fail("domain.periodic", per, "[bool, bool]")
+    cfg = FluidConfig(dx=dx, lo=lo, hi=hi, periodic=(per[0], per[1]))
+    cfg.rho0 = _num(fluid, "rho0", 1000.0, positive=True, unit="kg/m^3")
+    cfg.mu = _num(fluid, "mu", 1.0e-3, nonneg=True, unit="Pa s")
+    cfg.h_over_dx = _num(fluid, "h_over_dx", 1.5, positive=True)
+    if not 0.8 <= cfg.h_over_dx <= 3.0:
+        _fail("h_over_dx", cfg.h_over_dx, "a number in [0.8, 3]")
+    c0 = _num(fluid, "c0", positive=True, unit="m/s")
+    vref = _num(fluid, "v_ref", positive=True, unit="m/s")
+    if c0 is None and vref is None:
+        raise SetupError("SETUP fluid needs 'c0' (m/s) or 'v_ref' (m/s, expected peak speed; "
+                         "c0 = 10 v_ref)", field="c0")
+    cfg.c0 = c0 if c0 is not None else 10.0 * vref
+    cfg.gravity = _vec(fluid, "gravity", [0.0, 0.0], unit="m/s^2")
+    cfg.p_background = _num(fluid, "p_background", 0.0, unit="Pa")
+    visc = fluid.get("viscosity", "morris")
+    if visc not in ("morris", "monaghan"):
+        _fail("viscosity", visc, "'morris' or 'monaghan'")
+    cfg.viscosity = visc
+    cfg.eta_over_h = _num(fluid, "eta_over_h", 0.01, positive=True)
+    for d in range(2):
+        if cfg.periodic[d] and hi[d] - lo[d] < 3 * 2 * cfg.h:
+            _fail("domain", dom, f"a periodic length in {'xy'[d]} of at least three kernel "
+                  f"supports ({6 * cfg.h:.6g} m)")
+    _regions(fluid, cfg)
+    _walls(fluid, cfg)
+    cfg.wall_gap = _num(fluid, "wall_gap", 0.5, positive=True, unit="dx")
+    _initial(fluid, cfg)
+    ff = fluid.get("force_field", {})
+    if not isinstance(ff, Mapping):
+        _fail("force_field", ff, "a map {k, t, rc, rc_visc, frac, gauss}")
+    _check_keys(ff, ("k", "t", "rc", "rc_visc", "frac", "gauss"), "force_field ")
+    out = {}
+    for key, unit in (("k", "N/m^2"), ("t", "N s/m^3"), ("rc", "m"), ("rc_visc", "m"),
+                      ("frac", "-")):
+        v = _num(ff, key, positive=key not in ("k", "t"), nonneg=key in ("k", "t"), unit=unit)
+        if v is not None:
+            out[key] = v
+    if "gauss" in ff:
+        g = ff["gauss"]
+        if not (isinstance(g, int) and not isinstance(g, bool) and 1 <= g <= 8):
+            _fail("force_field.gauss", g, "an integer in [1, 8]")
+        out["gauss"] = g
+    if "frac" in out and out["frac"] > 1.0:
+        _fail("force_field.frac", out["frac"], "a number in (0, 1]")
+    cfg.force_field = out
+    cfg.dt = _num(fluid, "dt", positive=True, unit="s")
+    th = fluid.get("threads")
+    if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):
+        _fail("threads", th, "an integer >= 1")
+    cfg.threads = th
+    return cfg
+
+
+def _regions(fluid: Mapping, cfg: FluidConfig) -> None:
+    fill = fluid.get("fill")
+    if fill is None:
+        cfg.boxes = [(cfg.lo, cfg.hi)]
+    else:
+        if not isinstance(fill, list) or not fill:
+            _fail("fill", fill, "a non-empty list of {box: ...} or {polygon: ...}")
+        for r in fill:
+            if isinstance(r, Mapping) and set(r) == {"box"}:
+                b = r["box"]
+                if not (isinstance(b, list) and len(b) == 2):
+                    _fail("fill.box", b, "[[x0, y0], [x1, y1]] (m)")
+                p0, p1 = _points("fill.box", b)
+                if not (p1[0] > p0[0] and p1[1] > p0[1]):
+                    _fail("fill.box", b, "[[x0, y0], [x1, y1]] with x1 > x0, y1 > y0 (m)")
+                cfg.boxes.append((p0, p1))
+            elif isinstance(r, Mapping) and set(r) == {"polygon"}:
+                cfg.polygons.append(_points("fill.polygon", r["polygon"], 3))
+            else:
+                _fail("fill", r, "{box: [[x0, y0], [x1, y1]]} or {polygon: [[x, y], ...]}")
+    ex = fluid.get("exclude", [])
+    if not isinstance(ex, list):
+        _fail("exclude", ex, "a list of {polygon: ...} or {circle: ...}")
+    for r in ex:
+        if isinstance(r, Mapping) and set(r) == {"polygon"}:
+            cfg.exclude.append(_points("exclude.polygon", r["polygon"], 3))
+        elif isinstance(r, Mapping) and set(r) == {"circle"} and isinstance(r["circle"], Mapping):
+            c = r["circle"]
+            _check_keys(c, ("center", "radius"), "exclude.circle ")
+            ctr = _vec(c, "center", unit="m")
+            rad = _num(c, "radius", positive=True, unit="m")
+            if ctr is None or rad is None:
+                _fail("exclude.circle", c, "{center: [x, y], radius: r} (m)")
+            n = 256
+            cfg.exclude.append([(ctr[0] + rad * math.cos(2 * math.pi * i / n),
+                                 ctr[1] + rad * math.sin(2 * math.pi * i / n))
+                                for i in range(n)])
+        else:
+            _fail("exclude", r, "{polygon: [[x, y], ...]} or {circle: {center, radius}}")
+
+
+def _walls(fluid: Mapping, cfg: FluidConfig) -> None:
+    walls = fluid.get("walls", [])
+    if not isinstance(walls, list):
+        _fail("walls", walls, "a list of {points: [[x, y], ...], closed, velocity}")
+    for i, w in enumerate(walls):
+        if not isinstance(w, Mapping):
+            _fail("walls", w, "a map {name, points, closed, velocity}")
+        _check_keys(w, ("name", "points", "closed", "velocity"), "walls ")
+        closed = w.get("closed", False)
+        if not isinstance(closed, bool):
+            _fail("walls.closed", closed, "true or false")
+        pts = _points("walls.points", w.get("points"), 3 if closed else 2)
+        vel = _vec(w, "velocity", [0.0, 0.0], unit="m/s")
+        cfg.walls.append(Wall(str(w.get("name", f"wall{i}")), pts, closed, vel))
+
+
+def _initial(fluid: Mapping, cfg: FluidConfig) -> None:
+    ini = fluid.get("initial", {})
+    if not isinstance(ini, Mapping):
+        _fail("initial", ini, "a map {velocity, hydrostatic_level}")
+    _check_keys(ini, ("velocity", "hydrostatic_level"), "initial ")
+    vel = ini.get("velocity", {"type": "zero"})
+    if not isinstance(vel, Mapping) or vel.get("type") not in ("zero", "uniform", "poiseuille"):
+        _fail("initial.velocity", vel, "{type: zero | uniform | poiseuille, ...}")
+    kind = vel["type"]
+    if kind == "zero":
+        _check_keys(vel, ("type",), "initial.velocity ")
+        cfg.velocity = {"type": "zero"}
+    elif kind == "uniform":
+        _check_keys(vel, ("type", "value"), "initial.velocity ")
+        cfg.velocity = {"type": "uniform", "value": _vec(vel, "value", unit="m/s")}
+        if cfg.velocity["value"] is None:
+            _fail("initial.velocity.value", None, "[vx, vy] (m/s)")
+    else:
+        _check_keys(vel, ("type", "umax", "y0", "y1"), "initial.velocity ")
+        umax = _num(vel, "umax", unit="m/s")
+        y0 = _num(vel, "y0", unit="m")
+        y1 = _num(vel, "y1", unit="m")
+        if umax is None or y0 is None or y1 is None or y1 <= y0:
+            _fail("initial.velocity", vel, "{type: poiseuille, umax (m/s), y0 < y1 (m)}")
+        cfg.velocity = {"type": "poiseuille", "umax": umax, "y0": y0, "y1": y1}
+    cfg.hydrostatic_level = _num(ini, "hydrostatic_level", unit="m")

@@ -1,0 +1,435 @@
+"""The weakly compressible fluid: equation of state, continuity, momentum, time-step limits.
+
+Each physics term lives in one place, with its equation:
+
+* :func:`tait_pressure` -- Tait's equation of state (Monaghan 1994, J. Comput. Phys. 110;
+  Batchelor 1967),
+
+      p = B ((rho / rho0)^gamma - 1) + p_b,    B = rho0 c0^2 / gamma,  gamma = 7,
+
+  with an optional background pressure p_b (Pa; 0 unless the case asks for it).
+* :func:`fluid_rates` -- the SPH continuity and momentum equations of the paper's eq. 5-6
+  (Schoergenhumer et al. 2013, PARTICLES), in gather form over the cell list,
+
+      D rho_i / Dt = sum_j m_j v_ij . grad_i W_ij
+      D v_i / Dt   = - sum_j m_j (p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij) grad_i W_ij + g
+
+  with the viscous term of eq. 6 read with the units and coefficient of Monaghan's
+  (2005, Rep. Prog. Phys. 68, eq. 4.18-4.20) and Espanol & Revenga's (2003, Phys. Rev. E 67)
+  form, 2 (d + 2) mu / (rho_i rho_j) ~ 8 mu / rho^2 in 2D (see ../shared/PHYSICS.md):
+
+      Pi_ij = - 16 mu / (rho0 (rho_i + rho_j)) * (r_ij . v_ij) / (r_ij^2 + eta^2),
+
+  eta = 0.01 h. The printed ``rho0 (rho_i rho_j)`` has the wrong units; this reading gives
+  the viscosity mu, which the shear-wave and Poiseuille tests measure. For comparison the
+  laminar form of Morris, Fox & Zhu (1997, J. Comput. Phys. 136, eq. 8) is available,
+
+      D v_i / Dt |visc = sum_j m_j (mu_i + mu_j) / (rho_i rho_j)
+                                   * (r_ij . grad_i W_ij) / (r_ij^2 + eta^2) v_ij.
+
+* :func:`time_step` -- the explicit step limits with their safety factors.
+
+Units: SI throughout (m, s, kg/m^3 for 2D densities of mass per unit depth and area, Pa).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange, uint64
+
+from ._numba import FASTMATH
+from .kernels import GRAD_2D, SUPPORT
+from .neighbours import x_runs, y_row
+
+GAMMA = 7.0
+
+#: safety factors of the time-step limits (see :func:`time_step`)
+CFL_ACOUSTIC = 0.25
+CFL_VISCOUS = 0.125
+CFL_FORCE = 0.25
+
+
+@dataclass(frozen=True)
+class FluidParams:
+    """Material and discretisation constants of the fluid (SI units).
+
+    Attributes
+    ----------
+    rho0 : reference density, kg/m^3
+    mu : dynamic viscosity, Pa s
+    c0 : artificial speed of sound, m/s
+    h : smoothing length, m (support 2h)
+    gravity : body-force acceleration (gx, gy), m/s^2
+    p_background : background pressure added to Tait's law, Pa
+    viscosity : "morris" (Morris et al. 1997, the default) or "monaghan" (eq. 6 as read in
+        PHYSICS.md)
+    eta_over_h : eta / h of the viscous term's regularisation (0.01)
+    """
+
+    rho0: float
+    mu: float
+    c0: float
+    h: float
+    gravity: tuple[float, float] = (0.0, 0.0)
+    p_background: float = 0.0
+    viscosity: str = "morris"
+    eta_over_h: float = 0.01
+
+    @property
+    def B(self) -> float:
+        """Tait stiffness rho0 c0^2 / gamma, Pa."""
+        return self.rho0 * self.c0 ** 2 / GAMMA
+
+    @property
+    def support(self) -> float:
+        return SUPPORT * self.h
+
+    @property
+    def nu(self) -> float:
+        return self.mu / self.rho0
+
+
+# -- equation of state -----------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def tait_pressure(rho: float, rho0: float, B: float, pb: float) -> float:
+    """Tait's equation of state p = B ((rho / rho0)^7 - 1) + p_b, in Pa."""
+    s = rho / rho0
+    s2 = s * s
+    return B * (s2 * s2 * s2 * s - 1.0) + pb
+
+
+@njit(cache=True, parallel=True)
+def pressures(rho, rho0, B, pb, p):
+    """Fill ``p`` with Tait's pressure of every particle."""
+    for i in prange(rho.shape[0]):
+        p[i] = tait_pressure(rho[i], rho0, B, pb)
+
+
+# -- continuity and momentum -----------------------------------------------------------------
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_monaghan(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
+                  fac, cv, eta2):
+    """Pair sums of particle i over candidates j0..j1-1 (eq. 5-6, Monaghan viscous term)."""
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)  # unsigned: no negative-index wrap-around, so the loads vectorise
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        f = fac * t * t * t  # grad_i W = f r_ij
+        dvx = vxi - v[0, j]
+        dvy = vyi - v[1, j]
+        vr = dvx * dx + dvy * dy
+        pi_visc = -cv * vr / ((rhoi + rho[j]) * (r2 + eta2))
+        mf = m[j] * f
+        c = mf * (pri + pr2[j] + pi_visc)
+        ax -= c * dx
+        ay -= c * dy
+        dr += mf * vr
+    return ax, ay, dr
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_morris(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
+                fac, cv, eta2):
+    """Pair sums of particle i over candidates j0..j1-1 (Morris et al. 1997 viscous term).
+
+    With grad W = F r_ij, the term's r_ij . grad W / (r^2 + eta^2) is F r^2 / (r^2 + eta^2):
+    F is finite at r = 0, so the regularisation is not needed and is dropped (it changes the
+    term by eta^2 / r^2 < 1e-4 (h / r)^2, i.e. < 4e-4 for r > h / 2), which saves a
+    division per candidate; 1 / rho comes precomputed.
+    """
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    ci = cv * irhoi
+    for jj in range(j0, j1):
+        j = uint64(jj)  # unsigned: no negative-index wrap-around, so the loads vectorise
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        f = fac * t * t * t
+        dvx = vxi - v[0, j]
+        dvy = vyi - v[1, j]
+        vr = dvx * dx + dvy * dy
+        mf = m[j] * f
+        c = mf * (pri + pr2[j])
+        kv = ci * mf * irho[j]
+        ax += kv * dvx - c * dx
+        ay += kv * dvy - c * dy
+        dr += mf * vr
+    return ax, ay, dr
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, pb, x, v, irho,
+                 pr2, m, hinv, fac, cv):
+    """:func:`_run_morris` for two particles a, b at once (they share the candidates: half
+    the loads and loop overhead per pair)."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    ca = cv * ia_
+    cb = cv * ib_
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        ij = irho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        dvx = vxa - vxj
+        dvy = vya - vyj
+        c = mf * (pa + pj)
+        kv = ca * mf * ij
+        axa += kv * dvx - c * dx
+        aya += kv * dvy - c * dy
+        dra += mf * (dvx * dx + dvy * dy)
+        dx = oxb - xj
+        dy = oyb - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        dvx = vxb - vxj
+        dvy = vyb - vyj
+        c = mf * (pb + pj)
+        kv = cb * mf * ij
+        axb += kv * dvx - c * dx
+        ayb += kv * dvy - c * dy
+        drb += mf * (dvx * dx + dvy * dy)
+    return axa, aya, dra, axb, ayb, drb
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_monaghan(j0, j1, oxa, oya, vxa, vya, ra, pa, oxb, oyb, vxb, vyb, rb, pb, x, v, rho,
+                   pr2, m, hinv, fac, cv, eta2):
+    """:func:`_run_monaghan` for two particles a, b at once."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        rj = rho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxa - vxj) * dx + (vya - vyj) * dy
+        c = mf * (pa + pj - cv * vr / ((ra + rj) * (r2 + eta2)))
+        axa -= c * dx
+        aya -= c * dy
+        dra += mf * vr
+        dx = oxb - xj
+        dy = oyb - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxb - vxj) * dx + (vyb - vyj) * dy
+        c = mf * (pb + pj - cv * vr / ((rb + rj) * (r2 + eta2)))
+        axb -= c * dx
+        ayb -= c * dy
+        drb += mf * vr
+    return axa, aya, dra, axb, ayb, drb
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
+                cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+    """Density rate and acceleration of every particle (gather form, one pass).
+
+    Parallel over the cells; the particles of a cell share their candidate runs and are
+    taken two at a time (an odd one alone). Each particle writes only its own entries.
+
+    Parameters
+    ----------
+    x, v : (2, N) float64
+        Positions (m) and velocities (m/s), in cell order.
+    rho, irho, pr2 : (N,) float64
+        Densities (kg/m^3), their inverses and p / rho^2 (Pa m^6 / kg^2).
+    m : (N,) float64
+        Masses (kg per unit depth).
+    h : float
+        Smoothing length (m).
+    cv : float
+        Viscous coefficient: 16 mu / rho0 (Monaghan) or 2 mu (Morris), SI.
+    eta2 : float
+        eta^2 (m^2).
+    morris : bool
+        Use the Morris et al. (1997) viscous term instead of eq. 6.
+    gx, gy : float
+        Body-force acceleration (m/s^2).
+    a, drho : outputs
+        Acceleration (2, N) in m/s^2 and density rate (N,) in kg/(m^3 s).
+    cell_sorted, start, nx, ny, px, py, lx, ly, kc
+        The cell list (:meth:`CellList.args`).
+    """
+    hinv = 1.0 / h
+    h2 = h * h
+    fac = GRAD_2D / (h2 * h2)
+    for c in prange(nx * ny):
+        s0 = start[c]
+        s1 = start[c + 1]
+        if s1 == s0:
+            continue
+        cx = c % nx
+        cy = c // nx
+        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        for ia in range(s0, s1 - 1, 2):
+            ib = ia + 1
+            xa = x[0, ia]
+            ya = x[1, ia]
+            xb = x[0, ib]
+            yb = x[1, ib]
+            vxa = v[0, ia]
+            vya = v[1, ia]
+            vxb = v[0, ib]
+            vyb = v[1, ib]
+            pa = pr2[ia]
+            pb = pr2[ib]
+            qa = irho[ia] if morris else rho[ia]
+            qb = irho[ib] if morris else rho[ib]
+            axa = 0.0
+            aya = 0.0
+            dra = 0.0
+            axb = 0.0
+            ayb = 0.0
+            drb = 0.0
+            for dyc in range(-kc, kc + 1):
+                jy, sy = y_row(cy, dyc, ny, py)
+                if jy < 0:
+                    continue
+                row = jy * nx
+                oya = ya - sy * ly
+                oyb = yb - sy * ly
+                for run in range(2):
+                    if run == 0:
+                        j0 = start[row + a0]
+                        j1 = start[row + a1 + 1]
+                        sx = 0.0
+                    else:
+                        if b1 < b0:
+                            break
+                        j0 = start[row + b0]
+                        j1 = start[row + b1 + 1]
+                        sx = sb * lx
+                    if morris:
+                        q = _run2_morris(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx, oyb,
+                                         vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv, fac, cv)
+                    else:
+                        q = _run2_monaghan(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
+                                           oyb, vxb, vyb, qb, pb, x, v, rho, pr2, m, hinv, fac,
+                                           cv, eta2)
+                    axa += q[0]
+                    aya += q[1]
+                    dra += q[2]
+                    axb += q[3]
+                    ayb += q[4]
+                    drb += q[5]
+            a[0, ia] = axa + gx
+            a[1, ia] = aya + gy
+            drho[ia] = dra
+            a[0, ib] = axb + gx
+            a[1, ib] = ayb + gy
+            drho[ib] = drb
+        if (s1 - s0) % 2 == 1:
+            i = s1 - 1
+            xi = x[0, i]
+            yi = x[1, i]
+            ax = 0.0
+            ay = 0.0
+            dr = 0.0
+            for dyc in range(-kc, kc + 1):
+                jy, sy = y_row(cy, dyc, ny, py)
+                if jy < 0:
+                    continue
+                row = jy * nx
+                oy = yi - sy * ly
+                for run in range(2):
+                    if run == 0:
+                        j0 = start[row + a0]
+                        j1 = start[row + a1 + 1]
+                        sx = 0.0
+                    else:
+                        if b1 < b0:
+                            break
+                        j0 = start[row + b0]
+                        j1 = start[row + b1 + 1]
+                        sx = sb * lx
+                    if morris:
+                        q1 = _run_morris(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i], irho[i],
+                                         pr2[i], x, v, rho, irho, pr2, m, hinv, fac, cv, eta2)
+                    else:
+                        q1 = _run_monaghan(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
+                                           irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv, fac,
+                                           cv, eta2)
+                    ax += q1[0]
+                    ay += q1[1]
+                    dr += q1[2]
+            a[0, i] = ax + gx
+            a[1, i] = ay + gy
+            drho[i] = dr
+
+
+def viscous_coefficient(p: FluidParams) -> float:
+    """The constant ``cv`` of :func:`fluid_rates` for the chosen viscous term."""
+    if p.viscosity == "monaghan":
+        return 16.0 * p.mu / p.rho0
+    if p.viscosity == "morris":
+        return 2.0 * p.mu
+    raise ValueError(f"viscosity {p.viscosity!r}: expected 'monaghan' or 'morris'")
+
+
+# -- time step ---------------------------------------------------------------------------------
+
+
+def time_step(p: FluidParams, v_max: float = 0.0, a_max: float | None = None,
+              extra: dict | None = None) -> tuple[float, dict]:
+    """Largest stable explicit step (s) and the limits it is the minimum of.
+
+    * acoustic (CFL): dt <= 0.25 h / (c0 + v_max)         (Monaghan 1994; Morris et al. 1997)
+    * viscous:        dt <= 0.125 h^2 / nu                 (Morris et al. 1997, eq. 12), with
+      nu replaced by 3 nu for the eq. 6 (Monaghan) term, whose continuum limit is
+      nu (lap v + 2 grad div v): its longitudinal modes diffuse three times faster
+    * force:          dt <= 0.25 sqrt(h / |a|_max)          (Monaghan 1994), |a| defaulting
+      to the body force |g|
+    * ``extra``: further limits by name (the wall force fields, :mod:`sph_client.boundary`).
+    """
+    limits = {
+        "acoustic": CFL_ACOUSTIC * p.h / (p.c0 + v_max),
+        "viscous": (CFL_VISCOUS * p.h * p.h / (p.nu * (3.0 if p.viscosity == "monaghan" else 1.0))
+                    if p.mu > 0 else math.inf),
+    }
+    amax = float(np.hypot(*p.gravity)) if a_max is None else a_max
+    limits["force"] = CFL_FORCE * math.sqrt(p.h / amax) if amax > 0 else math.inf
+    if extra:
+        limits.update(extra)
+    return min(limits.values()), limits

@@ -1,0 +1,152 @@
+"""Assembly: from a validated fluid map (and the server's surfaces) to a ready integrator.
+
+This is the driver's one place that knows every piece: the fluid constants
+(:mod:`~sph_client.fluid`), the initial particles (:mod:`~sph_client.setup`), the static walls
+and moving surfaces with their force fields (:mod:`~sph_client.boundary`), the time step and
+the integrator (:mod:`~sph_client.integrator`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+
+import numpy as np
+
+from . import _numba
+from .boundary import ForceField, Surfaces, default_force_field, wall_time_step
+from .config import FluidConfig
+from .fluid import FluidParams, time_step
+from .integrator import Integrator
+from .setup import fill, hydrostatic_density, poiseuille
+
+log = logging.getLogger("sph_client.model")
+
+
+def inside_edges(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Even-odd rule over an unordered set of closed-curve edges a[k]-b[k] (M, 2)."""
+    px, py = points[:, 0], points[:, 1]
+    inside = np.zeros(len(points), bool)
+    for (x0, y0), (x1, y1) in zip(a, b, strict=True):
+        crosses = (y0 > py) != (y1 > py)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+        inside ^= crosses & (px < xc)
+    return inside
+
+
+def wall_polylines(cfg: FluidConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes (n, 2), node velocities (n, 2) and segments (M, 2) of the case's static walls."""
+    xs, vs, segs = [], [], []
+    base = 0
+    for w in cfg.walls:
+        pts = np.asarray(w.points, float)
+        n = len(pts)
+        xs.append(pts)
+        vs.append(np.tile(np.asarray(w.velocity, float), (n, 1)))
+        i = np.arange(n - (0 if w.closed else 1))
+        segs.append(np.stack([base + i, base + (i + 1) % n], axis=1))
+        base += n
+    if not xs:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2), np.int64)
+    return np.concatenate(xs), np.concatenate(vs), np.concatenate(segs).astype(np.int64)
+
+
+class FluidModel:
+    """The SPH fluid of one case.
+
+    Parameters
+    ----------
+    cfg : FluidConfig
+        The validated fluid map.
+    surf_x, surf_v : (N, 2) arrays, optional
+        Moving surface nodes from SETUP (m, m/s).
+    segments : (M, 2) int array, optional
+        Their segments (global node indices).
+    closed_segments : bool array (M,), optional
+        Which segments belong to closed surfaces (solids: the lattice inside is left out).
+    state : dict, optional
+        A saved particle state (:meth:`Integrator.completed_state`, with ``t`` and ``steps``)
+        to start from instead of the lattice (a restart).
+    """
+
+    def __init__(self, cfg: FluidConfig, surf_x=None, surf_v=None, segments=None,
+                 closed_segments=None, state: dict | None = None):
+        self.cfg = cfg
+        self.threads = _numba.set_threads(cfg.threads)
+        dx = cfg.dx
+        self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
+                                  gravity=cfg.gravity, p_background=cfg.p_background,
+                                  viscosity=cfg.viscosity, eta_over_h=cfg.eta_over_h)
+        ff = default_force_field(dx, cfg.h, cfg.c0, cfg.mu, cfg.rho0, cfg.wall_gap * dx,
+                                 cfg.viscosity, cfg.eta_over_h)
+        self.force_field: ForceField = dataclasses.replace(ff, **cfg.force_field)
+        wx, wv, wseg = wall_polylines(cfg)
+        sx = np.zeros((0, 2)) if surf_x is None else np.asarray(surf_x, float)
+        sv = np.zeros_like(sx) if surf_v is None else np.asarray(surf_v, float)
+        sseg = (np.zeros((0, 2), np.int64) if segments is None
+                else np.asarray(segments, np.int64).reshape(-1, 2))
+        # -- particles
+        seg_a = np.concatenate([wx[wseg[:, 0]], sx[sseg[:, 0]]])
+        seg_b = np.concatenate([wx[wseg[:, 1]], sx[sseg[:, 1]]])
+        if state is not None:
+            pts = state["x"].T.copy()
+        else:
+            pts = fill(dx, cfg.boxes, cfg.polygons, cfg.exclude, seg_a, seg_b,
+                       cfg.wall_gap * dx, cfg.lo, cfg.hi, cfg.periodic)
+        if state is None and closed_segments is not None and np.any(closed_segments):
+            cs = np.asarray(closed_segments, bool)
+            pts = pts[~inside_edges(pts, sx[sseg[cs, 0]], sx[sseg[cs, 1]])]
+        if len(pts) == 0:
+            raise ValueError("the fluid region holds no particles (check fill, exclude, walls)")
+        n = len(pts)
+        vel = np.zeros((n, 2))
+        vk = cfg.velocity
+        if vk["type"] == "uniform":
+            vel[:] = vk["value"]
+        elif vk["type"] == "poiseuille":
+            inside = (pts[:, 1] > vk["y0"]) & (pts[:, 1] < vk["y1"])
+            vel[inside, 0] = poiseuille(pts[inside, 1], vk["y0"], vk["y1"], vk["umax"])
+        rho = np.full(n, cfg.rho0)
+        if cfg.hydrostatic_level is not None:
+            g = float(np.hypot(*cfg.gravity))
+            if g > 0 and abs(cfg.gravity[0]) < 1e-12 * g:
+                rho = hydrostatic_density(pts[:, 1] * np.sign(-cfg.gravity[1]),
+                                          cfg.hydrostatic_level * np.sign(-cfg.gravity[1]),
+                                          cfg.rho0, self.params.B, g, cfg.p_background)
+        mass = np.full(n, cfg.rho0 * dx * dx)
+        # -- boundaries
+        self.walls = Surfaces(wx, wv, wseg, self.force_field) if len(wseg) else None
+        self.surfaces = (Surfaces(sx, sv, sseg, self.force_field) if len(sseg) else None)
+        # -- time step
+        v_ref = cfg.c0 / 10.0
+        extra = wall_time_step(self.force_field, cfg.rho0 * dx * dx)
+        self.dt_stable, self.dt_limits = time_step(self.params, v_ref, extra=extra)
+        self.dt = cfg.dt if cfg.dt is not None else self.dt_stable
+        if self.dt > self.dt_stable * (1 + 1e-9):
+            log.warning("fluid dt %.4g s exceeds the stable step %.4g s (limits: %s)", self.dt,
+                        self.dt_stable, self.dt_limits)
+        lo = list(cfg.lo)
+        hi = list(cfg.hi)
+        self.integrator = Integrator(self.params, pts, vel, rho, mass, lo, hi, cfg.periodic,
+                                     self.dt, walls=self.walls, surfaces=self.surfaces)
+        if state is None:
+            self.integrator.initialise()
+        else:
+            self.integrator.load_state(state, state["t"], state["steps"])
+
+    @property
+    def n_particles(self) -> int:
+        return self.integrator.n
+
+    def info(self) -> dict:
+        """A summary for logs and READY.info (SI units)."""
+        ff = self.force_field
+        return {"model": "sph", "particles": self.n_particles, "dx": self.cfg.dx,
+                "h": self.cfg.h, "c0": self.cfg.c0, "viscosity": self.cfg.viscosity,
+                "dt": self.dt, "dt_limits": {k: float(v) for k, v in self.dt_limits.items()
+                                             if math.isfinite(v)},
+                "force_field": {"k": ff.k, "t": float(ff.t), "rc": ff.rc, "rc_visc": ff.rcv,
+                                "frac": ff.frac, "gauss": ff.gauss},
+                "threads": self.threads, "threading_layer": _numba.THREADING_LAYER}

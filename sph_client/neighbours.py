@@ -1,0 +1,312 @@
+"""Neighbour search: a cell-linked list built by a counting sort, with periodic images.
+
+The plane is cut into square-ish cells no smaller than 1/k of the kernel support (k =
+``split``, default 2), so that all neighbours of a particle lie in the (2k + 1) x (2k + 1)
+block of cells around its own; k = 2 scans 6.25 supports^2 of candidates instead of the 9 of
+k = 1, 30 % fewer. Each step
+:meth:`CellList.build` bins the particles (one pass), counts them per cell, turns the counts
+into offsets (prefix sum) and scatters the particle indices into cell order (a stable
+counting sort, O(N + cells)). The caller then stores its particle arrays in that order, so
+that the particles of a cell, and of a whole row of three cells, are contiguous in memory:
+a pair loop visits, for each particle, one contiguous run of candidates per row of cells (two
+where a periodic seam splits the row). Pair loops are written in gather form, parallel over the
+particles with ``prange``: each particle accumulates only its own sums, so no two threads write
+the same entry and no atomics are needed.
+
+Periodic directions: the box length must be at least three supports (so that the 2k + 1
+columns scanned are distinct images); a neighbour seen across the seam is shifted by the
+box length. Non-periodic directions span the particles' bounding box, recomputed each step;
+the number of cells is capped and indices are clamped, which keeps the search correct (a
+clamped pair is still in adjacent cells) for particles far from the rest.
+
+The arrays are allocated once and grown only when the grid needs more cells than ever before.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ._numba import FASTMATH
+
+
+@njit(cache=True, inline="always")
+def x_runs(cx: int, nx: int, periodic_x: bool, kc: int) -> tuple[int, int, int, int, float]:
+    """Columns cx-kc..cx+kc as up to two contiguous runs of columns.
+
+    Returns ``(a0, a1, b0, b1, sb)``: run ``a0..a1`` (no shift) and run ``b0..b1`` (empty when
+    ``b1 < b0``), whose particles are seen shifted by ``sb`` box lengths in x.
+    """
+    if periodic_x:
+        if cx < kc:
+            return 0, cx + kc, nx + cx - kc, nx - 1, -1.0
+        if cx + kc > nx - 1:
+            return cx - kc, nx - 1, 0, cx + kc - nx, 1.0
+        return cx - kc, cx + kc, 0, -1, 0.0
+    return max(cx - kc, 0), min(cx + kc, nx - 1), 0, -1, 0.0
+
+
+@njit(cache=True, inline="always")
+def y_row(cy: int, dy: int, ny: int, periodic_y: bool) -> tuple[int, float]:
+    """Row index of cy+dy and its shift in box lengths; row -1 when there is no such row."""
+    jy = cy + dy
+    if jy < 0:
+        if periodic_y:
+            return jy + ny, -1.0
+        return -1, 0.0
+    if jy >= ny:
+        if periodic_y:
+            return jy - ny, 1.0
+        return -1, 0.0
+    return jy, 0.0
+
+
+@njit(cache=True)
+def _bbox(x: np.ndarray) -> tuple[float, float, float, float]:
+    n = x.shape[1]
+    x0 = x1 = x[0, 0]
+    y0 = y1 = x[1, 0]
+    for i in range(1, n):
+        xi = x[0, i]
+        yi = x[1, i]
+        x0 = min(x0, xi)
+        x1 = max(x1, xi)
+        y0 = min(y0, yi)
+        y1 = max(y1, yi)
+    return x0, x1, y0, y1
+
+
+@njit(cache=True, parallel=True)
+def _counting_sort(x, lo0, lo1, inv0, inv1, nx, ny, cell, counts, start, perm, cell_sorted):
+    """Stable counting sort of the particles by cell (row-major, c = cy * nx + cx).
+
+    Parallel in T chunks of particles: each chunk counts its particles per cell (a row of
+    ``counts``, (T, cells)); an exclusive prefix sum over (cell, chunk) gives every chunk its
+    first slot in each cell; the chunks then scatter in parallel, each into its own slots.
+    """
+    n = x.shape[1]
+    nc = nx * ny
+    nt = counts.shape[0]
+    for t in prange(nt):
+        i0 = t * n // nt
+        i1 = (t + 1) * n // nt
+        ct = counts[t]
+        ct[:nc] = 0
+        for i in range(i0, i1):
+            cx = int((x[0, i] - lo0) * inv0)
+            cy = int((x[1, i] - lo1) * inv1)
+            cx = min(max(cx, 0), nx - 1)
+            cy = min(max(cy, 0), ny - 1)
+            c = cy * nx + cx
+            cell[i] = c
+            ct[c] += 1
+    total = 0
+    for c in range(nc):
+        start[c] = total
+        for t in range(nt):
+            k = counts[t, c]
+            counts[t, c] = total
+            total += k
+    start[nc] = total
+    for t in prange(nt):
+        i0 = t * n // nt
+        i1 = (t + 1) * n // nt
+        ct = counts[t]
+        for i in range(i0, i1):
+            c = cell[i]
+            k = ct[c]
+            perm[k] = i
+            cell_sorted[k] = c
+            ct[c] = k + 1
+
+
+class CellList:
+    """Cell-linked list over the particles (positions as a (2, N) array, SI units).
+
+    Parameters
+    ----------
+    support : float
+        Interaction radius (m): the kernel support 2h.
+    lo, hi : sequence of 2 floats
+        Box corners (m). In a periodic direction the box is the period; otherwise they are
+        only a first guess (the grid follows the particles' bounding box).
+    periodic : sequence of 2 bools
+        Periodicity in x and y.
+    n : int
+        Number of particles (the arrays are sized for it).
+    split : int
+        Cells per support (cell size >= support / split).
+    """
+
+    def __init__(self, support: float, lo, hi, periodic, n: int, split: int = 2):
+        self.support = float(support)
+        self.split = int(split)
+        self.cell_min = self.support / self.split
+        self.lo = np.asarray(lo, float).copy()
+        self.hi = np.asarray(hi, float).copy()
+        self.periodic = tuple(bool(p) for p in periodic)
+        self.length = self.hi - self.lo
+        for d in range(2):
+            if self.periodic[d] and self.length[d] < 3 * self.support:
+                raise ValueError(
+                    f"periodic box length {self.length[d]:.6g} m in {'xy'[d]} is shorter than "
+                    f"three kernel supports (3 x {self.support:.6g} m)")
+        self.n = int(n)
+        self.cell = np.zeros(self.n, np.int64)
+        self.cell_sorted = np.zeros(self.n, np.int64)
+        self.perm = np.zeros(self.n, np.int64)
+        self.max_cells = max(4 * self.n, 4096)
+        self._cap = 0
+        self.chunks = 4
+        self.count = np.zeros((self.chunks, 0), np.int64)
+        self.start = np.zeros(1, np.int64)
+        self.nx = self.ny = 1
+        self.cs = np.array([self.cell_min, self.cell_min])
+        self.origin = self.lo.copy()
+
+    def _geometry(self, x: np.ndarray, bbox=None) -> None:
+        nn = [1, 1]
+        if bbox is None:
+            bbox = _bbox(x) if x.shape[1] else (0.0, 0.0, 0.0, 0.0)
+        bb = bbox
+        for d in range(2):
+            if self.periodic[d]:
+                nn[d] = int(math.floor(self.length[d] / self.cell_min))
+                self.cs[d] = self.length[d] / nn[d]
+                self.origin[d] = self.lo[d]
+            else:
+                a, b = bb[2 * d], bb[2 * d + 1]
+                self.cs[d] = self.cell_min
+                nn[d] = int(math.floor((b - a) / self.cell_min)) + 1
+                self.origin[d] = a
+        # cap the number of cells (a runaway particle must not make the grid huge)
+        while nn[0] * nn[1] > self.max_cells:
+            d = 1 if self.periodic[0] or (not self.periodic[1] and nn[1] >= nn[0]) else 0
+            if self.periodic[d]:
+                d = 1 - d
+            self.cs[d] *= 2.0
+            nn[d] = max(1, (nn[d] + 1) // 2)
+        self.nx, self.ny = nn
+        nc = self.nx * self.ny
+        if nc > self._cap:
+            self._cap = max(nc, int(1.5 * self._cap))
+            self.count = np.zeros((self.chunks, self._cap), np.int64)
+            self.start = np.zeros(self._cap + 1, np.int64)
+
+    def build(self, x: np.ndarray, bbox=None) -> np.ndarray:
+        """Bin the positions ``x`` (2, N) and return ``perm``: sorted slot k holds particle
+        ``perm[k]``. After the caller has permuted its arrays, :attr:`cell_sorted` is the cell
+        of each slot and :attr:`start` the first slot of each cell (CSR offsets).
+        ``bbox`` (xmin, xmax, ymin, ymax) saves a pass when the caller knows it."""
+        self._geometry(x, bbox)
+        _counting_sort(x, self.origin[0], self.origin[1], 1.0 / self.cs[0], 1.0 / self.cs[1],
+                       self.nx, self.ny, self.cell, self.count, self.start, self.perm,
+                       self.cell_sorted)
+        return self.perm
+
+    def args(self) -> tuple:
+        """The arguments every pair loop takes, in this order."""
+        return (self.cell_sorted, self.start, self.nx, self.ny, self.periodic[0],
+                self.periodic[1], self.length[0], self.length[1], self.split)
+
+
+# -- oracle-testable neighbour lists ---------------------------------------------------------
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def count_neighbours(x, radius, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+    """Number of particles within ``radius`` of each (sorted) particle, itself included."""
+    n = x.shape[1]
+    out = np.zeros(n, np.int64)
+    r2max = radius * radius
+    for i in prange(n):
+        c = cell_sorted[i]
+        cx = c % nx
+        cy = c // nx
+        xi = x[0, i]
+        yi = x[1, i]
+        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        k = 0
+        for dy in range(-kc, kc + 1):
+            jy, sy = y_row(cy, dy, ny, py)
+            if jy < 0:
+                continue
+            row = jy * nx
+            oy = yi - sy * ly
+            for j in range(start[row + a0], start[row + a1 + 1]):
+                ddx = xi - x[0, j]
+                ddy = oy - x[1, j]
+                if ddx * ddx + ddy * ddy < r2max:
+                    k += 1
+            if b1 >= b0:
+                ox = xi - sb * lx
+                for j in range(start[row + b0], start[row + b1 + 1]):
+                    ddx = ox - x[0, j]
+                    ddy = oy - x[1, j]
+                    if ddx * ddx + ddy * ddy < r2max:
+                        k += 1
+        out[i] = k
+    return out
+
+
+@njit(cache=True, parallel=True)
+def fill_neighbours(x, radius, offsets, nbr, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+    """Write the neighbour indices of each particle into ``nbr[offsets[i]:offsets[i+1]]``."""
+    n = x.shape[1]
+    r2max = radius * radius
+    for i in prange(n):
+        c = cell_sorted[i]
+        cx = c % nx
+        cy = c // nx
+        xi = x[0, i]
+        yi = x[1, i]
+        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        k = offsets[i]
+        for dy in range(-kc, kc + 1):
+            jy, sy = y_row(cy, dy, ny, py)
+            if jy < 0:
+                continue
+            row = jy * nx
+            oy = yi - sy * ly
+            for j in range(start[row + a0], start[row + a1 + 1]):
+                ddx = xi - x[0, j]
+                ddy = oy - x[1, j]
+                if ddx * ddx + ddy * ddy < r2max:
+                    nbr[k] = j
+                    k += 1
+            if b1 >= b0:
+                ox = xi - sb * lx
+                for j in range(start[row + b0], start[row + b1 + 1]):
+                    ddx = ox - x[0, j]
+                    ddy = oy - x[1, j]
+                    if ddx * ddx + ddy * ddy < r2max:
+                        nbr[k] = j
+                        k += 1
+
+
+def neighbour_lists(x: np.ndarray, cells: CellList, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """CSR neighbour lists (offsets, indices) of the sorted positions ``x`` (2, N).
+
+    For tests and diagnostics; the solver's pair loops do not store lists.
+    """
+    counts = count_neighbours(x, radius, *cells.args())
+    offsets = np.zeros(len(counts) + 1, np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    nbr = np.empty(offsets[-1], np.int64)
+    fill_neighbours(x, radius, offsets, nbr, *cells.args())
+    return offsets, nbr
+
+
+def brute_force_pairs(x: np.ndarray, radius: float, lo, hi, periodic) -> set[tuple[int, int]]:
+    """All ordered pairs (i, j) with minimum-image distance < radius (O(N^2) oracle)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    d = x[:, :, None] - x[:, None, :]
+    for k in range(2):
+        if periodic[k]:
+            length = hi[k] - lo[k]
+            d[k] -= length * np.round(d[k] / length)
+    r2 = d[0] ** 2 + d[1] ** 2
+    i, j = np.nonzero(r2 < radius * radius)
+    return set(zip(i.tolist(), j.tolist(), strict=True))

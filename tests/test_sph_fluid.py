@@ -1,0 +1,93 @@
+"""The fluid terms (sph_client.fluid): EOS, viscosity of eq. 6 and Morris, time step, momentum.
+
+The viscosity is measured on a doubly periodic shear wave u = U sin(k y), whose amplitude
+decays as exp(-nu k^2 t) (no walls involved).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sph_client.fluid import FluidParams, tait_pressure, time_step
+from sph_client.integrator import Integrator
+from sph_client.setup import lattice
+
+
+def _shear_wave(viscosity: str, nres: int = 20, h_over_dx: float = 1.5, periods: float = 1.0):
+    L, U, rho0, mu = 30e-6, 0.01, 1000.0, 1e-3
+    dx = L / nres
+    fp = FluidParams(rho0=rho0, mu=mu, c0=0.2, h=h_over_dx * dx, viscosity=viscosity)
+    x = lattice((0, 0), (L, L), dx)
+    k = 2 * math.pi / L
+    v = np.zeros_like(x)
+    v[:, 0] = U * np.sin(k * x[:, 1])
+    dt, _ = time_step(fp, U)
+    n = len(x)
+    it = Integrator(fp, x, v, np.full(n, rho0), np.full(n, rho0 * dx * dx), (0, 0), (L, L),
+                    (True, True), dt)
+    it.initialise()
+    p0 = it.momentum()
+    for _ in range(int(periods / (fp.nu * k * k) / dt)):
+        it.step()
+    o = it.ordered()
+    amp = 2 * np.mean(o["v"][:, 0] * np.sin(k * o["x"][:, 1]))
+    return -math.log(amp / U) / (it.t * fp.nu * k * k), p0, it
+
+
+def test_tait_pressure():
+    rho0, B = 1000.0, 1000.0 * 3.0 ** 2 / 7
+    assert tait_pressure(rho0, rho0, B, 0.0) == 0.0
+    assert tait_pressure(1.01 * rho0, rho0, B, 5.0) == pytest.approx(B * (1.01 ** 7 - 1) + 5.0)
+
+
+def test_morris_term_gives_the_viscosity_on_the_lattice():
+    # lattice sum of the kernel's second moment at h = 1.5 dx: 0.9974, times the kernel's
+    # smoothing of sin(k y) at 40 particles per wavelength (docs/sph.md): 0.993 measured
+    ratio, _, _ = _shear_wave("morris", nres=40)
+    assert ratio == pytest.approx(1.0, abs=0.01)
+
+
+def test_eq6_reading_gives_the_viscosity_up_to_lattice_anisotropy():
+    """Eq. 6 read as -16 mu / (rho0 (rho_i + rho_j)): the continuum limit is nu exactly; on
+    a square lattice its fourth-moment sum is 0.89-0.95 of the isotropic value at h = 1.5 dx
+    (as printed, rho0 (rho_i rho_j), the viscosity would be 2 / rho = 1/500 of it)."""
+    ratio, _, _ = _shear_wave("monaghan", nres=40)
+    assert 0.85 < ratio < 0.95  # 0.884 measured; lattice sums: 0.886-0.950 (docs/sph.md)
+
+
+def test_particle_momentum_is_conserved_without_walls():
+    _, p0, it = _shear_wave("morris", periods=0.2)
+    scale = float(np.abs(it.v).max() * it.m.sum())
+    assert np.abs(it.momentum() - p0).max() < 1e-12 * scale
+
+
+def test_time_step_limits():
+    p = FluidParams(rho0=1000.0, mu=1e-3, c0=3.0, h=0.75e-6, gravity=(960.0, 0.0))
+    dt, lim = time_step(p, v_max=0.3)
+    assert lim["acoustic"] == pytest.approx(0.25 * 0.75e-6 / 3.3)
+    assert lim["viscous"] == pytest.approx(0.125 * 0.75e-6 ** 2 / 1e-6)
+    assert lim["force"] == pytest.approx(0.25 * math.sqrt(0.75e-6 / 960.0))
+    assert dt == min(lim.values())
+    pm = FluidParams(rho0=1000.0, mu=1e-3, c0=3.0, h=0.75e-6, viscosity="monaghan")
+    assert time_step(pm)[1]["viscous"] == pytest.approx(lim["viscous"] / 3)
+
+
+def test_free_surface_blob_falls_freely_and_stays_whole():
+    """A particle set with empty space around it needs nothing special: at rest and
+    uniform density it has no internal forces, so under gravity every particle falls with
+    v = g t (continuity density does not see the missing neighbours at the free surface)."""
+    from sph_client import config
+    from sph_client.model import FluidModel
+
+    fm = {"model": "sph", "dx": 1e-3, "c0": 2.0, "mu": 1e-3, "gravity": [0.0, -9.81],
+          "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.02], "periodic": [False, False]}}
+    it = FluidModel(config.parse(fm)).integrator
+    for _ in range(300):
+        it.step()
+    o = it.ordered()
+    assert np.allclose(o["v"][:, 1], -9.81 * it.t, rtol=1e-10)
+    assert np.abs(o["v"][:, 0]).max() < 1e-12
+    assert np.allclose(o["rho"], 1000.0, rtol=1e-12)

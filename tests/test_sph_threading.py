@@ -1,0 +1,32 @@
+"""The numba threading layer is pinned (sph_client._numba): OpenMP, else workqueue.
+
+With numba's default TBB layer a process making tens of thousands of short parallel calls
+was seen to hang for 16-55 s at exit (../shared/PEERS.md); this runs such a process.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+CHILD = """
+import numpy as np, numba
+from sph_client import _numba
+from sph_client.fluid import pressures
+rho = np.full(64, 1000.0); p = np.empty(64)
+for _ in range(20000):
+    pressures(rho, 1000.0, 1.0, 0.0, p)
+print(numba.threading_layer(), _numba.THREADING_LAYER)
+"""
+
+
+def test_pinned_layer_and_clean_exit_after_many_parallel_calls():
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
+                       timeout=120)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 0, r.stderr
+    used, pinned = r.stdout.split()
+    assert used == pinned and used in ("omp", "workqueue")
+    assert wall < 30.0, f"process took {wall:.1f} s (exit hang?)"
