@@ -28,4 +28,4 @@ WORKDIR /work
 EXPOSE 5555
 
 # Default: the demo case with its embedded local worker; needs nothing outside the image.
-CMD ["mbs-server", "run", "/work/cases/demo_spring_disc.yaml", "-o", "/work/results/demo.h5"]
+CMD ["mbs-server", "run", "/work/cases/demo_cell_channel.yaml", "-o", "/work/results/demo.h5"]

@@ -15,8 +15,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/mbs-server run cases/demo_spring_disc.yaml
-	$(BIN)/mbs-server plot results/demo_spring_disc.h5
+	$(BIN)/mbs-server run cases/demo_cell_channel.yaml
+	$(BIN)/mbs-server plot results/demo_cell_channel.h5
 
 test: $(STAMP)
 	$(BIN)/pytest

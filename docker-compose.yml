@@ -1,8 +1,8 @@
 # fsi-cosim: MBS server and SPH worker as two containers of one image.
 #
 # The server runs a case from cases/ (copied into the image at /work/cases) and waits for the
-# worker, which connects to it by the service name. Until the SPH solver lands the demo case
-# uses the analytic mock-drag fluid; the commands stay the same.
+# worker, which connects to it by the service name: the README's demo (a fixed cell in an SPH
+# channel flow), the server in one container and the SPH fluid in the other.
 #
 # Run (Compose v2 plugin; with the standalone v1 binary write `docker-compose`):
 #
@@ -25,8 +25,8 @@ services:
   server:
     <<: *cosim
     command: >-
-      mbs-server run /work/cases/demo_spring_disc.yaml --bind tcp://0.0.0.0:5555
-      --wait 120 -o /work/results/demo_spring_disc.h5
+      mbs-server run /work/cases/demo_cell_channel.yaml --bind tcp://0.0.0.0:5555
+      --wait 120 -o /work/results/demo_cell_channel.h5
     expose:
       - "5555"
 

@@ -3,7 +3,8 @@
 - ``<stem>_forces.png``: fluid force (N/m) and torque (N m/m) on every body over time
 - ``<stem>_trajectory.png``: body coordinates over time and the path of each centre
 - ``<stem>_snapshot.png``: particle velocity magnitude of the last fluid snapshot, when its
-  file is on this host (HDF5 with datasets x and v, or the mock worker's .npz)
+  file is on this host (the SPH worker's HDF5 with groups snapshots/NNNNN/{x, v}, an HDF5
+  file with datasets x and v, or the mock worker's .npz)
 """
 
 from __future__ import annotations
@@ -97,6 +98,9 @@ def _read_snapshot(p: Path):
     import h5py
 
     with h5py.File(p, "r") as f:
+        if "snapshots" in f and len(f["snapshots"]):  # the SPH worker: one group per snapshot
+            last = f["snapshots"][sorted(f["snapshots"])[-1]]
+            return last["x"][:], last["v"][:]
         for xk, vk in (("x", "v"), ("position", "velocity")):
             if xk in f and vk in f:
                 return f[xk][:], f[vk][:]
