@@ -8,6 +8,7 @@ worker started elsewhere (``sph-worker --connect host[:port]``).
 from __future__ import annotations
 
 import logging
+import os
 import shlex
 import subprocess
 import sys
@@ -58,9 +59,25 @@ def validate(case_file):
                f"({s.n_nodes} nodes); fluid model '{case['fluid']['model']}'")
 
 
+def local_worker_env() -> dict:
+    """Environment of a worker on this host: numba threads (an explicit NUMBA_NUM_THREADS
+    wins). See :func:`default_worker_cmd`."""
+    env = dict(os.environ)
+    cores = os.cpu_count() or 2
+    env.setdefault("NUMBA_NUM_THREADS", str(cores if cores <= 2 else cores - 1))
+    return env
+
+
 def default_worker_cmd(outdir: Path) -> str:
+    """The local worker. With more than two cores it runs its fluid-only part while the
+    server integrates (the paper's overlap) on all cores but one; on two cores or fewer the
+    server's step would preempt the worker's parallel loops, which then wait in every
+    parallel region, so the worker takes both cores and runs the fluid part after STEP
+    (measured: docs/benchmarks.md, "Coupling overhead")."""
+    cores = os.cpu_count() or 2
+    overlap = "--overlap" if cores > 2 else "--no-overlap"
     return (f"{shlex.quote(sys.executable)} -m sph_client --connect {{endpoint}} "
-            f"--outdir {shlex.quote(str(outdir))}")
+            f"--outdir {shlex.quote(str(outdir))} {overlap}")
 
 
 @main.command()
@@ -98,7 +115,8 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
     child = None
     if embedded:
         template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid")
-        child = subprocess.Popen(shlex.split(template.replace("{endpoint}", sock.endpoint)))
+        child = subprocess.Popen(shlex.split(template.replace("{endpoint}", sock.endpoint)),
+                                 env=local_worker_env())
     status = EXIT_OK
     try:
         with interrupts_raise():

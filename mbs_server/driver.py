@@ -28,7 +28,7 @@ from protocol.roles import ServerSession
 from protocol.schema import ErrorCode
 
 from .integrator import GeneralizedAlpha
-from .model import FluidLoad, RigidBody2D, System
+from .model import FluidLoad, RigidBody2D, System, _blocks_matrix
 from .output import ResultsWriter
 
 
@@ -77,19 +77,26 @@ class RunSummary:
 
     def line(self) -> str:
         return (f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
-                f"'{self.worker}' in {self.wall_s:.1f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
+                f"'{self.worker}' in {self.wall_s:.2f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
                 f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s); "
                 f"results in {self.output}")
 
 
 def linearization_matrix(msg, n_nodes: int) -> sp.csr_matrix:
     """The FORCES blocks d f_i / d v_j as a (2N x 2N) sparse matrix (duplicates summed)."""
-    rows, cols, blk = (np.asarray(msg["dfdv_rows"]), np.asarray(msg["dfdv_cols"]),
-                       np.asarray(msg["dfdv"]))
-    a = np.arange(2)
-    r = (2 * rows[:, None, None] + a[None, :, None]) + 0 * a[None, None, :]
-    c = (2 * cols[:, None, None] + a[None, None, :]) + 0 * a[None, :, None]
-    return sp.csr_matrix((blk.ravel(), (r.ravel(), c.ravel())), shape=(2 * n_nodes,) * 2)
+    return _blocks_matrix(msg["dfdv_rows"], msg["dfdv_cols"], msg["dfdv"], n_nodes)
+
+
+def fluid_load(system: System, f, msg, v_ref) -> FluidLoad:
+    """The FluidLoad of a FORCES (or READY) message; its linearisation, when present, as
+    blocks (small systems) or a sparse matrix (large ones)."""
+    if msg is None or "dfdv" not in msg.arrays:
+        return FluidLoad(f)
+    if system.dense:
+        blocks = (np.asarray(msg["dfdv_rows"]), np.asarray(msg["dfdv_cols"]),
+                  np.asarray(msg["dfdv"]))
+        return FluidLoad(f, v_ref=v_ref, blocks=blocks)
+    return FluidLoad(f, linearization_matrix(msg, system.n_nodes), v_ref)
 
 
 def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
@@ -158,10 +165,8 @@ class CoupledRun:
         complete = False
         # forces in the initial state, when the worker sends them with READY
         f = np.array(ready.arrays["f"]) if "f" in ready.arrays else np.zeros((s.n_nodes, 2))
-        D = vref = None
-        if lin and "dfdv" in ready.arrays:
-            D, vref = linearization_matrix(ready, s.n_nodes), arrays["v"]
-        s.fluid = FluidLoad(f, D, vref) if s.n_nodes else None
+        load = fluid_load(s, f, ready if lin else None, arrays["v"])
+        s.fluid = load if s.n_nodes else None
         st = self.integ.initialize(0.0)  # consistent q''(0) includes the initial fluid force
         snap_dt, ck_dt = out["snapshot_interval"], out["checkpoint_interval"]
         next_snap, next_ck = (0.0 if snap_dt else math.inf), (ck_dt or math.inf)
@@ -177,7 +182,7 @@ class CoupledRun:
                     n_snap += 1
                     next_snap += snap_dt
                 c0 = time.perf_counter()
-                s.fluid = FluidLoad(f, D, vref) if s.n_nodes else None
+                s.fluid = load if s.n_nodes else None
                 st = self.integ.step(dt)
                 x = s.surface_nodes(st.q) if s.n_nodes else np.zeros((0, 2))
                 v = s.surface_velocities(st.q, st.v) if s.n_nodes else np.zeros((0, 2))
@@ -187,8 +192,7 @@ class CoupledRun:
                 msg = sess.recv_forces()
                 wait_s = time.perf_counter() - w0
                 f = np.array(msg["f"])
-                if lin:
-                    D, vref = linearization_matrix(msg, s.n_nodes), v
+                load = fluid_load(s, f, msg if lin else None, v)
                 summary.mbs_s += mbs_s
                 summary.wait_s += wait_s
                 if n % out["every"] == 0 or n == n_steps:

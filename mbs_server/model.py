@@ -526,6 +526,9 @@ class FluidLoad:
     f0: np.ndarray
     D: sp.csr_matrix | None = None
     v_ref: np.ndarray | None = None
+    #: the same linearisation as FORCES blocks (rows, cols, dfdv (K, 2, 2)): small (dense)
+    #: systems use it directly, without building a sparse matrix every step
+    blocks: tuple | None = None
 
 
 class System:
@@ -722,10 +725,26 @@ class System:
     def nodal_forces(self, q, v) -> np.ndarray:
         """Current fluid nodal forces (N, 2), with the linearisation applied."""
         fl = self.fluid
+        if fl.blocks is not None:
+            rows, cols, B = fl.blocks
+            dv = self.surface_velocities(q, v) - fl.v_ref
+            f = fl.f0.copy()
+            np.add.at(f, rows, np.einsum("kab,kb->ka", B, dv[cols]))
+            return f
         f = fl.f0.reshape(-1).copy()
         if fl.D is not None:
             f += fl.D @ (self.surface_velocities(q, v).reshape(-1) - fl.v_ref.reshape(-1))
         return f.reshape(-1, 2)
+
+    def _node_jacobians(self, q, v=None) -> np.ndarray:
+        """Dense (N, 2, n_q) d x_i / d q, or with ``v`` d v_i / d q (small systems)."""
+        out = np.zeros((self.n_nodes, 2, self.n_q))
+        for s in self.surfaces:
+            sl = self._sl(s.body)
+            J = (s.body.point_jacobian(q[sl], s.points) if v is None else
+                 s.body.point_velocity_jacobian_q(q[sl], v[sl], s.points))
+            out[s.node_offset:s.node_offset + s.n_nodes, :, sl] = J
+        return out
 
     def fluid_generalized(self, q, v) -> np.ndarray:
         """Q_fsi = sum_i J_i^T f_i (virtual work of the nodal forces)."""
@@ -748,6 +767,14 @@ class System:
             _add_block(rows, cols, vals, s.body.offset, s.body.offset, -H)
         K = self._mat(rows, cols, vals, (self.n_q, self.n_q))
         fl = self.fluid
+        if fl.blocks is not None and self.dense:
+            r, c, B = fl.blocks
+            Jn, Jvn = self._node_jacobians(q), self._node_jacobians(q, v)
+            JtB = np.einsum("kai,kab->kib", Jn[r], B)
+            D = -np.einsum("kib,kbj->ij", JtB, Jn[c])
+            return K + np.einsum("kib,kbj->ij", JtB, Jvn[c]) * -1.0, D
+        if fl.blocks is not None and fl.D is None:  # a large system given blocks: sparse
+            fl.D = _blocks_matrix(*fl.blocks, self.n_nodes)
         if fl.D is None:
             return K, self._mat([], [], [], (self.n_q, self.n_q))
         J = self.surface_jacobian(q)
@@ -775,6 +802,15 @@ class System:
         if rows:
             np.add.at(out, (np.concatenate(rows), np.concatenate(cols)), np.concatenate(vals))
         return out
+
+
+def _blocks_matrix(rows, cols, blk, n_nodes: int) -> sp.csr_matrix:
+    """Blocks d f_i / d v_j (K, 2, 2) as a (2N x 2N) sparse matrix (duplicates summed)."""
+    rows, cols, blk = np.asarray(rows), np.asarray(cols), np.asarray(blk)
+    a = np.arange(2)
+    r = np.broadcast_to(2 * rows[:, None, None] + a[None, :, None], blk.shape)
+    c = np.broadcast_to(2 * cols[:, None, None] + a[None, None, :], blk.shape)
+    return sp.csr_matrix((blk.ravel(), (r.ravel(), c.ravel())), shape=(2 * n_nodes,) * 2)
 
 
 def _add_block(rows, cols, vals, r0, c0, blk) -> None:

@@ -525,10 +525,14 @@ class WorkerSession(_Session):
 
     def __init__(self, sock: WorkerSocket, handler: WorkerHandler, *,
                  heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES):
+                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True):
         super().__init__()
         self.sock = sock
         self.handler = handler
+        # overlap: the fluid-only part runs right after FORCES, while the server integrates
+        # (the paper's scheme). Off: it runs when STEP arrives, so that a worker sharing few
+        # cores with its server does not compete with the server's step.
+        self.overlap = overlap
         self.proposal = {"heartbeat_ms": heartbeat_ms, "timeout_ms": timeout_ms,
                          "max_message_bytes": max_message_bytes}
         self.welcome: Msg | None = None
@@ -582,14 +586,15 @@ class WorkerSession(_Session):
         self._send("READY", ready, arrays, re=msg.seq)
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
         while True:
-            if prepare:
-                t0 = time.perf_counter()
-                self._call(h.prepare_step)
-                self.t_fluid = time.perf_counter() - t0
+            if prepare and self.overlap:
+                self._prepare()
                 prepare = False
             t0 = time.perf_counter()
             msg = self._expect(("STEP", "SNAPSHOT", "CHECKPOINT", "BYE"), None)
             self.t_wait = time.perf_counter() - t0
+            if prepare and msg.type == "STEP":  # not overlapped: the fluid part now
+                self._prepare()
+                prepare = False
             if msg.type == "BYE":
                 self._answer_bye()
                 code = msg.get("code", 0) or 0
@@ -613,6 +618,11 @@ class WorkerSession(_Session):
                 ref, nbytes = self._call(h.checkpoint, msg)
                 self._send("CHECKPOINT_DONE", {"index": msg["index"], "ref": ref,
                                                "bytes": int(nbytes)}, re=msg.seq)
+
+    def _prepare(self) -> None:
+        t0 = time.perf_counter()
+        self._call(self.handler.prepare_step)
+        self.t_fluid = time.perf_counter() - t0
 
     def _reply_step(self, msg: Msg) -> None:
         self._check_step(msg)
@@ -747,7 +757,7 @@ def die(prog: str, exc: BaseException) -> int:
 def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
                connect_timeout_s: float | None = 60.0, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                timeout_ms: int = DEFAULT_TIMEOUT_MS,
-               max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES) -> int:
+               max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True) -> int:
     """Connect, run one session with ``handler``, return the process exit status."""
     try:
         sock = WorkerSocket(connect, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
@@ -755,7 +765,7 @@ def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
     except (OSError, ValueError) as exc:
         return die(prog, exc)
     session = WorkerSession(sock, handler, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            max_message_bytes=max_message_bytes)
+                            max_message_bytes=max_message_bytes, overlap=overlap)
     try:
         with interrupts_raise():
             session.run(connect_timeout_s)

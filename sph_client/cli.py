@@ -91,9 +91,12 @@ class DispatchingWorker(WorkerHandler):
               type=click.IntRange(1), help="proposed peer time-out")
 @click.option("--connect-timeout", default=60.0, show_default=True,
               type=click.FloatRange(0, min_open=True), help="seconds to wait for the server")
+@click.option("--overlap/--no-overlap", default=True, show_default=True,
+              help="run the fluid-only part while the server integrates (off: when STEP "
+                   "arrives; faster when worker and server share two cores)")
 @click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
 @click.pass_context
-def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, verbose):
+def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, verbose):
     """SPH fluid worker of fsi-cosim.
 
     Join a server with --connect; the server's SETUP chooses the fluid model.
@@ -110,7 +113,7 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, verbos
     os.makedirs(outdir, exist_ok=True)
     ctx.exit(run_worker(DispatchingWorker(outdir), connect, prog="sph-worker",
                         connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                        timeout_ms=timeout_ms))
+                        timeout_ms=timeout_ms, overlap=overlap))
 
 
 @main.command("run")

@@ -1,0 +1,115 @@
+"""Coupling overhead: a coupled run with a fixed body over the fluid-only run of the same
+particles and steps, same machine, same run (issue 4 target: <= 1.05).
+
+    python benchmarks/coupling_overhead.py [--ppw 100] [--steps 300] [--repeat 2] [--out FILE]
+
+The coupled run is ``mbs-server run`` on the demo case (Table 1 case 2, a fixed cell) at
+``ppw`` particles per channel width; the fluid-only run is ``sph-worker run`` on the same
+fluid map with the cell's 64-node surface as a closed static force-field wall, so both
+compute the same particles, walls and steps. Loop times exclude start-up and compilation:
+the coupled one is the server's step loop (RunSummary.wall_s), the fluid-only one
+run.json's loop_s. Runs alternate, the best of ``repeat`` is kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cases(ppw: int, steps: int, tmp: Path, threads: int | None) -> tuple[Path, Path]:
+    c = yaml.safe_load((ROOT / "cases/demo_cell_channel.yaml").read_text())
+    c["fluid"]["dx"] = 50e-6 / ppw
+    if threads:
+        c["fluid"]["threads"] = threads
+    # the coupled run takes 'steps' worker steps; READY's dt is the stable step
+    from sph_client import config
+    from sph_client.model import FluidModel
+
+    dt = FluidModel(config.parse(c["fluid"])).integrator.dt
+    c["time"]["end"] = steps * dt
+    c["output"] = {"every": 100, "flush_every": 100}
+    coupled = tmp / "coupled.yaml"
+    coupled.write_text(yaml.safe_dump(c))
+    b = c["bodies"][0]
+    r, n = b["surface"]["radius"], b["surface"]["nodes"]
+    phi = 2 * np.pi * np.arange(n) / n
+    pts = [[b["position"][0] + r * math.cos(p), b["position"][1] + r * math.sin(p)] for p in phi]
+    fluid = dict(c["fluid"])
+    fluid["walls"] = list(fluid["walls"]) + [{"name": "cell", "points": pts, "closed": True}]
+    fluid["run"] = {"steps": steps}
+    alone = tmp / "alone.yaml"
+    alone.write_text(yaml.safe_dump(fluid))
+    return coupled, alone
+
+
+def run_coupled(case: Path, tmp: Path, overlap: bool) -> float:
+    worker = (f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp}/w "
+              + ("--overlap" if overlap else "--no-overlap"))
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
+                        str(tmp / "c.h5"), "--worker-cmd", worker], capture_output=True,
+                       text=True)
+    if r.returncode:
+        raise SystemExit(r.stderr)
+    m = re.search(r"in ([0-9.]+) s \(", r.stderr)
+    return float(m.group(1))
+
+
+def run_alone(case: Path, tmp: Path) -> tuple[float, int]:
+    out = tmp / "alone"
+    r = subprocess.run([sys.executable, "-m", "sph_client", "run", str(case), "-o", str(out)],
+                       capture_output=True, text=True)
+    if r.returncode:
+        raise SystemExit(r.stderr)
+    s = json.loads((out / "run.json").read_text())
+    return s["loop_s"], -1
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ppw", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=None,
+                    help="numba threads of the worker in both runs (default: all)")
+    ap.add_argument("--no-overlap", action="store_true",
+                    help="the worker runs its fluid part after STEP instead of meanwhile")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        coupled, alone = cases(a.ppw, a.steps, tmp, a.threads)
+        tc, ta, n = [], [], -1
+        for _ in range(a.repeat):
+            tc.append(run_coupled(coupled, tmp, not a.no_overlap))
+            t, n = run_alone(alone, tmp)
+            ta.append(t)
+    ratio = min(tc) / min(ta)
+    text = (f"### Coupling overhead ({datetime.date.today()})\n\n"
+            f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
+            f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
+            + (" --no-overlap" if a.no_overlap else "") + "`\n\n"
+            f"| particles per width | worker threads | overlap | steps | fluid-only loop (s) | "
+            f"coupled loop (s) | coupled / fluid-only |\n|---|---|---|---|---|---|---|\n"
+            f"| {a.ppw} | {a.threads or 'all'} | {'no' if a.no_overlap else 'yes'} | {a.steps} "
+            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} |\n")
+    print(text)
+    if a.out:
+        p = Path(a.out)
+        p.write_text((p.read_text() + "\n" if p.exists() else "") + text)
+
+
+if __name__ == "__main__":
+    main()
