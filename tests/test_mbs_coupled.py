@@ -195,3 +195,17 @@ def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path):
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     assert "UNSUPPORTED" in r.stderr and "substeps = 2" in r.stderr
+
+
+def test_worker_without_overlap_gives_the_same_results(tmp_path):
+    """--no-overlap only moves the fluid-only part after STEP: the physics is unchanged."""
+    q = []
+    for flag in ("--overlap", "--no-overlap"):
+        out = tmp_path / f"{flag}.h5"
+        r = _run(DEMO, out, "--worker-cmd",
+                 f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp_path} "
+                 f"{flag}")
+        assert r.returncode == 0, r.stderr
+        with h5py.File(out, "r") as f:
+            q.append(f["bodies/disc/q"][:])
+    np.testing.assert_array_equal(q[0], q[1])
