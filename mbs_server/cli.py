@@ -18,8 +18,14 @@ import click
 
 from protocol import schema
 from protocol.errors import CosimError, Interrupted
-from protocol.mock_server import accept_with_child
-from protocol.roles import EXIT_FAILURE, EXIT_OK, ServerSession, die, interrupts_raise
+from protocol.roles import (
+    EXIT_OK,
+    ServerSession,
+    accept_with_child,
+    die,
+    interrupts_raise,
+    reap_worker,
+)
 from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from protocol.transport import ServerSocket
 
@@ -145,15 +151,7 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
         status = die(PROG, err)
     finally:
         sock.close()
-        if child is not None:
-            try:
-                rc = child.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                child.kill()
-                rc = child.wait()
-            if rc not in (0, None) and status == EXIT_OK:
-                sys.stderr.write(f"{PROG}: error: worker exited with status {rc}\n")
-                status = EXIT_FAILURE
+        status = reap_worker(child, status, PROG)
     raise SystemExit(status)
 
 

@@ -27,9 +27,16 @@ import click
 import numpy as np
 import yaml
 
-from .errors import CosimError, Interrupted, PeerGone, PeerTimeout
+from .errors import CosimError, Interrupted
 from .mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
-from .roles import EXIT_FAILURE, EXIT_OK, ServerSession, die, interrupts_raise
+from .roles import (
+    EXIT_OK,
+    ServerSession,
+    accept_with_child,
+    die,
+    interrupts_raise,
+    reap_worker,
+)
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from .transport import ServerSocket
 
@@ -159,23 +166,6 @@ def _check_drag(msg, x, v, seg, script: Script, rep: Report, lin: bool) -> None:
     rep.total_force = total.tolist()
 
 
-def accept_with_child(session: ServerSession, child: subprocess.Popen | None,
-                      timeout_s: float | None):
-    """accept(), but give up early if the locally started worker process exits."""
-    deadline = None if timeout_s is None else time.monotonic() + timeout_s
-    while True:
-        if child is not None and child.poll() is not None:
-            raise PeerGone(f"worker process exited with status {child.returncode} "
-                           "before saying HELLO")
-        left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
-        if left <= 0:
-            raise PeerTimeout(f"no worker said HELLO within {timeout_s:g} s")
-        try:
-            return session.accept(timeout_s=left)
-        except PeerTimeout:
-            continue
-
-
 def spawn_worker(cmd: str | None, endpoint: str) -> subprocess.Popen:
     """Start a local worker connecting to ``endpoint`` ({endpoint} in ``cmd`` is replaced)."""
     if cmd is None:
@@ -257,15 +247,7 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
         status = die("mock-server", err)
     finally:
         sock.close()
-        if child is not None:
-            try:
-                rc = child.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                child.kill()
-                rc = child.wait()
-            if rc != 0 and status == EXIT_OK:
-                sys.stderr.write(f"mock-server: error: worker exited with status {rc}\n")
-                status = EXIT_FAILURE
+        status = reap_worker(child, status, "mock-server")
     raise SystemExit(status)
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import subprocess
 import sys
 import time
 import uuid
@@ -775,3 +776,35 @@ def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
         sock.close()
     log.info("session ended after %d steps", session.steps_done)
     return EXIT_OK
+
+
+def accept_with_child(session: ServerSession, child: subprocess.Popen | None,
+                      timeout_s: float | None):
+    """accept(), but give up early if the locally started worker process exits."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        if child is not None and child.poll() is not None:
+            raise PeerGone(f"worker process exited with status {child.returncode} "
+                           "before saying HELLO")
+        left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+        if left <= 0:
+            raise PeerTimeout(f"no worker said HELLO within {timeout_s:g} s")
+        try:
+            return session.accept(timeout_s=left)
+        except PeerTimeout:
+            continue
+
+
+def reap_worker(child, status: int, prog: str, timeout_s: float = 15.0) -> int:
+    """Wait for a worker this process started; its failure turns a clean exit into one."""
+    if child is None:
+        return status
+    try:
+        rc = child.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        rc = child.wait()
+    if rc != 0 and status == EXIT_OK:
+        sys.stderr.write(f"{prog}: error: worker exited with status {rc}\n")
+        return EXIT_FAILURE
+    return status

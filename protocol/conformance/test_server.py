@@ -28,17 +28,18 @@ def _to_first_step(fw: FakeWorker, **hello):
     return setup, step
 
 
-def _run_to_bye(fw: FakeWorker, setup, step, max_steps: int = 100000) -> int:
+def _run_to_bye(fw: FakeWorker, setup, msg, done: int = 0) -> int:
+    """Answer every request until the server's BYE (``msg``: the first one, ``done``: steps
+    already answered); check each STEP. Returns the number of steps answered."""
     n_nodes = setup["x"].shape[0]
-    expected, t_prev = 1, setup["t0"]
-    msg = step
+    t_prev = setup["t0"]
     while msg.type != "BYE":
         if msg.type == "STEP":
-            assert msg["step"] == expected, f"STEP {msg['step']}, expected {expected}"
+            assert msg["step"] == done + 1, f"STEP {msg['step']}, expected {done + 1}"
             assert msg["t"] > t_prev, "STEP times must increase"
             assert msg["x"].shape == (n_nodes, setup["dim"]) == msg["v"].shape
             assert np.all(np.isfinite(msg["x"])) and np.all(np.isfinite(msg["v"]))
-            t_prev, expected = msg["t"], expected + 1
+            t_prev, done = msg["t"], done + 1
             fw.forces(msg)
         elif msg.type == "SNAPSHOT":
             fw.chan.send("SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"], "files": []},
@@ -48,10 +49,9 @@ def _run_to_bye(fw: FakeWorker, setup, step, max_steps: int = 100000) -> int:
                          re=msg.seq)
         else:
             raise AssertionError(f"unexpected {msg.type} from the server: {msg.fields}")
-        assert expected <= max_steps + 1
         msg = fw.recv(TIMEOUT)
     fw.chan.send("BYE", {"reason": "acknowledged", "code": 0})
-    return expected - 1
+    return done
 
 
 def _expect_fatal(fw: FakeWorker, proc: PeerProcess, code: ErrorCode, field: str | None = None):
@@ -164,28 +164,8 @@ def test_unknown_keys_are_ignored(start_server):
                            x_vendor=[1, 2]), *(a.tobytes() for a in arrays.values())))
     nxt = fw.recv(TIMEOUT)
     assert nxt.type in ("STEP", "SNAPSHOT", "CHECKPOINT", "BYE")
-    if nxt.type != "BYE":
-        _run_to_bye_from(fw, setup, nxt, done=1)
-    else:
-        fw.chan.send("BYE", {"reason": "ok", "code": 0})
+    _run_to_bye(fw, setup, nxt, done=1)
     assert proc.wait(TIMEOUT) == 0, proc.stderr
-
-
-def _run_to_bye_from(fw, setup, msg, done: int) -> None:
-    # continue a session in which `done` steps were already answered
-    while msg.type != "BYE":
-        if msg.type == "STEP":
-            assert msg["step"] == done + 1
-            done += 1
-            fw.forces(msg)
-        elif msg.type == "SNAPSHOT":
-            fw.chan.send("SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"], "files": []},
-                         re=msg.seq)
-        elif msg.type == "CHECKPOINT":
-            fw.chan.send("CHECKPOINT_DONE", {"index": msg["index"], "ref": "x", "bytes": 0},
-                         re=msg.seq)
-        msg = fw.recv(TIMEOUT)
-    fw.chan.send("BYE", {"reason": "acknowledged", "code": 0})
 
 
 # -- bad input in the session ----------------------------------------------------------------
