@@ -146,13 +146,55 @@ def step_frames(seq: int, step: int, t: float, dt: float, x: np.ndarray, v: np.n
                   {"x": x, "v": v}, validate=False)
 
 
+class _RawPeer:
+    """What both fakes share: raw sends that keep the sequence count, unchecked receives,
+    and falling silent."""
+
+    chan = None
+    peer = "peer"
+
+    def send_raw(self, frames: list) -> None:
+        """Send frames as they are; count their seq when it is the next one."""
+        self.chan.send_frames(frames)
+        h = peek_header(frames)
+        if h is not None and h.get("seq") == self.chan.send_seq:
+            self.chan.send_seq += 1
+
+    def recv_raw(self, timeout_s: float, skip=("HEARTBEAT",)) -> Msg:
+        """Next message whose type is not in ``skip``, decoded without sequence or state
+        checks."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            assert left > 0, f"no message from the {self.peer} within {timeout_s:g} s"
+            frames = self.chan.recv_frames(left)
+            assert frames is not None, f"no message from the {self.peer} within {timeout_s:g} s"
+            msg = decode(frames, 1 << 31)
+            self.chan.recv_seq = msg.seq + 1
+            if msg.type not in skip:
+                return msg
+
+    def recv_error(self, timeout_s: float, skip=("HEARTBEAT",)) -> Msg:
+        """The next message (heartbeats skipped), which must be ERROR."""
+        msg = self.recv_raw(timeout_s, skip)
+        assert msg.type == "ERROR", f"expected ERROR, got {msg.type} {msg.fields}"
+        return msg
+
+    def go_silent(self) -> None:
+        """Stop all traffic from our side (no heartbeats), keeping the connection open."""
+        self.chan.heartbeats_enabled = False
+        self.chan._hb_stop.set()
+
+
 # --------------------------------------------------------------------------------------------
 # fake server (for testing workers)
 # --------------------------------------------------------------------------------------------
 
 
-class FakeServer:
+class FakeServer(_RawPeer):
     """A real :class:`ServerSession` plus raw access to its channel, for testing workers."""
+
+    peer = "worker"
 
     def __init__(self, heartbeat_ms: int = 200, timeout_ms: int = 5000,
                  max_message_bytes: int = 1 << 30):
@@ -172,39 +214,8 @@ class FakeServer:
         assert got is not None, f"worker sent nothing within {timeout_s:g} s"
         return got
 
-    def send_raw(self, frames: list) -> None:
-        """Send frames in the session and account for the seq they carry."""
-        self.chan.send_frames(frames)
-        h = peek_header(frames)
-        if h is not None and h.get("seq") == self.chan.send_seq:
-            self.chan.send_seq += 1
-
     def next_seq(self) -> int:
         return self.chan.send_seq
-
-    def recv_error(self, timeout_s: float) -> Msg:
-        """The next non-heartbeat message, which must be ERROR."""
-        msg = self.recv_raw(timeout_s)
-        assert msg.type == "ERROR", f"expected ERROR, got {msg.type} {msg.fields}"
-        return msg
-
-    def recv_raw(self, timeout_s: float) -> Msg:
-        """Next non-heartbeat message, decoded without sequence or state checks."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            left = deadline - time.monotonic()
-            assert left > 0, f"no message from the worker within {timeout_s:g} s"
-            frames = self.chan.recv_frames(left)
-            assert frames is not None, f"no message from the worker within {timeout_s:g} s"
-            msg = decode(frames, 1 << 31)
-            self.chan.recv_seq = msg.seq + 1
-            if msg.type != "HEARTBEAT":
-                return msg
-
-    def go_silent(self) -> None:
-        """Stop all traffic from our side (no heartbeats), keeping the connection open."""
-        self.chan.heartbeats_enabled = False
-        self.chan._hb_stop.set()
 
     def close(self) -> None:
         if self.chan is not None:
@@ -226,8 +237,10 @@ def reference_forces(fluid: Mapping, x, v, segments) -> tuple[np.ndarray, np.nda
 # --------------------------------------------------------------------------------------------
 
 
-class FakeWorker:
+class FakeWorker(_RawPeer):
     """A DEALER speaking to the server under test; raw or via the normal helpers."""
+
+    peer = "server"
 
     def __init__(self, endpoint: str, heartbeat_ms: int = 200, timeout_ms: int = 5000,
                  max_message_bytes: int = 1 << 30):
@@ -288,28 +301,8 @@ class FakeWorker:
         fields = {"step": step_msg["step"], "t": step_msg["t"]}
         self.chan.send("FORCES", fields, self.forces_arrays(step_msg, f), re=step_msg.seq)
 
-    def send_raw(self, frames: list) -> None:
-        self.chan.send_frames(frames)
-        h = peek_header(frames)
-        if h is not None and h.get("seq") == self.chan.send_seq:
-            self.chan.send_seq += 1
-
-    def recv_error(self, timeout_s: float) -> Msg:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            left = deadline - time.monotonic()
-            assert left > 0, f"no ERROR from the server within {timeout_s:g} s"
-            frames = self.chan.recv_frames(left)
-            assert frames is not None, f"no ERROR from the server within {timeout_s:g} s"
-            msg = decode(frames, 1 << 31)
-            self.chan.recv_seq = msg.seq + 1
-            if msg.type == "ERROR":
-                return msg
-            assert msg.type in ("HEARTBEAT", "BYE"), f"expected ERROR, got {msg.type}"
-
-    def go_silent(self) -> None:
-        self.chan.heartbeats_enabled = False
-        self.chan._hb_stop.set()
+    def recv_error(self, timeout_s: float, skip=("HEARTBEAT", "BYE")) -> Msg:
+        return super().recv_error(timeout_s, skip)
 
     def close(self) -> None:
         self.chan.close()

@@ -100,13 +100,8 @@ def test_hello_with_higher_minor_gets_servers_minor(start_server):
     assert msg["version"][0] == VERSION[0] and msg["version"][1] < 99
 
 
-def test_wrong_major_is_rejected_and_server_keeps_listening(start_server):
-    fw, proc, endpoint = start_server()
-    fw.send_raw(raw(header("HELLO", 0, fw.hello_fields(), version=(VERSION[0] + 1, 0))))
-    msg = fw.recv(TIMEOUT)
-    assert msg.type == "REJECT" and msg["code"] == ErrorCode.VERSION_MISMATCH
-    assert [VERSION[0], VERSION[1]] in msg.get("versions", [[VERSION[0], VERSION[1]]])
-    fw.close()
+def _a_good_worker_completes(endpoint: str, proc: PeerProcess) -> None:
+    """After a refused peer, a conforming worker still gets a whole session."""
     good = FakeWorker(endpoint)
     try:
         setup, step = _to_first_step(good)
@@ -114,6 +109,16 @@ def test_wrong_major_is_rejected_and_server_keeps_listening(start_server):
         assert proc.wait(TIMEOUT) == 0, proc.stderr
     finally:
         good.close()
+
+
+def test_wrong_major_is_rejected_and_server_keeps_listening(start_server):
+    fw, proc, endpoint = start_server()
+    fw.send_raw(raw(header("HELLO", 0, fw.hello_fields(), version=(VERSION[0] + 1, 0))))
+    msg = fw.recv(TIMEOUT)
+    assert msg.type == "REJECT" and msg["code"] == ErrorCode.VERSION_MISMATCH
+    assert [VERSION[0], VERSION[1]] in msg.get("versions", [[VERSION[0], VERSION[1]]])
+    fw.close()
+    _a_good_worker_completes(endpoint, proc)
 
 
 def test_bad_first_message_is_answered_and_server_keeps_listening(start_server):
@@ -122,13 +127,7 @@ def test_bad_first_message_is_answered_and_server_keeps_listening(start_server):
     err = fw.recv_error(TIMEOUT)
     assert err["code"] == ErrorCode.BAD_FRAME
     fw.close()
-    good = FakeWorker(endpoint)
-    try:
-        setup, step = _to_first_step(good)
-        _run_to_bye(good, setup, step)
-        assert proc.wait(TIMEOUT) == 0, proc.stderr
-    finally:
-        good.close()
+    _a_good_worker_completes(endpoint, proc)
 
 
 def test_second_worker_is_rejected_busy(start_server):
