@@ -67,6 +67,10 @@ class Body:
     ndof: int = 0
     name: str = ""
     offset: int = -1  # first global coordinate, set by System.assemble
+    #: flexible bodies (many coordinates) set this and also provide
+    #: ``point_jacobian_sparse(q, s)`` and ``point_velocity_jacobian_q_sparse(q, v, s)``
+    #: ((2n x ndof) CSR, rows x0, y0, x1, ...); System's surface paths then stay sparse
+    sparse_kinematics: bool = False
 
     def mass_matrix(self) -> np.ndarray | sp.spmatrix:
         raise NotImplementedError
@@ -473,6 +477,8 @@ class Load(ForceElement):
             return []
         F = np.array([f(t) for f in self.force])
         H = self.m.body.point_hessian(qs[0], self.m.local, F)
+        if sp.issparse(H):
+            return [(0, 0, -H, sp.csr_matrix(H.shape))]
         return [(0, 0, -H, np.zeros_like(H))]
 
 
@@ -713,6 +719,12 @@ class System:
         """d (surface node positions, flattened 2N) / d q."""
         rows, cols, vals = [], [], []
         for s in self.surfaces:
+            if getattr(s.body, "sparse_kinematics", False):  # flexible bodies
+                Js = s.body.point_jacobian_sparse(q[self._sl(s.body)], s.points).tocoo()
+                rows.append(2 * s.node_offset + Js.row.astype(np.int64))
+                cols.append(s.body.offset + Js.col.astype(np.int64))
+                vals.append(Js.data)
+                continue
             J = s.body.point_jacobian(q[self._sl(s.body)], s.points)  # (n, 2, ndof)
             n, _, nd = J.shape
             r = (2 * (s.node_offset + np.arange(n)))[:, None, None] + np.arange(2)[None, :, None]
@@ -752,8 +764,12 @@ class System:
         Q = np.zeros(self.n_q)
         for s in self.surfaces:
             sl = self._sl(s.body)
+            fs = f[s.node_offset:s.node_offset + s.n_nodes]
+            if getattr(s.body, "sparse_kinematics", False):
+                Q[sl] += s.body.point_jacobian_sparse(q[sl], s.points).T @ fs.reshape(-1)
+                continue
             J = s.body.point_jacobian(q[sl], s.points)
-            Q[sl] += np.einsum("nij,ni->j", J, f[s.node_offset:s.node_offset + s.n_nodes])
+            Q[sl] += np.einsum("nij,ni->j", J, fs)
         return Q
 
     def fluid_tangents(self, q, v):
@@ -783,6 +799,12 @@ class System:
         rows, cols, vals = [], [], []
         for s in self.surfaces:
             sl = self._sl(s.body)
+            if getattr(s.body, "sparse_kinematics", False):
+                Jvs = s.body.point_velocity_jacobian_q_sparse(q[sl], v[sl], s.points).tocoo()
+                rows.append(2 * s.node_offset + Jvs.row.astype(np.int64))
+                cols.append(s.body.offset + Jvs.col.astype(np.int64))
+                vals.append(Jvs.data)
+                continue
             Jv = s.body.point_velocity_jacobian_q(q[sl], v[sl], s.points)
             n, _, nd = Jv.shape
             r = (2 * (s.node_offset + np.arange(n)))[:, None, None] + np.arange(2)[None, :, None]
@@ -814,6 +836,13 @@ def _blocks_matrix(rows, cols, blk, n_nodes: int) -> sp.csr_matrix:
 
 
 def _add_block(rows, cols, vals, r0, c0, blk) -> None:
+    if sp.issparse(blk):  # flexible bodies return sparse tangents
+        b = blk.tocoo()
+        if b.nnz:
+            rows.append(r0 + b.row.astype(np.int64))
+            cols.append(c0 + b.col.astype(np.int64))
+            vals.append(b.data)
+        return
     blk = np.asarray(blk)
     if blk.size == 0:
         return

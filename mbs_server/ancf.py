@@ -1,0 +1,494 @@
+"""Planar ANCF beam (cable) element: Gerstmayr & Irschik (2008), as in HOTINT and Exudyn.
+
+Gerstmayr, J. and Irschik, H. (2008), "On the correct representation of bending and axial
+deformation in the absolute nodal coordinate formulation with an elastic line approach",
+Journal of Sound and Vibration 318, 461-487. Exudyn's ``ANCFCable2D`` is the same element.
+
+Coordinates
+    Each node carries its position r and slope r' = dr/dx (x the reference arc length):
+    (r_x, r_y, r'_x, r'_y), so an element has 8 coordinates and neighbouring elements share
+    their common node; a beam of n elements has 4 (n + 1) coordinates. SI: m and -.
+Interpolation (cubic Hermite, xi = x / L_e in [0, 1])
+    r(x) = S1 r_1 + S2 r'_1 + S3 r_2 + S4 r'_2,
+    S1 = 1 - 3 xi^2 + 2 xi^3, S2 = L_e (xi - 2 xi^2 + xi^3), S3 = 3 xi^2 - 2 xi^3,
+    S4 = L_e (xi^3 - xi^2).
+Strains (the elastic line)
+    axial    eps   = |r'| - 1
+    bending  kappa = (r' x r'') / |r'|^2  = d(slope angle)/dx, per reference length
+Strain energy and forces
+    U = 1/2 int_0^L (EA eps^2 + EI kappa^2) dx, N = EA eps, M = EI kappa;
+    Q_int = -dU/dq, K = d^2U/dq^2 (analytic, see :func:`_element_loop`).
+    This is Reissner's extensible elastica without shear strain: tests/test_ancf.py checks
+    the element against that boundary value problem solved with scipy.
+Integration (Gauss-Legendre per element)
+    ``integration="full"``: 5 points for the axial term (exact to degree 9), 3 for bending
+    (degree 5); ``"reduced"``: 3 and 2 (degree 5 and 3), Exudyn's
+    ``useReducedOrderIntegration``. Mass: 4 points (exact: S^T S is of degree 6).
+Mass
+    constant and consistent, M = rho A int S^T S dx (no rotary inertia, as Euler-Bernoulli).
+Units
+    E Pa, A m^2, I m^4, rho kg/m^3. In a 2D FSI case all forces are per unit depth: give A
+    and I per unit depth (a strip of thickness h: A = h m^2/m, I = h^3/12 m^4/m), so that
+    EA is in N/m and the fluid's N/m forces balance it.
+Material points
+    s = (x, y): x in [0, L] along the reference centre line, y across it (towards the left
+    of the beam's direction). Position p = r(x) + y n(x), n = e_z x r'/|r'| the unit normal:
+    the faces at y = +-h/2 are exact for any deformation (unstretched in thickness).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import scipy.sparse as sp
+from numba import njit
+
+from .fem import Assembly, LinearConstraint, gauss_01
+from .model import Body
+
+INTEGRATION = {"full": (5, 3), "reduced": (3, 2)}  # (axial points, bending points)
+
+
+@njit(cache=True)
+def _shapes(xi, L, S, dS, ddS):
+    """Hermite shape functions and their x-derivatives at xi in [0, 1] (L: element length)."""
+    x2, x3 = xi * xi, xi * xi * xi
+    S[0] = 1.0 - 3.0 * x2 + 2.0 * x3
+    S[1] = L * (xi - 2.0 * x2 + x3)
+    S[2] = 3.0 * x2 - 2.0 * x3
+    S[3] = L * (x3 - x2)
+    dS[0] = (-6.0 * xi + 6.0 * x2) / L
+    dS[1] = 1.0 - 4.0 * xi + 3.0 * x2
+    dS[2] = (6.0 * xi - 6.0 * x2) / L
+    dS[3] = 3.0 * x2 - 2.0 * xi
+    ddS[0] = (-6.0 + 12.0 * xi) / (L * L)
+    ddS[1] = (-4.0 + 6.0 * xi) / L
+    ddS[2] = (6.0 - 12.0 * xi) / (L * L)
+    ddS[3] = (6.0 * xi - 2.0) / L
+
+
+@njit(cache=True)
+def _element_loop(q, Le, EA, EI, kappa0, xa, wa, xb, wb, want_k, fe, ke):
+    """Elastic forces dU/dq (fe, (nel, 8)), tangents d2U/dq2 (ke, (nel, 8, 8)) when
+    ``want_k``, and the strain energy (returned). Element e uses q[4e : 4e + 8].
+
+    Axial:   dU = EA eps d(eps),  d(eps)/dq_k = S'_k e  (e = r'/|r'|),
+             d2(eps)/dq_k dq_l = S'_k S'_l (I - e e^T) / |r'|.
+    Bending: kappa = c / g with c = r'^T E r'' (E = [[0, 1], [-1, 0]]), g = r'.r';
+             dc/dq_k = S'_k E r'' + S''_k E^T r', dg/dq_k = 2 S'_k r',
+             d2c/dq_k dq_l = S'_k S''_l E + S''_k S'_l E^T, d2g = 2 S'_k S'_l I,
+             d2kappa = d2c/g - (dc dg^T + dg dc^T)/g^2 + 2 c dg dg^T/g^3 - c d2g/g^2.
+    """
+    nel = len(Le)
+    S = np.empty(4)
+    dS = np.empty(4)
+    ddS = np.empty(4)
+    gv = np.empty(8)
+    dc = np.empty(8)
+    dg = np.empty(8)
+    dk = np.empty(8)
+    energy = 0.0
+    for e in range(nel):
+        L = Le[e]
+        o = 4 * e
+        for i in range(8):
+            fe[e, i] = 0.0
+        if want_k:
+            for i in range(8):
+                for j in range(8):
+                    ke[e, i, j] = 0.0
+        # ---- axial
+        for g in range(len(xa)):
+            _shapes(xa[g], L, S, dS, ddS)
+            rx = 0.0
+            ry = 0.0
+            for k in range(4):
+                rx += dS[k] * q[o + 2 * k]
+                ry += dS[k] * q[o + 2 * k + 1]
+            nr = np.sqrt(rx * rx + ry * ry)
+            ex = rx / nr
+            ey = ry / nr
+            eps = nr - 1.0
+            w = wa[g] * L * EA
+            energy += 0.5 * w * eps * eps
+            for k in range(4):
+                gv[2 * k] = dS[k] * ex
+                gv[2 * k + 1] = dS[k] * ey
+            for i in range(8):
+                fe[e, i] += w * eps * gv[i]
+            if want_k:
+                pxx = (1.0 - ex * ex) / nr
+                pxy = -ex * ey / nr
+                pyy = (1.0 - ey * ey) / nr
+                for k in range(4):
+                    for m in range(4):
+                        s = w * eps * dS[k] * dS[m]
+                        ke[e, 2 * k, 2 * m] += s * pxx
+                        ke[e, 2 * k, 2 * m + 1] += s * pxy
+                        ke[e, 2 * k + 1, 2 * m] += s * pxy
+                        ke[e, 2 * k + 1, 2 * m + 1] += s * pyy
+                for i in range(8):
+                    for j in range(8):
+                        ke[e, i, j] += w * gv[i] * gv[j]
+        # ---- bending
+        for g in range(len(xb)):
+            _shapes(xb[g], L, S, dS, ddS)
+            rx = 0.0
+            ry = 0.0
+            sx = 0.0
+            sy = 0.0
+            for k in range(4):
+                rx += dS[k] * q[o + 2 * k]
+                ry += dS[k] * q[o + 2 * k + 1]
+                sx += ddS[k] * q[o + 2 * k]
+                sy += ddS[k] * q[o + 2 * k + 1]
+            c = rx * sy - ry * sx
+            gg = rx * rx + ry * ry
+            kap = c / gg
+            dkap = kap - kappa0
+            w = wb[g] * L * EI
+            energy += 0.5 * w * dkap * dkap
+            for k in range(4):
+                # E r'' = (sy, -sx), E^T r' = (-ry, rx)
+                dc[2 * k] = dS[k] * sy - ddS[k] * ry
+                dc[2 * k + 1] = -dS[k] * sx + ddS[k] * rx
+                dg[2 * k] = 2.0 * dS[k] * rx
+                dg[2 * k + 1] = 2.0 * dS[k] * ry
+            for i in range(8):
+                dk[i] = dc[i] / gg - c * dg[i] / (gg * gg)
+                fe[e, i] += w * dkap * dk[i]
+            if want_k:
+                a1 = w * dkap / gg
+                a2 = w * dkap / (gg * gg)
+                a3 = 2.0 * w * dkap * c / (gg * gg * gg)
+                a4 = 2.0 * w * dkap * c / (gg * gg)
+                for k in range(4):
+                    for m in range(4):
+                        # d2c block: S'_k S''_m E + S''_k S'_m E^T (E^T = -E)
+                        t = dS[k] * ddS[m] - ddS[k] * dS[m]
+                        ke[e, 2 * k, 2 * m + 1] += a1 * t
+                        ke[e, 2 * k + 1, 2 * m] -= a1 * t
+                        d = a4 * dS[k] * dS[m]
+                        ke[e, 2 * k, 2 * m] -= d
+                        ke[e, 2 * k + 1, 2 * m + 1] -= d
+                for i in range(8):
+                    for j in range(8):
+                        ke[e, i, j] += (w * dk[i] * dk[j]
+                                        - a2 * (dc[i] * dg[j] + dg[i] * dc[j])
+                                        + a3 * dg[i] * dg[j])
+    return energy
+
+
+class ANCFBeam2D(Body):
+    """A straight (in its reference configuration) planar ANCF beam of ``elements`` equal
+    elements from ``start`` to ``end``: one body, 4 (elements + 1) coordinates.
+
+    Parameters
+    ----------
+    start, end : reference end points, m
+    elements : number of elements
+    E : Young's modulus, Pa;  A : cross-section area, m^2;  I : second moment of area, m^4
+    density : kg/m^3 (mass per length rho A)
+    integration : "full" or "reduced" (module docstring)
+    velocity : initial uniform velocity (vx, vy), m/s
+    """
+
+    sparse_kinematics = True
+    kind = "ancf_beam"
+
+    def __init__(self, name: str, start: Sequence[float], end: Sequence[float],
+                 elements: int, E: float, A: float, I: float, density: float,  # noqa: E741
+                 integration: str = "full", velocity: Sequence[float] = (0.0, 0.0)):
+        if elements < 1:
+            raise ValueError(f"beam '{name}': needs at least one element")
+        for key, val in (("E", E), ("A", A), ("I", I), ("density", density)):
+            if not val > 0:
+                raise ValueError(f"beam '{name}': {key} must be > 0, got {val}")
+        if integration not in INTEGRATION:
+            raise ValueError(f"beam '{name}': integration must be one of "
+                             f"{', '.join(INTEGRATION)}, got {integration!r}")
+        p0, p1 = np.asarray(start, float), np.asarray(end, float)
+        length = float(np.linalg.norm(p1 - p0))
+        if not length > 0:
+            raise ValueError(f"beam '{name}': start and end coincide")
+        self.name, self.n_el, self.length = name, int(elements), length
+        self.E, self.A, self.I, self.rho = float(E), float(A), float(I), float(density)
+        self.EA, self.EI = self.E * self.A, self.E * self.I
+        self.integration = integration
+        self.t0 = (p1 - p0) / length  # unit direction
+        self.p0 = p0
+        n_nodes = self.n_el + 1
+        self.ndof = 4 * n_nodes
+        self.Le = np.full(self.n_el, length / self.n_el)
+        q0 = np.zeros(self.ndof)
+        for i in range(n_nodes):
+            q0[4 * i:4 * i + 2] = p0 + (i / self.n_el) * (p1 - p0)
+            q0[4 * i + 2:4 * i + 4] = self.t0
+        self.q0 = q0
+        v0 = np.zeros(self.ndof)
+        for i in range(n_nodes):
+            v0[4 * i:4 * i + 2] = velocity
+        self.v0 = v0
+        na, nb = INTEGRATION[integration]
+        self._xa, self._wa = gauss_01(na)
+        self._xb, self._wb = gauss_01(nb)
+        dofs = 4 * np.arange(self.n_el)[:, None] + np.arange(8)[None, :]
+        self.asm = Assembly(dofs, self.ndof)
+        self._fe = np.zeros((self.n_el, 8))
+        self._ke = np.zeros((self.n_el, 8, 8))
+        self._M = self._mass()
+        self._interp_cache: dict = {}
+
+    # -- matrices -----------------------------------------------------------------------------
+    def _mass(self) -> sp.csr_matrix:
+        xg, wg = gauss_01(4)
+        me = np.zeros((self.n_el, 8, 8))
+        S, dS, ddS = np.empty(4), np.empty(4), np.empty(4)
+        for e, L in enumerate(self.Le):
+            for x, w in zip(xg, wg, strict=True):
+                _shapes(x, L, S, dS, ddS)
+                Sm = np.zeros((2, 8))
+                for k in range(4):
+                    Sm[0, 2 * k] = Sm[1, 2 * k + 1] = S[k]
+                me[e] += self.rho * self.A * w * L * (Sm.T @ Sm)
+        return self.asm.matrix(me)
+
+    def mass_matrix(self):
+        return self._M
+
+    def gravity_forces(self, g):
+        # S1 + S3 = 1: a constant field has positions g and slopes 0, and M @ that = int S^T g
+        gq = np.zeros(self.ndof)
+        gq[0::4], gq[1::4] = g[0], g[1]
+        return self._M @ gq
+
+    def strain_energy(self, q) -> float:
+        return _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA,
+                             self.EI, 0.0, self._xa, self._wa, self._xb, self._wb, False,
+                             self._fe, self._ke)
+
+    def internal_forces(self, q, v):
+        _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA, self.EI, 0.0,
+                      self._xa, self._wa, self._xb, self._wb, False, self._fe, self._ke)
+        return -self.asm.vector(self._fe)
+
+    def internal_tangents(self, q, v):
+        _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA, self.EI, 0.0,
+                      self._xa, self._wa, self._xb, self._wb, True, self._fe, self._ke)
+        return self.asm.matrix(self._ke), self.asm.zeros()
+
+    # -- kinematics ---------------------------------------------------------------------------
+    def node_dofs(self, i: int) -> np.ndarray:
+        """Coordinates (r_x, r_y, r'_x, r'_y) of node i (negative i counts from the end)."""
+        i = i % (self.n_el + 1)
+        return 4 * i + np.arange(4)
+
+    def _locate(self, s: np.ndarray):
+        """Element, xi, S, S', and y of material points s (n, 2)."""
+        key = s.tobytes()
+        hit = self._interp_cache.get(key)
+        if hit is not None:
+            return hit
+        x, y = s[:, 0], s[:, 1]
+        if np.any(x < -1e-12 * self.length) or np.any(x > self.length * (1 + 1e-12)):
+            raise ValueError(f"beam '{self.name}': material x outside [0, {self.length}]")
+        Le = self.length / self.n_el
+        e = np.clip((x / Le).astype(np.int64), 0, self.n_el - 1)
+        xi = np.clip(x / Le - e, 0.0, 1.0)
+        Sv = np.empty((len(x), 4))
+        dSv = np.empty((len(x), 4))
+        S, dS, ddS = np.empty(4), np.empty(4), np.empty(4)
+        for i in range(len(x)):
+            _shapes(xi[i], Le, S, dS, ddS)
+            Sv[i], dSv[i] = S, dS
+        cols = (4 * e)[:, None] + np.arange(8)[None, :]  # element coordinates
+        hit = (e, cols, Sv, dSv, y.copy())
+        if len(self._interp_cache) > 64:
+            self._interp_cache.clear()
+        self._interp_cache[key] = hit
+        return hit
+
+    @staticmethod
+    def _pts(s):
+        s = np.asarray(s, float)
+        return (s[None, :], True) if s.ndim == 1 else (s, False)
+
+    def _r_and_slope(self, q, cols, Sv, dSv):
+        qe = q[cols].reshape(len(cols), 4, 2)
+        r = np.einsum("nk,nkd->nd", Sv, qe)
+        t = np.einsum("nk,nkd->nd", dSv, qe)
+        return r, t
+
+    def point(self, q, s):
+        s, one = self._pts(s)
+        _, cols, Sv, dSv, y = self._locate(s)
+        r, t = self._r_and_slope(q, cols, Sv, dSv)
+        if np.any(y != 0):
+            nt = np.linalg.norm(t, axis=1)
+            r = r + y[:, None] * np.stack([-t[:, 1], t[:, 0]], axis=1) / nt[:, None]
+        return r[0] if one else r
+
+    def point_velocity(self, q, v, s):
+        s, one = self._pts(s)
+        _, cols, Sv, dSv, y = self._locate(s)
+        r, _ = self._r_and_slope(v, cols, Sv, dSv)
+        if np.any(y != 0):
+            _, t = self._r_and_slope(q, cols, Sv, dSv)
+            _, td = self._r_and_slope(v, cols, Sv, dSv)
+            dn = self._dn_dt(t)  # (n, 2, 2)
+            r = r + y[:, None] * np.einsum("nij,nj->ni", dn, td)
+        return r[0] if one else r
+
+    @staticmethod
+    def _dn_dt(t):
+        """d n / d t for n = R t / |t| (R the +90 degree rotation): R (I - e e^T) / |t|."""
+        nt = np.linalg.norm(t, axis=1)
+        e = t / nt[:, None]
+        P = np.eye(2)[None] - e[:, :, None] * e[:, None, :]
+        R = np.array([[0.0, -1.0], [1.0, 0.0]])
+        return np.einsum("ij,njk->nik", R, P) / nt[:, None, None]
+
+    @staticmethod
+    def _hess_an(t, a):
+        """Hessian of a . t/|t| w.r.t. t: [3 (a.e) e e^T - (a.e) I - e a^T - a e^T] / |t|^2."""
+        nt = np.linalg.norm(t, axis=1)
+        e = t / nt[:, None]
+        ae = np.sum(a * e, axis=1)
+        H = (3 * ae[:, None, None] * e[:, :, None] * e[:, None, :]
+             - ae[:, None, None] * np.eye(2)[None]
+             - e[:, :, None] * a[:, None, :] - a[:, :, None] * e[:, None, :])
+        return H / (nt**2)[:, None, None]
+
+    def _jac_local(self, q, s):
+        """(n, 2, 8) d p / d q_element and the element columns."""
+        _, cols, Sv, dSv, y = self._locate(s)
+        n = len(s)
+        J = np.zeros((n, 2, 8))
+        J[:, 0, 0::2] = Sv
+        J[:, 1, 1::2] = Sv
+        if np.any(y != 0):
+            _, t = self._r_and_slope(q, cols, Sv, dSv)
+            dn = self._dn_dt(t) * y[:, None, None]  # (n, 2, 2)
+            for d in range(2):
+                J[:, :, d::2] += dn[:, :, d, None] * dSv[:, None, :]
+        return J, cols
+
+    def point_jacobian(self, q, s):
+        s_, one = self._pts(s)
+        Jl, cols = self._jac_local(q, s_)
+        J = np.zeros((len(s_), 2, self.ndof))
+        for i in range(len(s_)):
+            J[i][:, cols[i]] = Jl[i]
+        return J[0] if one else J
+
+    def point_jacobian_sparse(self, q, s) -> sp.csr_matrix:
+        """d p / d q as a (2n x ndof) CSR matrix (rows x0, y0, x1, ...)."""
+        s_, _ = self._pts(s)
+        Jl, cols = self._jac_local(q, s_)
+        n = len(s_)
+        rows = np.broadcast_to((2 * np.arange(n))[:, None, None] + np.arange(2)[None, :, None],
+                               Jl.shape)
+        cc = np.broadcast_to(cols[:, None, :], Jl.shape)
+        return sp.csr_matrix((Jl.ravel(), (rows.ravel(), cc.ravel())),
+                             shape=(2 * n, self.ndof))
+
+    def point_hessian(self, q, s, w):
+        s_, _ = self._pts(s)
+        w = np.atleast_2d(np.asarray(w, float))
+        _, cols, Sv, dSv, y = self._locate(s_)
+        on = y != 0
+        if not np.any(on):
+            return sp.csr_matrix((self.ndof, self.ndof))
+        _, t = self._r_and_slope(q, cols[on], Sv[on], dSv[on])
+        R = np.array([[0.0, -1.0], [1.0, 0.0]])
+        a = (w[on] if len(w) > 1 else np.broadcast_to(w, (int(on.sum()), 2))) @ R  # R^T w
+        H = self._hess_an(t, a) * y[on][:, None, None]  # d2 (w . y n) / dt2
+        # element block: S'_k S'_m H (coordinates ordered x0 y0 x1 y1 ...)
+        blk = np.einsum("nk,nm,nij->nkimj", dSv[on], dSv[on], H).reshape(-1, 8, 8)
+        cc = cols[on]
+        rows = np.broadcast_to(cc[:, :, None], blk.shape)
+        cl = np.broadcast_to(cc[:, None, :], blk.shape)
+        return sp.csr_matrix((blk.ravel(), (rows.ravel(), cl.ravel())),
+                             shape=(self.ndof, self.ndof))
+
+    def point_velocity_jacobian_q(self, q, v, s):
+        s_, one = self._pts(s)
+        _, cols, Sv, dSv, y = self._locate(s_)
+        J = np.zeros((len(s_), 2, self.ndof))
+        on = np.nonzero(y != 0)[0]
+        if len(on):
+            _, t = self._r_and_slope(q, cols[on], Sv[on], dSv[on])
+            _, td = self._r_and_slope(v, cols[on], Sv[on], dSv[on])
+            R = np.array([[0.0, -1.0], [1.0, 0.0]])
+            for comp in range(2):
+                a = np.broadcast_to(R[comp], (len(on), 2))  # n_comp = (R^T e_comp) . e
+                H = self._hess_an(t, a)
+                row = np.einsum("nij,nj->ni", H, td) * y[on][:, None]  # d/dt of (dn_c/dt) td
+                for m, i in enumerate(on):
+                    for d in range(2):
+                        J[i, comp, cols[i][d::2]] += row[m, d] * dSv[i]
+        return J[0] if one else J
+
+    def point_velocity_jacobian_q_sparse(self, q, v, s) -> sp.csr_matrix:
+        s_, _ = self._pts(s)
+        _, _, _, _, y = self._locate(s_)
+        if not np.any(y != 0):
+            return sp.csr_matrix((2 * len(s_), self.ndof))
+        J = self.point_velocity_jacobian_q(q, v, s_)
+        return sp.csr_matrix(J.reshape(2 * len(s_), self.ndof))
+
+    # -- geometry helpers ---------------------------------------------------------------------
+    def centreline_points(self, per_element: int = 4) -> np.ndarray:
+        """Material points (x, 0) along the centre line, ``per_element`` segments each."""
+        x = np.linspace(0.0, self.length, self.n_el * per_element + 1)
+        return np.stack([x, np.zeros_like(x)], axis=1)
+
+    def outline_points(self, thickness: float, per_element: int = 4) -> np.ndarray:
+        """Closed outline of the two faces y = -h/2 (start to end) and y = +h/2 (back),
+        counter-clockwise; the straight end caps are the closing segments."""
+        x = np.linspace(0.0, self.length, self.n_el * per_element + 1)
+        lo = np.stack([x, np.full_like(x, -0.5 * thickness)], axis=1)
+        hi = np.stack([x[::-1], np.full_like(x, 0.5 * thickness)], axis=1)
+        return np.vstack([lo, hi])
+
+    def describe(self) -> dict:
+        """What a results file needs to rebuild the body."""
+        return {"attrs": {"kind": self.kind, "elements": self.n_el, "length": self.length,
+                          "E": self.E, "A": self.A, "I": self.I, "density": self.rho,
+                          "integration": self.integration,
+                          "coordinates": "per node: r_x, r_y (m), r'_x, r'_y (-)"},
+                "arrays": {"reference_q": self.q0}}
+
+    # -- boundary conditions ------------------------------------------------------------------
+    def clamp(self, end: str = "start", name: str | None = None) -> LinearConstraint:
+        """Clamped end: position fixed and the slope held along its initial direction
+        (n0 . r' = 0; its length stays free, so axial strain is not constrained). 3 eq."""
+        i = 0 if end == "start" else -1
+        d = self.node_dofs(i)
+        A = np.zeros((3, self.ndof))
+        A[0, d[0]] = A[1, d[1]] = 1.0
+        n0 = np.array([-self.t0[1], self.t0[0]])
+        A[2, d[2]], A[2, d[3]] = n0
+        return LinearConstraint(self, A, name=name or f"{self.name}:clamp_{end}")
+
+    def pin(self, end: str = "start", name: str | None = None) -> LinearConstraint:
+        """Pinned end: position fixed, slope free. 2 equations."""
+        i = 0 if end == "start" else -1
+        d = self.node_dofs(i)
+        A = np.zeros((2, self.ndof))
+        A[0, d[0]] = A[1, d[1]] = 1.0
+        return LinearConstraint(self, A, name=name or f"{self.name}:pin_{end}")
+
+    def distributed_load(self, f: Sequence[float]) -> np.ndarray:
+        """Consistent generalized force of a dead load f (N/m per reference length)."""
+        fq = np.zeros(self.ndof)
+        fq[0::4], fq[1::4] = f[0], f[1]
+        return self._M @ fq / (self.rho * self.A)
+
+    def tip_load(self, f: Sequence[float], end: str = "end") -> np.ndarray:
+        """Generalized force of a dead point force f (N) at an end of the centre line."""
+        Q = np.zeros(self.ndof)
+        d = self.node_dofs(0 if end == "start" else -1)
+        Q[d[0]], Q[d[1]] = f[0], f[1]
+        return Q
