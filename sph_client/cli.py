@@ -22,7 +22,8 @@ from . import __version__
 #: fluid model name (SETUP ``fluid.model``) -> handler class (or "module:Class", imported
 #: when first used: the SPH solver's numba import is paid only by runs that use it), called
 #: with the output folder
-FLUID_MODELS = {MOCK_MODEL: MockDragWorker, "sph": "sph_client.worker:SPHWorker"}
+FLUID_MODELS = {MOCK_MODEL: MockDragWorker, "sph": "sph_client.worker:SPHWorker",
+                "lbm": "lbm_worker.worker:LBMWorker"}
 
 
 def fluid_model(name: str):

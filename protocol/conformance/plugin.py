@@ -29,14 +29,17 @@ from pathlib import Path
 import pytest
 
 _SPH_FLUID = Path(__file__).resolve().parents[2] / "sph_client" / "cases" / "conformance.yaml"
+_LBM_FLUID = Path(__file__).resolve().parents[2] / "lbm_worker" / "cases" / "conformance.yaml"
 DEFAULT_WORKERS = {
     "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}",
     "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
     "sph-worker-sph-fluid": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}/sph",
+    "lbm-worker-lbm-fluid": "{python} -m lbm_worker --connect {endpoint} --outdir {tmpdir}/lbm",
 }
 #: SETUP fluid file for a default worker target (the others get --worker-fluid, or the mock
 #: drag fluid)
-DEFAULT_FLUIDS = {DEFAULT_WORKERS["sph-worker-sph-fluid"]: _SPH_FLUID}
+DEFAULT_FLUIDS = {DEFAULT_WORKERS["sph-worker-sph-fluid"]: _SPH_FLUID,
+                  DEFAULT_WORKERS["lbm-worker-lbm-fluid"]: _LBM_FLUID}
 _MBS_CASE = Path(__file__).resolve().parents[2] / "mbs_server" / "cases" / "conformance.yaml"
 DEFAULT_SERVERS = {
     "mbs-server": "{python} -m mbs_server run " + shlex.quote(str(_MBS_CASE))
