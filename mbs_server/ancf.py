@@ -101,11 +101,9 @@ def _element_loop(q, Le, EA, EI, kappa0, xa, wa, xb, wb, want_k, fe, ke):
         # ---- axial
         for g in range(len(xa)):
             _shapes(xa[g], L, S, dS, ddS)
-            rx = 0.0
-            ry = 0.0
-            for k in range(4):
-                rx += dS[k] * q[o + 2 * k]
-                ry += dS[k] * q[o + 2 * k + 1]
+            # S'_1 = -S'_3: the positions enter as r_1 - r_2 (no roundoff growth with |r|)
+            rx = dS[0] * (q[o] - q[o + 4]) + dS[1] * q[o + 2] + dS[3] * q[o + 6]
+            ry = dS[0] * (q[o + 1] - q[o + 5]) + dS[1] * q[o + 3] + dS[3] * q[o + 7]
             nr = np.sqrt(rx * rx + ry * ry)
             ex = rx / nr
             ey = ry / nr
@@ -134,15 +132,10 @@ def _element_loop(q, Le, EA, EI, kappa0, xa, wa, xb, wb, want_k, fe, ke):
         # ---- bending
         for g in range(len(xb)):
             _shapes(xb[g], L, S, dS, ddS)
-            rx = 0.0
-            ry = 0.0
-            sx = 0.0
-            sy = 0.0
-            for k in range(4):
-                rx += dS[k] * q[o + 2 * k]
-                ry += dS[k] * q[o + 2 * k + 1]
-                sx += ddS[k] * q[o + 2 * k]
-                sy += ddS[k] * q[o + 2 * k + 1]
+            rx = dS[0] * (q[o] - q[o + 4]) + dS[1] * q[o + 2] + dS[3] * q[o + 6]
+            ry = dS[0] * (q[o + 1] - q[o + 5]) + dS[1] * q[o + 3] + dS[3] * q[o + 7]
+            sx = ddS[0] * (q[o] - q[o + 4]) + ddS[1] * q[o + 2] + ddS[3] * q[o + 6]
+            sy = ddS[0] * (q[o + 1] - q[o + 5]) + ddS[1] * q[o + 3] + ddS[3] * q[o + 7]
             c = rx * sy - ry * sx
             gg = rx * rx + ry * ry
             kap = c / gg

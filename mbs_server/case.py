@@ -12,6 +12,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import mesh
+from .ancf import ANCFBeam2D
+from .fem import GeneralizedLoad
 from .model import (
     CoordinateConstraint,
     Load,
@@ -25,6 +28,7 @@ from .model import (
     TimeFunction,
     circle_points,
 )
+from .plane_stress import PlaneStress2D
 from .schema import CaseError, Key, ListOf, Map, OneOf, to_markdown, validate
 
 COORDS = ("x", "y", "theta")
@@ -38,6 +42,38 @@ _surface = OneOf({
         "points": Key("points", "node coordinates in the body frame", "m"),
         "closed": Key("bool", "join the last node to the first", default=True),
     }, "Nodes given explicitly, in the body frame (relative to the centre of mass)."),
+})
+
+BEAM_ENDS = ("free", "clamped", "pinned")
+
+_beam_surface = OneOf({
+    "centreline": Map({
+        "per_element": Key("int", "surface segments per element", default=4, minimum=1),
+    }, "An open polyline on the centre line (the fluid sees a line; its force-field range "
+       "gives it a thickness of about the interaction radius)."),
+    "faces": Map({
+        "thickness": Key("float", "distance h between the two faces (at y = +-h/2)", "m",
+                         minimum=0, exclusive=True),
+        "per_element": Key("int", "segments per element on each face", default=4, minimum=1),
+    }, "A closed outline: both faces, counter-clockwise, with straight end caps."),
+})
+
+_mesh = OneOf({
+    "disc": Map({
+        "centre": Key("vector", "centre of the disc", "m"),
+        "radius": Key("float", "radius", "m", minimum=0, exclusive=True),
+        "divisions": Key("int", "elements per side of the O-grid's inner square (3 n^2 "
+                         "elements; 8 n boundary nodes with q9, 4 n with q4)", default=4,
+                         minimum=1),
+        "layers": Key("int", "radial element layers outside the square (default n/2)",
+                      default=None, minimum=1),
+    }, "An O-grid disc: a central square and four mapped blocks out to the circle."),
+    "rectangle": Map({
+        "origin": Key("vector", "lower-left corner", "m"),
+        "size": Key("vector", "[Lx, Ly]", "m"),
+        "nx": Key("int", "elements along x", minimum=1),
+        "ny": Key("int", "elements along y", minimum=1),
+    }, "A structured rectangle; edges named left, right, bottom, top."),
 })
 
 _body = OneOf({
@@ -59,7 +95,60 @@ _body = OneOf({
         "surface": Key(_surface, "FSI surface of the body (none: no fluid forces)",
                        default=None),
     }, "A planar rigid body with coordinates (x, y, theta) of its centre of mass."),
+    "ancf_beam": Map({
+        "name": Key("str", "unique body name"),
+        "start": Key("vector", "reference position of the first end", "m"),
+        "end": Key("vector", "reference position of the second end (straight reference "
+                   "line)", "m"),
+        "elements": Key("int", "number of ANCF elements", default=8, minimum=1),
+        "E": Key("float", "Young's modulus", "Pa", minimum=0, exclusive=True),
+        "A": Key("float", "cross-section area (2D FSI: per unit depth, = thickness h)", "m^2",
+                 minimum=0, exclusive=True),
+        "I": Key("float", "second moment of area (2D FSI: per unit depth, = h^3/12)", "m^4",
+                 minimum=0, exclusive=True),
+        "density": Key("float", "density (mass per length rho A)", "kg/m^3", minimum=0,
+                       exclusive=True),
+        "integration": Key("str", "Gauss points: full = 5 axial / 3 bending, reduced = 3 / 2",
+                           default="full", choices=("full", "reduced")),
+        "velocity": Key("vector", "initial uniform velocity", "m/s", default=[0.0, 0.0]),
+        "boundary": Key(Map({
+            "start": Key("str", "condition at the first end", default="free",
+                         choices=BEAM_ENDS),
+            "end": Key("str", "condition at the second end", default="free",
+                       choices=BEAM_ENDS),
+        }, "clamped: position and slope direction held (3 equations); pinned: position held "
+           "(2 equations); free."), "end conditions", default={}),
+        "tip_load": Key("vector", "dead force at the second end (2D: per unit depth)",
+                        "N or N/m", default=[0.0, 0.0]),
+        "distributed_load": Key("vector", "dead load per reference length (2D: per depth)",
+                                "N/m or N/m^2", default=[0.0, 0.0]),
+        "surface": Key(_beam_surface, "FSI surface of the beam (none: no fluid forces)",
+                       default=None),
+    }, "A flexible 2D ANCF beam (Gerstmayr & Irschik 2008; docs/flexible.md): 4 coordinates "
+       "per node (position and slope), n elements, one body."),
+    "plane_stress": Map({
+        "name": Key("str", "unique body name"),
+        "mesh": Key(_mesh, "the reference configuration"),
+        "element": Key("str", "quadrilateral: q4 (bilinear) or q9 (biquadratic, no shear "
+                       "locking)", default="q9", choices=("q4", "q9")),
+        "E": Key("float", "Young's modulus", "Pa", minimum=0, exclusive=True),
+        "nu": Key("float", "Poisson's ratio (< 0.5)", minimum=-1, exclusive=True,
+                  maximum=0.4999),
+        "thickness": Key("float", "thickness (2D FSI: 1 m, per unit depth)", "m", default=1.0,
+                         minimum=0, exclusive=True),
+        "density": Key("float", "density", "kg/m^3", minimum=0, exclusive=True),
+        "velocity": Key("vector", "initial velocity of the centroid", "m/s",
+                        default=[0.0, 0.0]),
+        "omega": Key("float", "initial rigid angular velocity about the centroid (+z)",
+                     "rad/s", default=0.0),
+        "clamped": Key(ListOf("str"), "rectangle edges held at their reference positions "
+                       "(left, right, bottom, top)", default=[]),
+        "surface": Key("bool", "FSI surface on the outer boundary nodes (counter-clockwise)",
+                       default=True),
+    }, "A plane-stress continuum body (the paper's 'linear plate'): total Lagrangian, Saint "
+       "Venant-Kirchhoff, coordinates = current node positions (docs/flexible.md)."),
 })
+FLEXIBLE = ("ancf_beam", "plane_stress")
 
 _motion = Map({
     "value": Key("float", "value at t = 0 (default: the initial coordinate)", "m or rad",
@@ -200,7 +289,31 @@ def _cross_check(case: dict) -> None:
                 if key in c and c[key] != "ground" and c[key] not in names:
                     raise CaseError(f"{kind}[{i}].{key}: {c[key]!r} is not a body (bodies: "
                                     f"{', '.join(names)}; or 'ground')")
+    flexible = {b["name"] for b in case["bodies"] if b["type"] in FLEXIBLE}
+    allowed = {"constraints": ("fixed",), "forces": ("spring",)}
+    for kind in ("constraints", "forces"):
+        for i, c in enumerate(case[kind]):
+            for key in ("body", "other"):
+                if c.get(key) in flexible and c["type"] not in allowed[kind]:
+                    raise CaseError(
+                        f"{kind}[{i}].type: {c['type']!r} is not supported on the flexible body "
+                        f"{c[key]!r} (allowed: {', '.join(allowed[kind])}; use the body's "
+                        "boundary, tip_load and distributed_load keys)")
     for i, b in enumerate(case["bodies"]):
+        if b["type"] == "plane_stress":
+            if b["mesh"]["type"] != "rectangle" and b["clamped"]:
+                raise CaseError(f"bodies[{i}].clamped: only a rectangle mesh has named edges")
+            for e in b["clamped"]:
+                if e not in ("left", "right", "bottom", "top"):
+                    raise CaseError(f"bodies[{i}].clamped: {e!r} is not allowed: one of left, "
+                                    "right, bottom, top")
+            if b["mesh"]["type"] == "rectangle" and min(b["mesh"]["size"]) <= 0:
+                raise CaseError(f"bodies[{i}].mesh.size: {b['mesh']['size']} is not allowed: "
+                                "both > 0, in m")
+        if b["type"] == "ancf_beam" and b["start"] == b["end"]:
+            raise CaseError(f"bodies[{i}].end: equals start (the beam needs a length)")
+        if b["type"] in FLEXIBLE:
+            continue
         surf = b["surface"]
         for q in ("mass", "inertia"):
             if b[q] is None and not (b["density"] and surf and surf["type"] == "circle"):
@@ -215,6 +328,9 @@ def build_system(case: dict) -> System:
     s = System(gravity=case["gravity"])
     bodies = {}
     for b in case["bodies"]:
+        if b["type"] in FLEXIBLE:
+            bodies[b["name"]] = _flexible_body(s, b)
+            continue
         surf = b["surface"]
         mass, inertia = b["mass"], b["inertia"]
         if surf and surf["type"] == "circle" and b["density"]:
@@ -276,6 +392,47 @@ def build_system(case: dict) -> System:
                        TimeFunction(f["torque"]), name=name))
     s.assemble()
     return s
+
+
+def _flexible_body(s: System, b: dict):
+    """Add an ANCF beam or a plane-stress body, with its end conditions, loads and surface."""
+    name = b["name"]
+    if b["type"] == "ancf_beam":
+        body = s.add(ANCFBeam2D(name, b["start"], b["end"], b["elements"], b["E"], b["A"],
+                                b["I"], b["density"], integration=b["integration"],
+                                velocity=b["velocity"]))
+        for end in ("start", "end"):
+            cond = b["boundary"][end]
+            if cond == "clamped":
+                s.add(body.clamp(end, name=f"{name}:clamped_{end}"))
+            elif cond == "pinned":
+                s.add(body.pin(end, name=f"{name}:pinned_{end}"))
+        if any(b["tip_load"]):
+            s.add(GeneralizedLoad(body, body.tip_load(b["tip_load"]), name=f"{name}:tip_load"))
+        if any(b["distributed_load"]):
+            s.add(GeneralizedLoad(body, body.distributed_load(b["distributed_load"]),
+                                  name=f"{name}:distributed_load"))
+        surf = b["surface"]
+        if surf:
+            if surf["type"] == "centreline":
+                s.add(Surface(name, body, body.centreline_points(surf["per_element"]),
+                              closed=False))
+            else:
+                s.add(Surface(name, body, body.outline_points(surf["thickness"],
+                                                              surf["per_element"])))
+        return body
+    m = b["mesh"]
+    if m["type"] == "disc":
+        mh = mesh.disc(m["centre"], m["radius"], m["divisions"], m["layers"], b["element"])
+    else:
+        mh = mesh.rectangle(m["origin"], m["size"], m["nx"], m["ny"], b["element"])
+    body = s.add(PlaneStress2D(name, mh, b["E"], b["nu"], b["density"], b["thickness"],
+                               velocity=b["velocity"], omega=b["omega"]))
+    for e in b["clamped"]:
+        s.add(body.fix_nodes(mh.sets[e], name=f"{name}:clamped_{e}"))
+    if b["surface"]:
+        s.add(Surface(name, body, body.boundary_points()))
+    return body
 
 
 def output_path(case: dict, override: str | None = None) -> Path:

@@ -9,7 +9,14 @@ Layout (all SI; 2D forces per unit depth)::
     /bodies/<name>/q       (n, ndof) coordinates (rigid: x m, y m, theta rad)
     /bodies/<name>/v       (n, ndof) velocities (m/s, rad/s)
     /bodies/<name>/fsi_force   (n, 2) N/m, fluid force on the body
-    /bodies/<name>/fsi_torque  (n,) N m/m, about the centre of mass (+z)
+    /bodies/<name>/fsi_torque  (n,) N m/m, about the centre of mass (+z; NaN for flexible
+                               bodies)
+    flexible bodies (docs/flexible.md) also carry, written once at the start:
+    /bodies/<name>         attrs: kind (ancf_beam | plane_stress), material and element data
+    /bodies/<name>/reference_nodes, elements   plane stress: reference mesh (m; node indices)
+    /bodies/<name>/reference_q                 ANCF beam: reference coordinates
+    (their q are the nodal coordinates: mbs_server.measures rebuilds the body from these
+    and computes centre, rotation and shape measures)
     /constraints/<name>/reaction  (n, neq) Lagrange multipliers (N/m or N m/m)
     /timing/mbs_s, /timing/wait_s, /timing/worker_fluid_s, /timing/worker_fsi_s   (n,) s
     /fluid/snapshot_index, snapshot_step, snapshot_time (s), snapshot_file (paths on the
@@ -86,6 +93,16 @@ class ResultsWriter:
             self._add(g, "v", (b.ndof,), unit="m/s; rad/s")
             self._add(g, "fsi_force", (2,), unit="N/m")
             self._add(g, "fsi_torque", (), unit="N m/m")
+            if hasattr(b, "describe"):  # flexible bodies: what rebuilds them
+                d = b.describe()
+                for k, v in d["attrs"].items():
+                    g.attrs[k] = v
+                for k, v in d["arrays"].items():
+                    g.create_dataset(k, data=np.asarray(v))
+                unit = d["attrs"].get("coordinates")
+                if unit:
+                    self.series[f"bodies/{b.name}/q"].ds.attrs["unit"] = unit
+                    self.series[f"bodies/{b.name}/v"].ds.attrs["unit"] = "d/dt of q"
         cg = self.f.create_group("constraints")
         for c in system.constraints:
             self._add(cg.create_group(c.name.replace("/", "_")), "reaction", (c.neq,),

@@ -88,16 +88,21 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
                 for j in range(2 * nen):
                     ke[e, i, j] = 0.0
         for g in range(ng):
+            # F from differences to the element's first node (sum_a grad N_a = 0): no roundoff
+            # amplification by |x| / h for a small body far from the origin
             F00 = 0.0
             F01 = 0.0
             F10 = 0.0
             F11 = 0.0
-            for a in range(nen):
+            n0 = conn[e, 0]
+            for a in range(1, nen):
                 n = conn[e, a]
-                F00 += x[n, 0] * dN[e, g, a, 0]
-                F01 += x[n, 0] * dN[e, g, a, 1]
-                F10 += x[n, 1] * dN[e, g, a, 0]
-                F11 += x[n, 1] * dN[e, g, a, 1]
+                dx0 = x[n, 0] - x[n0, 0]
+                dx1 = x[n, 1] - x[n0, 1]
+                F00 += dx0 * dN[e, g, a, 0]
+                F01 += dx0 * dN[e, g, a, 1]
+                F10 += dx1 * dN[e, g, a, 0]
+                F11 += dx1 * dN[e, g, a, 1]
             E00 = 0.5 * (F00 * F00 + F10 * F10 - 1.0)
             E11 = 0.5 * (F01 * F01 + F11 * F11 - 1.0)
             G01 = F00 * F01 + F10 * F11  # 2 E01
@@ -300,8 +305,14 @@ class PlaneStress2D(Body):
         return x[0] if one else x
 
     def point_jacobian_sparse(self, q, s) -> sp.csr_matrix:
+        """Constant (linear kinematics): cached per point set."""
         s, _ = self._pts(s)
-        return sp.kron(self._locate(s), sp.identity(2), format="csr")
+        key = ("J", s.tobytes())
+        J = self._interp_cache.get(key)
+        if J is None:
+            J = sp.kron(self._locate(s), sp.identity(2), format="csr")
+            self._interp_cache[key] = J
+        return J
 
     def point_jacobian(self, q, s):
         s_, one = self._pts(s)
