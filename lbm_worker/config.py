@@ -47,6 +47,10 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                       "(tau - 1/2)); 'linear': B = eps (eq. 12 as printed)"),
     "solid_subsamples": ("-", 0, "0: exact polygon-cell overlap for the solid fraction eps; "
                          "n > 0: n x n sub-sample points per cell"),
+    "even_substeps": ("-", True, "an even number of LB steps per coupling step (an odd SETUP "
+                      "substeps is doubled): the force then does not carry the undamped "
+                      "step-to-step oscillation of the virtual fluid inside a body, which made "
+                      "a free neutrally buoyant body unstable (lbm_worker.worker)"),
     "initial": ("-", {}, "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
                 "(umax, y0, y1)}}"),
     "threads": ("-", None, "numba threads; default: all"),
@@ -83,6 +87,7 @@ class LBMConfig:
     mach_max: float = 0.3
     psc_weighting: str = "nt"
     solid_subsamples: int = 0
+    even_substeps: bool = True
     velocity: dict = field(default_factory=lambda: {"type": "zero"})
     threads: int | None = None
 
@@ -203,6 +208,10 @@ def parse(fluid: Mapping) -> LBMConfig:
     if not (isinstance(ss, int) and not isinstance(ss, bool) and 0 <= ss <= 64):
         _fail("solid_subsamples", ss, "an integer in [0, 64] (0: exact overlap)")
     cfg.solid_subsamples = ss
+    ev = fluid.get("even_substeps", True)
+    if not isinstance(ev, bool):
+        _fail("even_substeps", ev, "true or false")
+    cfg.even_substeps = ev
     _walls(fluid, cfg)
     _initial(fluid, cfg)
     th = fluid.get("threads")
@@ -246,7 +255,7 @@ def _walls(fluid: Mapping, cfg: LBMConfig) -> None:
         p1 = _vec({"p": pts[1]}, "p", unit="m")
         side = None
         for name, (ax, c) in sides.items():
-            if abs(p0[ax] - c) <= tol and abs(p1[ax] - c) <= tol and not cfg.periodic[1 - ax]:
+            if abs(p0[ax] - c) <= tol and abs(p1[ax] - c) <= tol and not cfg.periodic[ax]:
                 side = name
         if side is None:
             _fail("walls.points", pts, "a segment on a non-periodic side of the domain box "

@@ -15,9 +15,11 @@ Torczynski (eq. 12) and Holdych's solid operator (eq. 13):
 with the reference density rho0 = 1 in the solid term (the local density there was seen to
 blow up a fast-rotating cell). Guo, Zheng & Shi (2002) forcing, F = rho g:
 u = (m + F / 2) / rho and S_q = (1 - omega / 2) w_q [3 (c_q - u) + 9 (c_q . u) c_q] . F.
-The body force enters a cell with weight (1 - B): the solid's share of it is not exchanged
-with the body, so the force of eq. 14 is the traction on the body. The momentum the solid
-operator takes from the cell is the force on the solid (eq. 14, signed as the force on the
+The body force acts on the fluid share of a cell only: (1 - eps) rho g enters a cell of solid
+fraction eps (see :func:`solid_cells`), so the covered cells' share rho g V is not exchanged
+with the body and the force of eq. 14 is the traction on it (a body at rest in fluid at rest
+feels the buoyancy of the hydrostatic pressure, Archimedes, and nothing else). The momentum
+the solid operator takes from the cell is the force on the solid (eq. 14, signed as the force on the
 body): F_s = -B sum_q Omega^s_q c_q = 2 B (m - rho0 u_s), m = sum_q f_q c_q.
 
 Walls: half-way bounce-back at the non-periodic sides of the box, a population that would
@@ -41,8 +43,9 @@ W0, W1, W2 = 4.0 / 9.0, 1.0 / 9.0, 1.0 / 36.0
 
 
 @njit(inline="always", fastmath=FASTMATH)
-def _bgk(f0, f1, f2, f3, f4, f5, f6, f7, f8, omega, gx, gy):
-    """BGK + Guo forcing of one cell: the post-collision populations and rho, m."""
+def _bgk(f0, f1, f2, f3, f4, f5, f6, f7, f8, omega, gx, gy, sf):
+    """BGK + Guo forcing (acceleration g, source prefactor sf, 1 - omega / 2 for a fluid
+    cell) of one cell: the post-collision populations."""
     rho = f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8
     mx = f1 - f3 + f5 - f6 - f7 + f8
     my = f2 - f4 + f5 + f6 - f7 - f8
@@ -52,7 +55,6 @@ def _bgk(f0, f1, f2, f3, f4, f5, f6, f7, f8, omega, gx, gy):
     fx = rho * gx
     fy = rho * gy
     usq = 1.5 * (ux * ux + uy * uy)
-    sf = 1.0 - 0.5 * omega
     uf = ux * fx + uy * fy
     # rest
     e0 = W0 * rho * (1.0 - usq)
@@ -126,7 +128,7 @@ def _generic_cell(fin, fout, j, i, nx, ny, perx, pery, uw, omega, gx, gy):
              _pull(fin, 5, j, i, nx, ny, perx, pery, uw),
              _pull(fin, 6, j, i, nx, ny, perx, pery, uw),
              _pull(fin, 7, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 8, j, i, nx, ny, perx, pery, uw), omega, gx, gy)
+             _pull(fin, 8, j, i, nx, ny, perx, pery, uw), omega, gx, gy, 1.0 - 0.5 * omega)
     for q in range(9):
         fout[q, j, i] = o[q]
 
@@ -135,6 +137,7 @@ def _generic_cell(fin, fout, j, i, nx, ny, perx, pery, uw, omega, gx, gy):
 def stream_collide(fin, fout, omega, gx, gy, perx, pery, uw):  # pragma: no cover - compiled
     """One fused pull-stream + BGK/Guo collision of every cell, fin -> fout."""
     ny, nx = fin.shape[1], fin.shape[2]
+    sf = 1.0 - 0.5 * omega
     for j in prange(ny):
         if j == 0 or j == ny - 1:
             for i in range(nx):
@@ -164,7 +167,7 @@ def stream_collide(fin, fout, omega, gx, gy, perx, pery, uw):  # pragma: no cove
         for i in range(1, nx - 1):
             o0, o1, o2, o3, o4, o5, o6, o7, o8 = _bgk(
                 g0[i], g1[i - 1], g2[i], g3[i + 1], g4[i], g5[i - 1], g6[i + 1], g7[i + 1],
-                g8[i - 1], omega, gx, gy)
+                g8[i - 1], omega, gx, gy, sf)
             h0[i] = o0
             h1[i] = o1
             h2[i] = o2
@@ -177,12 +180,14 @@ def stream_collide(fin, fout, omega, gx, gy, perx, pery, uw):  # pragma: no cove
 
 
 @njit(fastmath=FASTMATH, cache=True)
-def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, B, us, force):
+def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, eps, B, us, force):
     """Partially saturated cells (eq. 12-13), recomputed from fin and written to fout.
 
-    ``cj``, ``ci``: cell rows and columns; ``B``: weighting; ``us`` (n, 2): solid velocity
-    (lattice units); ``force`` (n, 2) receives the force on the solid from each cell (eq. 14,
-    lattice units: momentum per LB step).
+    ``cj``, ``ci``: cell rows and columns; ``eps``: solid fraction; ``B``: weighting; ``us``
+    (n, 2): solid velocity (lattice units); ``force`` (n, 2) receives the force on the solid
+    from each cell (eq. 14, lattice units: momentum per LB step). The body force of the
+    cell's fluid share, (1 - eps) rho g, enters with the source prefactor 1 / (1 - B) -
+    omega / 2, so that the (1 - B)-weighted fluid collision adds exactly that momentum.
     """
     ny, nx = fin.shape[1], fin.shape[2]
     f = np.empty(9)
@@ -191,8 +196,11 @@ def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, B, us, force):
         i = ci[k]
         for q in range(9):
             f[q] = _pull(fin, q, j, i, nx, ny, perx, pery, uw)
-        o = _bgk(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], omega, gx, gy)
         b = B[k]
+        a = 1.0 - eps[k]
+        sf = 1.0 / (1.0 - b) - 0.5 * omega if b < 1.0 - 1e-12 else 0.0
+        o = _bgk(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], omega, a * gx,
+                 a * gy, sf)
         usx = us[k, 0]
         usy = us[k, 1]
         mx = 0.0

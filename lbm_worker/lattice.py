@@ -8,6 +8,11 @@ from . import kernels
 from .config import LBMConfig
 from .geometry import AffineMap, polygon_cells
 
+#: numba threads when the fluid map does not say: one. A D2Q9 update is memory bound and one
+#: core nearly saturates this machine's memory bandwidth; a second thread added little on a
+#: quiet machine and cost up to 10x on a loaded one (docs/lbm.md, "Threads")
+DEFAULT_THREADS = 1
+
 
 class Lattice:
     """D2Q9 lattice of ``cfg`` stepped with the LB step ``dt`` (s), which may be shorter than
@@ -18,7 +23,10 @@ class Lattice:
     """
 
     def __init__(self, cfg: LBMConfig, dt: float, state: np.ndarray | None = None):
+        from sph_client._numba import set_threads
+
         self.cfg = cfg
+        self.threads = set_threads(cfg.threads or DEFAULT_THREADS)
         self.dt = float(dt)
         self.dx = cfg.dx
         self.nx, self.ny = cfg.nx, cfg.ny
@@ -43,6 +51,7 @@ class Lattice:
         self.cj = np.zeros(0, np.int64)
         self.ci = np.zeros(0, np.int64)
         self.B = np.zeros(0)
+        self.eps = np.zeros(0)
         self.us = np.zeros((0, 2))
         self.force = np.zeros((0, 2))
 
@@ -92,8 +101,10 @@ class Lattice:
         t = self.tau - 0.5
         return eps * t / ((1.0 - eps) + t)
 
-    def set_solids(self, cj, ci, B, us) -> None:
-        """The partially saturated cells: rows, columns, weighting B, solid velocity (m/s)."""
+    def set_solids(self, cj, ci, eps, B, us) -> None:
+        """The partially saturated cells: rows, columns, solid fraction, weighting B, solid
+        velocity (m/s)."""
+        self.eps = np.ascontiguousarray(eps, np.float64)
         self.cj = np.ascontiguousarray(cj, np.int64)
         self.ci = np.ascontiguousarray(ci, np.int64)
         self.B = np.ascontiguousarray(B, np.float64)
@@ -125,8 +136,8 @@ class Lattice:
                                self.pery, self.uw)
         if len(self.cj):
             kernels.solid_cells(self.f, self.f2, self.omega, self.g[0], self.g[1], self.perx,
-                                self.pery, self.uw, self.cj, self.ci, self.B, self.us,
-                                self.force)
+                                self.pery, self.uw, self.cj, self.ci, self.eps, self.B,
+                                self.us, self.force)
         self.f, self.f2 = self.f2, self.f
         self.steps += 1
 

@@ -4,23 +4,35 @@ SETUP builds the lattice from ``fluid`` (the ``lbm`` map of :mod:`lbm_worker.con
 immersed solids from the closed surfaces (``x``, ``segments``, ``node_offsets``,
 ``surfaces``). Open surfaces are refused: on the lattice a wall is a side of the box.
 
-Time steps. The largest LB step ``dt_max`` follows from ``tau`` (or ``fluid.dt``). When SETUP's
-``dt`` is > 0 the coupling step is the server's, split into n equal LB steps (n a multiple of
-SETUP's ``substeps``, large enough that dt / n <= dt_max; tau is lowered to match the
-shorter step); when it is 0 the worker chooses: ``substeps`` LB steps of ``dt_max`` per
-coupling step (READY ``dt`` = substeps * dt_max). Within a coupling step the surface nodes
-move linearly from the previous STEP's state to the new one (SPEC 6.5), LB step k seeing the
-state at t_n + k dt / n.
+Time steps. The largest LB step ``dt_max`` follows from ``tau`` (or ``fluid.dt``). Let k be
+SETUP's ``substeps``, doubled when it is odd (``fluid.even_substeps``, the default: see
+below). When SETUP's ``dt`` is > 0 the coupling step is the server's, split into n equal LB
+steps (n a multiple of k, large enough that dt / n <= dt_max; tau is lowered to match the
+shorter step); when it is 0 the worker chooses k LB steps of ``dt_max`` per coupling step
+(READY ``dt`` = k dt_max).
+
+Why even: in a fully covered cell Holdych's operator (B = 1) sends every population back
+where it came from with the solid's equilibrium added, so the deviation of the virtual fluid
+inside a body from the body's motion flips sign every LB step and is never damped. Its force
+alternates from step to step; a body force averaged over an even number of LB steps does not
+contain it (the average over two steps of the interior cells is exactly minus the change of
+the virtual fluid's momentum, rho0 V dU). Coupled every LB step, a neutrally buoyant free cell
+was unstable even with the linearisation below (the alternating mode is a memory of the
+fluid that no d f / d v can express); coupled every second LB step it is stable.
+
+Within a coupling step the surface nodes move linearly from the previous STEP's state to the
+new one (SPEC 6.5), LB step k seeing the state at t_n + k dt / n.
 
 Forces. Each LB step the solid operator's momentum exchange of every covered cell is the
 force on the solid (eq. 14); the cell forces of a body are lumped onto its nodes by the
 transpose of the affine velocity fit (:mod:`lbm_worker.geometry`), so that the nodal forces'
 resultant and torque about any point equal eq. 14's. FORCES ``f`` is the mean over the
 coupling step's LB steps (SPEC 6.5). The force of a cell is affine in the solid velocity,
-d F_n / d u_s = -2 B_n rho0 dx^2 / dt (per unit depth), so the linearisation ``dfdv`` is exact
-for the step (fluid populations held fixed): (1/n) sum_k (k/n) P_k^T D_k P_k, P_k the affine
-fit of LB step k. This added damping is what keeps a light or neutrally buoyant free body
-stable in the server's implicit step.
+d F_n / d u_s = -2 B_n rho0 dx^2 / dt (per unit depth), so the linearisation ``dfdv`` is
+(1/n) sum_k (k/n) P_k^T D_k P_k (SPEC 6.5), P_k the affine fit of LB step k: each LB step's
+derivative with the populations that step starts from (exact for n = 1; it leaves out how an
+earlier sub-step's change of the populations changes a later one's force). This added damping
+keeps a light or neutrally buoyant free body stable in the server's implicit step.
 """
 
 from __future__ import annotations
@@ -41,11 +53,6 @@ from protocol.schema import ErrorCode
 from . import __version__, config
 
 log = logging.getLogger("lbm_worker.worker")
-
-#: numba threads when the fluid map does not say: one. A D2Q9 update is memory bound and one
-#: core nearly saturates this machine's memory bandwidth; a second thread added little on a
-#: quiet machine and cost 10x on a loaded one (docs/lbm.md, "Threads")
-DEFAULT_THREADS = 1
 
 
 def polygon_order(seg: np.ndarray, lo: int, hi: int, name: str) -> np.ndarray:
@@ -91,12 +98,11 @@ class LBMWorker(WorkerHandler):
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
-        from sph_client._numba import THREADING_LAYER, set_threads
+        from sph_client._numba import THREADING_LAYER
 
         from .lattice import Body, Lattice
 
         cfg = config.parse(msg["fluid"])
-        threads = set_threads(cfg.threads or DEFAULT_THREADS)
         x = np.array(msg["x"], float).reshape(-1, 2)
         v = np.array(msg["v"], float).reshape(-1, 2)
         seg = np.array(msg["segments"], np.int64).reshape(-1, 2)
@@ -117,6 +123,8 @@ class LBMWorker(WorkerHandler):
                                  "polygon needs at least 3", field="surfaces")
             self.bodies.append(Body(name, polygon_order(seg, lo, hi, name)))
         k_sub = int(msg["substeps"])
+        if cfg.even_substeps and k_sub % 2:
+            k_sub *= 2
         dt_c = float(msg["dt"])
         if dt_c > 0:
             per = max(1, math.ceil(dt_c / k_sub / cfg.dt_max * (1.0 - 1e-9)))
@@ -142,7 +150,7 @@ class LBMWorker(WorkerHandler):
         if state is None:
             self.lat.impose_solid_velocity(self._merged[5])
         info = {"model": "lbm", "nx": cfg.nx, "ny": cfg.ny, "tau": self.lat.tau,
-                "lb_dt": dt_lb, "substeps": self.n_sub, "threads": threads,
+                "lb_dt": dt_lb, "substeps": self.n_sub, "threads": self.lat.threads,
                 "threading_layer": THREADING_LAYER, "psc_weighting": cfg.psc_weighting,
                 "bodies": [b.name for b in self.bodies]}
         log.info("lbm: %d x %d cells, tau %.4g, coupling dt %.3g s in %d LB steps", cfg.nx,
@@ -161,12 +169,12 @@ class LBMWorker(WorkerHandler):
             moved |= b.cells is not before
         if moved or self._merged is None:
             self._merged = self._merge()
-        cj, ci, B, owner, phis, _ = self._merged
+        cj, ci, B, owner, phis, eps = self._merged
         us = np.empty((len(cj), 2))
         for k, b in enumerate(self.bodies):
             A = b.map.velocity_coeffs(v[b.nodes])
             us[owner == k] = phis[k] @ A
-        lat.set_solids(cj, ci, B, us)
+        lat.set_solids(cj, ci, eps, B, us)
 
     def _merge(self):
         """One list of immersed cells over all bodies. A cell covered by two bodies (rare:
