@@ -53,7 +53,7 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                       "a free neutrally buoyant body unstable (lbm_worker.worker)"),
     "initial": ("-", {}, "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
                 "(umax, y0, y1)}}"),
-    "threads": ("-", None, "numba threads; default: all"),
+    "threads": ("-", None, "numba threads; default 1 (docs/lbm.md, \"Performance\")"),
 }
 
 #: SPH keys that have no meaning on the lattice
