@@ -91,7 +91,10 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overla
         ctx.exit(2)
     import os
 
+    from .worker import warm_up
+
     os.makedirs(outdir, exist_ok=True)
+    warm_up()  # numba kernels loaded before HELLO: SETUP then answers at once
     ctx.exit(run_worker(LBMOnlyWorker(outdir), connect, prog="lbm-worker",
                         connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
                         timeout_ms=timeout_ms, overlap=overlap))

@@ -338,3 +338,19 @@ class LBMWorker(WorkerHandler):
 
     def close(self) -> None:
         self.lat = None
+
+
+def warm_up() -> None:
+    """Load (or compile) every compiled kernel on a tiny case, so that a later SETUP is quick
+    (``lbm-worker`` does this before it connects: a SETUP slower than the heartbeat interval
+    makes the worker's first reply a HEARTBEAT instead of READY)."""
+    from .validation import circle, setup_message, step_message
+
+    w = LBMWorker(None)
+    fm = {"model": "lbm", "dx": 1e-6, "gravity": [1.0, 0.0], "threads": 1,
+          "domain": {"lo": [0.0, 0.0], "hi": [8e-6, 6e-6], "periodic": [True, False]}}
+    x, v = circle((4e-6, 3e-6), 1.5e-6, 1.0, 0.0, nodes=8)
+    dt = w.setup(setup_message(fm, x, v))["dt"]
+    w.step(step_message(1, dt, dt, x, v, linearization=True))
+    w.lat.fields()
+    w.close()
