@@ -70,16 +70,19 @@ def test_table1_case1_rotating():
     assert np.all(_drift(r) < 5e-4), _drift(r)
 
 
-def test_archimedes_and_no_body_force_share():
+@pytest.mark.parametrize("weighting, tol", [("linear", 1e-5), ("nt", 0.03)])
+def test_archimedes_and_no_body_force_share(weighting, tol):
     """Fluid at rest under gravity -y between walls: the hydrostatic pressure gives a fixed
     cell the buoyancy rho0 g A (Archimedes) and nothing else. The body force acts only on
-    the fluid share (1 - B) of each cell: had the covered cells' share rho g A been part of
-    the force, as with the body force applied everywhere, it would cancel the buoyancy."""
+    the fluid share (1 - eps) of each cell: had the covered cells' share rho g A been part of
+    the force, as with the body force applied everywhere, it would cancel the buoyancy.
+    Exact with B = eps; with the NT weighting (B < eps in partial cells) 2.6 % low at 25
+    cells per width (0.36 % at 50, 0.09 % at 100)."""
     from lbm_worker.validation import circle, setup_message, step_message
     from lbm_worker.worker import LBMWorker
 
     g = 100.0  # m/s^2: hydrostatic density change g b / c_s^2 of 2e-4 in lattice units
-    fm = channel_fluid(25, vbar=0.0, length=50e-6)
+    fm = channel_fluid(25, vbar=0.0, length=50e-6, psc_weighting=weighting)
     fm["gravity"] = [0.0, -g]
     w = LBMWorker(None)
     x, v = circle((25e-6, 25e-6), 4e-6, 0.0, 0.0)
@@ -90,5 +93,5 @@ def test_archimedes_and_no_body_force_share():
         f = w.step(step_message(k, k * dt, dt, x, v))["f"]
     area = 0.5 * 64 * 16e-12 * math.sin(2 * math.pi / 64)  # the 64-gon's area
     fy = f[:, 1].sum()
-    assert fy == pytest.approx(1000.0 * g * area, rel=0.01), fy / (1000.0 * g * area)
+    assert fy == pytest.approx(1000.0 * g * area, rel=tol), fy / (1000.0 * g * area)
     assert abs(f[:, 0].sum()) < 1e-3 * fy

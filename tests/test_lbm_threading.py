@@ -18,16 +18,17 @@ cfg = config.parse({"model": "lbm", "dx": 1e-6, "threads": 2, "gravity": [1.0, 0
 lat = Lattice(cfg, cfg.dt_max)
 for _ in range(20000):
     lat.step()
-print(numba.threading_layer(), _numba.THREADING_LAYER, lat.threads)
+import time
+print(numba.threading_layer(), _numba.THREADING_LAYER, lat.threads, time.time(), flush=True)
 """
 
 
 def test_pinned_layer_and_clean_exit_after_many_parallel_steps():
-    t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
-                       timeout=120)
-    wall = time.perf_counter() - t0
+                       timeout=300)
+    exited = time.time()
     assert r.returncode == 0, r.stderr
-    used, pinned, threads = r.stdout.split()
-    assert used == pinned and used in ("omp", "workqueue")
-    assert wall < 30.0, f"process took {wall:.1f} s (exit hang?)"
+    used, pinned, threads, done = r.stdout.split()
+    assert used == pinned and used in ("omp", "workqueue") and threads == "2"
+    # from the end of the loop to the end of the process: the exit itself
+    assert exited - float(done) < 10.0, f"exit took {exited - float(done):.1f} s (hang?)"
