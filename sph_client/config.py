@@ -43,6 +43,12 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                 "(umax, y0, y1)}, hydrostatic_level: y (m) or null}"),
     "force_field": ("-", {}, "{k (N/m^2), t (N s/m^3), rc (m), rc_visc (m), frac, gauss}: "
                     "any subset; the rest from the default rule"),
+    "solid_model": ("-", "force_field", "boundary of the server's closed surfaces (bodies): "
+                    "'force_field' (the paper's eq. 7-8) or 'dummy' (dummy particles inside, "
+                    "Adami, Hu & Adams 2012); open surfaces and walls keep force fields"),
+    "traction_correction": ("-", True, "add to the server's closed surfaces the viscous "
+                            "traction mu (grad v)^T n that the Morris term does not pass on "
+                            "(sph_client.solids.TractionCorrection); only with 'morris'"),
     "dt": ("s", None, "fluid time step; default: the stable step"),
     "threads": ("-", None, "numba threads; default: all"),
 }
@@ -72,6 +78,8 @@ class FluidConfig:
     p_background: float = 0.0
     viscosity: str = "morris"
     eta_over_h: float = 0.01
+    solid_model: str = "force_field"
+    traction_correction: bool = True
     boxes: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
     exclude: list = field(default_factory=list)
@@ -194,6 +202,14 @@ def parse(fluid: Mapping) -> FluidConfig:
     if "frac" in out and out["frac"] > 1.0:
         _fail("force_field.frac", out["frac"], "a number in (0, 1]")
     cfg.force_field = out
+    sm = fluid.get("solid_model", "force_field")
+    if sm not in ("force_field", "dummy"):
+        _fail("solid_model", sm, "'force_field' or 'dummy'")
+    cfg.solid_model = sm
+    tc = fluid.get("traction_correction", True)
+    if not isinstance(tc, bool):
+        _fail("traction_correction", tc, "true or false")
+    cfg.traction_correction = tc
     cfg.dt = _num(fluid, "dt", positive=True, unit="s")
     th = fluid.get("threads")
     if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):

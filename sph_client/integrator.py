@@ -153,8 +153,10 @@ class Integrator:
     """
 
     def __init__(self, fluid: FluidParams, x, v, rho, m, lo, hi, periodic, dt: float,
-                 walls: Surfaces | None = None, surfaces: Surfaces | None = None):
+                 walls: Surfaces | None = None, surfaces: Surfaces | None = None,
+                 solids=None):
         self.fluid = fluid
+        self.solids = solids  # DummySolids (sph_client.solids) or None
         n = len(x)
         self.n = n
         self.dt = float(dt)
@@ -217,7 +219,13 @@ class Integrator:
         self._fluid_and_walls()
         if self.surfaces is not None:
             self.surfaces.apply(self.x, self.vp, self.cells, self.fw)
+        self._apply_solids()
         _add_wall_accel(self.a, self.fw, self.m)
+
+    def _apply_solids(self) -> None:
+        if self.solids is not None:
+            self.solids.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells, self.fw,
+                              self.drho)
 
     def first_half(self) -> None:
         """Fluid-only first part of the next step (kick, drift, sort, fluid rates, walls)."""
@@ -237,6 +245,7 @@ class Integrator:
         t0 = time.perf_counter()
         if self.surfaces is not None:
             self.surfaces.apply(self.x, self.vp, self.cells, self.fw)
+        self._apply_solids()
         self.v2max = _final_kick(self.v, self.rho, self.a, self.drho, self.fw, self.m, self.dt)
         self._half_done = False
         self.t += self.dt

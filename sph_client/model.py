@@ -20,6 +20,7 @@ from .config import FluidConfig
 from .fluid import FluidParams, time_step
 from .integrator import Integrator
 from .setup import fill, hydrostatic_density, poiseuille
+from .solids import DummySolids, TractionCorrection
 
 log = logging.getLogger("sph_client.model")
 
@@ -51,6 +52,28 @@ def wall_polylines(cfg: FluidConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if not xs:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2), np.int64)
     return np.concatenate(xs), np.concatenate(vs), np.concatenate(segs).astype(np.int64)
+
+
+def closed_polygons(seg: np.ndarray) -> list[np.ndarray]:
+    """The node chains (in order) of closed loops of segments (M, 2)."""
+    nxt = {int(a): int(b) for a, b in seg}
+    if len(nxt) != len(seg):
+        raise ValueError("closed surfaces: a node starts two segments")
+    polys, seen = [], set()
+    for a0 in nxt:
+        if a0 in seen:
+            continue
+        chain, a = [], a0
+        while a not in seen:
+            seen.add(a)
+            chain.append(a)
+            if a not in nxt:
+                raise ValueError(f"closed surface is not a loop at node {a}")
+            a = nxt[a]
+        if a != a0:
+            raise ValueError(f"closed surface is not a simple loop at node {a}")
+        polys.append(np.array(chain, np.int64))
+    return polys
 
 
 class FluidModel:
@@ -118,7 +141,19 @@ class FluidModel:
         mass = np.full(n, cfg.rho0 * dx * dx)
         # -- boundaries
         self.walls = Surfaces(wx, wv, wseg, self.force_field) if len(wseg) else None
-        self.surfaces = (Surfaces(sx, sv, sseg, self.force_field) if len(sseg) else None)
+        self.solids = None
+        self.traction = None
+        ff_seg = sseg
+        if closed_segments is not None and np.any(closed_segments):
+            cs = np.asarray(closed_segments, bool)
+            polys = closed_polygons(sseg[cs])
+            if cfg.solid_model == "dummy":
+                self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo)
+                ff_seg = sseg[~cs]
+            if cfg.traction_correction and cfg.viscosity == "morris":
+                self.traction = TractionCorrection(sx, polys, cfg.mu)
+        # the moving surfaces with force fields (all, or the open ones beside dummy solids)
+        self.surfaces = (Surfaces(sx, sv, ff_seg, self.force_field) if len(ff_seg) else None)
         # -- time step
         v_ref = cfg.c0 / 10.0
         extra = wall_time_step(self.force_field, cfg.rho0 * dx * dx)
@@ -130,7 +165,8 @@ class FluidModel:
         lo = list(cfg.lo)
         hi = list(cfg.hi)
         self.integrator = Integrator(self.params, pts, vel, rho, mass, lo, hi, cfg.periodic,
-                                     self.dt, walls=self.walls, surfaces=self.surfaces)
+                                     self.dt, walls=self.walls, surfaces=self.surfaces,
+                                     solids=self.solids)
         if state is None:
             self.integrator.initialise()
         else:

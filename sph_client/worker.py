@@ -114,10 +114,15 @@ class SPHWorker(WorkerHandler):
         X1 = np.asarray(msg["x"], float)
         V1 = np.asarray(msg["v"], float)
         surf = m.surfaces
+        sol = m.solids
+        trc = m.traction
+        lin = bool(msg.get("linearization"))
         f = np.zeros((2, len(X1)))
         mom = np.zeros((3, surf.seg.shape[0])) if surf is not None else None
+        dsol = None
         t_fluid = self.t_fluid
         t0 = time.perf_counter()
+        dts = self.dt / self.n_sub
         try:
             for k in range(1, self.n_sub + 1):
                 if k > 1:
@@ -125,12 +130,23 @@ class SPHWorker(WorkerHandler):
                     it.first_half()
                     t_fluid += time.perf_counter() - t1
                 w = k / self.n_sub
+                Xk = self.X0 + w * (X1 - self.X0)
+                Vk = self.V0 + w * (V1 - self.V0)
                 if surf is not None:
-                    surf.set_state(self.X0 + w * (X1 - self.X0), self.V0 + w * (V1 - self.V0))
+                    surf.set_state(Xk, Vk)
+                if sol is not None:
+                    sol.set_state(Xk, Vk, dts)
                 it.second_half()
                 if surf is not None:
                     f += surf.f
                     mom += w * surf.mom
+                if trc is not None:
+                    f += trc.forces(Vk).T
+                if sol is not None:
+                    f += sol.f
+                    if lin:
+                        d = sol.node_damping() * w
+                        dsol = d if dsol is None else dsol + d
         except FloatingPointError as exc:
             raise SolverFailure(f"the SPH fluid blew up at step {msg['step']}: {exc}") from None
         t_fsi = time.perf_counter() - t0 - (t_fluid - self.t_fluid)
@@ -140,15 +156,41 @@ class SPHWorker(WorkerHandler):
         self.step_done = int(msg["step"])
         out = {"f": np.ascontiguousarray(f.T),
                "fields": {"wall_fluid_s": t_fluid, "wall_fsi_s": max(t_fsi, 0.0)}}
-        if msg.get("linearization"):
-            if surf is None:
-                out.update(dfdv_rows=np.zeros(0, np.int32), dfdv_cols=np.zeros(0, np.int32),
-                           dfdv=np.zeros((0, 2, 2)))
-            else:
-                surf.mom[...] = mom / self.n_sub
-                rows, cols, blocks = surf.linearization()
-                out.update(dfdv_rows=rows, dfdv_cols=cols, dfdv=blocks)
+        if lin:
+            out.update(self._linearization(len(X1), mom, dsol))
         return out
+
+    def _linearization(self, nn: int, mom, dsol) -> dict:
+        """FORCES dfdv: the force fields' blocks (moments ``mom`` summed over the sub-steps)
+        and the dummy solids' (``dsol``, dense (2 nn, 2 nn), summed), each divided by the
+        number of sub-steps; blocks of the same node pair added."""
+        surf = self.model.surfaces
+        parts = []
+        if surf is not None:
+            surf.mom[...] = mom / self.n_sub
+            parts.append(surf.linearization())
+        trc = self.model.traction
+        if trc is not None:  # sub-step k sees V0 + (k/n) (V1 - V0): mean weight (n + 1) / 2n
+            r, c, b = trc.linearization()
+            parts.append((r, c, b * (self.n_sub + 1) / (2.0 * self.n_sub)))
+        if dsol is not None:
+            blk = (dsol / self.n_sub).reshape(nn, 2, nn, 2).transpose(0, 2, 1, 3)
+            r, c = np.nonzero(np.abs(blk).sum(axis=(2, 3)) > 0)
+            parts.append((r.astype(np.int32), c.astype(np.int32), blk[r, c]))
+        if not parts:
+            return {"dfdv_rows": np.zeros(0, np.int32), "dfdv_cols": np.zeros(0, np.int32),
+                    "dfdv": np.zeros((0, 2, 2))}
+        rows = np.concatenate([p[0] for p in parts]).astype(np.int64)
+        cols = np.concatenate([p[1] for p in parts]).astype(np.int64)
+        blocks = np.concatenate([p[2] for p in parts])
+        if len(parts) > 1:  # one block per node pair
+            key = rows * nn + cols
+            uk, inv = np.unique(key, return_inverse=True)
+            acc = np.zeros((len(uk), 2, 2))
+            np.add.at(acc, inv, blocks)
+            rows, cols, blocks = uk // nn, uk % nn, acc
+        return {"dfdv_rows": rows.astype(np.int32), "dfdv_cols": cols.astype(np.int32),
+                "dfdv": np.ascontiguousarray(blocks)}
 
     # -- outputs ------------------------------------------------------------------------------
     def snapshot(self, msg: Msg):

@@ -1,0 +1,408 @@
+"""Table 1 and Fig. 3 of the paper (section 3.1) with this project's solvers: docs/validation.md.
+
+    .venv/bin/python benchmarks/validate_table1.py                 # everything (hours on 2 cores)
+    .venv/bin/python benchmarks/validate_table1.py --ppw 25 50 --cases 1 2
+    .venv/bin/python benchmarks/validate_table1.py --report-only   # rewrite the report from
+                                                                   # the runs already made
+
+Each run is a real coupled run, ``mbs-server run`` with its embedded local worker, of
+cases/paper_case{1,2,3}_*.yaml at a resolution of 25, 50 or 100 particles per channel width
+(``fluid.dx = b / ppw``), for each fluid variant:
+
+* ``sph-ff``: the paper's model, force fields (eq. 7-8) on the cell and the walls;
+* ``sph-dummy``: the cell as dummy particles (``solid_model: dummy``, Adami et al. 2012),
+  the walls force fields;
+* ``lbm``: the lattice Boltzmann reference worker, when its cases (cases/lbm_case*.yaml) exist.
+
+Results go to ``results/validation/<variant>_case<k>_<ppw>.h5`` with a summary JSON beside;
+an existing complete run of the same case text is reused unless ``--rerun``. The report
+(docs/validation.md) and its figures (docs/figures/validation_*.png) are made from the runs.
+Steady values (cases 1 and 2) are averages over the second half of the run, with the standard
+error of 8 block means and the drift between the window's halves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mbs_server import table1  # noqa: E402
+from mbs_server.output import open_results  # noqa: E402
+
+VARIANTS = {
+    "sph-ff": {"label": "SPH, force fields (paper's model)", "fluid": {"solid_model":
+                                                                        "force_field"}},
+    "sph-dummy": {"label": "SPH, dummy-particle cell", "fluid": {"solid_model": "dummy"}},
+    "lbm": {"label": "IB-LB (this project)", "fluid": {},
+            "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
+                      3: "lbm_case3_free_cell.yaml"}},
+}
+SUMMARY = "summary.json"
+
+
+def case_dict(variant: str, case: int, ppw: int, end: float | None) -> dict | None:
+    v = VARIANTS[variant]
+    files = v.get("files")
+    if files:
+        path = ROOT / "cases" / files[case]
+        if not path.exists():
+            return None
+        saved = table1.CASE_FILES[case]
+        table1.CASE_FILES[case] = files[case]
+        try:
+            return table1.case_variant(case, ppw, v["fluid"], end)
+        finally:
+            table1.CASE_FILES[case] = saved
+    return table1.case_variant(case, ppw, v["fluid"], end)
+
+
+def run_one(variant, case, ppw, outdir: Path, end, rerun, summary) -> dict | None:
+    d = case_dict(variant, case, ppw, end)
+    if d is None:
+        return None
+    key = f"{variant}_case{case}_{ppw}"
+    text = yaml.safe_dump(d, sort_keys=True)
+    yml = outdir / f"{key}.yaml"
+    h5 = outdir / f"{key}.h5"
+    old = summary.get(key)
+    if (not rerun and old and old.get("case_text") == text and h5.exists()
+            and _complete(h5)):
+        return old
+    yml.write_text(text)
+    print(f"[{datetime.datetime.now():%H:%M:%S}] {key}: running", flush=True)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(h5),
+                        "-q"], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        print(f"{key}: failed (exit {r.returncode}):\n{r.stderr[-2000:]}", file=sys.stderr)
+        return None
+    res = table1.forces(h5)
+    entry = {"variant": variant, "case": case, "ppw": ppw, "wall_s": wall,
+             "n_particles": int(res["attrs"].get("n_particles", 0)),
+             "steps": int(len(res["t"]) and round(res["t"][-1] / res["attrs"]["dt"])),
+             "dt": float(res["attrs"]["dt"]), "case_text": text, "h5": str(h5)}
+    summary[key] = entry
+    print(f"  done in {wall:.0f} s ({entry['n_particles']} particles, {entry['steps']} steps)",
+          flush=True)
+    return entry
+
+
+def _complete(h5: Path) -> bool:
+    try:
+        with open_results(h5) as f:
+            return bool(f.attrs.get("complete", False))
+    except OSError:
+        return False
+
+
+# -- report -------------------------------------------------------------------------------------
+
+
+def _fmt(x, q):
+    return f"{x / table1.SCALE[q]:.3f}"
+
+
+def table1_markdown(summary, variants, ppws) -> str:
+    lines = []
+    refs = table1.REFERENCE
+    head = "| case | quantity | reference | Fluent | IB-LB (paper) | MBD-SPH (paper) |"
+    cols = []
+    for v in variants:
+        for n in ppws:
+            if f"{v}_case1_{n}" in summary or f"{v}_case2_{n}" in summary:
+                cols.append((v, n))
+                head += f" {v} {n} |"
+    lines.append(head)
+    lines.append("|---" * (6 + len(cols)) + "|")
+    for case in (1, 2):
+        for k, q in enumerate(table1.QUANTITIES):
+            ref = refs[case][k]
+            row = f"| {case} | {q} | {_fmt(ref, q)} |"
+            for src in ("Fluent", "IB-LB (paper)", "MBD-SPH (paper)"):
+                val = table1.PAPER[src][case][k]
+                row += f" {_fmt(val, q)} ({100 * (val / ref - 1):+.1f} %) |"
+            for v, n in cols:
+                e = summary.get(f"{v}_case{case}_{n}")
+                if not e:
+                    row += " - |"
+                    continue
+                s = table1.table_values(e["h5"])[q]
+                row += (f" {_fmt(s.mean, q)} ({100 * s.rel(ref):+.1f} ± "
+                        f"{100 * s.stderr / abs(ref):.1f} %) |")
+            lines.append(row)
+    return "\n".join(lines)
+
+
+def runs_markdown(summary) -> str:
+    lines = ["| run | per width | particles | coupling steps | dt (s) | wall (s) |",
+             "|---|---|---|---|---|---|"]
+    for key, e in sorted(summary.items(), key=lambda kv: (kv[1]["variant"], kv[1]["case"],
+                                                         kv[1]["ppw"])):
+        lines.append(f"| {key} | {e['ppw']} | {e['n_particles']} | {e['steps']} | "
+                     f"{e['dt']:.3g} | {e['wall_s']:.0f} |")
+    return "\n".join(lines)
+
+
+def drift_markdown(summary, variants, ppws) -> str:
+    lines = ["| run | fx drift | fy drift | m drift |", "|---|---|---|---|"]
+    for v in variants:
+        for case in (1, 2):
+            for n in ppws:
+                e = summary.get(f"{v}_case{case}_{n}")
+                if not e:
+                    continue
+                vals = table1.table_values(e["h5"])
+                lines.append(f"| {v} case {case}, {n} per width | " + " | ".join(
+                    f"{100 * vals[q].drift / abs(table1.REFERENCE[case][k]):+.1f} %"
+                    for k, q in enumerate(table1.QUANTITIES)) + " |")
+    return "\n".join(lines)
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
+    plt = _plt()
+    out = []
+    for case in (1, 2):
+        fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), sharex=True)
+        any_ = False
+        for v in variants:
+            for n in ppws:
+                e = summary.get(f"{v}_case{case}_{n}")
+                if not e:
+                    continue
+                any_ = True
+                r = table1.forces(e["h5"])
+                for a, q in zip(ax, table1.QUANTITIES, strict=True):
+                    a.plot(r["t"] * 1e3, r[q] / table1.SCALE[q], lw=0.7, label=f"{v} {n}")
+        if not any_:
+            plt.close(fig)
+            continue
+        for k, (a, q) in enumerate(zip(ax, table1.QUANTITIES, strict=True)):
+            a.axhline(table1.REFERENCE[case][k] / table1.SCALE[q], color="k", ls="--", lw=1,
+                      label="reference")
+            a.set_ylabel(f"{q} / {table1.SCALE[q]:g}")
+            a.grid(alpha=0.3)
+        ax[0].legend(fontsize=7, ncol=3)
+        ax[-1].set_xlabel("t (ms)")
+        fig.suptitle(f"Table 1 case {case}: force histories (N/m, N m/m per unit depth)")
+        fig.tight_layout()
+        p = figdir / f"validation_case{case}_forces.png"
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        out.append(p)
+    return out
+
+
+def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    any_ = False
+    for ci, case in enumerate((1, 2)):
+        for v in variants:
+            for k, q in enumerate(table1.QUANTITIES):
+                ns, errs = [], []
+                for n in ppws:
+                    e = summary.get(f"{v}_case{case}_{n}")
+                    if e:
+                        ns.append(n)
+                        errs.append(abs(table1.table_values(e["h5"])[q].rel(
+                            table1.REFERENCE[case][k])) * 100)
+                if ns:
+                    any_ = True
+                    ax[ci].loglog(ns, errs, "o-", label=f"{v} {q}")
+        ax[ci].set_title(f"case {case}")
+        ax[ci].set_xlabel("particles per width")
+        ax[ci].grid(alpha=0.3, which="both")
+    if not any_:
+        plt.close(fig)
+        return None
+    ax[0].set_ylabel("|error| vs reference (%)")
+    ax[1].legend(fontsize=7)
+    fig.tight_layout()
+    p = figdir / "validation_convergence.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def trajectory_figure(summary, variants, ppws, figdir: Path):
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    rows = []
+    for v in variants:
+        for n in ppws:
+            e = summary.get(f"{v}_case3_{n}")
+            if not e:
+                continue
+            r = table1.forces(e["h5"])
+            y = r["q"][:, 1]
+            ax.plot(r["t"], y, label=f"{v} {n}")
+            yeq, dy = table1.equilibrium(r["t"], y, 0.25e-3)
+            rows.append((f"{v}, {n} per width", yeq, dy, float(y.min()), float(y.max())))
+    if not rows:
+        plt.close(fig)
+        return None, rows
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("y (m)")
+    ax.set_ylim(5e-6, 1.5e-5)
+    ax.set_xlim(0, 1.5e-3)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Case 3: lateral position of the free rigid cell (cf. the paper's Fig. 3)")
+    fig.tight_layout()
+    p = figdir / "validation_case3_trajectory.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p, rows
+
+
+def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
+    """|v| of the last fluid snapshot of the finest case-2 run (cf. the paper's Fig. 2 right)."""
+    from mbs_server.plot import _read_snapshot
+
+    for v in variants:
+        for n in sorted(ppws, reverse=True):
+            e = summary.get(f"{v}_case2_{n}")
+            if not e:
+                continue
+            with open_results(e["h5"]) as f:
+                files = [b.decode() for b in f["fluid/snapshot_file"][:]]
+                q = f["bodies/cell/q"][-1]
+            snap = next((Path(p) for s in reversed(files) for p in s.split(";")
+                         if p and Path(p).exists()), None)
+            if snap is None:
+                continue
+            x, vel = _read_snapshot(snap)
+            if x is None:
+                continue
+            plt = _plt()
+            fig, ax = plt.subplots(figsize=(10, 2.6))
+            sc = ax.scatter(x[:, 0] * 1e6, x[:, 1] * 1e6, c=np.hypot(vel[:, 0], vel[:, 1]),
+                            s=0.4 if len(x) > 20000 else 2, cmap="jet", vmin=0, rasterized=True)
+            circ = plt.Circle((q[0] * 1e6, q[1] * 1e6), 4.0, color="r", fill=False, lw=1)
+            ax.add_patch(circ)
+            fig.colorbar(sc, ax=ax, label="|v| (m/s)", pad=0.01)
+            ax.set_aspect("equal")
+            ax.set_xlabel("x (um)")
+            ax.set_ylabel("y (um)")
+            ax.set_title(f"Case 2, {v}, {n} per width: velocity magnitude at the end")
+            fig.tight_layout()
+            p = figdir / "validation_case2_velocity.png"
+            fig.savefig(p, dpi=130)
+            plt.close(fig)
+            return p
+    return None
+
+
+def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> None:
+    figdir.mkdir(parents=True, exist_ok=True)
+    rel = lambda p: os.path.relpath(p, out.parent)  # noqa: E731
+    figs = force_figures(summary, variants, ppws, figdir)
+    conv = convergence_figure(summary, variants, ppws, figdir)
+    traj, trows = trajectory_figure(summary, variants, ppws, figdir)
+    snap = snapshot_figure(summary, variants, ppws, figdir)
+    text = [MD_HEAD.format(command=command, date=datetime.date.today().isoformat(),
+                           machine=f"{platform.machine()}, {os.cpu_count()} cores, "
+                                   f"Python {platform.python_version()}")]
+    text.append("## Table 1\n\nValues in the paper's units (fx 1e-3 N/m, fy 1e-4 N/m, "
+                "m 1e-9 N m/m); in brackets the error against the converged reference, "
+                "± the standard error of the time average.\n\n")
+    text.append(table1_markdown(summary, variants, ppws))
+    text.append("\n\nTargets at ~100 per width (PHYSICS.md section 3): |error| <= 3 % for fx "
+                "and m, <= 5 % for fy.\n")
+    if conv:
+        text.append(f"\n![convergence]({rel(conv)})\n")
+    text.append("\n### Steady state\n\nDrift of each average: the mean of the last quarter "
+                "of the run minus that of the quarter before, relative to the reference.\n")
+    text.append(drift_markdown(summary, variants, ppws))
+    for p in figs:
+        text.append(f"\n\n![force histories]({rel(p)})")
+    text.append("\n\n## Case 3: free rigid cell (Fig. 3)\n")
+    if traj:
+        text.append(f"\n![trajectory]({rel(traj)})\n\n| run | y at the end (mean of the last "
+                    "0.25 ms) | change over those 0.25 ms | y min | y max |\n|---|---|---|---|"
+                    "---|\n" + "\n".join(f"| {a} | {b * 1e6:.3f} um | {c * 1e6:+.3f} um | "
+                                          f"{d * 1e6:.3f} um | {e * 1e6:.3f} um |"
+                                          for a, b, c, d, e in trows) + "\n")
+    else:
+        text.append("\nNot run yet.\n")
+    if snap:
+        text.append(f"\n## Velocity field (cf. Fig. 2 right)\n\n![velocity]({rel(snap)})\n")
+    text.append("\n## Runs\n\n" + runs_markdown(summary) + "\n")
+    out.write_text("".join(text))
+    print(f"wrote {out}")
+
+
+MD_HEAD = """# Validation: the paper's Table 1 and Fig. 3 (rigid cell)
+
+Made by `{command}` on {date} ({machine}).
+Every number below comes from a coupled run (`mbs-server run` with its local worker) of
+`cases/paper_case{{1,2,3}}_*.yaml` at the resolution given (particles per channel width,
+`fluid.dx = 50e-6 / ppw`); the reference is the converged finite element solution of
+../shared/PHYSICS.md section 2 (Fluent matches it). Case set-up as PHYSICS.md reads the
+paper: periodic channel driven by the body force of eq. 15 (g = 12 nu vbar / b^2), no
+buoyancy term in the cell force, case 1 turning counter-clockwise at +62800 rad/s, forces
+per unit depth.
+
+Fluid variants: `sph-ff` is the paper's model (force fields, eq. 7-8, on the cell and the
+walls); `sph-dummy` represents the cell by dummy particles (Adami, Hu & Adams 2012; fluid map
+`solid_model: dummy`, see docs/sph.md), the walls keeping their force fields.
+
+"""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50, 100])
+    ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    ap.add_argument("--variants", nargs="+", default=["sph-ff", "sph-dummy", "lbm"],
+                    choices=list(VARIANTS))
+    ap.add_argument("--end", type=float, default=None, help="end time (s) instead of the case's")
+    ap.add_argument("--results", default=str(ROOT / "results" / "validation"))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "validation.md"))
+    ap.add_argument("--figures", default=str(ROOT / "docs" / "figures"))
+    ap.add_argument("--rerun", action="store_true", help="run again even if a result exists")
+    ap.add_argument("--report-only", action="store_true")
+    a = ap.parse_args(argv)
+    outdir = Path(a.results)
+    outdir.mkdir(parents=True, exist_ok=True)
+    sfile = outdir / SUMMARY
+    summary = json.loads(sfile.read_text()) if sfile.exists() else {}
+    if not a.report_only:
+        for v in a.variants:
+            for case in a.cases:
+                for n in a.ppw:
+                    run_one(v, case, n, outdir, a.end, a.rerun, summary)
+                    sfile.write_text(json.dumps(summary, indent=1))
+    all_ppw = sorted({e["ppw"] for e in summary.values()})
+    all_var = [v for v in VARIANTS if any(e["variant"] == v for e in summary.values())]
+    cmd = "python benchmarks/validate_table1.py " + " ".join(argv if argv is not None
+                                                              else sys.argv[1:])
+    report(summary, all_var, all_ppw, Path(a.out), Path(a.figures), cmd.strip())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,225 @@
+"""Dummy-particle solids (``solid_model: dummy``, Adami et al. 2012): geometry, resultants,
+linearisation, and the flow they produce against analytic solutions."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sph_client.model import closed_polygons
+from sph_client.solids import dummy_points, mean_value_coordinates
+from sph_client.validation import step_message, surface_messages
+from sph_client.worker import SPHWorker
+
+R = 4.0e-6
+
+
+def circle(n, r=R, c=(0.0, 0.0), phase=0.0):
+    a = phase + 2 * np.pi * np.arange(n) / n
+    return np.stack([c[0] + r * np.cos(a), c[1] + r * np.sin(a)], axis=1)
+
+
+def ring(n):
+    return np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
+
+
+def test_mean_value_coordinates_reproduce_affine_maps():
+    rng = np.random.default_rng(1)
+    poly = np.array([[0, 0], [3, 0], [4, 2], [2, 1.5], [1, 3], [-1, 1.0]])  # not convex
+    from sph_client.setup import inside_polygon
+
+    p = rng.uniform(-1, 4, (400, 2))
+    p = p[inside_polygon(p, poly)]
+    lam = mean_value_coordinates(p, poly)
+    np.testing.assert_allclose(lam.sum(axis=1), 1.0, atol=1e-12)
+    A = np.array([[0.3, -1.2], [0.7, 2.0]])
+    b = np.array([5.0, -3.0])
+    np.testing.assert_allclose(lam @ (poly @ A.T + b), p @ A.T + b, atol=1e-11)
+
+
+def test_dummy_points_fill_a_shell_of_the_given_depth():
+    dx = 5e-7
+    poly = circle(64, phase=0.1)
+    p = dummy_points(poly, dx, (0.0, 0.0), 3.0 * dx)
+    r = np.hypot(p[:, 0], p[:, 1])
+    assert r.max() < R and r.min() > R - 3.0 * dx - 1e-12
+    # lattice aligned with the fluid's (cell-centred from the origin)
+    np.testing.assert_allclose((p / dx - 0.5) - np.round(p / dx - 0.5), 0.0, atol=1e-9)
+    # every lattice point of the shell is there (area check within one lattice ring)
+    area = math.pi * (R ** 2 - (R - 3 * dx) ** 2)
+    assert abs(len(p) * dx * dx / area - 1.0) < 0.15
+
+
+def test_closed_polygons_follow_the_segments_and_refuse_broken_loops():
+    seg = np.vstack([ring(5), ring(4) + 5])
+    polys = closed_polygons(seg)
+    assert [list(p) for p in polys] == [[0, 1, 2, 3, 4], [5, 6, 7, 8]]
+    with pytest.raises(ValueError, match="loop"):
+        closed_polygons(np.array([[0, 1], [1, 2]]))
+
+
+def _fluid(dx, **kw):
+    L = 12.0 * dx + 2 * R
+    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "solid_model": "dummy",
+          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [True, True]},
+          "initial": {"velocity": {"type": "uniform", "value": [0.2, 0.05]}}}
+    fm.update(kw)
+    return fm
+
+
+def _worker(fm, X, V):
+    w = SPHWorker(None)
+    ready = w.setup(surface_messages(fm, X, V, ring(len(X)), closed=True))
+    return w, ready["dt"]
+
+
+def test_nodal_forces_carry_the_dummies_resultant_force_and_torque():
+    dx = 1e-6
+    X = circle(48, phase=0.05)
+    V = np.zeros_like(X)
+    w, dt = _worker(_fluid(dx), X, V)
+    sol = w.model.solids
+    assert w.model.surfaces is None and sol.n > 20
+    for k in range(1, 6):
+        w.prepare_step()
+        out = w.step(step_message(k, k * dt, dt, X, V))
+    f = out["f"]
+    fd = sol.fd.T
+    xd = sol.positions()
+    np.testing.assert_allclose(f.sum(axis=0), fd.sum(axis=0), rtol=1e-12, atol=1e-20)
+    c = np.array([1e-6, -2e-6])  # any point
+    tq = lambda p, g: np.sum((p[:, 0] - c[0]) * g[:, 1] - (p[:, 1] - c[1]) * g[:, 0])  # noqa: E731
+    assert abs(tq(X, f) - tq(xd, fd)) <= 1e-12 * np.abs(f).sum() * R
+    assert np.abs(f).sum() > 0
+
+
+def test_particle_and_body_momentum_balance():
+    """Forces between dummies and fluid are equal and opposite: fluid momentum change + body
+    impulse = body force impulse of the fluid (gravity free, periodic box)."""
+    dx = 1e-6
+    X = circle(48)
+    V = np.zeros_like(X)
+    w, dt = _worker(_fluid(dx), X, V)
+    it = w.model.integrator
+    p0 = it.momentum()
+    # velocity Verlet: the force at step k acts dt/2 in step k and dt/2 in step k + 1; the
+    # initial one (from SETUP) enters only the first step's first half
+    J = 0.5 * dt * w.model.solids.f.sum(axis=1)
+    for k in range(1, 41):
+        w.prepare_step()
+        out = w.step(step_message(k, k * dt, dt, X, V))
+        J += out["f"].sum(axis=0) * dt
+    J -= 0.5 * dt * out["f"].sum(axis=0)
+    dp = it.momentum() - p0
+    assert np.abs(J).max() > 1e-3 * np.abs(dp).max()  # the body takes part
+    np.testing.assert_allclose(dp + J, 0.0, atol=1e-10 * np.abs(p0).max())
+
+
+def test_linearization_matches_finite_differences():
+    """dfdv of FORCES = d f / d V (node velocities) at fixed particle state; the pressure's
+    acceleration term is not part of it, so the check uses the first step (no acceleration)."""
+    dx = 1e-6
+    X = circle(16)
+    V = np.zeros_like(X)
+    fm = _fluid(dx, traction_correction=False)  # its (constant, skew) blocks: tested below
+    w, dt = _worker(fm, X, V)
+    w.prepare_step()
+    st = w.model.integrator.completed_state()
+    V1 = 0.1 * np.stack([-X[:, 1], X[:, 0]], axis=1) / R
+    base = w.step(step_message(1, dt, dt, X, V1, linearization=True))
+    n = len(X)
+    D = np.zeros((2 * n, 2 * n))
+    for r, c, b in zip(base["dfdv_rows"], base["dfdv_cols"], base["dfdv"], strict=True):
+        D[2 * r:2 * r + 2, 2 * c:2 * c + 2] += b
+    eps = 1e-4
+    for j in (0, 5, 11):
+        for comp in range(2):
+            outs = []
+            for sgn in (1, -1):
+                w2, _ = _worker(fm, X, V)
+                w2.model.integrator.load_state(st, 0.0, 0)
+                w2.model.solids.ad[...] = 0.0
+                w2.prepare_step()
+                Vp = V1.copy()
+                Vp[j, comp] += sgn * eps
+                w2.model.solids._first = True  # no acceleration from the perturbation
+                outs.append(w2.step(step_message(1, dt, dt, X, Vp))["f"].ravel())
+            fd_col = (outs[0] - outs[1]) / (2 * eps)
+            np.testing.assert_allclose(D[:, 2 * j + comp], fd_col, rtol=1e-6,
+                                       atol=1e-9 * np.abs(D).max())
+    # added damping: symmetric negative semi-definite
+    np.testing.assert_allclose(D, D.T, atol=1e-12 * np.abs(D).max())
+    assert np.linalg.eigvalsh(0.5 * (D + D.T)).max() <= 1e-12 * np.abs(D).max()
+
+
+def test_bad_solid_model_is_refused():
+    from protocol.errors import SetupError
+    from sph_client import config
+
+    with pytest.raises(SetupError, match="solid_model"):
+        config.parse(_fluid(1e-6, solid_model="ghost"))
+
+
+def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque():
+    from sph_client.solids import TractionCorrection
+
+    mu = 1e-3
+    X = circle(64, phase=0.3)
+    tc = TractionCorrection(X, [np.arange(64)], mu)
+    rng = np.random.default_rng(3)
+    f = tc.forces(rng.normal(size=X.shape))  # any motion: no net force
+    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-15)
+    assert np.abs(tc.forces(np.tile([0.3, -0.2], (64, 1)))).max() < 1e-18  # translation
+    w = 5e4
+    f = tc.forces(w * np.stack([-X[:, 1], X[:, 0]], axis=1))  # rigid rotation
+    area = 0.5 * 64 * R * R * math.sin(2 * math.pi / 64)
+    torque = np.sum(X[:, 0] * f[:, 1] - X[:, 1] * f[:, 0])
+    assert torque == pytest.approx(-2 * mu * w * area, rel=1e-12)
+    # a clockwise polygon describes the same body: same forces
+    rev = TractionCorrection(X, [np.arange(64)[::-1]], mu)
+    V = rng.normal(size=X.shape)
+    np.testing.assert_allclose(rev.forces(V), tc.forces(V), atol=1e-18)
+    # the linearisation is exact (the forces are linear in V)
+    rows, cols, blocks = tc.linearization()
+    g = np.zeros_like(V)
+    np.add.at(g, rows, np.einsum("kij,kj->ki", blocks, V[cols]))
+    np.testing.assert_allclose(g, tc.forces(V), atol=1e-18)
+
+
+@pytest.mark.parametrize("model, bound", [("dummy", 0.10), ("force_field", 0.30)])
+def test_taylor_couette_torque(model, bound):
+    """Inner cylinder (R1 = 4 dx) turning in a fixed outer one (R2 = 3 R1): the steady torque
+    against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen at this coarse resolution (the
+    average over 1-3e-4 s of a noisy signal): 0.90-0.96 (dummy) and 0.77 (force fields) of it;
+    without the traction correction 0.51 and 0.33. The outer wall is a force-field wall in
+    both."""
+    dx, R1, R2, w, mu = 1e-6, 4e-6, 12e-6, 62800.0, 1e-3
+    exact = 4 * math.pi * mu * w * R1 ** 2 * R2 ** 2 / (R2 ** 2 - R1 ** 2)
+    outer = circle(256, R2).tolist()
+    L = R2 + 4 * dx
+    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "solid_model": model,
+          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
+          "fill": [{"polygon": outer}], "walls": [{"name": "outer", "points": outer,
+                                                   "closed": True}]}
+    nn = 64
+    X0 = circle(nn, R1)
+    ang = 2 * np.pi * np.arange(nn) / nn
+
+    def state(t):
+        a = ang + w * t
+        return (R1 * np.stack([np.cos(a), np.sin(a)], 1),
+                w * R1 * np.stack([-np.sin(a), np.cos(a)], 1))
+
+    wk, dt = _worker(fm, X0, state(0.0)[1])
+    n = int(4.0e-4 / dt)
+    T = []
+    for k in range(1, n + 1):
+        wk.prepare_step()
+        x, v = state(k * dt)
+        f = wk.step(step_message(k, k * dt, dt, x, v))["f"]
+        if k * dt > 1.0e-4:  # 1.6 viscous times (R2 - R1)^2 / nu: steady
+            T.append(np.sum(x[:, 0] * f[:, 1] - x[:, 1] * f[:, 0]))
+    ratio = -np.mean(T) / exact
+    assert abs(ratio - 1.0) < bound, ratio
