@@ -140,6 +140,7 @@ class GeneralizedAlpha:
         nu = np.zeros(s.n_c)  # position correction q += C_q^T nu (stabilized index 2 only)
         corr = np.zeros(s.n_q)
         sc = self.scale
+        dq_small = False  # the last update moved q by round-off only
         for it in range(1, self.max_iter + 1):
             a1 = a_base + ca * x
             q1 = q_base + h * h * p.beta * a1 + corr
@@ -158,7 +159,8 @@ class GeneralizedAlpha:
                 vres = float(np.max(np.abs(G))) * h  # as a position error over one step
             else:
                 vres = 0.0
-            if it > 1 and res <= self.rtol and cres <= self.ctol and vres <= self.ctol:
+            if (it > 1 and (res <= self.rtol or dq_small) and cres <= self.ctol
+                    and vres <= self.ctol):
                 break
             K, D = s.force_tangents(q1, v1, t1)
             Kc = s.constraint_hessian(q1, t1, lam) if s.n_c else None
@@ -183,6 +185,11 @@ class GeneralizedAlpha:
                 raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
                                        "matrix is singular (non-finite update)")
             x += dx[: s.n_q]
+            # a stiff body's residual can stall above rtol at round-off of q (one ulp of a
+            # position changes its elastic forces by more): accept an update below that
+            dq = cq * float(np.max(np.abs(dx[: s.n_q]))) if s.n_q else 0.0
+            dq_small = dq <= DQ_ROUNDOFF * max(float(np.max(np.abs(q1))) if s.n_q else 0.0,
+                                               1e-300)
             if s.n_c:
                 lam += sc * dx[s.n_q:s.n_q + s.n_c]
             if self.ggl and s.n_c:
@@ -201,6 +208,11 @@ class GeneralizedAlpha:
         return self.state
 
 
+#: a Newton update that moves the coordinates by less than this, relative to their largest
+#: magnitude, is at round-off: the step is accepted even if the residual stalls above rtol
+DQ_ROUNDOFF = 1e-13
+
+
 def _solve(system, blocks, rhs) -> np.ndarray:
     """Solve the block system: LAPACK for a dense (small) system, SuperLU for a sparse one."""
     if system.dense:
@@ -211,4 +223,6 @@ def _solve(system, blocks, rhs) -> np.ndarray:
                        for b, c in zip(row, sizes_c, strict=True)]
                       for row, r in zip(blocks, sizes_r, strict=True)])
         return np.linalg.solve(A, rhs)
-    return spla.spsolve(sp.bmat(blocks, format="csc"), rhs)
+    # minimum degree on A^T + A: 1.6-2.2x faster than the default COLAMD on plane-stress meshes
+    # (docs/flexible.md)
+    return spla.spsolve(sp.bmat(blocks, format="csc"), rhs, permc_spec="MMD_AT_PLUS_A")
