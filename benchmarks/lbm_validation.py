@@ -18,7 +18,8 @@ cell move on chords within a coupling step: radius error 1 - cos(omega dt / 2) <
 * Table 1 cases 1-2 at each resolution: the steady fx, fy, m (the recorded body force and
   torque about the centre at t = 2e-3 s = 0.8 b^2/nu) against the converged reference of
   PHYSICS.md section 2, and the drift, the relative change over the last 2.5e-4 s;
-* case 3 (free cell, vbar = 2/3) at --case3 cells per width: y(t) to
+* case 3 (free cell, vbar = 2/3) at --case3 cells per width, the server's Newton tolerance
+  set to --case3-rtol (see its help): y(t) to
   results/lbm_validation/case3_<cells>.csv, the final y and vy.
 
 The tables are printed and written between the markers ``<!-- BEGIN lbm_validation -->`` and
@@ -49,10 +50,13 @@ CASE_FILES = {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
 OUTDIR = ROOT / "results" / "lbm_validation"
 
 
-def run_case(case: int, cells: int, substeps: int = 1) -> tuple[Path, float]:
+def run_case(case: int, cells: int, substeps: int = 1, rtol: float | None = None
+             ) -> tuple[Path, float]:
     with open(ROOT / "cases" / CASE_FILES[case]) as fh:
         c = yaml.safe_load(fh)
     c["fluid"]["dx"] = B / cells
+    if rtol is not None:
+        c["solver"]["rtol"] = rtol
     if substeps > 1:
         c["time"]["substeps"] = substeps
     c["output"] = {"every": 10, "flush_every": 100}
@@ -112,8 +116,8 @@ def poiseuille_table(cells_list=(25, 50), taus=(0.6, 0.8, 1.0, 1.5)):
         rows)
 
 
-def case3(cells):
-    out, wall = run_case(3, cells)
+def case3(cells, rtol):
+    out, wall = run_case(3, cells, rtol=rtol)
     with open_results(out) as h:
         t = h["time"][:]
         q = h["bodies/cell/q"][:]
@@ -139,6 +143,11 @@ def main():
     ap.add_argument("--cells", type=int, nargs="*", default=[25, 50, 100, 200])
     ap.add_argument("--case3", type=int, nargs="*", default=[100])
     ap.add_argument("--substeps-fine", type=int, default=8)
+    ap.add_argument("--case3-rtol", type=float, default=1e-8,
+                    help="server Newton tolerance for case 3: with the case file's 1e-10 the "
+                         "server's Newton stalled at 100 per width (relative residual 1.13e-10 "
+                         "after 25 iterations in step 12184; with 1e-9: 1.54e-9 in step 17835), "
+                         "see docs/lbm.md")
     ap.add_argument("--no-poiseuille", action="store_true")
     ap.add_argument("--out", default=str(ROOT / "docs" / "lbm.md"))
     a = ap.parse_args()
@@ -151,7 +160,7 @@ def main():
         parts.append("Table 1 (steady values at t = 2e-3 s):\n\n" + table1(a.cells,
                                                                          a.substeps_fine))
     for cells in a.case3:
-        tab, csv = case3(cells)
+        tab, csv = case3(cells, a.case3_rtol)
         parts.append("Case 3 (free cell), y(t) in `" + str(csv.relative_to(ROOT)) + "`:\n\n"
                      + tab)
     block = "\n\n".join(parts)

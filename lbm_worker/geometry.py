@@ -144,7 +144,8 @@ def polygon_cells(px, py, lo_x, lo_y, dx, subsamples):
 def polygon_area_centroid(p: np.ndarray) -> tuple[float, np.ndarray]:
     """Signed area (m^2) and centroid of the closed polygon p (n, 2)."""
     x, y = p[:, 0], p[:, 1]
-    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    nxt = np.arange(1, len(p) + 1) % len(p)
+    x1, y1 = x[nxt], y[nxt]
     cr = x * y1 - x1 * y
     a = 0.5 * cr.sum()
     if abs(a) < 1e-300:
@@ -159,17 +160,22 @@ class AffineMap:
 
     def __init__(self, p: np.ndarray):
         n = len(p)
-        d = np.roll(p, -1, axis=0) - p
-        seg = np.hypot(d[:, 0], d[:, 1])
-        self.w = 0.5 * (seg + np.roll(seg, 1))  # tributary lengths (m)
+        nxt = np.arange(1, n + 1) % n
+        d = p[nxt] - p
+        seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        self.w = 0.5 * (seg + seg[np.arange(-1, n - 1)])  # tributary lengths (m)
         self.area, self.xc = polygon_area_centroid(p)
         r = p - self.xc
-        self.L = float(np.max(np.hypot(r[:, 0], r[:, 1]))) or 1.0  # scale: conditioning
+        self.L = float(np.sqrt(np.max(r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]))) or 1.0
         self.phi = np.empty((n, 3))
         self.phi[:, 0] = 1.0
-        self.phi[:, 1:] = r / self.L
-        M = (self.phi * self.w[:, None]).T @ self.phi
-        self.Minv = np.linalg.pinv(M)
+        self.phi[:, 1:] = r / self.L  # scaled by L: a well-conditioned M
+        self.wphi = self.phi * self.w[:, None]
+        M = self.wphi.T @ self.phi
+        try:
+            self.Minv = np.linalg.inv(M)
+        except np.linalg.LinAlgError:  # degenerate polygon (all nodes on a line)
+            self.Minv = np.linalg.pinv(M)
 
     def phi_at(self, x: np.ndarray) -> np.ndarray:
         out = np.empty((len(x), 3))
@@ -179,14 +185,13 @@ class AffineMap:
 
     def velocity_coeffs(self, v: np.ndarray) -> np.ndarray:
         """A (3, 2): u_s(x) = phi(x)^T A."""
-        return self.Minv @ ((self.phi * self.w[:, None]).T @ v)
+        return self.Minv @ (self.wphi.T @ v)
 
     def nodal_loads(self, Q: np.ndarray) -> np.ndarray:
         """f (n, 2) from the cell-force moments Q = sum_n phi_n F_n^T (3, 2)."""
-        return (self.phi * self.w[:, None]) @ (self.Minv @ Q)
+        return self.wphi @ (self.Minv @ Q)
 
     def damping_blocks(self, K: np.ndarray) -> np.ndarray:
         """(n, n) scalar d f_i / d v_j (times the 2x2 identity) from K = sum_n D_n phi_n
         phi_n^T, D_n the cells' d F_n / d u_s."""
-        P = self.phi * self.w[:, None]
-        return P @ (self.Minv @ K @ self.Minv) @ P.T
+        return self.wphi @ (self.Minv @ K @ self.Minv) @ self.wphi.T

@@ -184,6 +184,11 @@ class LBMWorker(WorkerHandler):
         if not self.bodies:
             z = np.zeros(0, np.int64)
             return z, z, np.zeros(0), z, [], np.zeros(0)
+        if len(self.bodies) == 1:  # one body: its cells are distinct
+            j, i, eps, centres = self.bodies[0].cells
+            eps = np.minimum(eps, 1.0)
+            return j, i, lat.weighting(eps), np.zeros(len(j), np.int64), [
+                self.bodies[0].map.phi_at(centres)], eps
         rows = np.concatenate([b.cells[0] for b in self.bodies])
         cols = np.concatenate([b.cells[1] for b in self.bodies])
         E = np.concatenate([b.cells[2] for b in self.bodies])
