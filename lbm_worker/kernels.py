@@ -180,17 +180,17 @@ def stream_collide(fin, fout, omega, gx, gy, perx, pery, uw):  # pragma: no cove
 
 
 @njit(fastmath=FASTMATH, cache=True)
-def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, eps, B, us, force):
+def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, eps, B, us, force, f):
     """Partially saturated cells (eq. 12-13), recomputed from fin and written to fout.
 
     ``cj``, ``ci``: cell rows and columns; ``eps``: solid fraction; ``B``: weighting; ``us``
     (n, 2): solid velocity (lattice units); ``force`` (n, 2) receives the force on the solid
-    from each cell (eq. 14, lattice units: momentum per LB step). The body force of the
-    cell's fluid share, (1 - eps) rho g, enters with the source prefactor 1 / (1 - B) -
-    omega / 2, so that the (1 - B)-weighted fluid collision adds exactly that momentum.
+    from each cell (eq. 14, lattice units: momentum per LB step); ``f``: scratch of 9. The
+    body force of the cell's fluid share, (1 - eps) rho g, enters with the source prefactor
+    1 / (1 - B) - omega / 2, so that the (1 - B)-weighted fluid collision adds exactly that
+    momentum.
     """
     ny, nx = fin.shape[1], fin.shape[2]
-    f = np.empty(9)
     for k in range(cj.shape[0]):
         j = cj[k]
         i = ci[k]

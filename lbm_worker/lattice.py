@@ -54,6 +54,7 @@ class Lattice:
         self.eps = np.zeros(0)
         self.us = np.zeros((0, 2))
         self.force = np.zeros((0, 2))
+        self._scratch = np.empty(9)
 
     @property
     def n_cells(self) -> int:
@@ -137,7 +138,7 @@ class Lattice:
         if len(self.cj):
             kernels.solid_cells(self.f, self.f2, self.omega, self.g[0], self.g[1], self.perx,
                                 self.pery, self.uw, self.cj, self.ci, self.eps, self.B,
-                                self.us, self.force)
+                                self.us, self.force, self._scratch)
         self.f, self.f2 = self.f2, self.f
         self.steps += 1
 
