@@ -1,6 +1,8 @@
 """The LB worker's kernels run on the pinned numba threading layer (sph_client._numba) and a
-process making tens of thousands of short parallel LB steps exits promptly (PEERS.md: with
-numba's default TBB layer such a process hung 16-55 s at exit)."""
+process making ten thousand short parallel LB steps exits promptly (PEERS.md: with
+numba's default TBB layer such a process hung 16-55 s at exit). Each parallel call waits for
+both cores: on a loaded 2-core machine this child takes a minute or more (4 ms a call), on a
+quiet one about a second; the assertion is on the exit alone."""
 
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from sph_client import _numba
 cfg = config.parse({"model": "lbm", "dx": 1e-6, "threads": 2, "gravity": [1.0, 0.0],
                     "domain": {"lo": [0, 0], "hi": [8e-6, 4e-6], "periodic": [True, False]}})
 lat = Lattice(cfg, cfg.dt_max)
-for _ in range(20000):
+for _ in range(10000):
     lat.step()
 import time
 print(numba.threading_layer(), _numba.THREADING_LAYER, lat.threads, time.time(), flush=True)
