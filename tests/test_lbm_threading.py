@@ -2,7 +2,7 @@
 process making ten thousand short parallel LB steps exits promptly (PEERS.md: with
 numba's default TBB layer such a process hung 16-55 s at exit). Each parallel call waits for
 both cores: on a loaded 2-core machine this child takes a minute or more (4 ms a call), on a
-quiet one about a second; the assertion is on the exit alone."""
+quiet one expected about a second; the assertion is on the exit alone."""
 
 from __future__ import annotations
 
