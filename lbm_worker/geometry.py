@@ -3,7 +3,8 @@ motion and load distribution of a closed surface.
 
 Solid fraction: the exact area of polygon ∩ cell (Sutherland-Hodgman clipping of the polygon
 against the cell square) for the cells that a polygon edge touches; the other cells of the
-polygon's bounding box are wholly inside or outside (crossing test of the cell centre).
+polygon's bounding box are wholly inside or outside (crossing parity of the cell centre on its
+row's scan line).
 Optionally ``n x n`` sub-sample points per cell instead (``solid_subsamples``).
 
 Surface motion: the worker receives the velocities of the surface nodes only. The velocity
@@ -104,24 +105,43 @@ def polygon_cells(px, py, lo_x, lo_y, dx, subsamples):
                 for ii in range(max(a0, 0), min(a1, ni - 1) + 1):
                     edge[jj, ii] = True
         cap = 2 * n + 8
+        sx = np.empty(cap)  # the polygon clipped to the row's strip y0 <= y <= y0 + dx
+        sy = np.empty(cap)
         ax_ = np.empty(cap)
         ay_ = np.empty(cap)
         bx_ = np.empty(cap)
         by_ = np.empty(cap)
         area_cell = dx * dx
+        xs = np.empty(n)  # crossings of the row's centre line with the polygon
         for jj in range(nj):
+            y0 = lo_y + (j0 + jj) * dx
+            yc = y0 + 0.5 * dx
+            nc = 0
+            for k in range(n):
+                ya, yb = py[k], py[(k + 1) % n]
+                if (ya > yc) != (yb > yc):
+                    xa, xb = px[k], px[(k + 1) % n]
+                    xs[nc] = xa + (yc - ya) * (xb - xa) / (yb - ya)
+                    nc += 1
+            cr = np.sort(xs[:nc])
+            ms = -1
             for ii in range(ni):
                 x0 = lo_x + (i0 + ii) * dx
-                y0 = lo_y + (j0 + jj) * dx
                 if edge[jj, ii]:
-                    m = _clip(px, py, n, 0, -1.0, x0, ax_, ay_)
+                    if ms < 0:  # clip to the strip once per row, then each cell to x0, x1
+                        m = _clip(px, py, n, 1, -1.0, y0, ax_, ay_)
+                        ms = _clip(ax_, ay_, m, 1, 1.0, y0 + dx, sx, sy)
+                    m = _clip(sx, sy, ms, 0, -1.0, x0, ax_, ay_)
                     m = _clip(ax_, ay_, m, 0, 1.0, x0 + dx, bx_, by_)
-                    m = _clip(bx_, by_, m, 1, -1.0, y0, ax_, ay_)
-                    m = _clip(ax_, ay_, m, 1, 1.0, y0 + dx, bx_, by_)
                     e = abs(_area(bx_, by_, m)) / area_cell if m >= 3 else 0.0
                     eps[jj, ii] = min(e, 1.0)
-                elif _inside(px, py, x0 + 0.5 * dx, y0 + 0.5 * dx):
-                    eps[jj, ii] = 1.0
+                else:  # wholly inside or outside: the centre's crossing parity decides
+                    xc = x0 + 0.5 * dx
+                    c = 0
+                    while c < nc and cr[c] < xc:
+                        c += 1
+                    if c % 2 == 1:
+                        eps[jj, ii] = 1.0
     cnt = 0
     for jj in range(nj):
         for ii in range(ni):
