@@ -10,8 +10,10 @@ cases/paper_case{1,2,3}_*.yaml at a resolution of 25, 50 or 100 particles per ch
 (``fluid.dx = b / ppw``), for each fluid variant:
 
 * ``sph-ff``: the paper's model, force fields (eq. 7-8) on the cell and the walls;
-* ``sph-dummy``: the cell as dummy particles (``solid_model: dummy``, Adami et al. 2012),
-  the walls force fields;
+* ``sph-ff-tc``: the same with the viscous traction the Morris term misses on the moving
+  cell (``traction_correction``, docs/sph.md);
+* ``sph-dummy``: the cell as dummy particles (``solid_model: dummy``, Adami et al. 2012)
+  with the traction correction, the walls force fields;
 * ``lbm``: the lattice Boltzmann reference worker, when its cases (cases/lbm_case*.yaml) exist.
 
 Results go to ``results/validation/<variant>_case<k>_<ppw>.h5`` with a summary JSON beside;
@@ -43,9 +45,12 @@ from mbs_server import table1  # noqa: E402
 from mbs_server.output import open_results  # noqa: E402
 
 VARIANTS = {
-    "sph-ff": {"label": "SPH, force fields (paper's model)", "fluid": {"solid_model":
-                                                                        "force_field"}},
-    "sph-dummy": {"label": "SPH, dummy-particle cell", "fluid": {"solid_model": "dummy"}},
+    "sph-ff": {"label": "SPH, force fields (the paper's model)",
+               "fluid": {"solid_model": "force_field", "traction_correction": False}},
+    "sph-ff-tc": {"label": "SPH, force fields with the traction correction",
+                  "fluid": {"solid_model": "force_field", "traction_correction": True}},
+    "sph-dummy": {"label": "SPH, dummy-particle cell with the traction correction",
+                  "fluid": {"solid_model": "dummy", "traction_correction": True}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml"}},
@@ -366,9 +371,13 @@ paper: periodic channel driven by the body force of eq. 15 (g = 12 nu vbar / b^2
 buoyancy term in the cell force, case 1 turning counter-clockwise at +62800 rad/s, forces
 per unit depth.
 
-Fluid variants: `sph-ff` is the paper's model (force fields, eq. 7-8, on the cell and the
-walls); `sph-dummy` represents the cell by dummy particles (Adami, Hu & Adams 2012; fluid map
-`solid_model: dummy`, see docs/sph.md), the walls keeping their force fields.
+Fluid variants (docs/sph.md for each model):
+
+* `sph-ff`: the paper's model, force fields (eq. 7-8) on the cell and the walls;
+* `sph-ff-tc`: the same plus the viscous traction that the Morris viscous term does not pass
+  to a moving curved surface (`traction_correction: true`);
+* `sph-dummy`: the cell as dummy particles (Adami, Hu & Adams 2012; `solid_model: dummy`)
+  with the traction correction; the walls keep their force fields.
 
 """
 

@@ -31,6 +31,8 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     "viscosity": ("-", "morris", "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read "
                   "in PHYSICS.md)"),
     "eta_over_h": ("-", 0.01, "eta / h of the viscous term"),
+    "density_diffusion": ("-", 0.0, "delta of the density diffusion term (Molteni & Colagrossi "
+                          "2009; 0: none, 0.1 typical)"),
     "fill": ("-", None, "fluid regions: list of {box: [[x0, y0], [x1, y1]]} or "
              "{polygon: [[x, y], ...]}; default: the whole domain"),
     "exclude": ("-", [], "solid regions without a force field: list of {polygon: [...]} or "
@@ -78,6 +80,7 @@ class FluidConfig:
     p_background: float = 0.0
     viscosity: str = "morris"
     eta_over_h: float = 0.01
+    density_diffusion: float = 0.0
     solid_model: str = "force_field"
     traction_correction: bool = True
     boxes: list = field(default_factory=list)
@@ -176,6 +179,9 @@ def parse(fluid: Mapping) -> FluidConfig:
         _fail("viscosity", visc, "'morris' or 'monaghan'")
     cfg.viscosity = visc
     cfg.eta_over_h = _num(fluid, "eta_over_h", 0.01, positive=True)
+    cfg.density_diffusion = _num(fluid, "density_diffusion", 0.0, nonneg=True)
+    if cfg.density_diffusion > 1.0:
+        _fail("density_diffusion", cfg.density_diffusion, "a number in [0, 1]")
     for d in range(2):
         if cfg.periodic[d] and hi[d] - lo[d] < 3 * 2 * cfg.h:
             _fail("domain", dom, f"a periodic length in {'xy'[d]} of at least three kernel "

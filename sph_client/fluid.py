@@ -27,6 +27,15 @@ Each physics term lives in one place, with its equation:
       D v_i / Dt |visc = sum_j m_j (mu_i + mu_j) / (rho_i rho_j)
                                    * (r_ij . grad_i W_ij) / (r_ij^2 + eta^2) v_ij.
 
+  Optionally the continuity equation carries the density diffusion of Molteni & Colagrossi
+  (2009, Comput. Phys. Commun. 180, eq. 7), which damps the pressure noise of weakly
+  compressible SPH,
+
+      D rho_i / Dt += delta h c0 sum_j 2 (rho_i - rho_j) F_ij V_j,   V_j = m_j / rho_j,
+
+  (``psi_ij . grad_i W_ij`` with ``psi_ij = 2 (rho_j - rho_i) r_ji / r_ij^2`` and
+  ``grad_i W = F r_ij``); antisymmetric in i, j once weighted by V_i, it moves density between
+  neighbours. Off (delta = 0) unless the fluid map asks for it.
 * :func:`time_step` -- the explicit step limits with their safety factors.
 
 Units: SI throughout (m, s, kg/m^3 for 2D densities of mass per unit depth and area, Pa).
@@ -67,6 +76,8 @@ class FluidParams:
     viscosity : "morris" (Morris et al. 1997, the default) or "monaghan" (eq. 6 as read in
         PHYSICS.md)
     eta_over_h : eta / h of the viscous term's regularisation (0.01)
+    density_diffusion : delta of the density diffusion term (0: none; Molteni & Colagrossi
+        2009 use 0.1), see :func:`fluid_rates`
     """
 
     rho0: float
@@ -77,6 +88,12 @@ class FluidParams:
     p_background: float = 0.0
     viscosity: str = "morris"
     eta_over_h: float = 0.01
+    density_diffusion: float = 0.0
+
+    @property
+    def dd(self) -> float:
+        """The density-diffusion coefficient 2 delta h c0 of :func:`fluid_rates`, m^2/s."""
+        return 2.0 * self.density_diffusion * self.h * self.c0
 
     @property
     def B(self) -> float:
@@ -115,7 +132,7 @@ def pressures(rho, rho0, B, pb, p):
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _run_monaghan(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
-                  fac, cv, eta2):
+                  fac, cv, eta2, dd):
     """Pair sums of particle i over candidates j0..j1-1 (eq. 5-6, Monaghan viscous term)."""
     ax = 0.0
     ay = 0.0
@@ -135,13 +152,13 @@ def _run_monaghan(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, p
         c = mf * (pri + pr2[j] + pi_visc)
         ax -= c * dx
         ay -= c * dy
-        dr += mf * vr
+        dr += mf * (vr + dd * (rhoi / rho[j] - 1.0))
     return ax, ay, dr
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _run_morris(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
-                fac, cv, eta2):
+                fac, cv, eta2, dd):
     """Pair sums of particle i over candidates j0..j1-1 (Morris et al. 1997 viscous term).
 
     With grad W = F r_ij, the term's r_ij . grad W / (r^2 + eta^2) is F r^2 / (r^2 + eta^2):
@@ -168,13 +185,13 @@ def _run_morris(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2
         kv = ci * mf * irho[j]
         ax += kv * dvx - c * dx
         ay += kv * dvy - c * dy
-        dr += mf * vr
+        dr += mf * (vr + dd * (rhoi * irho[j] - 1.0))
     return ax, ay, dr
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, pb, x, v, irho,
-                 pr2, m, hinv, fac, cv):
+                 pr2, m, hinv, fac, cv, dd):
     """:func:`_run_morris` for two particles a, b at once (they share the candidates: half
     the loads and loop overhead per pair)."""
     axa = 0.0
@@ -185,6 +202,8 @@ def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, p
     drb = 0.0
     ca = cv * ia_
     cb = cv * ib_
+    ra = 1.0 / ia_
+    rb = 1.0 / ib_
     for jj in range(j0, j1):
         j = uint64(jj)
         xj = x[0, j]
@@ -204,7 +223,7 @@ def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, p
         kv = ca * mf * ij
         axa += kv * dvx - c * dx
         aya += kv * dvy - c * dy
-        dra += mf * (dvx * dx + dvy * dy)
+        dra += mf * (dvx * dx + dvy * dy + dd * (ra * ij - 1.0))
         dx = oxb - xj
         dy = oyb - yj
         t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
@@ -215,13 +234,13 @@ def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, p
         kv = cb * mf * ij
         axb += kv * dvx - c * dx
         ayb += kv * dvy - c * dy
-        drb += mf * (dvx * dx + dvy * dy)
+        drb += mf * (dvx * dx + dvy * dy + dd * (rb * ij - 1.0))
     return axa, aya, dra, axb, ayb, drb
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _run2_monaghan(j0, j1, oxa, oya, vxa, vya, ra, pa, oxb, oyb, vxb, vyb, rb, pb, x, v, rho,
-                   pr2, m, hinv, fac, cv, eta2):
+                   pr2, m, hinv, fac, cv, eta2, dd):
     """:func:`_run_monaghan` for two particles a, b at once."""
     axa = 0.0
     aya = 0.0
@@ -247,7 +266,7 @@ def _run2_monaghan(j0, j1, oxa, oya, vxa, vya, ra, pa, oxb, oyb, vxb, vyb, rb, p
         c = mf * (pa + pj - cv * vr / ((ra + rj) * (r2 + eta2)))
         axa -= c * dx
         aya -= c * dy
-        dra += mf * vr
+        dra += mf * (vr + dd * (ra / rj - 1.0))
         dx = oxb - xj
         dy = oyb - yj
         r2 = dx * dx + dy * dy
@@ -257,13 +276,13 @@ def _run2_monaghan(j0, j1, oxa, oya, vxa, vya, ra, pa, oxb, oyb, vxb, vyb, rb, p
         c = mf * (pb + pj - cv * vr / ((rb + rj) * (r2 + eta2)))
         axb -= c * dx
         ayb -= c * dy
-        drb += mf * vr
+        drb += mf * (vr + dd * (rb / rj - 1.0))
     return axa, aya, dra, axb, ayb, drb
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
-                cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+                cell_sorted, start, nx, ny, px, py, lx, ly, kc, dd=0.0):
     """Density rate and acceleration of every particle (gather form, one pass).
 
     Parallel over the cells; the particles of a cell share their candidate runs and are
@@ -343,11 +362,12 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
                         sx = sb * lx
                     if morris:
                         q = _run2_morris(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx, oyb,
-                                         vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv, fac, cv)
+                                         vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv, fac, cv,
+                                         dd)
                     else:
                         q = _run2_monaghan(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
                                            oyb, vxb, vyb, qb, pb, x, v, rho, pr2, m, hinv, fac,
-                                           cv, eta2)
+                                           cv, eta2, dd)
                     axa += q[0]
                     aya += q[1]
                     dra += q[2]
@@ -386,11 +406,12 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
                         sx = sb * lx
                     if morris:
                         q1 = _run_morris(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i], irho[i],
-                                         pr2[i], x, v, rho, irho, pr2, m, hinv, fac, cv, eta2)
+                                         pr2[i], x, v, rho, irho, pr2, m, hinv, fac, cv, eta2,
+                                         dd)
                     else:
                         q1 = _run_monaghan(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
                                            irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv, fac,
-                                           cv, eta2)
+                                           cv, eta2, dd)
                     ax += q1[0]
                     ay += q1[1]
                     dr += q1[2]

@@ -208,7 +208,7 @@ class Integrator:
         f = self.fluid
         fluid_rates(self.x, self.vp, self.rhop, self.irhop, self.pr2, self.m, f.h, self._cv,
                     self._eta2, self._morris, f.gravity[0], f.gravity[1], self.a, self.drho,
-                    *self.cells.args())
+                    *self.cells.args(), f.dd)
         self.fw[...] = 0.0
         if self.walls is not None:
             self.walls.apply(self.x, self.vp, self.cells, self.fw)

@@ -101,7 +101,8 @@ class FluidModel:
         dx = cfg.dx
         self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
                                   gravity=cfg.gravity, p_background=cfg.p_background,
-                                  viscosity=cfg.viscosity, eta_over_h=cfg.eta_over_h)
+                                  viscosity=cfg.viscosity, eta_over_h=cfg.eta_over_h,
+                                  density_diffusion=cfg.density_diffusion)
         ff = default_force_field(dx, cfg.h, cfg.c0, cfg.mu, cfg.rho0, cfg.wall_gap * dx,
                                  cfg.viscosity, cfg.eta_over_h)
         self.force_field: ForceField = dataclasses.replace(ff, **cfg.force_field)
