@@ -106,6 +106,27 @@ def run_one(variant, case, ppw, outdir: Path, end, rerun, summary) -> dict | Non
     return entry
 
 
+def adopt(directory: Path, variant: str, summary: dict) -> None:
+    """Register complete runs ``case<k>_<ppw>.h5`` made elsewhere (e.g. by
+    benchmarks/lbm_validation.py, which also runs ``mbs-server run``) as ``variant``."""
+    import re
+
+    for h5 in sorted(directory.glob("case*_*.h5")):
+        m = re.fullmatch(r"case(\d)_(\d+)\.h5", h5.name)
+        if not m or not _complete(h5):
+            continue
+        case, ppw = int(m.group(1)), int(m.group(2))
+        res = table1.forces(h5)
+        with open_results(h5) as f:
+            text = str(f.attrs.get("case", ""))
+        summary[f"{variant}_case{case}_{ppw}"] = {
+            "variant": variant, "case": case, "ppw": ppw, "wall_s": None,
+            "n_particles": int(res["attrs"].get("n_particles", 0) or 0),
+            "steps": int(round(res["t"][-1] / res["attrs"]["dt"])),
+            "dt": float(res["attrs"]["dt"]), "case_text": text, "h5": str(h5),
+            "made_by": str(directory)}
+
+
 def _complete(h5: Path) -> bool:
     try:
         with open_results(h5) as f:
@@ -157,8 +178,9 @@ def runs_markdown(summary) -> str:
              "|---|---|---|---|---|---|"]
     for key, e in sorted(summary.items(), key=lambda kv: (kv[1]["variant"], kv[1]["case"],
                                                          kv[1]["ppw"])):
-        lines.append(f"| {key} | {e['ppw']} | {e['n_particles']} | {e['steps']} | "
-                     f"{e['dt']:.3g} | {e['wall_s']:.0f} |")
+        wall = "-" if e.get("wall_s") is None else f"{e['wall_s']:.0f}"
+        lines.append(f"| {key} | {e['ppw']} | {e['n_particles'] or '-'} | {e['steps']} | "
+                     f"{e['dt']:.3g} | {wall} |")
     return "\n".join(lines)
 
 
@@ -283,6 +305,26 @@ def trajectory_figure(summary, variants, ppws, figdir: Path):
     return p, rows
 
 
+def trajectory_comparison(summary, ppws) -> str:
+    """Largest |y_run(t) - y_LB(t)| / b of each SPH case-3 run against the finest LB run."""
+    lb = [n for n in ppws if f"lbm_case3_{n}" in summary]
+    if not lb:
+        return ""
+    ref = table1.forces(summary[f"lbm_case3_{max(lb)}"]["h5"])
+    lines = [f"Against the IB-LB trajectory at {max(lb)} cells per width (target: within 3 % of "
+             "b over the whole run):\n", "| run | max |y - y_LB| / b | at t (s) |",
+             "|---|---|---|"]
+    for key, e in sorted(summary.items()):
+        if e["case"] != 3 or key == f"lbm_case3_{max(lb)}":
+            continue
+        r = table1.forces(e["h5"])
+        t = r["t"][r["t"] <= ref["t"][-1]]
+        d = np.abs(r["q"][: len(t), 1] - np.interp(t, ref["t"], ref["q"][:, 1])) / table1.B
+        k = int(np.argmax(d))
+        lines.append(f"| {key} | {100 * d[k]:.2f} % | {t[k]:.3g} |")
+    return "\n".join(lines) + "\n\n"
+
+
 def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     """|v| of the last fluid snapshot of the finest case-2 run (cf. the paper's Fig. 2 right)."""
     from mbs_server.plot import _read_snapshot
@@ -345,16 +387,18 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     for p in figs:
         text.append(f"\n\n![force histories]({rel(p)})")
     text.append("\n\n## Case 3: free rigid cell (Fig. 3)\n")
+    comp = trajectory_comparison(summary, ppws)
     if traj:
-        text.append(f"\n![trajectory]({rel(traj)})\n\n| run | y at the end (mean of the last "
-                    "0.25 ms) | change over those 0.25 ms | y min | y max |\n|---|---|---|---|"
-                    "---|\n" + "\n".join(f"| {a} | {b * 1e6:.3f} um | {c * 1e6:+.3f} um | "
-                                          f"{d * 1e6:.3f} um | {e * 1e6:.3f} um |"
-                                          for a, b, c, d, e in trows) + "\n")
+        head = ("| run | y at the end (mean of the last 0.25 ms) | change over those 0.25 ms "
+                "| y min | y max |\n|---|---|---|---|---|\n")
+        body = "\n".join(f"| {a} | {b * 1e6:.3f} um | {c * 1e6:+.3f} um | {d * 1e6:.3f} um | "
+                         f"{e * 1e6:.3f} um |" for a, b, c, d, e in trows)
+        text.append(f"\n![trajectory]({rel(traj)})\n\n" + comp + head + body + "\n")
     else:
         text.append("\nNot run yet.\n")
     if snap:
         text.append(f"\n## Velocity field (cf. Fig. 2 right)\n\n![velocity]({rel(snap)})\n")
+    text.append(MD_ANALYSIS)
     text.append("\n## Runs\n\n" + runs_markdown(summary) + "\n")
     out.write_text("".join(text))
     print(f"wrote {out}")
@@ -382,6 +426,32 @@ Fluid variants (docs/sph.md for each model):
 """
 
 
+MD_ANALYSIS = """
+## What limits the paper's model, and what changed
+
+* **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
+  the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
+  hand a surface the traction of `mu grad v`, not that of `mu (grad v + grad v^T)`. The flow
+  is the same, but a turning body misses `-2 mu omega A` of torque: half of `4 pi mu omega
+  R^2`. Case 1 (`sph-ff`) shows it in the torque column. The correction is exact and costs
+  nothing (`traction_correction`, on by default; `sph-ff-tc`, `sph-dummy`). Taylor-Couette
+  torque at R1 = 4 dx, without and with it (tests/test_sph_solids.py): force fields 0.33 ->
+  0.77 of exact, dummy particles 0.51 -> 0.90-0.96.
+* **Drag and lift of the force-field cell.** The friction field is calibrated so that a flat
+  wall has no slip when the first particle rows sit at dx/2 and 3dx/2 from it. Round a cell
+  of 2-8 dx radius the particles do not sit in rows, and the traction they get depends on
+  how far each happens to be. `sph-ff` does not converge in fx: it is 6-8 % low at 25 and 50
+  per width in case 2. In case 1 its lift has the wrong sign.
+* **Dummy particles** (`sph-dummy`, Adami et al. 2012) give the cell a no-slip condition and
+  a pressure that do not depend on where the neighbours sit. They converge: case 1 fx from
+  -21 % (25 per width) to -5 % (50 per width).
+* **Pressure noise** of weakly compressible SPH at c0 = 10 v_ref is of the order of the
+  pressure differences around the cell. The lift, the smallest quantity, keeps a standard
+  error of 4-6 % over 1 ms of averaging. The density diffusion of Molteni & Colagrossi
+  (fluid map `density_diffusion`) is available for it; the runs above do not use it.
+"""
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50, 100])
@@ -394,12 +464,17 @@ def main(argv=None) -> int:
     ap.add_argument("--figures", default=str(ROOT / "docs" / "figures"))
     ap.add_argument("--rerun", action="store_true", help="run again even if a result exists")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--adopt", nargs=2, metavar=("DIR", "VARIANT"),
+                    help="register the complete runs DIR/case<k>_<ppw>.h5 as VARIANT")
     a = ap.parse_args(argv)
     outdir = Path(a.results)
     outdir.mkdir(parents=True, exist_ok=True)
     sfile = outdir / SUMMARY
     summary = json.loads(sfile.read_text()) if sfile.exists() else {}
-    if not a.report_only:
+    if a.adopt:
+        adopt(Path(a.adopt[0]), a.adopt[1], summary)
+        sfile.write_text(json.dumps(summary, indent=1))
+    if not a.report_only and not a.adopt:
         for v in a.variants:
             for case in a.cases:
                 for n in a.ppw:

@@ -31,11 +31,13 @@ def _disc(t, n=16, R=1e-3, V=(0.05, -0.02), om=3.0):
     return np.asarray(V) * t + r, np.asarray(V) + om * np.stack([-r[:, 1], r[:, 0]], 1)
 
 
-def _worker(tmp_path, dt=1e-3, n=16):
+def _worker(tmp_path, dt=1e-3, n=16, **fluid):
     w = SPHWorker(str(tmp_path))
     x, v = _disc(0.0, n)
     seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1)
-    ready = w.setup(surface_messages(_fluid(), x, v, seg, closed=True, dt=dt))
+    fm = _fluid()
+    fm.update(fluid)
+    ready = w.setup(surface_messages(fm, x, v, seg, closed=True, dt=dt))
     return w, ready
 
 
@@ -53,14 +55,19 @@ def test_ready_fields_and_substeps(tmp_path):
     assert np.all(np.hypot(x[:, 0], x[:, 1]) > 1e-3)  # the closed surface is a solid
 
 
-def test_step_returns_forces_and_exact_linearization(tmp_path):
-    w, ready = _worker(tmp_path)
-    dt = ready["dt"]
+def _two_steps(w, dt):
     for k in (1, 2):
         w.prepare_step()
         w.prepare_step()  # idempotent: the session calls it again after SNAPSHOT
         x, v = _disc(k * dt)
         out = w.step(step_message(k, k * dt, dt, x, v, linearization=True))
+    return out
+
+
+def test_step_returns_forces_and_exact_linearization(tmp_path):
+    w, ready = _worker(tmp_path, traction_correction=False)
+    dt = ready["dt"]
+    out = _two_steps(w, dt)
     f = out["f"]
     assert f.shape == (16, 2) and np.all(np.isfinite(f)) and np.abs(f).max() > 0
     rows, cols, blocks = out["dfdv_rows"], out["dfdv_cols"], out["dfdv"]
@@ -68,6 +75,28 @@ def test_step_returns_forces_and_exact_linearization(tmp_path):
     assert np.all(blocks[:, 0, 1] == 0) and np.all(blocks[:, 0, 0] == blocks[:, 1, 1])
     assert np.all(blocks[rows == cols, 0, 0] <= 0)  # added damping
     assert out["fields"]["wall_fluid_s"] >= 0 and out["fields"]["wall_fsi_s"] >= 0
+    # with the traction correction (the default): the same forces plus the correction's,
+    # and its skew blocks added, one block per node pair
+    w2, _ = _worker(tmp_path / "tc")
+    out2 = _two_steps(w2, dt)
+    n_sub = w2.n_sub
+    x, v = _disc(2 * dt)
+    x1, v1 = _disc(dt)
+    tc = w2.model.traction
+    extra = np.mean([tc.forces(v1 + k / n_sub * (v - v1)) for k in range(1, n_sub + 1)], axis=0)
+    np.testing.assert_allclose(out2["f"], f + extra, rtol=1e-9, atol=1e-12 * np.abs(f).max())
+
+    def dense(o):
+        D = np.zeros((32, 32))
+        for r, c, b in zip(o["dfdv_rows"], o["dfdv_cols"], o["dfdv"], strict=True):
+            D[2 * r:2 * r + 2, 2 * c:2 * c + 2] += b
+        return D
+
+    r, c, b = tc.linearization()
+    D_tc = dense({"dfdv_rows": r, "dfdv_cols": c, "dfdv": b * (n_sub + 1) / (2 * n_sub)})
+    np.testing.assert_allclose(dense(out2), dense(out) + D_tc, atol=1e-12 * np.abs(D_tc).max())
+    pairs = set(zip(out2["dfdv_rows"].tolist(), out2["dfdv_cols"].tolist(), strict=True))
+    assert len(pairs) == len(out2["dfdv_rows"])
 
 
 def test_snapshot_after_prepare_describes_the_completed_step(tmp_path):

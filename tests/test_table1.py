@@ -1,0 +1,51 @@
+"""Reduced Table 1 runs (the paper's section 3.1) through the real two processes.
+
+The full-resolution table is made by ``benchmarks/validate_table1.py`` (docs/validation.md);
+these are the same cases, coupled end to end by ``mbs-server run``, at coarse resolution.
+Bounds come from the runs recorded in docs/validation.md at the same resolution (seen values
+in each test's docstring); a missing traction correction, a wrong sign or a broken coupling
+fails them.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from mbs_server import table1
+
+
+def _run(tmp_path, case, ppw, fluid):
+    d = table1.case_variant(case, ppw, fluid)
+    yml = tmp_path / f"case{case}.yaml"
+    yml.write_text(yaml.safe_dump(d))
+    out = tmp_path / f"case{case}.h5"
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(out),
+                        "-q"], capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr
+    vals = table1.table_values(out)
+    return {q: vals[q].rel(table1.REFERENCE[case][k]) for k, q in enumerate(table1.QUANTITIES)}
+
+
+DUMMY = {"solid_model": "dummy", "traction_correction": True}
+
+
+@pytest.mark.slow
+def test_case1_turning_cell_at_50_per_width(tmp_path):
+    """Seen (docs/validation.md, sph-dummy, 50 per width): fx -5.4 %, fy -32 %, m -0.8 %.
+    Without the traction correction the torque is 48 % low."""
+    e = _run(tmp_path, 1, 50, DUMMY)
+    assert abs(e["fx"]) < 0.10, e
+    assert abs(e["m"]) < 0.08, e
+    assert -0.50 < e["fy"] < 0.0, e  # lift towards -y, as the reference (-7.64e-4 N/m)
+
+
+def test_case2_fixed_cell_at_25_per_width(tmp_path):
+    """Seen (sph-dummy, 25 per width): fx -17 %, fy -7 %, m -40 %."""
+    e = _run(tmp_path, 2, 25, DUMMY)
+    assert abs(e["fx"]) < 0.25, e
+    assert abs(e["fy"]) < 0.25, e
+    assert abs(e["m"]) < 0.55, e
