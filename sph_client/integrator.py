@@ -132,6 +132,10 @@ def _add_wall_accel(a, fw, m):
         a[1, i] += fw[1, i] / m[i]
 
 
+#: a particle faster than this many sound speeds means the fluid has blown up
+V_BLOWUP = 10.0
+
+
 class Integrator:
     """The particle state and its time step.
 
@@ -154,9 +158,10 @@ class Integrator:
 
     def __init__(self, fluid: FluidParams, x, v, rho, m, lo, hi, periodic, dt: float,
                  walls: Surfaces | None = None, surfaces: Surfaces | None = None,
-                 solids=None):
+                 solids=None, guard: Surfaces | None = None):
         self.fluid = fluid
         self.solids = solids  # DummySolids (sph_client.solids) or None
+        self.guard = guard  # the dummy solids' surfaces: repulsion only (no penetration)
         n = len(x)
         self.n = n
         self.dt = float(dt)
@@ -223,6 +228,8 @@ class Integrator:
         _add_wall_accel(self.a, self.fw, self.m)
 
     def _apply_solids(self) -> None:
+        if self.guard is not None:
+            self.guard.apply(self.x, self.vp, self.cells, self.fw)
         if self.solids is not None:
             self.solids.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells, self.fw,
                               self.drho)
@@ -253,6 +260,11 @@ class Integrator:
         self.wall_fsi_s = time.perf_counter() - t0
         if not math.isfinite(self.v2max):
             raise FloatingPointError(f"particle velocities are not finite at t = {self.t:.6g} s")
+        if self.v2max > (V_BLOWUP * self.fluid.c0) ** 2:
+            raise FloatingPointError(
+                f"a particle moves at {math.sqrt(self.v2max):.3g} m/s at t = {self.t:.6g} s, "
+                f"more than {V_BLOWUP:g} times the speed of sound (c0 = {self.fluid.c0:g} m/s): "
+                "the weakly compressible fluid has broken down")
 
     def step(self) -> None:
         """One whole step (both parts)."""

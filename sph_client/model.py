@@ -143,6 +143,7 @@ class FluidModel:
         # -- boundaries
         self.walls = Surfaces(wx, wv, wseg, self.force_field) if len(wseg) else None
         self.solids = None
+        self.guard = None
         self.traction = None
         ff_seg = sseg
         if closed_segments is not None and np.any(closed_segments):
@@ -151,6 +152,11 @@ class FluidModel:
             if cfg.solid_model == "dummy":
                 self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo)
                 ff_seg = sseg[~cs]
+                # the force fields' repulsion (no friction) keeps particles out of the
+                # dummies: without it a particle can be drawn into a body where the dummy
+                # pressure is negative, and the fluid blew up at 100 per width (case 1)
+                self.guard = Surfaces(sx, sv, sseg[cs],
+                                      dataclasses.replace(self.force_field, t=0.0))
             if cfg.traction_correction and cfg.viscosity == "morris":
                 self.traction = TractionCorrection(sx, polys, cfg.mu)
         # the moving surfaces with force fields (all, or the open ones beside dummy solids)
@@ -167,7 +173,7 @@ class FluidModel:
         hi = list(cfg.hi)
         self.integrator = Integrator(self.params, pts, vel, rho, mass, lo, hi, cfg.periodic,
                                      self.dt, walls=self.walls, surfaces=self.surfaces,
-                                     solids=self.solids)
+                                     solids=self.solids, guard=self.guard)
         if state is None:
             self.integrator.initialise()
         else:

@@ -136,6 +136,7 @@ class SPHWorker(WorkerHandler):
                     surf.set_state(Xk, Vk)
                 if sol is not None:
                     sol.set_state(Xk, Vk, dts)
+                    m.guard.set_state(Xk, Vk)
                 it.second_half()
                 if surf is not None:
                     f += surf.f
@@ -143,7 +144,7 @@ class SPHWorker(WorkerHandler):
                 if trc is not None:
                     f += trc.forces(Vk).T
                 if sol is not None:
-                    f += sol.f
+                    f += sol.f + m.guard.f
                     if lin:
                         d = sol.node_damping() * w
                         dsol = d if dsol is None else dsol + d

@@ -122,3 +122,17 @@ def test_density_diffusion_damps_density_noise_and_leaves_the_viscosity(viscosit
     r0, _, _ = _shear_wave(viscosity, nres=20, periods=0.3)
     r1, _, _ = _shear_wave(viscosity, nres=20, periods=0.3, delta=0.1)
     assert r1 == pytest.approx(r0, rel=2e-3)
+
+
+def test_a_particle_faster_than_ten_sound_speeds_stops_the_run():
+    L, dx = 20e-6, 1e-6
+    x = lattice((0, 0), (L, L), dx)
+    n = len(x)
+    fp = FluidParams(rho0=1000.0, mu=1e-3, c0=1.0, h=1.5 * dx)
+    v = np.zeros_like(x)
+    v[7, 0] = 11.0  # m/s: 11 c0
+    it = Integrator(fp, x, v, np.full(n, 1000.0), np.full(n, 1000.0 * dx * dx), (0, 0), (L, L),
+                    (True, True), 1e-10)
+    it.initialise()
+    with pytest.raises(FloatingPointError, match="times the speed of sound"):
+        it.step()

@@ -85,7 +85,7 @@ def test_nodal_forces_carry_the_dummies_resultant_force_and_torque():
     for k in range(1, 6):
         w.prepare_step()
         out = w.step(step_message(k, k * dt, dt, X, V))
-    f = out["f"]
+    f = out["f"] - w.model.guard.f.T  # the repulsion guard's share aside
     fd = sol.fd.T
     xd = sol.positions()
     np.testing.assert_allclose(f.sum(axis=0), fd.sum(axis=0), rtol=1e-12, atol=1e-20)
@@ -188,14 +188,15 @@ def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque(
     np.testing.assert_allclose(g, tc.forces(V), atol=1e-18)
 
 
-@pytest.mark.parametrize("model, bound", [("dummy", 0.10), ("force_field", 0.30)])
-def test_taylor_couette_torque(model, bound):
-    """Inner cylinder (R1 = 4 dx) turning in a fixed outer one (R2 = 3 R1): the steady torque
-    against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen at this coarse resolution (the
-    average over 1-3e-4 s of a noisy signal): 0.90-0.96 (dummy) and 0.77 (force fields) of it;
+@pytest.mark.parametrize("model, dx, bound", [("dummy", 5e-7, 0.10),
+                                              ("force_field", 1e-6, 0.30)])
+def test_taylor_couette_torque(model, dx, bound):
+    """Inner cylinder (radius R1) turning in a fixed outer one (R2 = 3 R1): the steady torque
+    against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen (the average over 1-4e-4 s):
+    dummy particles at R1 = 8 dx 0.950 of it (0.90 at 4 dx), force fields at R1 = 4 dx 0.77;
     without the traction correction 0.51 and 0.33. The outer wall is a force-field wall in
-    both."""
-    dx, R1, R2, w, mu = 1e-6, 4e-6, 12e-6, 62800.0, 1e-3
+    both. (The force-field cylinder at R1 = 8 dx throws a particle out at 2.2e-4 s.)"""
+    R1, R2, w, mu = 4e-6, 12e-6, 62800.0, 1e-3
     exact = 4 * math.pi * mu * w * R1 ** 2 * R2 ** 2 / (R2 ** 2 - R1 ** 2)
     outer = circle(256, R2).tolist()
     L = R2 + 4 * dx
