@@ -51,6 +51,10 @@ VARIANTS = {
                   "fluid": {"solid_model": "force_field", "traction_correction": True}},
     "sph-dummy": {"label": "SPH, dummy-particle cell with the traction correction",
                   "fluid": {"solid_model": "dummy", "traction_correction": True}},
+    "sph-dummy-dd": {"label": "SPH, dummy-particle cell, traction correction, density "
+                             "diffusion (delta = 0.1)",
+                     "fluid": {"solid_model": "dummy", "traction_correction": True,
+                               "density_diffusion": 0.1}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml"}},
@@ -94,6 +98,10 @@ def run_one(variant, case, ppw, outdir: Path, end, rerun, summary) -> dict | Non
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         print(f"{key}: failed (exit {r.returncode}):\n{r.stderr[-2000:]}", file=sys.stderr)
+        lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mbs-server: error")]
+        summary[key] = {"variant": variant, "case": case, "ppw": ppw, "wall_s": wall,
+                        "case_text": text, "h5": str(h5),
+                        "failed": (lines or r.stderr.strip().splitlines() or ["?"])[-1]}
         return None
     res = table1.forces(h5)
     entry = {"variant": variant, "case": case, "ppw": ppw, "wall_s": wall,
@@ -142,7 +150,13 @@ def _fmt(x, q):
     return f"{x / table1.SCALE[q]:.3f}"
 
 
+def _ok(summary) -> dict:
+    """The runs that completed."""
+    return {k: e for k, e in summary.items() if not e.get("failed")}
+
+
 def table1_markdown(summary, variants, ppws) -> str:
+    summary = _ok(summary)
     lines = []
     refs = table1.REFERENCE
     head = "| case | quantity | reference | Fluent | IB-LB (paper) | MBD-SPH (paper) |"
@@ -176,15 +190,22 @@ def table1_markdown(summary, variants, ppws) -> str:
 def runs_markdown(summary) -> str:
     lines = ["| run | per width | particles | coupling steps | dt (s) | wall (s) |",
              "|---|---|---|---|---|---|"]
+    failed = []
     for key, e in sorted(summary.items(), key=lambda kv: (kv[1]["variant"], kv[1]["case"],
                                                          kv[1]["ppw"])):
+        if e.get("failed"):
+            failed.append(f"| {key} | {e['failed']} |")
+            continue
         wall = "-" if e.get("wall_s") is None else f"{e['wall_s']:.0f}"
         lines.append(f"| {key} | {e['ppw']} | {e['n_particles'] or '-'} | {e['steps']} | "
                      f"{e['dt']:.3g} | {wall} |")
+    if failed:
+        lines += ["", "Runs that stopped:", "", "| run | error |", "|---|---|", *failed]
     return "\n".join(lines)
 
 
 def drift_markdown(summary, variants, ppws) -> str:
+    summary = _ok(summary)
     lines = ["| run | fx drift | fy drift | m drift |", "|---|---|---|---|"]
     for v in variants:
         for case in (1, 2):
@@ -209,6 +230,7 @@ def _plt():
 
 
 def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
+    summary = _ok(summary)
     plt = _plt()
     out = []
     for case in (1, 2):
@@ -243,6 +265,7 @@ def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
 
 
 def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
+    summary = _ok(summary)
     plt = _plt()
     fig, ax = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     any_ = False
@@ -275,6 +298,7 @@ def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
 
 
 def trajectory_figure(summary, variants, ppws, figdir: Path):
+    summary = _ok(summary)
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     rows = []
@@ -307,6 +331,7 @@ def trajectory_figure(summary, variants, ppws, figdir: Path):
 
 def trajectory_comparison(summary, ppws) -> str:
     """Largest |y_run(t) - y_LB(t)| / b of each SPH case-3 run against the finest LB run."""
+    summary = _ok(summary)
     lb = [n for n in ppws if f"lbm_case3_{n}" in summary]
     if not lb:
         return ""
@@ -329,6 +354,7 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     """|v| of the last fluid snapshot of the finest case-2 run (cf. the paper's Fig. 2 right)."""
     from mbs_server.plot import _read_snapshot
 
+    summary = _ok(summary)
     for v in variants:
         for n in sorted(ppws, reverse=True):
             e = summary.get(f"{v}_case2_{n}")
@@ -466,6 +492,8 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--adopt", nargs=2, metavar=("DIR", "VARIANT"),
                     help="register the complete runs DIR/case<k>_<ppw>.h5 as VARIANT")
+    ap.add_argument("--merge", metavar="DIR",
+                    help="add the runs of another results folder (its summary.json)")
     a = ap.parse_args(argv)
     outdir = Path(a.results)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -474,13 +502,18 @@ def main(argv=None) -> int:
     if a.adopt:
         adopt(Path(a.adopt[0]), a.adopt[1], summary)
         sfile.write_text(json.dumps(summary, indent=1))
-    if not a.report_only and not a.adopt:
+    if a.merge:
+        other = json.loads((Path(a.merge) / SUMMARY).read_text())
+        summary.update({k: e for k, e in other.items()
+                        if e.get("failed") or _complete(Path(e["h5"]))})
+        sfile.write_text(json.dumps(summary, indent=1))
+    if not a.report_only and not a.adopt and not a.merge:
         for v in a.variants:
             for case in a.cases:
                 for n in a.ppw:
                     run_one(v, case, n, outdir, a.end, a.rerun, summary)
                     sfile.write_text(json.dumps(summary, indent=1))
-    all_ppw = sorted({e["ppw"] for e in summary.values()})
+    all_ppw = sorted({e["ppw"] for e in summary.values() if not e.get("failed")})
     all_var = [v for v in VARIANTS if any(e["variant"] == v for e in summary.values())]
     cmd = "python benchmarks/validate_table1.py " + " ".join(argv if argv is not None
                                                               else sys.argv[1:])

@@ -164,6 +164,14 @@ class FluidModel:
         # -- time step
         v_ref = cfg.c0 / 10.0
         extra = wall_time_step(self.force_field, cfg.rho0 * dx * dx)
+        _, lim = time_step(self.params, v_ref, extra=extra)
+        if "wall_viscous" in lim and math.isfinite(lim["viscous"]):
+            # a particle beside a wall feels the fluid's viscosity and the wall's friction at
+            # once: their damping rates add. Taken one by one, both limits grow as dx^2 and
+            # meet the acoustic one near 100 per width, where case 1 of Table 1 blew up at
+            # step 1599 with the smallest of them and ran with half of it.
+            extra["viscous+wall_viscous"] = 1.0 / (1.0 / lim["viscous"]
+                                                   + 1.0 / lim["wall_viscous"])
         self.dt_stable, self.dt_limits = time_step(self.params, v_ref, extra=extra)
         self.dt = cfg.dt if cfg.dt is not None else self.dt_stable
         if self.dt > self.dt_stable * (1 + 1e-9):
