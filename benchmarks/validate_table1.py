@@ -55,6 +55,13 @@ VARIANTS = {
                              "diffusion (delta = 0.1)",
                      "fluid": {"solid_model": "dummy", "traction_correction": True,
                                "density_diffusion": 0.1}},
+    "sph-ff-pb": {"label": "SPH, force fields, background pressure 450 Pa",
+                  "fluid": {"solid_model": "force_field", "traction_correction": False,
+                            "p_background": 450.0}},
+    "sph-dummy-pb": {"label": "SPH, dummy-particle cell, traction correction, background "
+                              "pressure 450 Pa",
+                     "fluid": {"solid_model": "dummy", "traction_correction": True,
+                               "p_background": 450.0}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml"}},
@@ -156,35 +163,37 @@ def _ok(summary) -> dict:
 
 
 def table1_markdown(summary, variants, ppws) -> str:
+    """One table per case: a row per source (the paper's three, then each run)."""
     summary = _ok(summary)
-    lines = []
     refs = table1.REFERENCE
-    head = "| case | quantity | reference | Fluent | IB-LB (paper) | MBD-SPH (paper) |"
-    cols = []
-    for v in variants:
-        for n in ppws:
-            if f"{v}_case1_{n}" in summary or f"{v}_case2_{n}" in summary:
-                cols.append((v, n))
-                head += f" {v} {n} |"
-    lines.append(head)
-    lines.append("|---" * (6 + len(cols)) + "|")
+    out = []
     for case in (1, 2):
-        for k, q in enumerate(table1.QUANTITIES):
-            ref = refs[case][k]
-            row = f"| {case} | {q} | {_fmt(ref, q)} |"
-            for src in ("Fluent", "IB-LB (paper)", "MBD-SPH (paper)"):
+        lines = [f"**Case {case}** (reference: fx {_fmt(refs[case][0], 'fx')}, fy "
+                 f"{_fmt(refs[case][1], 'fy')}, m {_fmt(refs[case][2], 'm')})\n",
+                 "| source | per width | fx | fy | m |", "|---|---|---|---|---|"]
+        for src in ("Fluent", "IB-LB (paper)", "MBD-SPH (paper)"):
+            cells = []
+            for k, q in enumerate(table1.QUANTITIES):
                 val = table1.PAPER[src][case][k]
-                row += f" {_fmt(val, q)} ({100 * (val / ref - 1):+.1f} %) |"
-            for v, n in cols:
+                cells.append(f"{_fmt(val, q)} ({100 * (val / refs[case][k] - 1):+.1f} %)")
+            lines.append(f"| {src} | 90-100 | " + " | ".join(cells) + " |")
+        for v in variants:
+            for n in ppws:
                 e = summary.get(f"{v}_case{case}_{n}")
                 if not e:
-                    row += " - |"
                     continue
-                s = table1.table_values(e["h5"])[q]
-                row += (f" {_fmt(s.mean, q)} ({100 * s.rel(ref):+.1f} ± "
-                        f"{100 * s.stderr / abs(ref):.1f} %) |")
-            lines.append(row)
-    return "\n".join(lines)
+                vals = table1.table_values(e["h5"])
+                cells = []
+                for k, q in enumerate(table1.QUANTITIES):
+                    st = vals[q]
+                    ref = refs[case][k]
+                    err = 100 * st.rel(ref)
+                    mark = "**" if n >= 90 and abs(err) <= 100 * table1.TARGET[q] else ""
+                    cells.append(f"{_fmt(st.mean, q)} ({mark}{err:+.1f}{mark} ± "
+                                 f"{100 * st.stderr / abs(ref):.1f} %)")
+                lines.append(f"| {v} | {n} | " + " | ".join(cells) + " |")
+        out.append("\n".join(lines))
+    return "\n\n".join(out)
 
 
 def runs_markdown(summary) -> str:
@@ -401,14 +410,15 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
                                    f"Python {platform.python_version()}")]
     text.append("## Table 1\n\nValues in the paper's units (fx 1e-3 N/m, fy 1e-4 N/m, "
                 "m 1e-9 N m/m); in brackets the error against the converged reference, "
-                "± the standard error of the time average.\n\n")
+                "± the standard error of the time average; in bold where a run at ~100 per "
+                "width meets its target.\n\n")
     text.append(table1_markdown(summary, variants, ppws))
     text.append("\n\nTargets at ~100 per width (PHYSICS.md section 3): |error| <= 3 % for fx "
                 "and m, <= 5 % for fy.\n")
     if conv:
         text.append(f"\n![convergence]({rel(conv)})\n")
     text.append("\n### Steady state\n\nDrift of each average: the mean of the last quarter "
-                "of the run minus that of the quarter before, relative to the reference.\n")
+                "of the run minus that of the quarter before, relative to the reference.\n\n")
     text.append(drift_markdown(summary, variants, ppws))
     for p in figs:
         text.append(f"\n\n![force histories]({rel(p)})")
@@ -432,7 +442,14 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
 
 MD_HEAD = """# Validation: the paper's Table 1 and Fig. 3 (rigid cell)
 
-Made by `{command}` on {date} ({machine}).
+Written by `{command}` on {date} ({machine}). To make every run again:
+
+    .venv/bin/python benchmarks/validate_table1.py --variants sph-ff sph-ff-tc sph-dummy --rerun
+    .venv/bin/python benchmarks/lbm_validation.py --cells 25 50 100 200 --case3 50 100
+    .venv/bin/python benchmarks/validate_table1.py --adopt results/lbm_validation lbm
+
+(SPH at 100 per width: about 25 min per case on one core; the whole set about 2 hours on
+this 2-core machine.)
 Every number below comes from a coupled run (`mbs-server run` with its local worker) of
 `cases/paper_case{{1,2,3}}_*.yaml` at the resolution given (particles per channel width,
 `fluid.dx = 50e-6 / ppw`); the reference is the converged finite element solution of
@@ -453,28 +470,48 @@ Fluid variants (docs/sph.md for each model):
 
 
 MD_ANALYSIS = """
-## What limits the paper's model, and what changed
+## What limits the SPH numbers, and what changed
 
+* **The wake cavitates.** The velocity snapshot above shows it: behind the cell the
+  particles have let go and left a void, in sph-dummy about 1.6 times the cell's area
+  (case 2, 50 per width). Tait's law has no background pressure here (`p_background: 0`),
+  so the wake's pressure drop of a few hundred Pa is a tension, and SPH particles under
+  tension separate (the tensile instability). The void changes the wake, so the drag of
+  both SPH models stays 6-12 % low in case 2 and does not converge. The pressure noise of
+  weakly compressible SPH at c0 = 10 v_ref is of the same order as these pressure
+  differences. It is the likeliest cause of the lift's scatter and of the run that blew up.
+  The remedy to try next is a background pressure (Morris et al. 1997 use one for the same
+  reason). The force-field walls then have to hold it, which moves the wall rows inside the
+  repulsion range and so needs the friction rule re-derived.
 * **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
   the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
-  hand a surface the traction of `mu grad v`, not that of `mu (grad v + grad v^T)`. The flow
-  is the same, but a turning body misses `-2 mu omega A` of torque: half of `4 pi mu omega
-  R^2`. Case 1 (`sph-ff`) shows it in the torque column. The correction is exact and costs
-  nothing (`traction_correction`, on by default; `sph-ff-tc`, `sph-dummy`). Taylor-Couette
-  torque at R1 = 4 dx, without and with it (tests/test_sph_solids.py): force fields 0.33 ->
-  0.77 of exact, dummy particles 0.51 -> 0.90-0.96.
-* **Drag and lift of the force-field cell.** The friction field is calibrated so that a flat
-  wall has no slip when the first particle rows sit at dx/2 and 3dx/2 from it. Round a cell
-  of 2-8 dx radius the particles do not sit in rows, and the traction they get depends on
-  how far each happens to be. `sph-ff` does not converge in fx: it is 6-8 % low at 25 and 50
-  per width in case 2. In case 1 its lift has the wrong sign.
+  pass a surface the traction of `mu grad v` instead of `mu (grad v + grad v^T)`. The flow
+  is the same, but a turning body misses `-2 mu omega A` of torque, which is half of
+  `4 pi mu omega R^2`. `sph-ff` shows it in case 1: the torque is 38-47 % low. The correction
+  is exact and costs nothing (`traction_correction`, on by default). With it, `sph-ff-tc`
+  gets case 1's torque within 1 %. Taylor-Couette, torque / exact
+  (tests/test_sph_solids.py, docs/sph.md): force fields 0.33 -> 0.77 at R1 = 4 dx; dummy
+  particles 0.51 -> 0.95 at 8 dx.
+* **The paper's force-field cell cannot carry the turning cell's lift.** In `sph-ff` and
+  `sph-ff-tc` the lift of case 1 has the wrong sign at 25 and 50 per width. The friction
+  field is calibrated for a flat wall whose first particle rows sit at dx/2 and 3dx/2.
+  Round a cell of 2-8 dx radius the particles are not in rows, and each one's friction
+  depends on how far it happens to be.
 * **Dummy particles** (`sph-dummy`, Adami et al. 2012) give the cell a no-slip condition and
-  a pressure that do not depend on where the neighbours sit. They converge: case 1 fx from
-  -21 % (25 per width) to -5 % (50 per width).
-* **Pressure noise** of weakly compressible SPH at c0 = 10 v_ref is of the order of the
-  pressure differences around the cell. The lift, the smallest quantity, keeps a standard
-  error of 4-6 % over 1 ms of averaging. The density diffusion of Molteni & Colagrossi
-  (fluid map `density_diffusion`) is available for it; the runs above do not use it.
+  a pressure that do not depend on where the neighbours sit. From 25 to 100 per width every
+  error shrinks, except case 2's lift, which is within 3 % at 50 and 100. At 100 per width
+  case 1's torque (-0.2 %) and case 2's lift (+2.6 %) meet their targets. The drag of both
+  cases (-5 % and -7 %), case 1's lift (-29 %) and case 2's torque (-18 %) do not.
+* **Stability at 100 per width.** With the smallest of the separate time-step limits, every
+  SPH run at 100 per width threw a particle out: case 1 with force fields at step 1599. The
+  fluid's viscosity and the walls' friction damp the same particles, so their rates add.
+  The combined limit (docs/sph.md) halves the step there, and the `sph-dummy` runs at 100
+  per width (62,961 steps) go through. `sph-ff` has not been run at 100 per width with it.
+  Without the force fields' repulsion, dummy solids also let particles in: the "guard" of
+  docs/sph.md keeps it.
+* **The lattice Boltzmann reference** (`lbm`) meets its 1 % target at 100 cells per width in
+  all six numbers and converges at second order. Its numbers are from
+  `benchmarks/lbm_validation.py`, which runs the same `mbs-server run`.
 """
 
 

@@ -35,7 +35,7 @@ DUMMY = {"solid_model": "dummy", "traction_correction": True}
 
 @pytest.mark.slow
 def test_case1_turning_cell_at_50_per_width(tmp_path):
-    """Seen (docs/validation.md, sph-dummy, 50 per width): fx -5.4 %, fy -32 %, m -0.8 %.
+    """Seen (docs/validation.md, sph-dummy, 50 per width): fx -6.2 %, fy -33 %, m -4.5 %.
     Without the traction correction the torque is 48 % low."""
     e = _run(tmp_path, 1, 50, DUMMY)
     assert abs(e["fx"]) < 0.10, e
