@@ -364,8 +364,9 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     from mbs_server.plot import _read_snapshot
 
     summary = _ok(summary)
-    for v in variants:
-        for n in sorted(ppws, reverse=True):
+    for n in sorted(ppws, reverse=True):
+        for v in sorted((v for v in variants if v.startswith("sph")),
+                        key=lambda v: v != "sph-dummy"):
             e = summary.get(f"{v}_case2_{n}")
             if not e:
                 continue
@@ -396,6 +397,27 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
             plt.close(fig)
             return p
     return None
+
+
+def void_markdown(summary) -> str:
+    """Empty area in the channel at the last fluid snapshot of each case-1/2 SPH run."""
+    from mbs_server.plot import _read_snapshot
+
+    lines = ["| run | empty area / cell area |", "|---|---|"]
+    for key, e in sorted(_ok(summary).items()):
+        if e["case"] == 3 or not e["variant"].startswith("sph"):
+            continue
+        with open_results(e["h5"]) as f:
+            files = [b.decode() for b in f["fluid/snapshot_file"][:]]
+            q = f["bodies/cell/q"][-1]
+        snap = next((Path(p) for s in reversed(files) for p in s.split(";")
+                     if p and Path(p).exists()), None)
+        if snap is None:
+            continue
+        x, _ = _read_snapshot(snap)
+        a = table1.void_area(x, table1.B / e["ppw"], q[:2], 4.0e-6)
+        lines.append(f"| {key} | {a / (np.pi * 16e-12):.2f} |")
+    return "\n".join(lines)
 
 
 def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> None:
@@ -435,6 +457,9 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     if snap:
         text.append(f"\n## Velocity field (cf. Fig. 2 right)\n\n![velocity]({rel(snap)})\n")
     text.append(MD_ANALYSIS)
+    text.append("\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
+                "within 0.9 dx, outside the cell and 1 dx from the walls; "
+                "`mbs_server.table1.void_area`):\n\n" + void_markdown(summary) + "\n")
     text.append("\n## Runs\n\n" + runs_markdown(summary) + "\n")
     out.write_text("".join(text))
     print(f"wrote {out}")
@@ -473,16 +498,21 @@ MD_ANALYSIS = """
 ## What limits the SPH numbers, and what changed
 
 * **The wake cavitates.** The velocity snapshot above shows it: behind the cell the
-  particles have let go and left a void, in sph-dummy about 1.6 times the cell's area
-  (case 2, 50 per width). Tait's law has no background pressure here (`p_background: 0`),
+  particles have let go and left a void, about 1.6 times the cell's area in case 2 at 50 per
+  width (table below). Tait's law has no background pressure here (`p_background: 0`),
   so the wake's pressure drop of a few hundred Pa is a tension, and SPH particles under
   tension separate (the tensile instability). The void changes the wake, so the drag of
   both SPH models stays 6-12 % low in case 2 and does not converge. The pressure noise of
   weakly compressible SPH at c0 = 10 v_ref is of the same order as these pressure
   differences. It is the likeliest cause of the lift's scatter and of the run that blew up.
-  The remedy to try next is a background pressure (Morris et al. 1997 use one for the same
-  reason). The force-field walls then have to hold it, which moves the wall rows inside the
-  repulsion range and so needs the friction rule re-derived.
+  A background pressure is the usual remedy (Morris et al. 1997 use one for the same reason).
+  It was tried in case 2 at 50 per width with 450 Pa (`sph-ff-pb`, `sph-dummy-pb`). The
+  void is gone: the empty area falls from 1.6-1.7 to 0.1 cell areas (table below). The
+  dummy cell's drag moves from -11.7 % to -1.3 %, but the lift and torque move away from
+  the reference. The force-field walls now
+  hold 450 Pa, which pushes their first rows into the repulsion range, where the friction
+  rule no longer applies. The walls need re-deriving (or dummy particles too) before a
+  background pressure can be the default.
 * **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
   the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
   pass a surface the traction of `mu grad v` instead of `mu (grad v + grad v^T)`. The flow

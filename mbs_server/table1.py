@@ -104,3 +104,18 @@ def equilibrium(t: np.ndarray, y: np.ndarray, window: float) -> tuple[float, flo
     seconds and its change over that window (m)."""
     s = t >= t[-1] - window
     return float(y[s].mean()), float(y[s][-1] - y[s][0])
+
+
+def void_area(x: np.ndarray, dx: float, centre, radius: float, b: float = B,
+              length: float = 250e-6) -> float:
+    """Area (m^2) of the channel that holds no fluid particle (no particle within 0.9 dx of
+    a dx/2 grid point), outside the cell and away from the walls: where the fluid has torn
+    apart. ``x`` (n, 2) particle positions, m."""
+    from scipy.spatial import cKDTree
+
+    h = 0.5 * dx
+    gx, gy = np.meshgrid(np.arange(0.0, length, h), np.arange(dx, b - dx, h))
+    q = np.column_stack([gx.ravel(), gy.ravel()])
+    d, _ = cKDTree(x, boxsize=None).query(q)
+    r = np.hypot(q[:, 0] - centre[0], q[:, 1] - centre[1])
+    return float(np.count_nonzero((d > 0.9 * dx) & (r > radius + 0.5 * dx)) * h * h)
