@@ -327,6 +327,7 @@ class DummySolids:
                                                       np.concatenate(cols))),
                                shape=(n, self.n_nodes))
         self.LT = self.L.T.tocsr()
+        self._Ld = self.L.toarray()  # dense copy for the damping blocks (dummies x nodes)
         self.x0 = np.concatenate(pts)
         self.xd = np.ascontiguousarray((self.L @ X).T)
         self.ud = np.ascontiguousarray((self.L @ V).T)
@@ -376,7 +377,7 @@ class DummySolids:
     def node_damping(self) -> np.ndarray:
         """d f_nodes / d V_nodes of the last :meth:`apply` as a dense (2 nodes, 2 nodes)
         array (the viscous reaction; N s/m^2)."""
-        L = self.L.toarray()
+        L = self._Ld
         nn = self.n_nodes
         out = np.zeros((2 * nn, 2 * nn))
         for a in range(2):
