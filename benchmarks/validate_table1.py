@@ -43,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from mbs_server import table1  # noqa: E402
 from mbs_server.output import open_results  # noqa: E402
+from mbs_server.plot import _read_snapshot, last_snapshot  # noqa: E402
 
 VARIANTS = {
     "sph-ff": {"label": "SPH, force fields (the paper's model)",
@@ -76,12 +77,7 @@ def case_dict(variant: str, case: int, ppw: int, end: float | None) -> dict | No
         path = ROOT / "cases" / files[case]
         if not path.exists():
             return None
-        saved = table1.CASE_FILES[case]
-        table1.CASE_FILES[case] = files[case]
-        try:
-            return table1.case_variant(case, ppw, v["fluid"], end)
-        finally:
-            table1.CASE_FILES[case] = saved
+        return table1.case_variant(case, ppw, v["fluid"], end, filename=files[case])
     return table1.case_variant(case, ppw, v["fluid"], end)
 
 
@@ -361,8 +357,6 @@ def trajectory_comparison(summary, ppws) -> str:
 
 def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     """|v| of the last fluid snapshot of the finest case-2 run (cf. the paper's Fig. 2 right)."""
-    from mbs_server.plot import _read_snapshot
-
     summary = _ok(summary)
     for n in sorted(ppws, reverse=True):
         for v in sorted((v for v in variants if v.startswith("sph")),
@@ -370,11 +364,8 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
             e = summary.get(f"{v}_case2_{n}")
             if not e:
                 continue
-            with open_results(e["h5"]) as f:
-                files = [b.decode() for b in f["fluid/snapshot_file"][:]]
-                q = f["bodies/cell/q"][-1]
-            snap = next((Path(p) for s in reversed(files) for p in s.split(";")
-                         if p and Path(p).exists()), None)
+            q = table1.forces(e["h5"])["q"][-1]
+            snap = last_snapshot(e["h5"])
             if snap is None:
                 continue
             x, vel = _read_snapshot(snap)
@@ -401,17 +392,12 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
 
 def void_markdown(summary) -> str:
     """Empty area in the channel at the last fluid snapshot of each case-1/2 SPH run."""
-    from mbs_server.plot import _read_snapshot
-
     lines = ["| run | empty area / cell area |", "|---|---|"]
     for key, e in sorted(_ok(summary).items()):
         if e["case"] == 3 or not e["variant"].startswith("sph"):
             continue
-        with open_results(e["h5"]) as f:
-            files = [b.decode() for b in f["fluid/snapshot_file"][:]]
-            q = f["bodies/cell/q"][-1]
-        snap = next((Path(p) for s in reversed(files) for p in s.split(";")
-                     if p and Path(p).exists()), None)
+        q = table1.forces(e["h5"])["q"][-1]
+        snap = last_snapshot(e["h5"])
         if snap is None:
             continue
         x, _ = _read_snapshot(snap)

@@ -72,10 +72,7 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
         fig.savefig(written[-1], dpi=120)
         plt.close(fig)
 
-        files = [b.decode() for b in f["fluid/snapshot_file"][:]] if \
-            "fluid/snapshot_file" in f else []
-    snap = next((Path(p) for s in reversed(files) for p in s.split(";")
-                 if p and Path(p).exists()), None)
+    snap = last_snapshot(path)
     if snap is not None:
         x, v = _read_snapshot(snap)
         if x is not None and len(x):
@@ -89,6 +86,16 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
             fig.savefig(written[-1], dpi=120)
             plt.close(fig)
     return written
+
+
+def last_snapshot(path: str | Path) -> Path | None:
+    """The last fluid snapshot file of a results file that exists on this host (or None)."""
+    with open_results(path) as f:
+        if "fluid/snapshot_file" not in f:
+            return None
+        files = [b.decode() for b in f["fluid/snapshot_file"][:]]
+    return next((Path(p) for s in reversed(files) for p in s.split(";")
+                 if p and Path(p).exists()), None)
 
 
 def _read_snapshot(p: Path):

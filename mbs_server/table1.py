@@ -10,7 +10,6 @@ turning counter-clockwise, no buoyancy term in the cell force), which Fluent mat
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,13 +40,13 @@ CASE_FILES = {1: "paper_case1_rotating_cell.yaml", 2: "paper_case2_fixed_cell.ya
 
 
 def case_variant(case: int, ppw: float, fluid: dict | None = None, end: float | None = None,
-                 case_dir: Path | None = None) -> dict:
+                 case_dir: Path | None = None, filename: str | None = None) -> dict:
     """The case dictionary of paper case 1, 2 or 3 at ``ppw`` particles (or cells) per
     channel width (the resolution knob: ``fluid.dx = b / ppw``), with ``fluid`` keys replaced
-    (e.g. ``{"solid_model": "dummy"}``) and optionally another end time (s)."""
-    path = (case_dir or ROOT / "cases") / CASE_FILES[case]
+    (e.g. ``{"solid_model": "dummy"}``) and optionally another end time (s); ``filename``
+    reads another file of the same case (e.g. the lattice Boltzmann one)."""
+    path = (case_dir or ROOT / "cases") / (filename or CASE_FILES[case])
     d = yaml.safe_load(path.read_text())
-    d = copy.deepcopy(d)
     d["fluid"]["dx"] = B / float(ppw)
     if fluid:
         d["fluid"].update(fluid)
