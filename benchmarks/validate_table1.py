@@ -505,9 +505,9 @@ MD_ANALYSIS = """
   is the same, but a turning body misses `-2 mu omega A` of torque, which is half of
   `4 pi mu omega R^2`. `sph-ff` shows it in case 1: the torque is 38-47 % low. The correction
   is exact and costs nothing (`traction_correction`, on by default). With it, `sph-ff-tc`
-  gets case 1's torque within 1 %. Taylor-Couette, torque / exact
-  (tests/test_sph_solids.py, docs/sph.md): force fields 0.33 -> 0.77 at R1 = 4 dx; dummy
-  particles 0.51 -> 0.95 at 8 dx.
+  gets case 1's torque within 1 %. Taylor-Couette, torque / exact, without -> with it
+  (benchmarks/taylor_couette.py, docs/sph.md): at R1 = 8 dx force fields 0.46 -> 0.91 and
+  dummy particles 0.52 -> 0.96.
 * **The paper's force-field cell cannot carry the turning cell's lift.** In `sph-ff` and
   `sph-ff-tc` the lift of case 1 has the wrong sign at 25 and 50 per width. The friction
   field is calibrated for a flat wall whose first particle rows sit at dx/2 and 3dx/2.

@@ -169,7 +169,7 @@ class FluidModel:
             # a particle beside a wall feels the fluid's viscosity and the wall's friction at
             # once: their damping rates add. Taken one by one, both limits grow as dx^2 and
             # meet the acoustic one near 100 per width, where case 1 of Table 1 blew up at
-            # step 1599 with the smallest of them and ran with half of it.
+            # step 1599 with the smallest of them; with the combined limit it runs through.
             extra["viscous+wall_viscous"] = 1.0 / (1.0 / lim["viscous"]
                                                    + 1.0 / lim["wall_viscous"])
         self.dt_stable, self.dt_limits = time_step(self.params, v_ref, extra=extra)

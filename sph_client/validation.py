@@ -186,3 +186,43 @@ def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.
     return {"times": list(times), "errors": errs, "steps": step, "particles": it.n,
             "force": f.sum(axis=0), "force_exact": np.array([-tau * length, 0.0]),
             "worker": w}
+
+
+def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = True,
+                       t_end: float = 4.0e-4, t_avg: float = 1.0e-4) -> float:
+    """Inner cylinder R1 = 4 um (a server surface, 64 nodes) turning at 62800 rad/s inside a
+    fixed force-field wall R2 = 12 um, through the worker. Returns the steady torque on the
+    inner cylinder (mean over t > t_avg) divided by the exact 4 pi mu omega R1^2 R2^2 /
+    (R2^2 - R1^2) (negative torque: the ratio is positive)."""
+    from .worker import SPHWorker
+
+    R1, R2, w, mu = 4e-6, 12e-6, 62800.0, 1e-3
+    exact = 4 * math.pi * mu * w * R1 ** 2 * R2 ** 2 / (R2 ** 2 - R1 ** 2)
+    a2 = 2 * np.pi * np.arange(256) / 256
+    outer = (R2 * np.stack([np.cos(a2), np.sin(a2)], 1)).tolist()
+    L = R2 + 4 * dx
+    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "solid_model": solid_model,
+          "traction_correction": traction_correction,
+          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
+          "fill": [{"polygon": outer}],
+          "walls": [{"name": "outer", "points": outer, "closed": True}]}
+    nn = 64
+    ang = 2 * np.pi * np.arange(nn) / nn
+
+    def state(t):
+        a = ang + w * t
+        return (R1 * np.stack([np.cos(a), np.sin(a)], 1),
+                w * R1 * np.stack([-np.sin(a), np.cos(a)], 1))
+
+    seg = np.stack([np.arange(nn), (np.arange(nn) + 1) % nn], 1)
+    wk = SPHWorker(None)
+    x0, v0 = state(0.0)
+    dt = wk.setup(surface_messages(fm, x0, v0, seg, closed=True))["dt"]
+    T = []
+    for k in range(1, int(t_end / dt) + 1):
+        wk.prepare_step()
+        x, v = state(k * dt)
+        f = wk.step(step_message(k, k * dt, dt, x, v))["f"]
+        if k * dt > t_avg:
+            T.append(np.sum(x[:, 0] * f[:, 1] - x[:, 1] * f[:, 0]))
+    return float(-np.mean(T) / exact)

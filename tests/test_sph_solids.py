@@ -191,36 +191,11 @@ def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque(
 @pytest.mark.parametrize("model, dx, bound", [("dummy", 5e-7, 0.10),
                                               ("force_field", 1e-6, 0.30)])
 def test_taylor_couette_torque(model, dx, bound):
-    """Inner cylinder (radius R1) turning in a fixed outer one (R2 = 3 R1): the steady torque
-    against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen (the average over 1-4e-4 s):
-    dummy particles at R1 = 8 dx 0.950 of it (0.90 at 4 dx), force fields at R1 = 4 dx 0.77;
-    without the traction correction 0.51 and 0.33. The outer wall is a force-field wall in
-    both. (The force-field cylinder at R1 = 8 dx throws a particle out at 2.2e-4 s.)"""
-    R1, R2, w, mu = 4e-6, 12e-6, 62800.0, 1e-3
-    exact = 4 * math.pi * mu * w * R1 ** 2 * R2 ** 2 / (R2 ** 2 - R1 ** 2)
-    outer = circle(256, R2).tolist()
-    L = R2 + 4 * dx
-    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "solid_model": model,
-          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
-          "fill": [{"polygon": outer}], "walls": [{"name": "outer", "points": outer,
-                                                   "closed": True}]}
-    nn = 64
-    X0 = circle(nn, R1)
-    ang = 2 * np.pi * np.arange(nn) / nn
+    """Inner cylinder (R1 = 4 um) turning in a fixed outer one (R2 = 3 R1): the steady torque
+    against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen: benchmarks/taylor_couette.py,
+    table in docs/sph.md (dummy particles at R1 = 8 dx 0.96, force fields at 4 dx 0.82; about
+    half without the traction correction). The outer wall is a force-field wall in both."""
+    from sph_client.validation import run_taylor_couette
 
-    def state(t):
-        a = ang + w * t
-        return (R1 * np.stack([np.cos(a), np.sin(a)], 1),
-                w * R1 * np.stack([-np.sin(a), np.cos(a)], 1))
-
-    wk, dt = _worker(fm, X0, state(0.0)[1])
-    n = int(4.0e-4 / dt)
-    T = []
-    for k in range(1, n + 1):
-        wk.prepare_step()
-        x, v = state(k * dt)
-        f = wk.step(step_message(k, k * dt, dt, x, v))["f"]
-        if k * dt > 1.0e-4:  # 1.6 viscous times (R2 - R1)^2 / nu: steady
-            T.append(np.sum(x[:, 0] * f[:, 1] - x[:, 1] * f[:, 0]))
-    ratio = -np.mean(T) / exact
+    ratio = run_taylor_couette(model, dx)
     assert abs(ratio - 1.0) < bound, ratio
