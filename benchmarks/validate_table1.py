@@ -65,7 +65,7 @@ VARIANTS = {
                                "p_background": 450.0}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
-                      3: "lbm_case3_free_cell.yaml"}},
+                      3: "lbm_case3_free_cell.yaml", 4: "lbm_case4_deformable_cell.yaml"}},
 }
 SUMMARY = "summary.json"
 
@@ -534,7 +534,7 @@ MD_ANALYSIS = """
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50, 100])
-    ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3], choices=[1, 2, 3])
+    ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3, 4], choices=[1, 2, 3, 4])
     ap.add_argument("--variants", nargs="+", default=["sph-ff", "sph-dummy", "lbm"],
                     choices=list(VARIANTS))
     ap.add_argument("--end", type=float, default=None, help="end time (s) instead of the case's")

@@ -252,9 +252,12 @@ class ANCFBeam2D(Body):
 
     def gravity_forces(self, g):
         # S1 + S3 = 1: a constant field has positions g and slopes 0, and M @ that = int S^T g
-        gq = np.zeros(self.ndof)
-        gq[0::4], gq[1::4] = g[0], g[1]
-        return self._M @ gq
+        return self._M @ self.translation(g)
+
+    def translation(self, d):
+        t = np.zeros(self.ndof)
+        t[0::4], t[1::4] = d[0], d[1]
+        return t
 
     def strain_energy(self, q) -> float:
         return _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA,

@@ -28,7 +28,7 @@ from protocol.roles import ServerSession
 from protocol.schema import ErrorCode
 
 from .integrator import GeneralizedAlpha
-from .model import FluidLoad, RigidBody2D, System, _blocks_matrix
+from .model import FluidLoad, System, _blocks_matrix
 from .output import ResultsWriter
 
 
@@ -100,18 +100,17 @@ def fluid_load(system: System, f, msg, v_ref) -> FluidLoad:
 
 
 def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
-    """Fluid force (N/m) and torque about the centre of mass (N m/m) on each rigid body."""
+    """Fluid force (N/m) and torque about the current centre of mass (N m/m) on each body
+    (rigid or flexible: :meth:`~mbs_server.model.Body.centre_of_mass`)."""
     out = {}
     x = system.surface_nodes(q) if system.n_nodes else np.zeros((0, 2))
     for s in system.surfaces:
         sl = slice(s.node_offset, s.node_offset + s.n_nodes)
         F = f[sl].sum(axis=0)
-        if isinstance(s.body, RigidBody2D):
-            c = q[s.body.offset:s.body.offset + 2]
-            r = x[sl] - c
-            T = float(np.sum(r[:, 0] * f[sl, 1] - r[:, 1] * f[sl, 0]))
-        else:
-            T = float("nan")
+        b = s.body
+        c = b.centre_of_mass(q[b.offset:b.offset + b.ndof])
+        r = x[sl] - c
+        T = float(np.sum(r[:, 0] * f[sl, 1] - r[:, 1] * f[sl, 0]))
         F0, T0 = out.get(s.body.name, (np.zeros(2), 0.0))
         out[s.body.name] = (F0 + F, T0 + T)
     return out

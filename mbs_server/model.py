@@ -78,6 +78,23 @@ class Body:
     def gravity_forces(self, g: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def translation(self, d: Sequence[float]) -> np.ndarray:
+        """The coordinate increment that moves every material point by ``d`` (m)."""
+        raise NotImplementedError
+
+    def centre_of_mass(self, q: np.ndarray) -> np.ndarray:
+        """Centre of mass (m) at coordinates ``q``: with the constant consistent mass matrix
+        M and the translation fields t_x, t_y, c_i = t_i^T M q / t_i^T M t_i, since
+        t^T M q = int rho (N t) . (N q) dV = int rho x dV and t^T M t = the mass."""
+        w = getattr(self, "_com_weights", None)
+        if w is None:
+            M = self.mass_matrix()
+            t = np.stack([self.translation((1.0, 0.0)), self.translation((0.0, 1.0))])
+            w = np.stack([M @ t[0], M @ t[1]])
+            w /= np.einsum("ij,ij->i", w, t)[:, None]
+            self._com_weights = w
+        return w @ np.asarray(q, float)
+
     def internal_forces(self, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
         """Elastic and damping forces on the right-hand side (None for a rigid body)."""
         return None
@@ -134,6 +151,12 @@ class RigidBody2D(Body):
 
     def gravity_forces(self, g):
         return np.array([self.mass * g[0], self.mass * g[1], 0.0])
+
+    def translation(self, d):
+        return np.array([d[0], d[1], 0.0])
+
+    def centre_of_mass(self, q):
+        return np.asarray(q[:2], float)
 
     @staticmethod
     def _rot(theta):

@@ -9,8 +9,8 @@ Layout (all SI; 2D forces per unit depth)::
     /bodies/<name>/q       (n, ndof) coordinates (rigid: x m, y m, theta rad)
     /bodies/<name>/v       (n, ndof) velocities (m/s, rad/s)
     /bodies/<name>/fsi_force   (n, 2) N/m, fluid force on the body
-    /bodies/<name>/fsi_torque  (n,) N m/m, about the centre of mass (+z; NaN for flexible
-                               bodies)
+    /bodies/<name>/fsi_torque  (n,) N m/m, about the body's current centre of mass
+                               (+z; for flexible bodies from the consistent mass)
     flexible bodies (docs/flexible.md) also carry, written once at the start:
     /bodies/<name>         attrs: kind (ancf_beam | plane_stress), material and element data
     /bodies/<name>/reference_nodes, elements   plane stress: reference mesh (m; node indices)

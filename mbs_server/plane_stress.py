@@ -223,7 +223,10 @@ class PlaneStress2D(Body):
         return self._M
 
     def gravity_forces(self, g):
-        return self._M @ np.tile(np.asarray(g, float), self.nn)
+        return self._M @ self.translation(g)
+
+    def translation(self, d):
+        return np.tile(np.asarray(d, float), self.nn)
 
     def _loop(self, q, want_k):
         x = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 2)

@@ -36,12 +36,12 @@ SCALE = {"fx": 1e-3, "fy": 1e-4, "m": 1e-9}
 TARGET = {"fx": 0.03, "fy": 0.05, "m": 0.03}
 
 CASE_FILES = {1: "paper_case1_rotating_cell.yaml", 2: "paper_case2_fixed_cell.yaml",
-              3: "paper_case3_free_cell.yaml"}
+              3: "paper_case3_free_cell.yaml", 4: "paper_case4_deformable_cell.yaml"}
 
 
 def case_variant(case: int, ppw: float, fluid: dict | None = None, end: float | None = None,
                  case_dir: Path | None = None, filename: str | None = None) -> dict:
-    """The case dictionary of paper case 1, 2 or 3 at ``ppw`` particles (or cells) per
+    """The case dictionary of paper case 1, 2, 3 or 4 at ``ppw`` particles (or cells) per
     channel width (the resolution knob: ``fluid.dx = b / ppw``), with ``fluid`` keys replaced
     (e.g. ``{"solid_model": "dummy"}``) and optionally another end time (s); ``filename``
     reads another file of the same case (e.g. the lattice Boltzmann one)."""

@@ -181,3 +181,33 @@ def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path):
     assert np.max(np.abs(h["y"])) < 1e-12 and np.max(np.abs(h["theta"])) < 1e-9
     # inertia against drag strains it by ~m a / (E t R) = 1.6e-4
     assert 0 < np.max(np.abs(h["taylor"])) < 1e-3
+
+
+def test_centre_of_mass_and_fluid_torque_of_flexible_bodies(tmp_path):
+    """Body.centre_of_mass from the consistent mass matrix: the disc's area centroid and the
+    beam's mid-point, also after a rigid motion; the fluid torque of a flexible body about it
+    equals sum r x f computed by hand (it was NaN before)."""
+    from mbs_server.driver import body_resultants
+
+    s = build_system(load_case(_write(tmp_path, DISC)))
+    (b,) = s.bodies
+    q = s.q0()
+    np.testing.assert_allclose(b.centre_of_mass(q), b.cvec @ q.reshape(-1, 2), atol=1e-18)
+    np.testing.assert_allclose(b.centre_of_mass(q), [0.0, 0.0], atol=1e-15)
+    # rotate by 0.7 rad about (0.003, -0.002) and move: the centre follows exactly
+    th, p = 0.7, np.array([0.003, -0.002])
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    qr = ((q.reshape(-1, 2) - p) @ R.T + p + [0.05, 0.01]).ravel()
+    c = R @ (-p) + p + [0.05, 0.01]
+    np.testing.assert_allclose(b.centre_of_mass(qr), c, rtol=0, atol=1e-15)
+    # torque of tangential nodal forces about the centre
+    x = s.surface_nodes(qr)
+    r = x - c
+    f = np.column_stack([-r[:, 1], r[:, 0]]) * 3.0
+    F, T = body_resultants(s, qr, f)["disc"]
+    assert np.isfinite(T)
+    assert T == pytest.approx(3.0 * np.sum(r[:, 0] ** 2 + r[:, 1] ** 2), rel=1e-12)
+    np.testing.assert_allclose(F, f.sum(axis=0), atol=1e-15)
+
+    beam = build_system(load_case(_write(tmp_path, BEAM, "beam.yaml"))).bodies[0]
+    np.testing.assert_allclose(beam.centre_of_mass(beam.q0), [0.0, 0.5], atol=1e-14)
