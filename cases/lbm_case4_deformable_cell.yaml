@@ -30,6 +30,12 @@ bodies:
     density: 1000.0     # kg/m^3
     # local Poiseuille speed u(y) = 6 vbar y (b - y) / b^2 at y = 6e-6 m
     velocity: [0.4224, 0.0]
+    # Kelvin-Voigt material damping, retardation time 1e-7 s (S = C (E + beta dE/dt)). The
+    # flow deforms the cell on 1 / shear rate ~ 2e-5 s, where it changes the stresses by
+    # ~0.5 %; it damps the surface modes (zeta = beta omega / 2), without which the
+    # partitioned SPH coupling of this soft, light cell blows up within ~30 steps at 25 and
+    # 50 per width (docs/flexible.md: a stiff or heavy cell does not; 3e-8 s is too little)
+    damping: 1.0e-7     # s
 solver:
   coupling: linearized
   # Newton's relative residual: positions of ~1e-4 m stored to 1e-20 m make strains of

@@ -141,6 +141,9 @@ _body = OneOf({
                         default=[0.0, 0.0]),
         "omega": Key("float", "initial rigid angular velocity about the centroid (+z)",
                      "rad/s", default=0.0),
+        "damping": Key("float", "Kelvin-Voigt retardation time beta: S = C (E + beta dE/dt), "
+                       "objective material damping, mode k damped by zeta = beta omega_k / 2 "
+                       "(0: elastic; docs/flexible.md)", "s", default=0.0, minimum=0),
         "clamped": Key(ListOf("str"), "rectangle edges held at their reference positions "
                        "(left, right, bottom, top)", default=[]),
         "surface": Key("bool", "FSI surface on the outer boundary nodes (counter-clockwise)",
@@ -427,7 +430,8 @@ def _flexible_body(s: System, b: dict):
     else:
         mh = mesh.rectangle(m["origin"], m["size"], m["nx"], m["ny"], b["element"])
     body = s.add(PlaneStress2D(name, mh, b["E"], b["nu"], b["density"], b["thickness"],
-                               velocity=b["velocity"], omega=b["omega"]))
+                               velocity=b["velocity"], omega=b["omega"],
+                               damping=b["damping"]))
     for e in b["clamped"]:
         s.add(body.fix_nodes(mh.sets[e], name=f"{name}:clamped_{e}"))
     if b["surface"]:

@@ -73,12 +73,16 @@ def plane_stress_matrix(E: float, nu: float) -> np.ndarray:
 
 
 @njit(cache=True)
-def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
-    """Internal forces dU/dq per element (fe (ne, 2 nen)), tangents (ke) when ``want_k``;
-    returns the strain energy. x: (nn, 2) current nodes; dN: (ne, ng, nen, 2) grad_X N;
-    wd: (ne, ng) Gauss weight * det J * thickness."""
+def _element_loop(x, v, conn, dN, wd, C, beta, want_k, fe, ke, de):
+    """Internal forces dU/dq plus the Kelvin-Voigt forces per element (fe (ne, 2 nen)); when
+    ``want_k`` the tangents d fe / d q (ke) and, when beta > 0, d fe / d v (de). Returns the
+    strain energy. x, v: (nn, 2) current nodes and velocities; dN: (ne, ng, nen, 2) grad_X N;
+    wd: (ne, ng) Gauss weight * det J * thickness; beta: retardation time (s) of the second
+    Piola-Kirchhoff stress S = C (E + beta dE/dt), dE/dt = sym(F^T dF/dt) (objective)."""
     ne, ng, nen, _ = dN.shape
     B = np.empty((3, 2 * nen))
+    Bd = np.empty((3, 2 * nen))
+    visc = beta > 0.0
     energy = 0.0
     for e in range(ne):
         for i in range(2 * nen):
@@ -87,6 +91,8 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
             for i in range(2 * nen):
                 for j in range(2 * nen):
                     ke[e, i, j] = 0.0
+                    if visc:
+                        de[e, i, j] = 0.0
         for g in range(ng):
             # F from differences to the element's first node (sum_a grad N_a = 0): no roundoff
             # amplification by |x| / h for a small body far from the origin
@@ -94,6 +100,10 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
             F01 = 0.0
             F10 = 0.0
             F11 = 0.0
+            L00 = 0.0  # dF/dt
+            L01 = 0.0
+            L10 = 0.0
+            L11 = 0.0
             n0 = conn[e, 0]
             for a in range(1, nen):
                 n = conn[e, a]
@@ -103,6 +113,13 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
                 F01 += dx0 * dN[e, g, a, 1]
                 F10 += dx1 * dN[e, g, a, 0]
                 F11 += dx1 * dN[e, g, a, 1]
+                if visc:
+                    dv0 = v[n, 0] - v[n0, 0]
+                    dv1 = v[n, 1] - v[n0, 1]
+                    L00 += dv0 * dN[e, g, a, 0]
+                    L01 += dv0 * dN[e, g, a, 1]
+                    L10 += dv1 * dN[e, g, a, 0]
+                    L11 += dv1 * dN[e, g, a, 1]
             E00 = 0.5 * (F00 * F00 + F10 * F10 - 1.0)
             E11 = 0.5 * (F01 * F01 + F11 * F11 - 1.0)
             G01 = F00 * F01 + F10 * F11  # 2 E01
@@ -111,6 +128,14 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
             S2 = C[2, 0] * E00 + C[2, 1] * E11 + C[2, 2] * G01
             w = wd[e, g]
             energy += 0.5 * w * (S0 * E00 + S1 * E11 + S2 * G01)
+            if visc:
+                # dE/dt in Voigt form [E11', E22', 2 E12']
+                R0 = F00 * L00 + F10 * L10
+                R1 = F01 * L01 + F11 * L11
+                R2 = F00 * L01 + F01 * L00 + F10 * L11 + F11 * L10
+                S0 += beta * (C[0, 0] * R0 + C[0, 1] * R1 + C[0, 2] * R2)
+                S1 += beta * (C[1, 0] * R0 + C[1, 1] * R1 + C[1, 2] * R2)
+                S2 += beta * (C[2, 0] * R0 + C[2, 1] * R1 + C[2, 2] * R2)
             for a in range(nen):
                 d0 = dN[e, g, a, 0]
                 d1 = dN[e, g, a, 1]
@@ -120,6 +145,13 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
                 B[1, 2 * a + 1] = F11 * d1
                 B[2, 2 * a] = F00 * d1 + F01 * d0
                 B[2, 2 * a + 1] = F10 * d1 + F11 * d0
+                if visc:  # d (dE/dt) / d x: B with dF/dt in place of F
+                    Bd[0, 2 * a] = L00 * d0
+                    Bd[0, 2 * a + 1] = L10 * d0
+                    Bd[1, 2 * a] = L01 * d1
+                    Bd[1, 2 * a + 1] = L11 * d1
+                    Bd[2, 2 * a] = L00 * d1 + L01 * d0
+                    Bd[2, 2 * a + 1] = L10 * d1 + L11 * d0
             for i in range(2 * nen):
                 fe[e, i] += w * (B[0, i] * S0 + B[1, i] * S1 + B[2, i] * S2)
             if want_k:
@@ -128,7 +160,12 @@ def _element_loop(x, conn, dN, wd, C, want_k, fe, ke):
                     c1 = C[0, 1] * B[0, i] + C[1, 1] * B[1, i] + C[2, 1] * B[2, i]
                     c2 = C[0, 2] * B[0, i] + C[1, 2] * B[1, i] + C[2, 2] * B[2, i]
                     for j in range(2 * nen):
-                        ke[e, i, j] += w * (c0 * B[0, j] + c1 * B[1, j] + c2 * B[2, j])
+                        kij = c0 * B[0, j] + c1 * B[1, j] + c2 * B[2, j]
+                        ke[e, i, j] += w * kij
+                        if visc:
+                            de[e, i, j] += w * beta * kij
+                            ke[e, i, j] += w * beta * (c0 * Bd[0, j] + c1 * Bd[1, j]
+                                                       + c2 * Bd[2, j])
                 for a in range(nen):
                     da0 = dN[e, g, a, 0]
                     da1 = dN[e, g, a, 1]
@@ -150,6 +187,9 @@ class PlaneStress2D(Body):
     thickness : m (1 m: per unit depth, for 2D FSI);  density : kg/m^3
     velocity : initial velocity of the centroid (m/s);  omega : initial rigid rotation rate
         about the centroid (rad/s, +z)
+    damping : Kelvin-Voigt retardation time beta (s): S = C (E + beta dE/dt), an objective
+        material damping (rigid motion dissipates nothing); mode k is damped by
+        zeta_k = beta omega_k / 2 (0: elastic)
     """
 
     sparse_kinematics = True
@@ -157,9 +197,12 @@ class PlaneStress2D(Body):
 
     def __init__(self, name: str, mesh: Mesh, E: float, nu: float, density: float,
                  thickness: float = 1.0, velocity: Sequence[float] = (0.0, 0.0),
-                 omega: float = 0.0):
+                 omega: float = 0.0, damping: float = 0.0):
         if not E > 0 or not density > 0 or not thickness > 0:
             raise ValueError(f"body '{name}': E, density and thickness must be > 0")
+        if not damping >= 0.0:
+            raise ValueError(f"body '{name}': damping must be >= 0 s, got {damping}")
+        self.damping = float(damping)
         if not -1.0 < nu < 0.5:
             raise ValueError(f"body '{name}': nu must lie in (-1, 1/2), got {nu}")
         self.name, self.mesh = name, mesh
@@ -177,6 +220,8 @@ class PlaneStress2D(Body):
         self.asm = Assembly(dofs.reshape(self.ne, -1), self.ndof)
         self._fe = np.zeros((self.ne, 2 * self.nen))
         self._ke = np.zeros((self.ne, 2 * self.nen, 2 * self.nen))
+        self._de = (np.zeros((self.ne, 2 * self.nen, 2 * self.nen)) if self.damping
+                    else np.zeros((1, 1, 1)))
         # mass and area functionals
         pts, wts = gauss_square(nm)
         N, dxi = shape_functions(self.order, pts)
@@ -228,20 +273,34 @@ class PlaneStress2D(Body):
     def translation(self, d):
         return np.tile(np.asarray(d, float), self.nn)
 
-    def _loop(self, q, want_k):
+    def _loop(self, q, want_k, v=None):
         x = np.ascontiguousarray(q, dtype=np.float64).reshape(-1, 2)
-        return _element_loop(x, self.conn, self.dN, self.wd, self.C, want_k, self._fe, self._ke)
+        if v is None or self.damping == 0.0:
+            vv, beta = x, 0.0
+        else:
+            vv, beta = np.ascontiguousarray(v, dtype=np.float64).reshape(-1, 2), self.damping
+        return _element_loop(x, vv, self.conn, self.dN, self.wd, self.C, beta, want_k,
+                             self._fe, self._ke, self._de)
 
     def strain_energy(self, q) -> float:
         return self._loop(q, False)
 
+    def dissipation(self, q, v) -> float:
+        """Kelvin-Voigt dissipation rate int beta dE/dt : C : dE/dt dV0 (W, per depth W/m)."""
+        if self.damping == 0.0:
+            return 0.0
+        self._loop(q, True, v)
+        D = self.asm.matrix(self._de)
+        return float(v @ (D @ v))
+
     def internal_forces(self, q, v):
-        self._loop(q, False)
+        self._loop(q, False, v)
         return -self.asm.vector(self._fe)
 
     def internal_tangents(self, q, v):
-        self._loop(q, True)
-        return self.asm.matrix(self._ke), self.asm.zeros()
+        self._loop(q, True, v)
+        K = self.asm.matrix(self._ke)
+        return K, (self.asm.matrix(self._de) if self.damping > 0.0 else self.asm.zeros())
 
     # -- kinematics ---------------------------------------------------------------------------
     def _locate(self, s: np.ndarray) -> sp.csr_matrix:

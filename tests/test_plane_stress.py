@@ -173,3 +173,95 @@ def test_cantilever_plate_matches_timoshenko_and_q4_locks():
     q4 = tip("q4", 10, 1)
     assert q4 < -0.25  # shear locking: a third too stiff on one layer of Q4
     assert abs(tip("q4", 40, 4)) > abs(q9[0])  # Q9 10 x 1 beats Q4 40 x 4
+
+
+@pytest.mark.parametrize("element", ["q4", "q9"])
+def test_kelvin_voigt_tangents_are_derivatives_and_rigid_motion_dissipates_nothing(element):
+    """S = C (E + beta dE/dt): d f / d q and d f / d v match central differences, and a rigid
+    rotation velocity on a deformed, rotated body adds no force (objectivity)."""
+    b = PlaneStress2D("p", distorted_rectangle(element), E, NU, density=1.0, thickness=0.1,
+                      damping=0.05)
+    rng = np.random.default_rng(3)
+    q = b.q0 + 0.05 * rng.standard_normal(b.ndof)
+    v = rng.standard_normal(b.ndof)
+    K, D = (m.toarray() for m in b.internal_tangents(q, v))
+    h = 1e-6
+    for i in range(0, b.ndof, 3):
+        dq = np.zeros(b.ndof)
+        dq[i] = h
+        col = -(b.internal_forces(q + dq, v) - b.internal_forces(q - dq, v)) / (2 * h)
+        assert np.max(np.abs(col - K[:, i])) < 1e-7 * np.max(np.abs(K))
+        col = -(b.internal_forces(q, v + dq) - b.internal_forces(q, v - dq)) / (2 * h)
+        assert np.max(np.abs(col - D[:, i])) < 1e-7 * np.max(np.abs(D))
+    assert np.max(np.abs(D - D.T)) < 1e-12 * np.max(np.abs(D))
+    assert b.dissipation(q, v) > 0
+    x = q.reshape(-1, 2)
+    vr = (3.0 * np.column_stack([-(x[:, 1] - 0.4), x[:, 0] - 1.1]) + [0.2, -0.7]).ravel()
+    elastic = PlaneStress2D("e", distorted_rectangle(element), E, NU, density=1.0,
+                            thickness=0.1).internal_forces(q, None)
+    f = b.internal_forces(q, vr)
+    assert np.max(np.abs(f - elastic)) < 1e-12 * np.max(np.abs(elastic))
+    assert abs(b.dissipation(q, vr)) < 1e-12 * b.dissipation(q, v)
+
+
+def _damped_cantilever(steps_per_period):
+    """Q9 cantilever plate (L/H = 10) released from its static deflection, zeta_1 = 0.02:
+    tip deflections, the energy balance E + integrated dissipation - E0 (relative to E0)
+    and beta."""
+    from mbs_server.integrator import GeneralizedAlpha
+
+    L, H, P = 10.0, 1.0, 1e-6 * E
+    m = mesh.rectangle((0.0, 0.0), (L, H), 10, 1, element="q9")
+    omega1 = 1.875104**2 * np.sqrt(E * H**3 / 12 / (1.0 * H * L**4))
+    beta = 2 * 0.02 / omega1
+    s = System()
+    b = s.add(PlaneStress2D("p", m, E, NU, density=1.0, damping=beta))
+    s.add(b.fix_nodes(m.sets["left"]))
+    load = s.add(GeneralizedLoad(b, b.edge_load(m.sets["right"], (0.0, -P / H))))
+    s.assemble()
+    q0 = solve_static(s, steps=1).q
+    load.Q0 = np.zeros_like(load.Q0)  # released
+    T = 2 * np.pi / omega1
+    h = T / steps_per_period
+    it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index2-stabilized", rtol=1e-9)
+    st = it.initialize(q0=q0)
+    M = b.mass_matrix()
+
+    def energy(st):
+        return b.strain_energy(st.q) + 0.5 * st.v @ (M @ st.v)
+
+    E0, diss, p_old = energy(st), 0.0, 0.0
+    t, y, bal = [0.0], [b.point(q0, (L, H / 2))[1] - H / 2], [0.0]
+    for _ in range(int(4 * T / h)):
+        st = it.step(h)
+        p = b.dissipation(st.q, st.v)
+        diss += 0.5 * h * (p + p_old)
+        p_old = p
+        bal.append((energy(st) + diss - E0) / E0)
+        t.append(st.t)
+        y.append(b.point(st.q, (L, H / 2))[1] - H / 2)
+    return np.array(t), np.array(y), np.array(bal), beta
+
+
+def test_kelvin_voigt_cantilever_decays_at_zeta_beta_omega_over_2_and_balances_energy():
+    """The first mode decays with the damping ratio beta omega_1 / 2 (stiffness-proportional
+    damping in the linear limit); strain plus kinetic energy plus the integrated dissipation
+    stays at the initial energy, to an error of second order in the step (rho_inf = 1)."""
+    t, y, bal, beta = _damped_cantilever(200)
+    k = [i for i in range(1, len(y) - 1) if y[i] < y[i - 1] and y[i] <= y[i + 1]]
+    troughs = -y[k]
+    assert len(troughs) >= 3
+    omega_d = 2 * np.pi / np.mean(np.diff(t[k]))
+    delta = np.mean(np.log(troughs[:-1] / troughs[1:]))  # logarithmic decrement
+    zeta = delta / np.sqrt(4 * np.pi**2 + delta**2)
+    assert zeta == pytest.approx(beta * omega_d / 2, rel=0.03)
+    # the static shape also excites high modes, damped within a few steps, where the
+    # trapezoidal rule for the dissipation is coarse; from a quarter period on, the balance
+    # holds to the integrator's error, which halving the step cuts by about 4
+    q = len(bal) // 16
+    err200 = np.max(np.abs(bal[q:] - bal[q]))
+    _, _, bal100, _ = _damped_cantilever(100)
+    q = len(bal100) // 16
+    err100 = np.max(np.abs(bal100[q:] - bal100[q]))
+    assert err200 < 1e-3
+    assert err100 / err200 > 3.0
