@@ -66,6 +66,9 @@ VARIANTS = {
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml", 4: "lbm_case4_deformable_cell.yaml"}},
+    "lbm-elastic": {"label": "IB-LB, deformable cell without material damping (case 4)",
+                    "fluid": {}, "body": {"damping": 0.0},
+                    "files": {4: "lbm_case4_deformable_cell.yaml"}},
 }
 SUMMARY = "summary.json"
 
@@ -74,11 +77,14 @@ def case_dict(variant: str, case: int, ppw: int, end: float | None) -> dict | No
     v = VARIANTS[variant]
     files = v.get("files")
     if files:
-        path = ROOT / "cases" / files[case]
-        if not path.exists():
+        if case not in files or not (ROOT / "cases" / files[case]).exists():
             return None
-        return table1.case_variant(case, ppw, v["fluid"], end, filename=files[case])
-    return table1.case_variant(case, ppw, v["fluid"], end)
+        d = table1.case_variant(case, ppw, v["fluid"], end, filename=files[case])
+    else:
+        d = table1.case_variant(case, ppw, v["fluid"], end)
+    for b in d["bodies"]:
+        b.update(v.get("body", {}))
+    return d
 
 
 def run_one(variant, case, ppw, outdir: Path, end, rerun, summary) -> dict | None:
@@ -390,11 +396,151 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     return None
 
 
+def _case4_runs(summary, variants, ppws):
+    return [(v, n, e) for v in variants for n in ppws
+            if (e := _ok(summary).get(f"{v}_case4_{n}"))]
+
+
+def _rigid_of(summary, v, n):
+    """The case-3 run (rigid cell) beside a case-4 run: same fluid variant and resolution."""
+    return _ok(summary).get(f"{'lbm' if v.startswith('lbm') else v}_case3_{n}")
+
+
+def case4_figure(summary, variants, ppws, figdir: Path):
+    """y(t), rotation and Taylor deformation of the deformable cell (case 4), with the rigid
+    cell of case 3 in the same fluid at the same resolution (dashed); and a table."""
+    runs = _case4_runs(summary, variants, ppws)
+    if not runs:
+        return None, []
+    from mbs_server.measures import plane_stress_history
+
+    plt = _plt()
+    fig, ax = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    rows = []
+    for k, (v, n, e) in enumerate(runs):
+        h = plane_stress_history(e["h5"])
+        col = f"C{k}"
+        ax[0].plot(h["t"] * 1e3, h["y"] * 1e6, color=col, label=f"{v} {n}, deformable")
+        ax[1].plot(h["t"] * 1e3, h["theta"], color=col)
+        ax[2].plot(h["t"] * 1e3, h["taylor"], color=col)
+        w = h["t"] >= h["t"][-1] - 0.25e-3
+        row = {"run": f"{v}, {n} per width", "y": float(h["y"][w].mean()),
+               "dy": float(h["y"][w][-1] - h["y"][w][0]),
+               "omega": float(np.polyfit(h["t"][w], h["theta"][w], 1)[0]),
+               "D": float(h["taylor"][w].mean()), "Dmax": float(h["taylor"].max()),
+               "incl": float(np.degrees(h["inclination"][w].mean())), "y_rigid": None,
+               "omega_rigid": None}
+        rig = _rigid_of(summary, v, n)
+        if rig:
+            r = table1.forces(rig["h5"])
+            ax[0].plot(r["t"] * 1e3, r["q"][:, 1] * 1e6, color=col, ls="--", lw=1,
+                       label=f"{rig['variant']} {n}, rigid (case 3)")
+            ax[1].plot(r["t"] * 1e3, r["q"][:, 2], color=col, ls="--", lw=1)
+            wr = r["t"] >= r["t"][-1] - 0.25e-3
+            row["y_rigid"] = float(r["q"][wr, 1].mean())
+            row["omega_rigid"] = float(np.polyfit(r["t"][wr], r["q"][wr, 2], 1)[0])
+        rows.append(row)
+    ax[0].set_ylabel("y of the centroid (um)")
+    ax[0].set_ylim(5, 15)
+    ax[0].legend(fontsize=7)
+    ax[1].set_ylabel("rotation theta (rad)")
+    ax[2].set_ylabel("Taylor deformation D")
+    ax[2].set_xlabel("t (ms)")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.suptitle("Case 4: deformable cell (E = 33 kPa) beside the rigid cell of case 3")
+    fig.tight_layout()
+    p = figdir / "validation_case4.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p, rows
+
+
+def _fields(path: Path):
+    """(kind, x, y, |v|, p) of a fluid snapshot: 'grid' (lattice Boltzmann; x, y 1-D, fields
+    2-D) or 'particles' (SPH; x, y, |v|, p per particle). The last snapshot in the file."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if "snapshots" in f and len(f["snapshots"]):
+            g = f["snapshots"][sorted(f["snapshots"])[-1]]
+            x, v = g["x"][:], g["v"][:]
+            return "particles", x[:, 0], x[:, 1], np.hypot(v[:, 0], v[:, 1]), g["p"][:]
+        if "ux" in f:
+            return ("grid", f["x"][:], f["y"][:], np.hypot(f["ux"][:], f["uy"][:]),
+                    np.where(f["B"][:] < 0.5, f["p"][:], np.nan))
+    return None
+
+
+def case4_snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
+    """Velocity magnitude and pressure with the deformed cell at the last fluid snapshot of
+    the finest case-4 run (cf. the paper's Fig. 3 right)."""
+    from mbs_server.measures import body_from_results
+
+    runs = sorted(_case4_runs(summary, variants, ppws), key=lambda r: (-r[1], r[0] != "lbm"))
+    for v, n, e in runs:
+        snap = last_snapshot(e["h5"])
+        fld = _fields(snap) if snap else None
+        if fld is None:
+            continue
+        kind, x, y, vel, pres = fld
+        with open_results(e["h5"]) as f:
+            t = f["time"][:]
+            i = int(np.argmin(np.abs(t - float(f["fluid/snapshot_time"][-1]))))
+            g = f["bodies/cell"]
+            body = body_from_results(g)
+            q = g["q"][i].reshape(-1, 2)
+        loop = np.append(body.mesh.boundary_loop(), body.mesh.boundary_loop()[:1])
+        xc = float(body.centre_of_mass(q.ravel())[0])
+        # x relative to the cell, wrapped into the periodic channel: a window of +-50 um
+        length = 250e-6
+        rel_x = (x - xc + length / 2) % length - length / 2
+        order = np.argsort(rel_x) if kind == "grid" else slice(None)
+        plt = _plt()
+        fig, ax = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+        for a, data, lab, cmap in ((ax[0], vel, "|v| (m/s)", "jet"),
+                                   (ax[1], pres, "p (Pa)", "coolwarm")):
+            if kind == "grid":
+                im = a.pcolormesh(rel_x[order] * 1e6, y * 1e6, data[:, order], cmap=cmap,
+                                  shading="auto", rasterized=True)
+            else:
+                im = a.scatter(rel_x * 1e6, y * 1e6, c=data, s=3, cmap=cmap, rasterized=True)
+            a.plot((q[loop, 0] - xc) * 1e6, q[loop, 1] * 1e6, "k-", lw=1)
+            a.set_xlim(-50, 50)
+            a.set_ylim(0, 50)
+            a.set_aspect("equal")
+            a.set_ylabel("y (um)")
+            fig.colorbar(im, ax=a, label=lab, pad=0.01)
+        ax[1].set_xlabel(f"x - x_cell (um), x_cell = {xc * 1e6 % 250:.1f} um (periodic)")
+        ax[0].set_title(f"Case 4, {v}, {n} per width, t = {t[i] * 1e3:.2f} ms: velocity and "
+                        "pressure, deformed cell (black)")
+        fig.tight_layout()
+        p = figdir / "validation_case4_fields.png"
+        fig.savefig(p, dpi=130)
+        plt.close(fig)
+        return p
+    return None
+
+
+def case4_markdown(rows) -> str:
+    head = ("| run | y at the end | change over the last 0.25 ms | y of the rigid cell "
+            "(case 3) | rotation rate (rigid) | Taylor D (max) | major axis |\n"
+            "|---|---|---|---|---|---|---|\n")
+    body = []
+    for r in rows:
+        yr = "-" if r["y_rigid"] is None else f"{r['y_rigid'] * 1e6:.3f} um"
+        wr = "" if r["omega_rigid"] is None else f" ({r['omega_rigid']:.0f})"
+        body.append(f"| {r['run']} | {r['y'] * 1e6:.3f} um | {r['dy'] * 1e6:+.3f} um | {yr} | "
+                    f"{r['omega']:.0f}{wr} rad/s | {r['D']:.4f} ({r['Dmax']:.4f}) | "
+                    f"{r['incl']:.0f} deg |")
+    return head + "\n".join(body) + "\n"
+
+
 def void_markdown(summary) -> str:
     """Empty area in the channel at the last fluid snapshot of each case-1/2 SPH run."""
     lines = ["| run | empty area / cell area |", "|---|---|"]
     for key, e in sorted(_ok(summary).items()):
-        if e["case"] == 3 or not e["variant"].startswith("sph"):
+        if e["case"] in (3, 4) or not e["variant"].startswith("sph"):
             continue
         q = table1.forces(e["h5"])["q"][-1]
         snap = last_snapshot(e["h5"])
@@ -442,6 +588,15 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
         text.append("\nNot run yet.\n")
     if snap:
         text.append(f"\n## Velocity field (cf. Fig. 2 right)\n\n![velocity]({rel(snap)})\n")
+    c4, c4rows = case4_figure(summary, variants, ppws, figdir)
+    text.append("\n## Case 4: deformable cell (Fig. 3)\n")
+    if c4:
+        c4snap = case4_snapshot_figure(summary, variants, ppws, figdir)
+        text.append(MD_CASE4 + f"\n![case 4]({rel(c4)})\n\n" + case4_markdown(c4rows))
+        if c4snap:
+            text.append(f"\n![case 4 fields]({rel(c4snap)})\n")
+    else:
+        text.append("\nNot run yet.\n")
     text.append(MD_ANALYSIS)
     text.append("\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
                 "within 0.9 dx, outside the cell and 1 dx from the walls; "
@@ -477,6 +632,19 @@ Fluid variants (docs/sph.md for each model):
 * `sph-dummy`: the cell as dummy particles (Adami, Hu & Adams 2012; `solid_model: dummy`)
   with the traction correction; the walls keep their force fields.
 
+"""
+
+
+MD_CASE4 = """
+The free cell of case 3 made deformable (`cases/paper_case4_deformable_cell.yaml`,
+`cases/lbm_case4_deformable_cell.yaml`): a plane-stress disc, E = 33 kPa, nu = 0.45, rho_s =
+rho0, Saint Venant-Kirchhoff, 108 Q9 elements (48 surface nodes), Kelvin-Voigt damping of
+1e-7 s (docs/flexible.md). Measures (`python -m mbs_server.measures results.h5`): the
+centroid, the rotation theta of the polar decomposition of the area-averaged deformation
+gradient, and the Taylor deformation D = (l1 - l2) / (l1 + l2) of its stretch, with the
+inclination of the major axis. The rotation rate and the final y are fitted over the last
+0.25 ms; the rigid cell's are from the case-3 run in the same fluid at the same resolution
+(dashed lines). `lbm-elastic` is the same cell without the damping.
 """
 
 
