@@ -63,6 +63,10 @@ VARIANTS = {
                               "pressure 450 Pa",
                      "fluid": {"solid_model": "dummy", "traction_correction": True,
                                "p_background": 450.0}},
+    "sph-dw-pb": {"label": "SPH, dummy-particle cell and walls, traction correction, "
+                           "background pressure 450 Pa",
+                  "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                            "traction_correction": True, "p_background": 450.0}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml", 4: "lbm_case4_deformable_cell.yaml"}},

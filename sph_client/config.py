@@ -48,6 +48,9 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     "solid_model": ("-", "force_field", "boundary of the server's closed surfaces (bodies): "
                     "'force_field' (the paper's eq. 7-8) or 'dummy' (dummy particles inside, "
                     "Adami, Hu & Adams 2012); open surfaces and walls keep force fields"),
+    "wall_model": ("-", "force_field", "boundary of the static walls: 'force_field' (the "
+                   "paper's eq. 7-8) or 'dummy' (dummy-particle layers beyond the walls, "
+                   "Adami, Hu & Adams 2012; walls on non-periodic sides of the domain only)"),
     "traction_correction": ("-", True, "add to the server's closed surfaces the viscous "
                             "traction mu (grad v)^T n that the Morris term does not pass on "
                             "(sph_client.solids.TractionCorrection); only with 'morris'"),
@@ -82,6 +85,7 @@ class FluidConfig:
     eta_over_h: float = 0.01
     density_diffusion: float = 0.0
     solid_model: str = "force_field"
+    wall_model: str = "force_field"
     traction_correction: bool = True
     boxes: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
@@ -212,6 +216,10 @@ def parse(fluid: Mapping) -> FluidConfig:
     if sm not in ("force_field", "dummy"):
         _fail("solid_model", sm, "'force_field' or 'dummy'")
     cfg.solid_model = sm
+    wm = fluid.get("wall_model", "force_field")
+    if wm not in ("force_field", "dummy"):
+        _fail("wall_model", wm, "'force_field' or 'dummy'")
+    cfg.wall_model = wm
     tc = fluid.get("traction_correction", True)
     if not isinstance(tc, bool):
         _fail("traction_correction", tc, "true or false")

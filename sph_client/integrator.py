@@ -158,10 +158,11 @@ class Integrator:
 
     def __init__(self, fluid: FluidParams, x, v, rho, m, lo, hi, periodic, dt: float,
                  walls: Surfaces | None = None, surfaces: Surfaces | None = None,
-                 solids=None, guard: Surfaces | None = None):
+                 solids=None, guard: Surfaces | None = None, wall_dummies=None):
         self.fluid = fluid
         self.solids = solids  # DummySolids (sph_client.solids) or None
         self.guard = guard  # the dummy solids' surfaces: repulsion only (no penetration)
+        self.wall_dummies = wall_dummies  # DummyWalls (static walls as dummies) or None
         n = len(x)
         self.n = n
         self.dt = float(dt)
@@ -217,6 +218,9 @@ class Integrator:
         self.fw[...] = 0.0
         if self.walls is not None:
             self.walls.apply(self.x, self.vp, self.cells, self.fw)
+        if self.wall_dummies is not None:
+            self.wall_dummies.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells,
+                                    self.fw, self.drho)
 
     def initialise(self) -> None:
         """Rates at the initial state (no motion): call once before the first step."""

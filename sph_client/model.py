@@ -20,7 +20,7 @@ from .config import FluidConfig
 from .fluid import FluidParams, time_step
 from .integrator import Integrator
 from .setup import fill, hydrostatic_density, poiseuille
-from .solids import DummySolids, TractionCorrection
+from .solids import DummySolids, DummyWalls, TractionCorrection
 
 log = logging.getLogger("sph_client.model")
 
@@ -141,7 +141,14 @@ class FluidModel:
                                           cfg.rho0, self.params.B, g, cfg.p_background)
         mass = np.full(n, cfg.rho0 * dx * dx)
         # -- boundaries
-        self.walls = Surfaces(wx, wv, wseg, self.force_field) if len(wseg) else None
+        self.wall_dummies = None
+        if len(wseg) and cfg.wall_model == "dummy":
+            self.wall_dummies = DummyWalls(wx, wv, wseg, dx, self.params, cfg.lo, cfg.hi,
+                                           cfg.periodic)
+            # repulsion only, as the guard of the dummy solids below
+            self.walls = Surfaces(wx, wv, wseg, dataclasses.replace(self.force_field, t=0.0))
+        else:
+            self.walls = Surfaces(wx, wv, wseg, self.force_field) if len(wseg) else None
         self.solids = None
         self.guard = None
         self.traction = None
@@ -163,7 +170,11 @@ class FluidModel:
         self.surfaces = (Surfaces(sx, sv, ff_seg, self.force_field) if len(ff_seg) else None)
         # -- time step
         v_ref = cfg.c0 / 10.0
-        extra = wall_time_step(self.force_field, cfg.rho0 * dx * dx)
+        friction = ((len(wseg) and cfg.wall_model == "force_field")
+                    or self.surfaces is not None)
+        extra = wall_time_step(self.force_field if friction
+                               else dataclasses.replace(self.force_field, t=0.0),
+                               cfg.rho0 * dx * dx)
         _, lim = time_step(self.params, v_ref, extra=extra)
         if "wall_viscous" in lim and math.isfinite(lim["viscous"]):
             # a particle beside a wall feels the fluid's viscosity and the wall's friction at
@@ -181,7 +192,8 @@ class FluidModel:
         hi = list(cfg.hi)
         self.integrator = Integrator(self.params, pts, vel, rho, mass, lo, hi, cfg.periodic,
                                      self.dt, walls=self.walls, surfaces=self.surfaces,
-                                     solids=self.solids, guard=self.guard)
+                                     solids=self.solids, guard=self.guard,
+                                     wall_dummies=self.wall_dummies)
         if state is None:
             self.integrator.initialise()
         else:

@@ -280,6 +280,20 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                     fd[1, d] -= fy
 
 
+def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
+    """Adami's extrapolation and the dummy-fluid pair terms for the dummies of ``d`` (a
+    :class:`DummySolids` or :class:`DummyWalls`)."""
+    fl = d.fluid
+    c = cells
+    geo = (c.origin[0], c.origin[1], c.cs[0], c.cs[1], c.start, c.nx, c.ny, c.periodic[0],
+           c.periodic[1], c.lo[0], c.lo[1], c.length[0] if c.periodic[0] else 1.0,
+           c.length[1] if c.periodic[1] else 1.0, c.split)
+    _extrapolate(d.xd, d.ud, d.ad, d.active, d.pd, d.rhod, d.vvd, x, v, rho, pr2, fl.h,
+                 fl.gravity[0], fl.gravity[1], fl.rho0, fl.B, fl.p_background, *geo)
+    _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
+              d._eta2, d._morris, fw, drho, d.fd, d.cd, *geo)
+
+
 class DummySolids:
     """The closed surfaces of SETUP as dummy-particle solids (see the module docstring).
 
@@ -360,17 +374,7 @@ class DummySolids:
         """Add the dummies' forces on the fluid to ``fw`` (2, N) and their density rates to
         ``drho``; store the nodal reactions in :attr:`f` (N/m). ``x, v, rho, pr2, m`` are the
         fluid's arrays in the cell order of ``cells``."""
-        fl = self.fluid
-        c = cells
-        geo = (c.origin[0], c.origin[1], c.cs[0], c.cs[1], c.start, c.nx, c.ny, c.periodic[0],
-               c.periodic[1], c.lo[0], c.lo[1], c.length[0] if c.periodic[0] else 1.0,
-               c.length[1] if c.periodic[1] else 1.0, c.split)
-        _extrapolate(self.xd, self.ud, self.ad, self.active, self.pd, self.rhod, self.vvd, x, v,
-                     rho, pr2, fl.h, fl.gravity[0], fl.gravity[1], fl.rho0, fl.B,
-                     fl.p_background, *geo)
-        _interact(self.xd, self.ud, self.active, self.pd, self.rhod, self.vvd, self.vol, x, v,
-                  rho, pr2, m, fl.h, self._cv, self._eta2, self._morris, fw, drho, self.fd,
-                  self.cd, *geo)
+        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho)
         self.f[0] = self.LT @ self.fd[0]
         self.f[1] = self.LT @ self.fd[1]
 
@@ -401,6 +405,88 @@ class DummySolids:
 
 
 # -- the traction the Laplacian viscous form does not transmit ----------------------------------
+
+
+def wall_dummy_points(wx: np.ndarray, wseg: np.ndarray, dx: float, lo, hi, periodic,
+                      depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lattice points (cell-centred from ``lo``, as the fluid's) within ``depth`` of a wall
+    segment and outside the fluid box [lo, hi] in a non-periodic direction: the wall's
+    dummy layers. Returns the points (P, 2) and, for each, the index of its nearest segment."""
+    from .setup import lattice
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    per = np.asarray(periodic, bool)
+    a, b = wx[wseg[:, 0]], wx[wseg[:, 1]]
+    blo = np.minimum(a.min(axis=0), b.min(axis=0)) - depth
+    bhi = np.maximum(a.max(axis=0), b.max(axis=0)) + depth
+    start = lo + np.floor((blo - lo) / dx) * dx
+    for k in range(2):
+        if per[k]:  # no layers beyond a periodic side: its images are fluid
+            start[k], bhi[k] = lo[k], hi[k]
+    p = lattice(start, bhi + dx, dx)
+    out = np.zeros(len(p), bool)
+    for k in range(2):
+        if not per[k]:
+            out |= (p[:, k] < lo[k]) | (p[:, k] > hi[k])
+    for k in range(2):
+        if per[k]:
+            out &= (p[:, k] >= lo[k]) & (p[:, k] < hi[k])
+    p = p[out]
+    dist = np.stack([_segment_distance(p, a[j:j + 1], b[j:j + 1]) for j in range(len(a))],
+                    axis=1)
+    near = dist.argmin(axis=1)
+    keep = dist[np.arange(len(p)), near] <= depth
+    return p[keep], near[keep]
+
+
+class DummyWalls:
+    """The case's static walls as dummy particles (Adami, Hu & Adams 2012), instead of force
+    fields (``wall_model: dummy``): lattice layers beyond each wall, outside the fluid box, to
+    one kernel support plus dx/2, moving with the wall's velocity. Pressure, density and the
+    no-slip velocity follow from the fluid as for :class:`DummySolids` (module docstring); the
+    walls are static, so no nodal forces are kept, but :attr:`force` holds the fluid's total
+    force on the walls (N/m) after each :meth:`apply`.
+
+    Parameters
+    ----------
+    wx, wv : (n, 2) wall nodes (m) and their velocities (m/s); wseg : (M, 2) segments
+    dx : lattice spacing (m); fluid : FluidParams; lo, hi, periodic : the fluid box
+    """
+
+    def __init__(self, wx, wv, wseg, dx: float, fluid: FluidParams, lo, hi, periodic):
+        wx, wv = np.asarray(wx, float), np.asarray(wv, float)
+        wseg = np.asarray(wseg, np.int64)
+        self.fluid = fluid
+        self.vol = dx * dx
+        p, near = wall_dummy_points(wx, wseg, dx, lo, hi, periodic, fluid.support + 0.5 * dx)
+        if len(p) == 0:
+            raise ValueError("wall_model 'dummy': no wall lies on a non-periodic side of the "
+                             "domain (the dummy layers go outside the box [lo, hi])")
+        n = self.n = len(p)
+        self.xd = np.ascontiguousarray(p.T)
+        # each layer point moves with the mean velocity of its nearest segment's two nodes
+        self.ud = np.ascontiguousarray((0.5 * (wv[wseg[near, 0]] + wv[wseg[near, 1]])).T)
+        self.ad = np.zeros((2, n))
+        self.active = np.zeros(n, np.bool_)
+        self.pd = np.zeros(n)
+        self.rhod = np.full(n, fluid.rho0)
+        self.vvd = np.zeros((2, n))
+        self.fd = np.zeros((2, n))
+        self.cd = np.zeros((n, 2, 2))
+        self.force = np.zeros(2)
+        self._cv = viscous_coefficient(fluid)
+        self._eta2 = (fluid.eta_over_h * fluid.h) ** 2
+        self._morris = fluid.viscosity == "morris"
+
+    def apply(self, x, v, rho, pr2, m, cells, fw, drho) -> None:
+        """Add the wall dummies' forces on the fluid to ``fw`` (2, N) and their density rates
+        to ``drho`` (fluid arrays in the cell order of ``cells``)."""
+        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho)
+        self.force[0] = self.fd[0].sum()
+        self.force[1] = self.fd[1].sum()
+
+    def positions(self) -> np.ndarray:
+        return self.xd.T.copy()
 
 
 def polygon_orientation(X: np.ndarray, poly: np.ndarray) -> float:

@@ -199,3 +199,50 @@ def test_taylor_couette_torque(model, dx, bound):
 
     ratio = run_taylor_couette(model, dx)
     assert abs(ratio - 1.0) < bound, ratio
+
+
+def test_wall_dummy_layers_lie_beyond_the_channel_walls_on_the_fluid_lattice():
+    from sph_client.solids import wall_dummy_points
+
+    dx, b, L = 1.0, 10.0, 6.0
+    wx = np.array([[0.0, 0.0], [L, 0.0], [0.0, b], [L, b]])
+    seg = np.array([[0, 1], [2, 3]])
+    p, near = wall_dummy_points(wx, seg, dx, (0.0, 0.0), (L, b), (True, False), depth=3.5)
+    # 4 layers (0.5 ... 3.5 dx deep) under y = 0 and over y = b, one point per column
+    for side, ys in ((0, -np.arange(4) - 0.5), (1, b + np.arange(4) + 0.5)):
+        q = p[near == side]
+        np.testing.assert_allclose(np.unique(q[:, 1]), np.sort(ys))
+        assert len(q) == 4 * 6
+        np.testing.assert_allclose(np.unique(q[:, 0]), np.arange(6) + 0.5)
+    assert not np.any((p[:, 1] > 0) & (p[:, 1] < b))
+
+
+def test_bad_wall_model_is_refused():
+    from protocol.errors import SetupError
+    from sph_client import config
+    from sph_client.validation import channel_map
+
+    with pytest.raises(SetupError, match="wall_model.*'force_field' or 'dummy'"):
+        config.parse(channel_map(10, wall_model="ghost"))
+
+
+def test_dummy_walls_need_a_wall_on_a_non_periodic_side():
+    from sph_client import config
+    from sph_client.model import FluidModel
+    from sph_client.validation import channel_map
+
+    fm = channel_map(10, wall_model="dummy")
+    fm["walls"] = [{"name": "mid", "points": [[0.0, 25e-6], [60e-6, 25e-6]]}]
+    with pytest.raises(ValueError, match="no wall lies on a non-periodic side"):
+        FluidModel(config.parse(fm))
+
+
+def test_poiseuille_startup_with_dummy_walls_and_a_background_pressure():
+    """Plane Poiseuille start-up (Morris et al. 1997, eq. 21) between dummy-particle walls
+    (Adami et al. 2012), 20 per width, background pressure 450 Pa (0.05 rho0 c0^2): L2
+    error <= 1 % of the peak at t = 0.2, 0.5, 1 and 5 b^2 / (pi^2 nu)."""
+    from sph_client.validation import run_poiseuille
+
+    r = run_poiseuille(20, wall_model="dummy", p_background=450.0)
+    assert r["model"].wall_dummies is not None and "wall_viscous" not in r["model"].dt_limits
+    assert max(r["errors"]) <= 0.01, r["errors"]
