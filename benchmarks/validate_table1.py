@@ -67,6 +67,10 @@ VARIANTS = {
                            "background pressure 450 Pa",
                   "fluid": {"solid_model": "dummy", "wall_model": "dummy",
                             "traction_correction": True, "p_background": 450.0}},
+    "sph-dwm-pb": {"label": "SPH, dummy-particle cell and walls with Morris's no-slip rule, "
+                            "traction correction, background pressure 450 Pa",
+                   "fluid": {"solid_model": "dummy", "wall_model": "dummy", "no_slip": "morris",
+                             "traction_correction": True, "p_background": 450.0}},
     "lbm": {"label": "IB-LB (this project)", "fluid": {},
             "files": {1: "lbm_case1_rotating_cell.yaml", 2: "lbm_case2_fixed_cell.yaml",
                       3: "lbm_case3_free_cell.yaml", 4: "lbm_case4_deformable_cell.yaml"}},
@@ -610,23 +614,30 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     print(f"wrote {out}")
 
 
-MD_HEAD = """# Validation: the paper's Table 1 and Fig. 3 (rigid cell)
+MD_HEAD = """# Validation: the paper's Table 1 and Fig. 3 (rigid and deformable cell)
 
-Written by `{command}` on {date} ({machine}). To make every run again:
+Written by `{command}` on {date} ({machine}). To make every run again (each line writes
+its own results folder; `--merge` gathers them into results/validation):
 
-    .venv/bin/python benchmarks/validate_table1.py --variants sph-ff sph-ff-tc sph-dummy --rerun
-    .venv/bin/python benchmarks/lbm_validation.py --cells 25 50 100 200 --case3 50 100
-    .venv/bin/python benchmarks/validate_table1.py --adopt results/lbm_validation lbm
+    PY=.venv/bin/python; V=benchmarks/validate_table1.py
+    $PY $V --variants sph-ff sph-ff-tc sph-dummy --cases 1 2 3 --rerun
+    $PY $V --variants sph-dw-pb --cases 1 2 --results results/validation_dw
+    $PY $V --variants sph-ff-pb sph-dummy-pb --cases 2 --ppw 50 --results results/validation_pb
+    $PY $V --variants lbm lbm-elastic --cases 4 --ppw 50 100 --results results/validation_c4lb
+    $PY $V --variants sph-dummy --cases 4 --ppw 50 --results results/validation_c4sph
+    $PY benchmarks/lbm_validation.py --cells 25 50 100 200 --case3 50 100
+    $PY $V --adopt results/lbm_validation lbm
+    $PY $V --merge results/validation_dw   # and so on for each folder
 
-(SPH at 100 per width: about 25 min per case on one core; the whole set about 2 hours on
-this 2-core machine.)
+(SPH at 100 per width: 20-25 min per case on one core; the whole set about 3 hours on
+this 2-core machine. Run at most two at once, with `NUMBA_NUM_THREADS=1`.)
 Every number below comes from a coupled run (`mbs-server run` with its local worker) of
-`cases/paper_case{{1,2,3}}_*.yaml` at the resolution given (particles per channel width,
-`fluid.dx = 50e-6 / ppw`); the reference is the converged finite element solution of
-../shared/PHYSICS.md section 2 (Fluent matches it). Case set-up as PHYSICS.md reads the
-paper: periodic channel driven by the body force of eq. 15 (g = 12 nu vbar / b^2), no
-buoyancy term in the cell force, case 1 turning counter-clockwise at +62800 rad/s, forces
-per unit depth.
+`cases/paper_case{{1,2,3,4}}_*.yaml` (or `cases/lbm_case*.yaml`) at the resolution given
+(particles or cells per channel width, `fluid.dx = 50e-6 / ppw`); the reference is the
+converged finite element solution of ../shared/PHYSICS.md section 2 (Fluent matches it).
+Case set-up as PHYSICS.md reads the paper: periodic channel driven by the body force of
+eq. 15 (g = 12 nu vbar / b^2), no buoyancy term in the cell force, case 1 turning
+counter-clockwise at +62800 rad/s, forces per unit depth.
 
 Fluid variants (docs/sph.md for each model):
 
@@ -634,7 +645,12 @@ Fluid variants (docs/sph.md for each model):
 * `sph-ff-tc`: the same plus the viscous traction that the Morris viscous term does not pass
   to a moving curved surface (`traction_correction: true`);
 * `sph-dummy`: the cell as dummy particles (Adami, Hu & Adams 2012; `solid_model: dummy`)
-  with the traction correction; the walls keep their force fields.
+  with the traction correction; the walls keep their force fields;
+* `sph-ff-pb`, `sph-dummy-pb`: `sph-ff` and `sph-dummy` with a background pressure of 450 Pa;
+* `sph-dw-pb`: the cell and the walls as dummy particles (`wall_model: dummy`), the traction
+  correction and a background pressure of 450 Pa;
+* `lbm`: the immersed-boundary lattice Boltzmann worker (docs/lbm.md); `lbm-elastic`: case
+  4 without the cell's material damping.
 
 """
 
@@ -649,6 +665,25 @@ gradient, and the Taylor deformation D = (l1 - l2) / (l1 + l2) of its stretch, w
 inclination of the major axis. The rotation rate and the final y are fitted over the last
 0.25 ms; the rigid cell's are from the case-3 run in the same fluid at the same resolution
 (dashed lines). `lbm-elastic` is the same cell without the damping.
+
+What the runs show:
+
+* **The cell hardly deforms at E = 33 kPa.** The capillary number mu gamma / E, with the
+  shear rate at the final position (about 3.7e4 1/s), is about 1e-3. The lattice Boltzmann
+  runs give a Taylor parameter of 0.0013 at the end, and 0.006-0.008 in the start-up
+  transient. The deformable cell ends 0.016 um (3e-4 b) nearer the centre line than the
+  rigid one, at 50 and at 100 cells per width. That is the paper's direction ("settles closer
+  to the centre line"), but far below what resolution changes: 50 and 100 per width differ
+  by 0.27 um. It turns 0.3 % slower than the rigid cell.
+* **The damping changes nothing measurable.** `lbm` against `lbm-elastic`: the final y
+  agrees to 0.001 um, and the Taylor parameter agrees to its fourth digit after the
+  transient.
+* **SPH** (dummy-particle cell, 50 per width) follows its own rigid case-3 run, as the
+  lattice Boltzmann runs do: the same fast initial rise, then 0.4 um below it at the end,
+  still rising (0.6 um over the last 0.25 ms).
+  Its Taylor parameter is 2-2.5 times the lattice Boltzmann one, since the SPH pressure
+  noise shakes the soft cell. Both SPH cells turn about 14 % slower than in the lattice
+  Boltzmann fluid (below, "What limits the SPH numbers").
 """
 
 

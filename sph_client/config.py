@@ -51,6 +51,10 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     "wall_model": ("-", "force_field", "boundary of the static walls: 'force_field' (the "
                    "paper's eq. 7-8) or 'dummy' (dummy-particle layers beyond the walls, "
                    "Adami, Hu & Adams 2012; walls on non-periodic sides of the domain only)"),
+    "no_slip": ("-", "adami", "no-slip rule of dummy particles (solid_model or wall_model "
+                "'dummy'): 'adami' (the mirrored Shepard velocity 2 u_w - v~, Adami et al. "
+                "2012) or 'morris' (relative velocity beta (v - u_w), beta = min(10, 1 + "
+                "d_w / d_f) from the distances to the surface, Morris et al. 1997)"),
     "traction_correction": ("-", True, "add to the server's closed surfaces the viscous "
                             "traction mu (grad v)^T n that the Morris term does not pass on "
                             "(sph_client.solids.TractionCorrection); only with 'morris'"),
@@ -86,6 +90,7 @@ class FluidConfig:
     density_diffusion: float = 0.0
     solid_model: str = "force_field"
     wall_model: str = "force_field"
+    no_slip: str = "adami"
     traction_correction: bool = True
     boxes: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
@@ -220,6 +225,10 @@ def parse(fluid: Mapping) -> FluidConfig:
     if wm not in ("force_field", "dummy"):
         _fail("wall_model", wm, "'force_field' or 'dummy'")
     cfg.wall_model = wm
+    ns = fluid.get("no_slip", "adami")
+    if ns not in ("adami", "morris"):
+        _fail("no_slip", ns, "'adami' or 'morris'")
+    cfg.no_slip = ns
     tc = fluid.get("traction_correction", True)
     if not isinstance(tc, bool):
         _fail("traction_correction", tc, "true or false")

@@ -24,6 +24,9 @@ from .solids import DummySolids, DummyWalls, TractionCorrection
 
 log = logging.getLogger("sph_client.model")
 
+#: cap of the no-slip factor of ``no_slip: morris`` (see FluidModel)
+BETA_MAX = 10.0
+
 
 def inside_edges(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Even-odd rule over an unordered set of closed-curve edges a[k]-b[k] (M, 2)."""
@@ -142,9 +145,14 @@ class FluidModel:
         mass = np.full(n, cfg.rho0 * dx * dx)
         # -- boundaries
         self.wall_dummies = None
+        # the no-slip factor beta = 1 + d_w / d_f, capped as Morris et al. (1997) do, but at
+        # 10 instead of their 1.5: the first fluid row (d_f = dx/2) sees the dummy layers at
+        # d_w = dx/2, 3dx/2, 5dx/2 with beta = 2, 4, 6, and a cap of 1.5 lets the wall slip
+        # (Poiseuille at 20 per width: 4.4 % steady error with 1.5, 0.61 % with 10)
+        beta_max = BETA_MAX if cfg.no_slip == "morris" else 0.0
         if len(wseg) and cfg.wall_model == "dummy":
             self.wall_dummies = DummyWalls(wx, wv, wseg, dx, self.params, cfg.lo, cfg.hi,
-                                           cfg.periodic)
+                                           cfg.periodic, beta_max=beta_max)
             # repulsion only, as the guard of the dummy solids below
             self.walls = Surfaces(wx, wv, wseg, dataclasses.replace(self.force_field, t=0.0))
         else:
@@ -157,7 +165,8 @@ class FluidModel:
             cs = np.asarray(closed_segments, bool)
             polys = closed_polygons(sseg[cs])
             if cfg.solid_model == "dummy":
-                self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo)
+                self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo,
+                                          beta_max=beta_max)
                 ff_seg = sseg[~cs]
                 # the force fields' repulsion (no friction) keeps particles out of the
                 # dummies: without it a particle can be drawn into a body where the dummy

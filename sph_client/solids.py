@@ -185,19 +185,57 @@ def _extrapolate(xd, ud, ad, active, pd, rhod, vvd, x, v, rho, pr2, h, gx, gy, r
         vvd[1, d] = 2.0 * ud[1, d] - svy / sw
 
 
+@njit(cache=True, inline="always")
+def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
+    """Distance (m) of the point (qx, qy) to the nearest segment sa[k]-sb[k] (node positions
+    sx (n, 2)) for k in [s0, s1); periodic in x with length lx when ``px``."""
+    best = np.inf
+    for k in range(s0, s1):
+        ax = sx[sa[k], 0]
+        ay = sx[sa[k], 1]
+        ex = sx[sb[k], 0] - ax
+        ey = sx[sb[k], 1] - ay
+        wx = qx - ax
+        if px:
+            wx -= lx * math.floor(wx / lx + 0.5 - (ex * 0.5) / lx)
+        wy = qy - ay
+        l2 = ex * ex + ey * ey
+        t = 0.0
+        if l2 > 0.0:
+            t = min(max((wx * ex + wy * ey) / l2, 0.0), 1.0)
+        dxs = wx - t * ex
+        dys = wy - t * ey
+        dd = math.sqrt(dxs * dxs + dys * dys)
+        if dd < best:
+            best = dd
+    return best
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2, morris,
-              fw, drho, fd, cd, ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+              fw, drho, fd, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, ox, oy,
+              csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
     """Pair terms between each dummy and its fluid neighbours (serial: the dummies are few, and
     the fluid entries are scattered without races).
 
     Adds to the fluid: ``fw`` (2, N) forces (N/m) and ``drho`` (N,) density rates; writes for
     each dummy ``fd`` (2, D) the reaction on the body (N/m) and ``cd`` (D, 2, 2) its
-    derivative with respect to the dummy's body velocity (N s/m^2)."""
+    derivative with respect to the dummy's body velocity (N s/m^2).
+
+    No slip: with ``beta_max`` = 0 the viscous term sees the dummy at Adami's ``vvd``; with
+    ``beta_max`` > 0 at Morris et al.'s (1997) ``u_w - (d_w / d_i) (v_i - u_w)``, i.e. the
+    relative velocity ``beta (v_i - u_w)``, beta = min(beta_max, 1 + d_w / d_i), with d_w and
+    d_i the distances of dummy and fluid particle to the body's surface (the segments
+    seg_start[b]..seg_start[b+1] of seg_a-seg_b over the nodes seg_x; ``dfl`` (N,) caches
+    d_i)."""
     hinv = 1.0 / h
     h2 = h * h
     fac = GRAD_2D / (h2 * h2)
     r_cut2 = 4.0 * h * h
+    mbeta = beta_max > 0.0
+    if mbeta:
+        for i in range(dfl.shape[0]):
+            dfl[i] = -1.0
     for d in range(xd.shape[1]):
         fd[0, d] = 0.0
         fd[1, d] = 0.0
@@ -206,6 +244,15 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                 cd[d, a, b] = 0.0
         if not active[d]:
             continue
+        bd = 0
+        s0 = 0
+        s1 = 0
+        dw = 0.0
+        if mbeta:
+            bd = body_of[d]
+            s0 = seg_start[bd]
+            s1 = seg_start[bd + 1]
+            dw = _body_distance(xd[0, d], xd[1, d], seg_x, seg_a, seg_b, s0, s1, lx, px)
         xw, yw, cx, cy = _cell_of(xd[0, d], xd[1, d], ox, oy, csx, csy, nx, ny, px, py, lox,
                                   loy, lx, ly)
         a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
@@ -252,14 +299,29 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                     c = mf * (pr2[i] + prw)
                     fx = -c * rx
                     fy = -c * ry
-                    dvx = v[0, i] - vwx
-                    dvy = v[1, i] - vwy
+                    if mbeta:
+                        di = dfl[i]
+                        if di < 0.0:
+                            di = _body_distance(x[0, i], x[1, i], seg_x, seg_a, seg_b, s0,
+                                                s1, lx, px)
+                            dfl[i] = di
+                        beta = beta_max
+                        if di > 0.0:
+                            beta = min(beta_max, 1.0 + dw / di)
+                        dvx = beta * (v[0, i] - uwx)
+                        dvy = beta * (v[1, i] - uwy)
+                        dslope = beta
+                    else:
+                        dvx = v[0, i] - vwx
+                        dvy = v[1, i] - vwy
+                        dslope = 2.0
                     if morris:
                         kv = cv * mf / (rho[i] * rw)
                         fx += kv * dvx
                         fy += kv * dvy
-                        # f_body = -m_i kv (v_i - 2 u_w + v~): d f_body / d u_w = 2 m_i kv
-                        kk = 2.0 * mi * kv
+                        # f_body = -m_i kv (v_i - 2 u_w + v~) (Adami) or -m_i kv beta
+                        # (v_i - u_w) (Morris): d f_body / d u_w = dslope m_i kv
+                        kk = dslope * mi * kv
                         cd[d, 0, 0] += kk
                         cd[d, 1, 1] += kk
                     else:
@@ -267,7 +329,7 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                         vr = dvx * rx + dvy * ry
                         fx += kp * vr * rx
                         fy += kp * vr * ry
-                        kk = 2.0 * mi * kp
+                        kk = dslope * mi * kp
                         cd[d, 0, 0] += kk * rx * rx
                         cd[d, 0, 1] += kk * rx * ry
                         cd[d, 1, 0] += kk * ry * rx
@@ -290,8 +352,11 @@ def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
            c.length[1] if c.periodic[1] else 1.0, c.split)
     _extrapolate(d.xd, d.ud, d.ad, d.active, d.pd, d.rhod, d.vvd, x, v, rho, pr2, fl.h,
                  fl.gravity[0], fl.gravity[1], fl.rho0, fl.B, fl.p_background, *geo)
+    if d.beta_max > 0.0 and d._dfl.shape[0] != x.shape[1]:
+        d._dfl = np.empty(x.shape[1])
     _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
-              d._eta2, d._morris, fw, drho, d.fd, d.cd, *geo)
+              d._eta2, d._morris, fw, drho, d.fd, d.cd, d.beta_max, d._sx, d._sa, d._sb,
+              d._sstart, d._body_of, d._dfl, *geo)
 
 
 class DummySolids:
@@ -309,7 +374,8 @@ class DummySolids:
     origin : (2,) lattice origin (the fluid's: the domain's lower corner).
     """
 
-    def __init__(self, X, V, polygons, dx: float, fluid: FluidParams, origin):
+    def __init__(self, X, V, polygons, dx: float, fluid: FluidParams, origin,
+                 beta_max: float = 0.0):
         X = np.asarray(X, float)
         V = np.asarray(V, float)
         self.fluid = fluid
@@ -358,11 +424,20 @@ class DummySolids:
         self._eta2 = (fluid.eta_over_h * fluid.h) ** 2
         self._morris = fluid.viscosity == "morris"
         self._first = True
+        # the surfaces as segments, for the no-slip rule of Morris et al. (beta_max > 0)
+        self.beta_max = float(beta_max)
+        self._sx = np.ascontiguousarray(X)
+        self._sa = np.concatenate([np.asarray(p_, np.int64) for p_ in polygons])
+        self._sb = np.concatenate([np.roll(np.asarray(p_, np.int64), -1) for p_ in polygons])
+        self._sstart = np.cumsum([0] + [len(p_) for p_ in polygons]).astype(np.int64)
+        self._body_of = np.asarray(self.body_of, np.int64)
+        self._dfl = np.empty(0)
 
     def set_state(self, X, V, dt: float | None = None) -> None:
         """New node positions and velocities ((nodes, 2), m and m/s); ``dt`` (s) since the
         last state gives the dummies' acceleration (none on the first call)."""
         self.xd[...] = (self.L @ np.asarray(X, float)).T
+        self._sx[...] = X
         u = (self.L @ np.asarray(V, float)).T
         if dt is not None and dt > 0 and not self._first:
             self.ad[...] = (u - self._u_prev) / dt
@@ -453,7 +528,8 @@ class DummyWalls:
     dx : lattice spacing (m); fluid : FluidParams; lo, hi, periodic : the fluid box
     """
 
-    def __init__(self, wx, wv, wseg, dx: float, fluid: FluidParams, lo, hi, periodic):
+    def __init__(self, wx, wv, wseg, dx: float, fluid: FluidParams, lo, hi, periodic,
+                 beta_max: float = 0.0):
         wx, wv = np.asarray(wx, float), np.asarray(wv, float)
         wseg = np.asarray(wseg, np.int64)
         self.fluid = fluid
@@ -477,6 +553,13 @@ class DummyWalls:
         self._cv = viscous_coefficient(fluid)
         self._eta2 = (fluid.eta_over_h * fluid.h) ** 2
         self._morris = fluid.viscosity == "morris"
+        self.beta_max = float(beta_max)
+        self._sx = np.ascontiguousarray(wx)
+        self._sa = np.ascontiguousarray(wseg[:, 0])
+        self._sb = np.ascontiguousarray(wseg[:, 1])
+        self._sstart = np.array([0, len(wseg)], np.int64)
+        self._body_of = np.zeros(n, np.int64)
+        self._dfl = np.empty(0)
 
     def apply(self, x, v, rho, pr2, m, cells, fw, drho) -> None:
         """Add the wall dummies' forces on the fluid to ``fw`` (2, N) and their density rates

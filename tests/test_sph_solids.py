@@ -117,13 +117,16 @@ def test_particle_and_body_momentum_balance():
     np.testing.assert_allclose(dp + J, 0.0, atol=1e-10 * np.abs(p0).max())
 
 
-def test_linearization_matches_finite_differences():
+@pytest.mark.parametrize("no_slip", ["adami", "morris"])
+def test_linearization_matches_finite_differences(no_slip):
     """dfdv of FORCES = d f / d V (node velocities) at fixed particle state; the pressure's
-    acceleration term is not part of it, so the check uses the first step (no acceleration)."""
+    acceleration term is not part of it, so the check uses the first step (no acceleration).
+    Both no-slip rules: Adami's mirrored velocity and Morris's beta (v - u_w)."""
     dx = 1e-6
     X = circle(16)
     V = np.zeros_like(X)
-    fm = _fluid(dx, traction_correction=False)  # its (constant, skew) blocks: tested below
+    # traction correction off: its (constant, skew) blocks are tested below
+    fm = _fluid(dx, traction_correction=False, no_slip=no_slip)
     w, dt = _worker(fm, X, V)
     w.prepare_step()
     st = w.model.integrator.completed_state()
@@ -245,4 +248,21 @@ def test_poiseuille_startup_with_dummy_walls_and_a_background_pressure():
 
     r = run_poiseuille(20, wall_model="dummy", p_background=450.0)
     assert r["model"].wall_dummies is not None and "wall_viscous" not in r["model"].dt_limits
+    assert max(r["errors"]) <= 0.01, r["errors"]
+
+
+def test_bad_no_slip_rule_is_refused():
+    from protocol.errors import SetupError
+    from sph_client import config
+
+    with pytest.raises(SetupError, match="no_slip.*'adami' or 'morris'"):
+        config.parse(_fluid(1e-6, no_slip="free"))
+
+
+def test_poiseuille_startup_with_dummy_walls_and_morris_no_slip():
+    """As above with the no-slip rule of Morris et al. (1997) on the wall dummies."""
+    from sph_client.validation import run_poiseuille
+
+    r = run_poiseuille(20, wall_model="dummy", no_slip="morris")
+    assert r["model"].wall_dummies.beta_max > 0
     assert max(r["errors"]) <= 0.01, r["errors"]
