@@ -213,14 +213,14 @@ def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
 
 @njit(cache=True, fastmath=FASTMATH)
 def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2, morris,
-              fw, drho, fd, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, ox, oy,
+              fw, drho, fd, fdp, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, ox, oy,
               csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
     """Pair terms between each dummy and its fluid neighbours (serial: the dummies are few, and
     the fluid entries are scattered without races).
 
     Adds to the fluid: ``fw`` (2, N) forces (N/m) and ``drho`` (N,) density rates; writes for
-    each dummy ``fd`` (2, D) the reaction on the body (N/m) and ``cd`` (D, 2, 2) its
-    derivative with respect to the dummy's body velocity (N s/m^2).
+    each dummy ``fd`` (2, D) the reaction on the body (N/m), ``fdp`` its pressure part, and
+    ``cd`` (D, 2, 2) its derivative with respect to the dummy's body velocity (N s/m^2).
 
     No slip: with ``beta_max`` = 0 the viscous term sees the dummy at Adami's ``vvd``; with
     ``beta_max`` > 0 at Morris et al.'s (1997) ``u_w - (d_w / d_i) (v_i - u_w)``, i.e. the
@@ -239,6 +239,8 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
     for d in range(xd.shape[1]):
         fd[0, d] = 0.0
         fd[1, d] = 0.0
+        fdp[0, d] = 0.0
+        fdp[1, d] = 0.0
         for a in range(2):
             for b in range(2):
                 cd[d, a, b] = 0.0
@@ -299,6 +301,8 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                     c = mf * (pr2[i] + prw)
                     fx = -c * rx
                     fy = -c * ry
+                    fdp[0, d] -= mi * fx
+                    fdp[1, d] -= mi * fy
                     if mbeta:
                         di = dfl[i]
                         if di < 0.0:
@@ -355,7 +359,7 @@ def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
     if d.beta_max > 0.0 and d._dfl.shape[0] != x.shape[1]:
         d._dfl = np.empty(x.shape[1])
     _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
-              d._eta2, d._morris, fw, drho, d.fd, d.cd, d.beta_max, d._sx, d._sa, d._sb,
+              d._eta2, d._morris, fw, drho, d.fd, d.fdp, d.cd, d.beta_max, d._sx, d._sa, d._sb,
               d._sstart, d._body_of, d._dfl, *geo)
 
 
@@ -418,6 +422,7 @@ class DummySolids:
         self.rhod = np.full(n, fluid.rho0)
         self.vvd = np.zeros((2, n))
         self.fd = np.zeros((2, n))
+        self.fdp = np.zeros((2, n))  #: the pressure part of fd (N/m)
         self.cd = np.zeros((n, 2, 2))
         self.f = np.zeros((2, self.n_nodes))  #: nodal forces of the last call (2, nodes)
         self._cv = viscous_coefficient(fluid)
@@ -548,6 +553,7 @@ class DummyWalls:
         self.rhod = np.full(n, fluid.rho0)
         self.vvd = np.zeros((2, n))
         self.fd = np.zeros((2, n))
+        self.fdp = np.zeros((2, n))
         self.cd = np.zeros((n, 2, 2))
         self.force = np.zeros(2)
         self._cv = viscous_coefficient(fluid)
