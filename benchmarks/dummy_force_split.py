@@ -1,0 +1,83 @@
+"""Where the force and torque on a dummy-particle cell come from (docs/sph.md).
+
+    .venv/bin/python benchmarks/dummy_force_split.py [--ppw 25 50] [--variant sph-dw-pb]
+
+Table 1's case 2 (fixed cell off the centre line), fluid only: the SPH worker runs in this
+process with the cell's surface held at rest (as the server holds it), for the case's 2e-3 s.
+Over the second half it averages the nodal forces (what the server gets) and splits the
+dummies' reaction into its pressure and viscous pair terms. What the two do not carry is the
+repulsion guard's share (its torque about the centre is zero). Each part is given as a
+fraction of the converged reference (PHYSICS.md section 2). In the continuum, the pressure
+exerts no torque on a circle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mbs_server import table1  # noqa: E402
+from sph_client.validation import step_message, surface_messages  # noqa: E402
+from sph_client.worker import SPHWorker  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from validate_table1 import VARIANTS  # noqa: E402
+
+
+def split(ppw: int, variant: str) -> dict:
+    d = table1.case_variant(2, ppw, VARIANTS[variant]["fluid"])
+    fm = d["fluid"]
+    b = d["bodies"][0]
+    c = np.array(b["position"], float)
+    R, n = float(b["surface"]["radius"]), int(b["surface"]["nodes"])
+    a = 2 * np.pi * np.arange(n) / n
+    X = np.stack([c[0] + R * np.cos(a), c[1] + R * np.sin(a)], axis=1)
+    V = np.zeros_like(X)
+    ring = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
+    w = SPHWorker(None)
+    dt = w.setup(surface_messages(fm, X, V, ring, closed=True))["dt"]
+    steps = int(round(d["time"]["end"] / dt))
+    sol = w.model.solids
+    rows = []
+    for k in range(1, steps + 1):
+        w.prepare_step()
+        out = w.step(step_message(k, k * dt, dt, X, V))
+        if k > steps // 2 and k % 5 == 0:
+            r = sol.positions() - c
+            fp, fv = sol.fdp.T, sol.fd.T - sol.fdp.T
+            f, rn = out["f"], X - c
+            tq = lambda rr, F: np.sum(rr[:, 0] * F[:, 1] - rr[:, 1] * F[:, 0])  # noqa: E731
+            rows.append([f[:, 0].sum(), fp[:, 0].sum(), fv[:, 0].sum(),
+                         f[:, 1].sum(), fp[:, 1].sum(), fv[:, 1].sum(),
+                         tq(rn, f), tq(r, fp), tq(r, fv)])
+    m = np.mean(rows, axis=0)
+    ref = table1.REFERENCE[2]
+    return {q: (m[3 * k] / ref[k], m[3 * k + 1] / ref[k], m[3 * k + 2] / ref[k])
+            for k, q in enumerate(table1.QUANTITIES)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50])
+    ap.add_argument("--variant", default="sph-dw-pb",
+                    choices=[v for v in VARIANTS if VARIANTS[v]["fluid"].get("solid_model")
+                             == "dummy"])
+    a = ap.parse_args(argv)
+    print(f"Case 2, `{a.variant}`, fractions of the reference (total = pressure + viscous + "
+          "guard):\n")
+    print("| per width | quantity | total | pressure | viscous | guard |")
+    print("|---|---|---|---|---|---|")
+    for n in a.ppw:
+        for q, (tot, p, v) in split(n, a.variant).items():
+            print(f"| {n} | {q} | {tot:.3f} | {p:.3f} | {v:.3f} | {tot - p - v:.3f} |",
+                  flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
