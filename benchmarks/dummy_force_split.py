@@ -1,6 +1,7 @@
 """Where the force and torque on a dummy-particle cell come from (docs/sph.md).
 
     .venv/bin/python benchmarks/dummy_force_split.py [--ppw 25 50] [--variant sph-dw-pb]
+                                                     [--h-over-dx 1.2 1.5 2.0]
 
 Table 1's case 2 (fixed cell off the centre line), fluid only: the SPH worker runs in this
 process with the cell's surface held at rest (as the server holds it), for the case's 2e-3 s.
@@ -29,8 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from validate_table1 import VARIANTS  # noqa: E402
 
 
-def split(ppw: int, variant: str) -> dict:
-    d = table1.case_variant(2, ppw, VARIANTS[variant]["fluid"])
+def split(ppw: int, variant: str, h_over_dx: float | None = None) -> dict:
+    fluid = dict(VARIANTS[variant]["fluid"])
+    if h_over_dx is not None:
+        fluid["h_over_dx"] = h_over_dx
+    d = table1.case_variant(2, ppw, fluid)
     fm = d["fluid"]
     b = d["bodies"][0]
     c = np.array(b["position"], float)
@@ -67,15 +71,18 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", default="sph-dw-pb",
                     choices=[v for v in VARIANTS if VARIANTS[v]["fluid"].get("solid_model")
                              == "dummy"])
+    ap.add_argument("--h-over-dx", type=float, nargs="+", default=[None],
+                    help="kernel h / dx (default: the fluid map's, 1.5)")
     a = ap.parse_args(argv)
     print(f"Case 2, `{a.variant}`, fractions of the reference (total = pressure + viscous + "
           "guard):\n")
-    print("| per width | quantity | total | pressure | viscous | guard |")
-    print("|---|---|---|---|---|---|")
+    print("| per width | h / dx | quantity | total | pressure | viscous | guard |")
+    print("|---|---|---|---|---|---|---|")
     for n in a.ppw:
-        for q, (tot, p, v) in split(n, a.variant).items():
-            print(f"| {n} | {q} | {tot:.3f} | {p:.3f} | {v:.3f} | {tot - p - v:.3f} |",
-                  flush=True)
+        for hd in a.h_over_dx:
+            for q, (tot, p, v) in split(n, a.variant, hd).items():
+                print(f"| {n} | {hd or 1.5:g} | {q} | {tot:.3f} | {p:.3f} | {v:.3f} | "
+                      f"{tot - p - v:.3f} |", flush=True)
     return 0
 
 

@@ -702,10 +702,26 @@ MD_ANALYSIS = """
   It was tried in case 2 at 50 per width with 450 Pa (`sph-ff-pb`, `sph-dummy-pb`). The
   void is gone: the empty area falls from 1.6-1.7 to 0.1 cell areas (table below). The
   dummy cell's drag moves from -11.7 % to -1.3 %, but the lift and torque move away from
-  the reference. The force-field walls now
-  hold 450 Pa, which pushes their first rows into the repulsion range, where the friction
-  rule no longer applies. The walls need re-deriving (or dummy particles too) before a
-  background pressure can be the default.
+  the reference. The force-field walls then
+  hold 450 Pa by pushing their first rows into the repulsion range, where their friction
+  rule no longer applies.
+* **Dummy-particle walls** (`sph-dw-pb`: cell and walls as dummy particles, 450 Pa). The
+  walls carry the background pressure as a pressure. Their Poiseuille start-up converges as
+  the force fields' does: 0.26 % steady error at 100 per width (docs/sph.md). Without the
+  wall-friction limit the time step at 100 per width is the acoustic one, 35,200 steps
+  instead of 62,961, so a run takes about 10 min. The averages are steadier: their standard
+  errors fall to 0.2-1 %. The drag of both cases is now within 3.2 % at 50 and 100 per
+  width, and case 1's torque within 1.3 % at 50. Case 1's lift improves from -29 % (50) to
+  -21 % (100). Case 2's lift (-11 % at 50) and torque (-13 %) are still off, and case 1's
+  torque rises to +6.6 % at 100 per width. Morris's no-slip rule (`sph-dwm-pb`, 50 per
+  width) does no better.
+* **The torque of a shear flow on the cell is too small.** A free cell in SPH turns about
+  14 % slower than in the lattice Boltzmann fluid (case 3: -15,100 against -17,700 rad/s;
+  case 4 the same; table of case 4). In case 2 the fixed cell's torque is 13-18 % low. A
+  split of the dummies' reaction (docs/sph.md, `benchmarks/dummy_force_split.py`) finds the
+  viscous pair terms carrying 0.64 (25 per width) and 0.80 (50) of the reference torque. The
+  pressure pair terms add a spurious +0.06 to +0.08. This is the open problem for the
+  targets.
 * **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
   the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
   pass a surface the traction of `mu grad v` instead of `mu (grad v + grad v^T)`. The flow

@@ -1,10 +1,12 @@
 """Standard figures of a results file: ``mbs-server plot results.h5`` writes PNGs beside it.
 
 - ``<stem>_forces.png``: fluid force (N/m) and torque (N m/m) on every body over time
-- ``<stem>_trajectory.png``: body coordinates over time and the path of each centre
-- ``<stem>_snapshot.png``: particle velocity magnitude of the last fluid snapshot, when its
-  file is on this host (the SPH worker's HDF5 with groups snapshots/NNNNN/{x, v}, an HDF5
-  file with datasets x and v, or the mock worker's .npz)
+- ``<stem>_trajectory.png``: body positions over time and the path of each (rigid body: its
+  centre; plane-stress body: its centre of mass; ANCF beam: the mean of its nodes)
+- ``<stem>_snapshot.png``: velocity magnitude of the last fluid snapshot, when its file is
+  on this host (the SPH worker's HDF5 with groups snapshots/NNNNN/{x, v}, the lattice
+  Boltzmann worker's grid (x, y, ux, uy), an HDF5 file with datasets x and v, or the mock
+  worker's .npz)
 """
 
 from __future__ import annotations
@@ -54,10 +56,10 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
 
         fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
         for n in names:
-            q = f[f"bodies/{n}/q"][:]
-            ax[0].plot(t, q[:, 0], label=f"{n} x")
-            ax[0].plot(t, q[:, 1], label=f"{n} y")
-            ax[1].plot(q[:, 0], q[:, 1], label=n)
+            c, what = _centres(f[f"bodies/{n}"])
+            ax[0].plot(t, c[:, 0], label=f"{n} x{what}")
+            ax[0].plot(t, c[:, 1], label=f"{n} y{what}")
+            ax[1].plot(c[:, 0], c[:, 1], label=n)
         ax[0].set_xlabel("t (s)")
         ax[0].set_ylabel("m")
         ax[1].set_xlabel("x (m)")
@@ -73,7 +75,19 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
         plt.close(fig)
 
     snap = last_snapshot(path)
-    if snap is not None:
+    grid = _read_grid(snap) if snap is not None and snap.suffix == ".h5" else None
+    if grid is not None:  # a lattice snapshot (the lattice Boltzmann worker)
+        gx, gy, speed = grid
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        im = ax.pcolormesh(gx, gy, speed, cmap="viridis", shading="auto", rasterized=True)
+        fig.colorbar(im, ax=ax, label="|v| (m/s)")
+        ax.set_aspect("equal")
+        ax.set_title(f"fluid velocity magnitude: {snap.name}")
+        fig.tight_layout()
+        written.append(outdir / f"{path.stem}_snapshot.png")
+        fig.savefig(written[-1], dpi=120)
+        plt.close(fig)
+    elif snap is not None:
         x, v = _read_snapshot(snap)
         if x is not None and len(x):
             fig, ax = plt.subplots(figsize=(9, 3.5))
@@ -96,6 +110,32 @@ def last_snapshot(path: str | Path) -> Path | None:
         files = [b.decode() for b in f["fluid/snapshot_file"][:]]
     return next((Path(p) for s in reversed(files) for p in s.split(";")
                  if p and Path(p).exists()), None)
+
+
+def _centres(group) -> tuple[np.ndarray, str]:
+    """(n, 2) positions to plot for a body: a rigid body's (x, y), a plane-stress body's
+    centre of mass (rebuilt from the file), an ANCF beam's mean node position."""
+    q = group["q"][:]
+    kind = group.attrs.get("kind")
+    if kind == "plane_stress":
+        from .measures import body_from_results
+
+        b = body_from_results(group)
+        return np.array([b.centre_of_mass(qi) for qi in q]), " (centre of mass)"
+    if kind == "ancf_beam":
+        return np.stack([q[:, 0::4].mean(axis=1), q[:, 1::4].mean(axis=1)], axis=1), \
+            " (mean of the nodes)"
+    return q[:, :2], ""
+
+
+def _read_grid(p: Path):
+    """(x, y, |v|) of a lattice snapshot (datasets x, y 1-D, ux, uy 2-D), or None."""
+    import h5py
+
+    with h5py.File(p, "r") as f:
+        if all(k in f for k in ("x", "y", "ux", "uy")) and f["ux"].ndim == 2:
+            return f["x"][:], f["y"][:], np.hypot(f["ux"][:], f["uy"][:])
+    return None
 
 
 def _read_snapshot(p: Path):

@@ -181,6 +181,15 @@ def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path):
     assert np.max(np.abs(h["y"])) < 1e-12 and np.max(np.abs(h["theta"])) < 1e-9
     # inertia against drag strains it by ~m a / (E t R) = 1.6e-4
     assert 0 < np.max(np.abs(h["taylor"])) < 1e-3
+    # mbs-server plot draws the disc's centre of mass, not a node
+    from mbs_server.output import open_results
+    from mbs_server.plot import _centres, plot_results
+
+    with open_results(out) as f:
+        c, what = _centres(f["bodies/disc"])
+    np.testing.assert_allclose(c[:, 0], h["x"], rtol=0, atol=1e-15)
+    assert "centre of mass" in what
+    assert {p.name for p in plot_results(out)} >= {"disc_forces.png", "disc_trajectory.png"}
 
 
 def test_centre_of_mass_and_fluid_torque_of_flexible_bodies(tmp_path):
