@@ -708,13 +708,16 @@ MD_ANALYSIS = """
 * **Dummy-particle walls** (`sph-dw-pb`: cell and walls as dummy particles, 450 Pa). The
   walls carry the background pressure as a pressure. Their Poiseuille start-up converges as
   the force fields' does: 0.26 % steady error at 100 per width (docs/sph.md). Without the
-  wall-friction limit the time step at 100 per width is the acoustic one, 35,200 steps
-  instead of 62,961, so a run takes about 10 min. The averages are steadier: their standard
-  errors fall to 0.2-1 %. The drag of both cases is now within 3.2 % at 50 and 100 per
-  width, and case 1's torque within 1.3 % at 50. Case 1's lift improves from -29 % (50) to
-  -21 % (100). Case 2's lift (-11 % at 50) and torque (-13 %) are still off, and case 1's
-  torque rises to +6.6 % at 100 per width. Morris's no-slip rule (`sph-dwm-pb`, 50 per
-  width) does no better.
+  wall-friction limit the step at 100 per width is the acoustic one, 35,200 steps instead of
+  62,961, 10-12 min per run. The averages are steadier, with standard errors of
+  0.2-1.7 %. From 25 to 50 to 100 per width:
+  - case 1: fx -10.8, +1.2, +3.2 %; fy -66, -29, -21 %; m -27, +1.3, +6.6 %;
+  - case 2: fx -4.4, +2.2, +6.5 %; fy -27, -11, -7.4 %; m -30, -13, -0.5 %.
+
+  At 100 per width case 2's torque meets its target and the lifts are still converging.
+  The drags overshoot and still drift down, by 2.6-2.8 % within the averaging window.
+  LONGRUN
+  Morris's no-slip rule (`sph-dwm-pb`, 50 per width) does no better.
 * **The torque of a shear flow on the cell is too small.** A free cell in SPH turns about
   14 % slower than in the lattice Boltzmann fluid (case 3: -15,100 against -17,700 rad/s;
   case 4 the same; table of case 4). In case 2 the fixed cell's torque is 13-18 % low. A
