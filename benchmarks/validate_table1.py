@@ -248,6 +248,13 @@ def _plt():
     return plt
 
 
+def _save(fig, path: Path, dpi: int) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+    return path
+
+
 def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
     summary = _ok(summary)
     plt = _plt()
@@ -275,10 +282,7 @@ def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
         ax[0].legend(fontsize=7, ncol=3)
         ax[-1].set_xlabel("t (ms)")
         fig.suptitle(f"Table 1 case {case}: force histories (N/m, N m/m per unit depth)")
-        fig.tight_layout()
-        p = figdir / f"validation_case{case}_forces.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
+        p = _save(fig, figdir / f"validation_case{case}_forces.png", 110)
         out.append(p)
     return out
 
@@ -309,10 +313,7 @@ def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
         return None
     ax[0].set_ylabel("|error| vs reference (%)")
     ax[1].legend(fontsize=7)
-    fig.tight_layout()
-    p = figdir / "validation_convergence.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    p = _save(fig, figdir / "validation_convergence.png", 110)
     return p
 
 
@@ -341,10 +342,7 @@ def trajectory_figure(summary, variants, ppws, figdir: Path):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("Case 3: lateral position of the free rigid cell (cf. the paper's Fig. 3)")
-    fig.tight_layout()
-    p = figdir / "validation_case3_trajectory.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    p = _save(fig, figdir / "validation_case3_trajectory.png", 110)
     return p, rows
 
 
@@ -396,10 +394,7 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
             ax.set_xlabel("x (um)")
             ax.set_ylabel("y (um)")
             ax.set_title(f"Case 2, {v}, {n} per width: velocity magnitude at the end")
-            fig.tight_layout()
-            p = figdir / "validation_case2_velocity.png"
-            fig.savefig(p, dpi=130)
-            plt.close(fig)
+            p = _save(fig, figdir / "validation_case2_velocity.png", 130)
             return p
     return None
 
@@ -457,10 +452,7 @@ def case4_figure(summary, variants, ppws, figdir: Path):
     for a in ax:
         a.grid(alpha=0.3)
     fig.suptitle("Case 4: deformable cell (E = 33 kPa) beside the rigid cell of case 3")
-    fig.tight_layout()
-    p = figdir / "validation_case4.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    p = _save(fig, figdir / "validation_case4.png", 110)
     return p, rows
 
 
@@ -522,10 +514,7 @@ def case4_snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
         ax[1].set_xlabel(f"x - x_cell (um), x_cell = {xc * 1e6 % 250:.1f} um (periodic)")
         ax[0].set_title(f"Case 4, {v}, {n} per width, t = {t[i] * 1e3:.2f} ms: velocity and "
                         "pressure, deformed cell (black)")
-        fig.tight_layout()
-        p = figdir / "validation_case4_fields.png"
-        fig.savefig(p, dpi=130)
-        plt.close(fig)
+        p = _save(fig, figdir / "validation_case4_fields.png", 130)
         return p
     return None
 

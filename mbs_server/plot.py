@@ -75,24 +75,17 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
         plt.close(fig)
 
     snap = last_snapshot(path)
-    grid = _read_grid(snap) if snap is not None and snap.suffix == ".h5" else None
-    if grid is not None:  # a lattice snapshot (the lattice Boltzmann worker)
-        gx, gy, speed = grid
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        im = ax.pcolormesh(gx, gy, speed, cmap="viridis", shading="auto", rasterized=True)
-        fig.colorbar(im, ax=ax, label="|v| (m/s)")
-        ax.set_aspect("equal")
-        ax.set_title(f"fluid velocity magnitude: {snap.name}")
-        fig.tight_layout()
-        written.append(outdir / f"{path.stem}_snapshot.png")
-        fig.savefig(written[-1], dpi=120)
-        plt.close(fig)
-    elif snap is not None:
-        x, v = _read_snapshot(snap)
-        if x is not None and len(x):
+    if snap is not None:
+        grid = _read_grid(snap) if snap.suffix == ".h5" else None
+        x, v = (None, None) if grid is not None else _read_snapshot(snap)
+        if grid is not None or (x is not None and len(x)):
             fig, ax = plt.subplots(figsize=(9, 3.5))
-            sc = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2, cmap="viridis")
-            fig.colorbar(sc, ax=ax, label="|v| (m/s)")
+            if grid is not None:  # a lattice snapshot (the lattice Boltzmann worker)
+                im = ax.pcolormesh(*grid, cmap="viridis", shading="auto", rasterized=True)
+            else:
+                im = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2,
+                                cmap="viridis")
+            fig.colorbar(im, ax=ax, label="|v| (m/s)")
             ax.set_aspect("equal")
             ax.set_title(f"fluid velocity magnitude: {snap.name}")
             fig.tight_layout()
