@@ -288,12 +288,17 @@ def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
 
 
 def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
+    """|error| against resolution: one row per quantity, a column per case, a colour per
+    fluid variant (those run at two resolutions or more), the target as a dashed line."""
     summary = _ok(summary)
     plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    any_ = False
+    shown = [v for v in variants
+             if max(sum(f"{v}_case{c}_{n}" in summary for n in ppws) for c in (1, 2)) >= 2]
+    if not shown:
+        return None
+    fig, ax = plt.subplots(3, 2, figsize=(10, 9.5), sharex=True)
     for ci, case in enumerate((1, 2)):
-        for v in variants:
+        for vi, v in enumerate(shown):
             for k, q in enumerate(table1.QUANTITIES):
                 ns, errs = [], []
                 for n in ppws:
@@ -303,17 +308,21 @@ def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
                         errs.append(abs(table1.table_values(e["h5"])[q].rel(
                             table1.REFERENCE[case][k])) * 100)
                 if ns:
-                    any_ = True
-                    ax[ci].loglog(ns, errs, "o-", label=f"{v} {q}")
-        ax[ci].set_title(f"case {case}")
-        ax[ci].set_xlabel("particles per width")
-        ax[ci].grid(alpha=0.3, which="both")
-    if not any_:
-        plt.close(fig)
-        return None
-    ax[0].set_ylabel("|error| vs reference (%)")
-    ax[1].legend(fontsize=7)
-    p = _save(fig, figdir / "validation_convergence.png", 110)
+                    ax[k, ci].loglog(ns, errs, "o-", color=f"C{vi}",
+                                     label=v if k == 0 and ci == 0 else None)
+        for k, q in enumerate(table1.QUANTITIES):
+            a = ax[k, ci]
+            a.axhline(100 * table1.TARGET[q], color="k", ls="--", lw=1)
+            a.set_title(f"case {case}: {q}", fontsize=10)
+            a.grid(alpha=0.3, which="both")
+            if ci == 0:
+                a.set_ylabel("|error| (%)")
+        ax[-1, ci].set_xlabel("particles (cells) per width")
+    fig.legend(loc="lower center", ncol=min(len(shown), 4), fontsize=8)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    p = figdir / "validation_convergence.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
     return p
 
 
