@@ -619,7 +619,10 @@ its own results folder; `--merge` gathers them into results/validation):
 
     PY=.venv/bin/python; V=benchmarks/validate_table1.py
     $PY $V --variants sph-ff sph-ff-tc sph-dummy --cases 1 2 3 --rerun
-    $PY $V --variants sph-dw-pb --cases 1 2 --results results/validation_dw
+    $PY $V --variants sph-dw-pb --cases 1 2 --ppw 25 50 --results results/validation_dw
+    $PY $V --variants sph-dw-pb --cases 1 2 --ppw 100 --end 4e-3 --results results/validation_dwL
+    $PY $V --variants sph-dw-pb --cases 3 --ppw 50 --results results/validation_dw3
+    $PY $V --variants sph-dwm-pb --cases 1 2 --ppw 50 --results results/validation_dwm
     $PY $V --variants sph-ff-pb sph-dummy-pb --cases 2 --ppw 50 --results results/validation_pb
     $PY $V --variants lbm lbm-elastic --cases 4 --ppw 50 100 --results results/validation_c4lb
     $PY $V --variants sph-dummy --cases 4 --ppw 50 --results results/validation_c4sph
@@ -681,7 +684,7 @@ What the runs show:
   still rising (0.6 um over the last 0.25 ms).
   Its Taylor parameter is 2-2.5 times the lattice Boltzmann one, since the SPH pressure
   noise shakes the soft cell. Both SPH cells turn about 14 % slower than in the lattice
-  Boltzmann fluid (below, "What limits the SPH numbers").
+  Boltzmann fluid (see "What limits the SPH numbers" below).
 """
 
 
@@ -709,20 +712,26 @@ MD_ANALYSIS = """
   wall-friction limit the step at 100 per width is the acoustic one, 35,200 steps instead of
   62,961, 10-12 min per run. The averages are steadier, with standard errors of
   0.2-1.7 %. From 25 to 50 to 100 per width:
-  - case 1: fx -10.8, +1.2, +3.2 %; fy -66, -29, -21 %; m -27, +1.3, +6.6 %;
-  - case 2: fx -4.4, +2.2, +6.5 %; fy -27, -11, -7.4 %; m -30, -13, -0.5 %.
+  - case 1: fx -10.8, +1.2, +0.8 %; fy -66, -29, -21 %; m -27, +1.3, +6.9 %;
+  - case 2: fx -4.4, +2.2, +2.3 %; fy -27, -11, -14 %; m -30, -13, +2.9 %.
 
-  At 100 per width case 2's torque meets its target and the lifts are still converging.
-  The drags overshoot and still drift down, by 2.6-2.8 % within the averaging window.
-  LONGRUN
-  Morris's no-slip rule (`sph-dwm-pb`, 50 per width) does no better.
-* **The torque of a shear flow on the cell is too small.** A free cell in SPH turns about
-  14 % slower than in the lattice Boltzmann fluid (case 3: -15,100 against -17,700 rad/s;
-  case 4 the same; table of case 4). In case 2 the fixed cell's torque is 13-18 % low. A
-  split of the dummies' reaction (docs/sph.md, `benchmarks/dummy_force_split.py`) finds the
-  viscous pair terms carrying 0.64 (25 per width) and 0.80 (50) of the reference torque. The
-  pressure pair terms add a spurious +0.06 to +0.08. This is the open problem for the
-  targets.
+  At 100 per width three of the six numbers meet their targets: both drags and case 2's
+  torque. Both lifts and case 1's torque do not. The runs at 100 per width go to 4 ms
+  (`--end 4e-3`, averages over 2-4 ms). In the 2 ms runs (averages over 1-2 ms) the drags
+  were still drifting, at +3.2 % and +6.5 %. Case 2's lift read -7.4 % and its torque
+  -0.5 % there, so a 2 ms window is too short for this variant.
+  Morris's no-slip rule (`sph-dwm-pb`, 50 per width) does no better. In case 3 at 50 per
+  width the free cell stays within 2.8 % of b of the IB-LB trajectory (target 3 %; 4.45 %
+  with `sph-dummy`). It ends 0.9 um (1.9 % of b) below it and still rising.
+* **The torque of a shear flow on the cell is too small.** The free cell of case 3 at 50
+  per width turns slower in SPH than in the lattice Boltzmann fluid: -15,100 rad/s
+  (`sph-dummy`) and -16,300 (`sph-dw-pb`) against -17,700, over the last 0.25 ms. Yet it
+  sits nearer the wall, where the shear is stronger. Case 4 shows the same. At 50 per width,
+  and with `sph-dummy` at 100, the fixed cell's torque in case 2 is 13-18 % low. A split of
+  the dummies' reaction (docs/sph.md, `benchmarks/dummy_force_split.py`) finds the viscous
+  pair terms carrying 0.64 (25 per width) and 0.80 (50) of the reference torque. The
+  pressure pair terms add a spurious +0.06 to +0.08. This, and the lifts, are the open
+  problems for the targets.
 * **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
   the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
   pass a surface the traction of `mu grad v` instead of `mu (grad v + grad v^T)`. The flow
