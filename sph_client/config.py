@@ -112,6 +112,14 @@ def _fail(key: str, value, expected: str):
     raise SetupError(f"SETUP fluid '{key}' is {value!r}, expected {expected}", field=key)
 
 
+def _choice(d: Mapping, key: str, choices: tuple[str, ...]) -> str:
+    """One of ``choices`` (the first is the default)."""
+    value = d.get(key, choices[0])
+    if value not in choices:
+        _fail(key, value, " or ".join(f"'{c}'" for c in choices))
+    return value
+
+
 def _num(d: Mapping, key: str, default=None, *, positive=False, nonneg=False, unit=""):
     v = d.get(key, default)
     if v is None:
@@ -217,18 +225,9 @@ def parse(fluid: Mapping) -> FluidConfig:
     if "frac" in out and out["frac"] > 1.0:
         _fail("force_field.frac", out["frac"], "a number in (0, 1]")
     cfg.force_field = out
-    sm = fluid.get("solid_model", "force_field")
-    if sm not in ("force_field", "dummy"):
-        _fail("solid_model", sm, "'force_field' or 'dummy'")
-    cfg.solid_model = sm
-    wm = fluid.get("wall_model", "force_field")
-    if wm not in ("force_field", "dummy"):
-        _fail("wall_model", wm, "'force_field' or 'dummy'")
-    cfg.wall_model = wm
-    ns = fluid.get("no_slip", "adami")
-    if ns not in ("adami", "morris"):
-        _fail("no_slip", ns, "'adami' or 'morris'")
-    cfg.no_slip = ns
+    cfg.solid_model = _choice(fluid, "solid_model", ("force_field", "dummy"))
+    cfg.wall_model = _choice(fluid, "wall_model", ("force_field", "dummy"))
+    cfg.no_slip = _choice(fluid, "no_slip", ("adami", "morris"))
     tc = fluid.get("traction_correction", True)
     if not isinstance(tc, bool):
         _fail("traction_correction", tc, "true or false")
