@@ -67,6 +67,11 @@ VARIANTS = {
                            "background pressure 450 Pa",
                   "fluid": {"solid_model": "dummy", "wall_model": "dummy",
                             "traction_correction": True, "p_background": 450.0}},
+    "sph-dwg-pb": {"label": "SPH, dummy-particle cell and walls, traction correction, "
+                            "background pressure 450 Pa, the cell's force relative to it",
+                   "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                             "traction_correction": True, "p_background": 450.0,
+                             "gauge_reaction": True}},
     "sph-dwm-pb": {"label": "SPH, dummy-particle cell and walls with Morris's no-slip rule, "
                             "traction correction, background pressure 450 Pa",
                    "fluid": {"solid_model": "dummy", "wall_model": "dummy", "no_slip": "morris",

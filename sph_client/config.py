@@ -58,6 +58,10 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     "traction_correction": ("-", True, "add to the server's closed surfaces the viscous "
                             "traction mu (grad v)^T n that the Morris term does not pass on "
                             "(sph_client.solids.TractionCorrection); only with 'morris'"),
+    "gauge_reaction": ("-", False, "with solid_model 'dummy': take the pressures of the force "
+                       "on the server's bodies relative to p_background (the fluid still feels "
+                       "the full pressures); a uniform pressure then exerts no force on a "
+                       "closed body, as in the continuum"),
     "dt": ("s", None, "fluid time step; default: the stable step"),
     "threads": ("-", None, "numba threads; default: all"),
 }
@@ -92,6 +96,7 @@ class FluidConfig:
     wall_model: str = "force_field"
     no_slip: str = "adami"
     traction_correction: bool = True
+    gauge_reaction: bool = False
     boxes: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
     exclude: list = field(default_factory=list)
@@ -232,6 +237,10 @@ def parse(fluid: Mapping) -> FluidConfig:
     if not isinstance(tc, bool):
         _fail("traction_correction", tc, "true or false")
     cfg.traction_correction = tc
+    gr = fluid.get("gauge_reaction", False)
+    if not isinstance(gr, bool):
+        _fail("gauge_reaction", gr, "true or false")
+    cfg.gauge_reaction = gr
     cfg.dt = _num(fluid, "dt", positive=True, unit="s")
     th = fluid.get("threads")
     if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):

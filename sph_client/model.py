@@ -166,7 +166,7 @@ class FluidModel:
             polys = closed_polygons(sseg[cs])
             if cfg.solid_model == "dummy":
                 self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo,
-                                          beta_max=beta_max)
+                                          beta_max=beta_max, gauge=cfg.gauge_reaction)
                 ff_seg = sseg[~cs]
                 # the force fields' repulsion (no friction) keeps particles out of the
                 # dummies: without it a particle can be drawn into a body where the dummy

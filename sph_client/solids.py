@@ -213,8 +213,8 @@ def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
 
 @njit(cache=True, fastmath=FASTMATH)
 def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2, morris,
-              fw, drho, fd, fdp, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, ox, oy,
-              csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+              fw, drho, fd, fdp, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, pg,
+              ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
     """Pair terms between each dummy and its fluid neighbours (serial: the dummies are few, and
     the fluid entries are scattered without races).
 
@@ -227,7 +227,11 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
     relative velocity ``beta (v_i - u_w)``, beta = min(beta_max, 1 + d_w / d_i), with d_w and
     d_i the distances of dummy and fluid particle to the body's surface (the segments
     seg_start[b]..seg_start[b+1] of seg_a-seg_b over the nodes seg_x; ``dfl`` (N,) caches
-    d_i)."""
+    d_i).
+
+    ``pg`` (Pa): the pressure that the reaction on the body is taken relative to
+    (``gauge_reaction``: the background pressure; 0 otherwise). The fluid always feels the full
+    pressures."""
     hinv = 1.0 / h
     h2 = h * h
     fac = GRAD_2D / (h2 * h2)
@@ -262,6 +266,7 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
         irw = 1.0 / rw
         mw = rw * vol
         prw = pd[d] * irw * irw
+        prwg = (pd[d] - pg) * irw * irw
         uwx = ud[0, d]
         uwy = ud[1, d]
         vwx = vvd[0, d]
@@ -299,10 +304,15 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                     drho[i] += mf * ((v[0, i] - uwx) * rx + (v[1, i] - uwy) * ry)
                     # pressure
                     c = mf * (pr2[i] + prw)
-                    fx = -c * rx
-                    fy = -c * ry
-                    fdp[0, d] -= mi * fx
-                    fdp[1, d] -= mi * fy
+                    pfx = -c * rx
+                    pfy = -c * ry
+                    # the body's share of the pressure pair term, relative to pg
+                    ri = rho[i]
+                    cg = mi * mf * (pr2[i] - pg / (ri * ri) + prwg)
+                    fdp[0, d] += cg * rx
+                    fdp[1, d] += cg * ry
+                    fx = 0.0
+                    fy = 0.0
                     if mbeta:
                         di = dfl[i]
                         if di < 0.0:
@@ -340,10 +350,10 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                         cd[d, 1, 1] += kk * ry * ry
                     fx *= mi
                     fy *= mi
-                    fw[0, i] += fx
-                    fw[1, i] += fy
-                    fd[0, d] -= fx
-                    fd[1, d] -= fy
+                    fw[0, i] += fx + mi * pfx
+                    fw[1, i] += fy + mi * pfy
+                    fd[0, d] += cg * rx - fx
+                    fd[1, d] += cg * ry - fy
 
 
 def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
@@ -360,7 +370,7 @@ def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
         d._dfl = np.empty(x.shape[1])
     _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
               d._eta2, d._morris, fw, drho, d.fd, d.fdp, d.cd, d.beta_max, d._sx, d._sa, d._sb,
-              d._sstart, d._body_of, d._dfl, *geo)
+              d._sstart, d._body_of, d._dfl, d.gauge, *geo)
 
 
 class DummySolids:
@@ -376,10 +386,18 @@ class DummySolids:
         Lattice spacing (m); the dummies' volume is dx^2.
     fluid : FluidParams
     origin : (2,) lattice origin (the fluid's: the domain's lower corner).
+    beta_max : float
+        Cap of Morris et al.'s no-slip factor; 0: Adami's mirrored velocity.
+    gauge : bool
+        Take the pressures of the reaction on the bodies relative to the background pressure
+        (``gauge_reaction``): the fluid feels the full pressures, the bodies the difference.
+        A uniform pressure exerts no net force or torque on a closed body in the continuum;
+        on the discrete dummies it does, in proportion to the pressure and to the disorder of
+        the particles around the body.
     """
 
     def __init__(self, X, V, polygons, dx: float, fluid: FluidParams, origin,
-                 beta_max: float = 0.0):
+                 beta_max: float = 0.0, gauge: bool = False):
         X = np.asarray(X, float)
         V = np.asarray(V, float)
         self.fluid = fluid
@@ -437,6 +455,7 @@ class DummySolids:
         self._sstart = np.cumsum([0] + [len(p_) for p_ in polygons]).astype(np.int64)
         self._body_of = np.asarray(self.body_of, np.int64)
         self._dfl = np.empty(0)
+        self.gauge = float(fluid.p_background) if gauge else 0.0
 
     def set_state(self, X, V, dt: float | None = None) -> None:
         """New node positions and velocities ((nodes, 2), m and m/s); ``dt`` (s) since the
@@ -566,6 +585,7 @@ class DummyWalls:
         self._sstart = np.array([0, len(wseg)], np.int64)
         self._body_of = np.zeros(n, np.int64)
         self._dfl = np.empty(0)
+        self.gauge = 0.0
 
     def apply(self, x, v, rho, pr2, m, cells, fw, drho) -> None:
         """Add the wall dummies' forces on the fluid to ``fw`` (2, N) and their density rates

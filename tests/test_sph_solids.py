@@ -266,3 +266,46 @@ def test_poiseuille_startup_with_dummy_walls_and_morris_no_slip():
     r = run_poiseuille(20, wall_model="dummy", no_slip="morris")
     assert r["model"].wall_dummies.beta_max > 0
     assert max(r["errors"]) <= 0.01, r["errors"]
+
+
+def _jittered_rest_forces(gauge: bool):
+    """Nodal forces on a dummy disc and the fluid's forces, for fluid at rest at rho0 (so at
+    the uniform pressure p_background) on a jittered lattice."""
+    dx = 1e-6
+    X = circle(48)
+    V = np.zeros_like(X)
+    fm = _fluid(dx, p_background=450.0, gauge_reaction=gauge,
+                initial={"velocity": {"type": "zero"}})
+    w, _ = _worker(fm, X, V)
+    it = w.model.integrator
+    st = it.completed_state()
+    rng = np.random.default_rng(7)
+    st["x"] = st["x"] + rng.uniform(-0.15, 0.15, st["x"].shape) * dx
+    st["v"][...] = 0.0
+    st["a"][...] = 0.0
+    st["rho"][...] = 1000.0
+    st["drho"][...] = 0.0
+    it.load_state(st, 0.0, 0)
+    it.initialise()
+    return w.model.solids.f.copy(), it.fw.copy(), it.ids.copy()
+
+
+def test_gauge_reaction_removes_the_force_of_a_uniform_pressure_on_a_disordered_lattice():
+    """A uniform pressure exerts no force on a closed body. On jittered particles the dummies'
+    absolute pressures do give one (the discretisation error, times p_background); with
+    gauge_reaction the body's reaction vanishes, and the fluid's forces are unchanged."""
+    f_abs, fw_abs, ids_abs = _jittered_rest_forces(False)
+    f_g, fw_g, ids_g = _jittered_rest_forces(True)
+    scale = 450.0 * 2 * R  # N/m: the uniform pressure over the diameter
+    assert np.abs(f_abs.sum(axis=1)).max() > 1e-3 * scale  # the error being removed
+    assert np.abs(f_g).max() <= 1e-12 * scale
+    np.testing.assert_array_equal(ids_abs, ids_g)
+    np.testing.assert_array_equal(fw_abs, fw_g)
+
+
+def test_bad_gauge_reaction_is_refused():
+    from protocol.errors import SetupError
+    from sph_client import config
+
+    with pytest.raises(SetupError, match="gauge_reaction.*true or false"):
+        config.parse(_fluid(1e-6, gauge_reaction="yes"))
