@@ -67,11 +67,37 @@ VARIANTS = {
                            "background pressure 450 Pa",
                   "fluid": {"solid_model": "dummy", "wall_model": "dummy",
                             "traction_correction": True, "p_background": 450.0}},
-    "sph-dwg-pb": {"label": "SPH, dummy-particle cell and walls, traction correction, "
-                            "background pressure 450 Pa, the cell's force relative to it",
+    "sph-dw": {"label": "SPH, dummy-particle cell and walls, traction correction",
+               "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                         "traction_correction": True}},
+    "sph-dwr": {"label": "SPH, dummy-particle cell (no slip by mirror points) and walls, "
+                         "traction correction",
+                "fluid": {"solid_model": "dummy", "wall_model": "dummy", "no_slip": "mirror",
+                          "traction_correction": True}},
+    "sph-dwc": {"label": "SPH, dummy-particle cell (viscous reactions at the pair midpoints) "
+                         "and walls, traction correction",
+                "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                          "traction_correction": True, "midpoint_torque": True}},
+    "sph-dwc-tv": {"label": "SPH, dummy-particle cell (viscous reactions at the pair "
+                            "midpoints) and walls, traction correction, transport velocity "
+                            "(p_transport 4000 Pa)",
                    "fluid": {"solid_model": "dummy", "wall_model": "dummy",
-                             "traction_correction": True, "p_background": 450.0,
-                             "gauge_reaction": True}},
+                             "traction_correction": True, "midpoint_torque": True,
+                             "p_transport": 4000.0}},
+    "sph-dwrc-tv": {"label": "SPH, dummy-particle cell (mirror-point no slip, viscous "
+                             "reactions at the pair midpoints) and walls, traction correction, "
+                             "transport velocity (p_transport 4000 Pa)",
+                    "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                              "no_slip": "mirror", "traction_correction": True,
+                              "midpoint_torque": True, "p_transport": 4000.0}},
+    "sph-dw-tv": {"label": "SPH, dummy-particle cell and walls, traction correction, "
+                           "transport velocity (p_transport 450 Pa)",
+                  "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                            "traction_correction": True, "p_transport": 450.0}},
+    "sph-dw-tv4k": {"label": "SPH, dummy-particle cell and walls, traction correction, "
+                             "transport velocity (p_transport 4000 Pa)",
+                    "fluid": {"solid_model": "dummy", "wall_model": "dummy",
+                              "traction_correction": True, "p_transport": 4000.0}},
     "sph-dwm-pb": {"label": "SPH, dummy-particle cell and walls with Morris's no-slip rule, "
                             "traction correction, background pressure 450 Pa",
                    "fluid": {"solid_model": "dummy", "wall_model": "dummy", "no_slip": "morris",
@@ -547,6 +573,24 @@ def case4_markdown(rows) -> str:
     return head + "\n".join(body) + "\n"
 
 
+def flow_markdown(summary) -> str:
+    """Mean fluid velocity (the mean of the particles' vx, i.e. the flow rate per width; the
+    cell takes 0.4 % of the channel) at the last fluid snapshot of each case-1/2 SPH run,
+    against the reference's."""
+    lines = ["| run | mean velocity (m/s) | against the reference |", "|---|---|---|"]
+    for key, e in sorted(_ok(summary).items()):
+        if e["case"] in (3, 4) or not e["variant"].startswith("sph"):
+            continue
+        snap = last_snapshot(e["h5"])
+        if snap is None:
+            continue
+        _, v = _read_snapshot(snap)
+        u = float(np.mean(v[:, 0]))
+        ref = table1.MEAN_VELOCITY[e["case"]]
+        lines.append(f"| {key} | {u:.4f} | {100 * (u / ref - 1):+.1f} % |")
+    return "\n".join(lines)
+
+
 def void_markdown(summary) -> str:
     """Empty area in the channel at the last fluid snapshot of each case-1/2 SPH run."""
     lines = ["| run | empty area / cell area |", "|---|---|"]
@@ -609,6 +653,9 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     else:
         text.append("\nNot run yet.\n")
     text.append(MD_ANALYSIS)
+    text.append("\nMean fluid velocity at the end of each run (reference: 0.1344 m/s in case 1, "
+                "0.1590 m/s in case 2; PHYSICS.md section 2):\n\n" + flow_markdown(summary)
+                + "\n")
     text.append("\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
                 "within 0.9 dx, outside the cell and 1 dx from the walls; "
                 "`mbs_server.table1.void_area`):\n\n" + void_markdown(summary) + "\n")

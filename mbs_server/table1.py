@@ -29,6 +29,9 @@ PAPER = {
     "IB-LB (paper)": {1: (2.64e-3, -7.96e-4, -13.57e-9), 2: (2.13e-3, 4.68e-4, -1.54e-9)},
     "MBD-SPH (paper)": {1: (2.70e-3, -5.40e-4, -12.55e-9), 2: (2.22e-3, 4.32e-4, -1.43e-9)},
 }
+#: the mean fluid velocity (m/s) of the converged reference (PHYSICS.md section 2): the
+#: cell slows the body-force-driven flow below vbar = 0.2 m/s
+MEAN_VELOCITY = {1: 0.1344, 2: 0.1590}
 QUANTITIES = ("fx", "fy", "m")
 #: display scale of each quantity in Table 1 (fx in 1e-3 N, fy in 1e-4 N, m in 1e-9 N m)
 SCALE = {"fx": 1e-3, "fy": 1e-4, "m": 1e-9}

@@ -28,6 +28,11 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     "v_ref": ("m/s", None, "expected peak speed (needed when c0 is not given)"),
     "gravity": ("m/s^2", [0.0, 0.0], "body-force acceleration g (eq. 6's f_i)"),
     "p_background": ("Pa", 0.0, "background pressure added to Tait's law"),
+    "p_transport": ("Pa", 0.0, "transport pressure: the particles move with the transport "
+                    "velocity v + dt/2 a_b of Adami, Hu & Adams (2013), a_b the acceleration "
+                    "this uniform pressure would give on the current particle lattice; it "
+                    "keeps the particles evenly spaced without entering the momentum "
+                    "equation (0: off)"),
     "viscosity": ("-", "morris", "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read "
                   "in PHYSICS.md)"),
     "eta_over_h": ("-", 0.01, "eta / h of the viscous term"),
@@ -53,15 +58,19 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                    "Adami, Hu & Adams 2012; walls on non-periodic sides of the domain only)"),
     "no_slip": ("-", "adami", "no-slip rule of dummy particles (solid_model or wall_model "
                 "'dummy'): 'adami' (the mirrored Shepard velocity 2 u_w - v~, Adami et al. "
-                "2012) or 'morris' (relative velocity beta (v - u_w), beta = min(10, 1 + "
-                "d_w / d_f) from the distances to the surface, Morris et al. 1997)"),
+                "2012), 'morris' (relative velocity beta (v - u_w), beta = min(10, 1 + "
+                "d_w / d_f) from the distances to the surface, Morris et al. 1997) or "
+                "'mirror' (solids only, walls keep 'adami': 2 u_s - v_m with v_m the fluid "
+                "velocity at the dummy's mirror point across the surface, by a linear "
+                "least-squares fit, u_s the body's at the surface; after Marrone et al. "
+                "2011)"),
     "traction_correction": ("-", True, "add to the server's closed surfaces the viscous "
                             "traction mu (grad v)^T n that the Morris term does not pass on "
                             "(sph_client.solids.TractionCorrection); only with 'morris'"),
-    "gauge_reaction": ("-", False, "with solid_model 'dummy': take the pressures of the force "
-                       "on the server's bodies relative to p_background (the fluid still feels "
-                       "the full pressures); a uniform pressure then exerts no force on a "
-                       "closed body, as in the continuum"),
+    "midpoint_torque": ("-", False, "with solid_model 'dummy' and the Morris term: the "
+                        "viscous reaction of each dummy-fluid pair acts on the body at the "
+                        "pair's midpoint, near the surface, instead of at the dummy (the pair "
+                        "force is not central, so this changes the torque, not the force)"),
     "dt": ("s", None, "fluid time step; default: the stable step"),
     "threads": ("-", None, "numba threads; default: all"),
 }
@@ -89,6 +98,7 @@ class FluidConfig:
     c0: float = 1.0
     gravity: tuple[float, float] = (0.0, 0.0)
     p_background: float = 0.0
+    p_transport: float = 0.0
     viscosity: str = "morris"
     eta_over_h: float = 0.01
     density_diffusion: float = 0.0
@@ -96,7 +106,7 @@ class FluidConfig:
     wall_model: str = "force_field"
     no_slip: str = "adami"
     traction_correction: bool = True
-    gauge_reaction: bool = False
+    midpoint_torque: bool = False
     boxes: list = field(default_factory=list)
     polygons: list = field(default_factory=list)
     exclude: list = field(default_factory=list)
@@ -196,6 +206,7 @@ def parse(fluid: Mapping) -> FluidConfig:
     cfg.c0 = c0 if c0 is not None else 10.0 * vref
     cfg.gravity = _vec(fluid, "gravity", [0.0, 0.0], unit="m/s^2")
     cfg.p_background = _num(fluid, "p_background", 0.0, unit="Pa")
+    cfg.p_transport = _num(fluid, "p_transport", 0.0, nonneg=True, unit="Pa")
     visc = fluid.get("viscosity", "morris")
     if visc not in ("morris", "monaghan"):
         _fail("viscosity", visc, "'morris' or 'monaghan'")
@@ -232,15 +243,15 @@ def parse(fluid: Mapping) -> FluidConfig:
     cfg.force_field = out
     cfg.solid_model = _choice(fluid, "solid_model", ("force_field", "dummy"))
     cfg.wall_model = _choice(fluid, "wall_model", ("force_field", "dummy"))
-    cfg.no_slip = _choice(fluid, "no_slip", ("adami", "morris"))
+    cfg.no_slip = _choice(fluid, "no_slip", ("adami", "morris", "mirror"))
     tc = fluid.get("traction_correction", True)
     if not isinstance(tc, bool):
         _fail("traction_correction", tc, "true or false")
     cfg.traction_correction = tc
-    gr = fluid.get("gauge_reaction", False)
-    if not isinstance(gr, bool):
-        _fail("gauge_reaction", gr, "true or false")
-    cfg.gauge_reaction = gr
+    mt = fluid.get("midpoint_torque", False)
+    if not isinstance(mt, bool):
+        _fail("midpoint_torque", mt, "true or false")
+    cfg.midpoint_torque = mt
     cfg.dt = _num(fluid, "dt", positive=True, unit="s")
     th = fluid.get("threads")
     if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):

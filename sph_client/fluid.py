@@ -36,6 +36,14 @@ Each physics term lives in one place, with its equation:
   (``psi_ij . grad_i W_ij`` with ``psi_ij = 2 (rho_j - rho_i) r_ji / r_ij^2`` and
   ``grad_i W = F r_ij``); antisymmetric in i, j once weighted by V_i, it moves density between
   neighbours. Off (delta = 0) unless the fluid map asks for it.
+* :func:`shift_sums` -- the sums ``S_i = sum_j m_j grad_i W_ij`` of the transport velocity
+  (Adami, Hu & Adams 2013, J. Comput. Phys. 241, eq. 13 with rho ~ rho0): the particles move
+  with ``v~ = v + dt/2 a_b``, ``a_b = -(2 p_t / rho0^2) S_i``, where ``p_t`` is the transport
+  pressure (``p_transport``). What a uniform pressure p_t would add to the momentum equation
+  on a disordered lattice, pushing particles towards uniform spacing, here moves only the
+  particles: the momentum equation, and so the flow and the forces on bodies, never see p_t.
+  (A background pressure in Tait's law acts the same way through the momentum equation, and
+  slows Table 1's channel flow by 4-8 %: docs/sph.md.)
 * :func:`time_step` -- the explicit step limits with their safety factors.
 
 Units: SI throughout (m, s, kg/m^3 for 2D densities of mass per unit depth and area, Pa).
@@ -78,6 +86,8 @@ class FluidParams:
     eta_over_h : eta / h of the viscous term's regularisation (0.01)
     density_diffusion : delta of the density diffusion term (0: none; Molteni & Colagrossi
         2009 use 0.1), see :func:`fluid_rates`
+    p_transport : transport pressure of the particle shift, Pa (0: none), see
+        :func:`shift_sums`
     """
 
     rho0: float
@@ -89,6 +99,12 @@ class FluidParams:
     viscosity: str = "morris"
     eta_over_h: float = 0.01
     density_diffusion: float = 0.0
+    p_transport: float = 0.0
+
+    @property
+    def k_shift(self) -> float:
+        """a_b = k_shift S_i (:func:`shift_sums`): -2 p_t / rho0^2, m^4/(kg s^2) in 2D."""
+        return -2.0 * self.p_transport / self.rho0 ** 2
 
     @property
     def dd(self) -> float:
@@ -418,6 +434,65 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
             a[0, i] = ax + gx
             a[1, i] = ay + gy
             drho[i] = dr
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def shift_sums(x, m, h, dvs, gs, drho, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+    """``gs[:, i] = sum_j m_j grad_i W_ij`` over the fluid neighbours (kg/m^3 / m; gather
+    form, each particle writes its own entry), and the continuity equation's share of the
+    shift: ``drho[i] += sum_j m_j (dvs_i - dvs_j) . grad_i W_ij``, with ``dvs`` (2, N) the shift
+    velocity v~ - v the particles move with (m/s). The particles carry their mass with
+    v~, so their density follows v~ (that of the summation density, which the transport
+    velocity keeps even). The dummy particles add their shares (:mod:`sph_client.solids`).
+    With ``grad_i W = F r_ij`` the particle itself adds nothing."""
+    hinv = 1.0 / h
+    h2 = h * h
+    fac = GRAD_2D / (h2 * h2)
+    for c in prange(nx * ny):
+        s0 = start[c]
+        s1 = start[c + 1]
+        if s1 == s0:
+            continue
+        cx = c % nx
+        cy = c // nx
+        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        for i in range(s0, s1):
+            xi = x[0, i]
+            yi = x[1, i]
+            ui = dvs[0, i]
+            wi = dvs[1, i]
+            gx = 0.0
+            gy = 0.0
+            dr = 0.0
+            for dyc in range(-kc, kc + 1):
+                jy, sy = y_row(cy, dyc, ny, py)
+                if jy < 0:
+                    continue
+                row = jy * nx
+                oy = yi - sy * ly
+                for run in range(2):
+                    if run == 0:
+                        j0 = start[row + a0]
+                        j1 = start[row + a1 + 1]
+                        ox = xi
+                    else:
+                        if b1 < b0:
+                            break
+                        j0 = start[row + b0]
+                        j1 = start[row + b1 + 1]
+                        ox = xi - sb * lx
+                    for jj in range(j0, j1):
+                        j = uint64(jj)
+                        dx = ox - x[0, j]
+                        dy = oy - x[1, j]
+                        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+                        mf = m[j] * fac * t * t * t
+                        gx += mf * dx
+                        gy += mf * dy
+                        dr += mf * ((ui - dvs[0, j]) * dx + (wi - dvs[1, j]) * dy)
+            gs[0, i] = gx
+            gs[1, i] = gy
+            drho[i] += dr
 
 
 def viscous_coefficient(p: FluidParams) -> float:

@@ -6,7 +6,7 @@ evaluation (fluid, body force, walls and FSI):
 first part, fluid only (:meth:`Integrator.first_half`, runs while the server integrates):
 
     v_{n+1/2}   = v_n + dt/2 a_n,           rho_{n+1/2} = rho_n + dt/2 Drho_n     (kick)
-    r_{n+1}     = r_n + dt v_{n+1/2}                                              (drift)
+    r_{n+1}     = r_n + dt (v_{n+1/2} + dt/2 a_b,n)                               (drift)
     cell list and cell order of r_{n+1}
     v*          = v_{n+1/2} + dt/2 a_n,     rho* = rho_{n+1/2} + dt/2 Drho_n      (predictor)
     a_fluid, Drho_{n+1} from (r_{n+1}, v*, rho*): eq. 5-6 and body force
@@ -18,7 +18,10 @@ second part, with the surface state of the STEP (:meth:`Integrator.second_half`)
     a_{n+1}     = a_fluid + (F_walls + F_surfaces) / m
     v_{n+1}     = v_{n+1/2} + dt/2 a_{n+1},   rho_{n+1} = rho_{n+1/2} + dt/2 Drho_{n+1}
 
-The velocity and density in the rates are the predictor values, so that the viscous and
+``a_b,n = k_shift S_n`` is the transport velocity's shift (``p_transport``; zero unless the
+fluid map asks for it; :func:`sph_client.fluid.shift_sums`, Adami, Hu & Adams 2013, whose
+integrator this is), from the same evaluation as a_n; it moves the particles and nothing
+else. The velocity and density in the rates are the predictor values, so that the viscous and
 continuity terms are evaluated at t_{n+1} to second order; positions are exactly those of
 velocity Verlet. The particle arrays are kept in cell order: after each drift they are
 permuted (one parallel gather that also forms the predictor and the pressures). Every array is
@@ -35,15 +38,17 @@ from numba import njit, prange
 
 from ._numba import FASTMATH
 from .boundary import Surfaces
-from .fluid import FluidParams, fluid_rates, tait_pressure, viscous_coefficient
+from .fluid import FluidParams, fluid_rates, shift_sums, tait_pressure, viscous_coefficient
 from .neighbours import CellList
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _kick_drift(x, v, rho, a, drho, dt, px, py, lox, loy, lx, ly):
-    """Kick (dt/2) and drift (dt), wrapping into the periodic box; returns the bounding box
-    (xmin, xmax, ymin, ymax) of the new positions for the cell list."""
+def _kick_drift(x, v, rho, a, drho, gs, ks, dt, px, py, lox, loy, lx, ly):
+    """Kick (dt/2) and drift (dt) with the transport velocity v + dt/2 ks gs, wrapping into
+    the periodic box; returns the bounding box (xmin, xmax, ymin, ymax) of the new positions
+    for the cell list."""
     hdt = 0.5 * dt
+    hks = hdt * ks
     hix = lox + lx
     hiy = loy + ly
     x0 = np.inf
@@ -56,8 +61,8 @@ def _kick_drift(x, v, rho, a, drho, dt, px, py, lox, loy, lx, ly):
         v[0, i] = vx
         v[1, i] = vy
         rho[i] += hdt * drho[i]
-        xn = x[0, i] + dt * vx
-        yn = x[1, i] + dt * vy
+        xn = x[0, i] + dt * (vx + hks * gs[0, i])
+        yn = x[1, i] + dt * (vy + hks * gs[1, i])
         if px:
             if xn < lox:
                 xn += lx
@@ -78,10 +83,12 @@ def _kick_drift(x, v, rho, a, drho, dt, px, py, lox, loy, lx, ly):
 
 
 @njit(cache=True, parallel=True)
-def _permute_predict(perm, x, v, rho, m, ids, a, drho, hdt, rho0, B, pb,
-                     x2, v2, rho2, m2, ids2, vp, rhop, irhop, pr2):
+def _permute_predict(perm, x, v, rho, m, ids, a, drho, gs, hdt, rho0, B, pb,
+                     x2, v2, rho2, m2, ids2, vp, rhop, irhop, pr2, gsp):
     for k in prange(perm.shape[0]):
         j = perm[k]
+        gsp[0, k] = gs[0, j]
+        gsp[1, k] = gs[1, j]
         x2[0, k] = x[0, j]
         x2[1, k] = x[1, j]
         vx = v[0, j]
@@ -186,6 +193,12 @@ class Integrator:
         self.irhop = np.empty_like(self.rho)
         self.pr2 = np.empty_like(self.rho)
         self.fw = np.zeros((2, n))
+        #: transport-velocity shift sums S (fluid.shift_sums) of the last evaluation, and
+        #: those of the one before, in the current order (for completed_state)
+        self.gs = np.zeros((2, n))
+        self.gsp = np.zeros((2, n))
+        #: the shift velocity v~ - v = dt/2 k_shift S of the last drift (m/s), current order
+        self.dvs = np.zeros((2, n))
         self._cv = viscous_coefficient(fluid)
         self._eta2 = (fluid.eta_over_h * fluid.h) ** 2
         self._morris = fluid.viscosity == "morris"
@@ -202,8 +215,9 @@ class Integrator:
         perm = c.build(self.x, bbox)
         f = self.fluid
         _permute_predict(perm, self.x, self.v, self.rho, self.m, self.ids, self.a, self.drho,
-                         hdt, f.rho0, f.B, f.p_background, self._x2, self._v2, self._rho2,
-                         self._m2, self._ids2, self.vp, self.rhop, self.irhop, self.pr2)
+                         self.gs, hdt, f.rho0, f.B, f.p_background, self._x2, self._v2,
+                         self._rho2, self._m2, self._ids2, self.vp, self.rhop, self.irhop,
+                         self.pr2, self.gsp)
         self.x, self._x2 = self._x2, self.x
         self.v, self._v2 = self._v2, self.v
         self.rho, self._rho2 = self._rho2, self.rho
@@ -215,12 +229,17 @@ class Integrator:
         fluid_rates(self.x, self.vp, self.rhop, self.irhop, self.pr2, self.m, f.h, self._cv,
                     self._eta2, self._morris, f.gravity[0], f.gravity[1], self.a, self.drho,
                     *self.cells.args(), f.dd)
+        if f.p_transport > 0.0:
+            np.multiply(self.gsp, 0.5 * self.dt * f.k_shift, out=self.dvs)
+            shift_sums(self.x, self.m, f.h, self.dvs, self.gs, self.drho, *self.cells.args())
+        else:
+            self.gs[...] = 0.0
         self.fw[...] = 0.0
         if self.walls is not None:
             self.walls.apply(self.x, self.vp, self.cells, self.fw)
         if self.wall_dummies is not None:
             self.wall_dummies.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells,
-                                    self.fw, self.drho)
+                                    self.fw, self.drho, self.gs, self.dvs)
 
     def initialise(self) -> None:
         """Rates at the initial state (no motion): call once before the first step."""
@@ -236,14 +255,15 @@ class Integrator:
             self.guard.apply(self.x, self.vp, self.cells, self.fw)
         if self.solids is not None:
             self.solids.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells, self.fw,
-                              self.drho)
+                              self.drho, self.gs, self.dvs)
 
     def first_half(self) -> None:
         """Fluid-only first part of the next step (kick, drift, sort, fluid rates, walls)."""
         t0 = time.perf_counter()
         c = self.cells
-        bbox = _kick_drift(self.x, self.v, self.rho, self.a, self.drho, self.dt, c.periodic[0],
-                           c.periodic[1], c.lo[0], c.lo[1], c.length[0], c.length[1])
+        bbox = _kick_drift(self.x, self.v, self.rho, self.a, self.drho, self.gs,
+                           self.fluid.k_shift, self.dt, c.periodic[0], c.periodic[1], c.lo[0],
+                           c.lo[1], c.length[0], c.length[1])
         self._sort_and_predict(0.5 * self.dt, bbox)
         self._fluid_and_walls()
         self._half_done = True
@@ -277,27 +297,29 @@ class Integrator:
 
     # -- state at the end of the last completed step ---------------------------------------
     def completed_state(self) -> dict[str, np.ndarray]:
-        """x, v, a (2, N), rho, drho, m (N,), ids: the state at the end of the last completed
-        step, in the current slot order (copies).
+        """x, v, a, gs (2, N), rho, drho, m (N,), ids: the state at the end of the last
+        completed step, in the current slot order (copies); gs: the shift sums of the
+        transport velocity (zero without ``p_transport``).
 
         After :meth:`first_half` the arrays hold t_{n+1} positions and half-step velocities;
         the step-end state is recovered exactly (to round-off) from the predictor, which was
         formed from it: a_n = 2 (v* - v_{n+1/2}) / dt, v_n = 2 v_{n+1/2} - v*,
-        rho_n = 2 rho_{n+1/2} - rho*, r_n = r_{n+1} - dt v_{n+1/2} (wrapped into the box).
+        rho_n = 2 rho_{n+1/2} - rho*, r_n = r_{n+1} - dt (v_{n+1/2} + dt/2 a_b,n) (wrapped into
+        the box).
         """
         if not self._half_done:
             return {"x": self.x.copy(), "v": self.v.copy(), "a": self.a.copy(),
                     "rho": self.rho.copy(), "drho": self.drho.copy(), "m": self.m.copy(),
-                    "ids": self.ids.copy()}
+                    "ids": self.ids.copy(), "gs": self.gs.copy()}
         dt = self.dt
-        x = self.x - dt * self.v
+        x = self.x - dt * (self.v + (0.5 * dt * self.fluid.k_shift) * self.gsp)
         c = self.cells
         for d in range(2):
             if c.periodic[d]:
                 x[d] = c.lo[d] + np.mod(x[d] - c.lo[d], c.length[d])
         return {"x": x, "v": 2.0 * self.v - self.vp, "a": 2.0 * (self.vp - self.v) / dt,
                 "rho": 2.0 * self.rho - self.rhop, "drho": 2.0 * (self.rhop - self.rho) / dt,
-                "m": self.m.copy(), "ids": self.ids.copy()}
+                "m": self.m.copy(), "ids": self.ids.copy(), "gs": self.gsp.copy()}
 
     def load_state(self, st: dict, t: float, steps: int) -> None:
         """Replace the state by ``st`` (as from :meth:`completed_state`) at time t."""
@@ -305,6 +327,8 @@ class Integrator:
             raise ValueError(f"state has {st['x'].shape[1]} particles, the model {self.n}")
         for k in ("x", "v", "a", "rho", "drho", "m", "ids"):
             getattr(self, k)[...] = st[k]
+        # checkpoints written before the transport velocity have no gs: no shift to resume
+        self.gs[...] = st["gs"] if "gs" in st else 0.0
         self.t = float(t)
         self.steps = int(steps)
         self._half_done = False

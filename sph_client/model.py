@@ -105,7 +105,8 @@ class FluidModel:
         self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
                                   gravity=cfg.gravity, p_background=cfg.p_background,
                                   viscosity=cfg.viscosity, eta_over_h=cfg.eta_over_h,
-                                  density_diffusion=cfg.density_diffusion)
+                                  density_diffusion=cfg.density_diffusion,
+                                  p_transport=cfg.p_transport)
         ff = default_force_field(dx, cfg.h, cfg.c0, cfg.mu, cfg.rho0, cfg.wall_gap * dx,
                                  cfg.viscosity, cfg.eta_over_h)
         self.force_field: ForceField = dataclasses.replace(ff, **cfg.force_field)
@@ -166,7 +167,9 @@ class FluidModel:
             polys = closed_polygons(sseg[cs])
             if cfg.solid_model == "dummy":
                 self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo,
-                                          beta_max=beta_max, gauge=cfg.gauge_reaction)
+                                          beta_max=beta_max,
+                                          mirror=cfg.no_slip == "mirror",
+                                          midpoint_torque=cfg.midpoint_torque)
                 ff_seg = sseg[~cs]
                 # the force fields' repulsion (no friction) keeps particles out of the
                 # dummies: without it a particle can be drawn into a body where the dummy

@@ -211,27 +211,161 @@ def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
     return best
 
 
+@njit(cache=True, parallel=True)
+def _mirror_velocity(xd, active, vvd, ws, x, v, rho, m, h, sx, sv, sa, sb, seg_start, body_of,
+                     ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+    """No slip by the mirror point (``no_slip: mirror``; the fixed ghost points of Marrone et
+    al. 2011, Comput. Methods Appl. Mech. Engrg. 200, with a dummy's own mirror point): for a
+    dummy at depth delta below its nearest surface point x_s (outward normal n), the fluid
+    velocity v_m at x_m = x_s + delta n, by a first-order moving least-squares fit over the
+    fluid (Shepard's average where the fit is ill-conditioned), gives the dummy
+    ``vvd = 2 u_s - v_m``: the velocity then varies linearly through the surface, where it is
+    the body's, u_s (interpolated on the nearest segment). The surface weights of u_s go to
+    ``ws`` (2, D): segment parameter t and segment index, for the linearisation."""
+    hinv = 1.0 / h
+    sig = SIGMA_2D / (h * h)
+    r_cut2 = 4.0 * h * h
+    for d in prange(xd.shape[1]):
+        if not active[d]:
+            continue
+        qx = xd[0, d]
+        qy = xd[1, d]
+        b = body_of[d]
+        best = np.inf
+        bk = seg_start[b]
+        bt = 0.0
+        bdx = 0.0
+        bdy = 0.0
+        for k in range(seg_start[b], seg_start[b + 1]):
+            ax = sx[sa[k], 0]
+            ay = sx[sa[k], 1]
+            ex = sx[sb[k], 0] - ax
+            ey = sx[sb[k], 1] - ay
+            wx = qx - ax
+            if px:
+                wx -= lx * math.floor(wx / lx + 0.5 - (ex * 0.5) / lx)
+            wy = qy - ay
+            l2 = ex * ex + ey * ey
+            t = 0.0
+            if l2 > 0.0:
+                t = min(max((wx * ex + wy * ey) / l2, 0.0), 1.0)
+            dxs = wx - t * ex
+            dys = wy - t * ey
+            dd = dxs * dxs + dys * dys
+            if dd < best:
+                best = dd
+                bk = k
+                bt = t
+                bdx = dxs
+                bdy = dys
+        ws[0, d] = bt
+        ws[1, d] = bk
+        # mirror point: x_m = x_d - 2 (x_d - x_s)
+        mx = qx - 2.0 * bdx
+        my = qy - 2.0 * bdy
+        usx = (1.0 - bt) * sv[sa[bk], 0] + bt * sv[sb[bk], 0]
+        usy = (1.0 - bt) * sv[sa[bk], 1] + bt * sv[sb[bk], 1]
+        xw, yw, cx, cy = _cell_of(mx, my, ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx, ly)
+        a0, a1, b0, b1, sbx = x_runs(cx, nx, px, kc)
+        # moments of the linear fit  [1, dx, dy] (weights V_j W)
+        m00 = 0.0
+        m01 = 0.0
+        m02 = 0.0
+        m11 = 0.0
+        m12 = 0.0
+        m22 = 0.0
+        fu0 = 0.0
+        fu1 = 0.0
+        fu2 = 0.0
+        fv0 = 0.0
+        fv1 = 0.0
+        fv2 = 0.0
+        for dyc in range(-kc, kc + 1):
+            jy, sy = y_row(cy, dyc, ny, py)
+            if jy < 0:
+                continue
+            row = jy * nx
+            oyw = yw - sy * ly
+            for run in range(2):
+                if run == 0:
+                    j0 = start[row + a0]
+                    j1 = start[row + a1 + 1]
+                    sxx = 0.0
+                else:
+                    if b1 < b0:
+                        break
+                    j0 = start[row + b0]
+                    j1 = start[row + b1 + 1]
+                    sxx = sbx * lx
+                oxw = xw - sxx
+                for j in range(j0, j1):
+                    rx = x[0, j] - oxw
+                    ry = x[1, j] - oyw
+                    r2 = rx * rx + ry * ry
+                    if r2 >= r_cut2:
+                        continue
+                    q = math.sqrt(r2) * hinv
+                    t = 1.0 - 0.5 * q
+                    t2 = t * t
+                    wk = sig * t2 * t2 * (1.0 + 2.0 * q) * m[j] / rho[j]
+                    m00 += wk
+                    m01 += wk * rx
+                    m02 += wk * ry
+                    m11 += wk * rx * rx
+                    m12 += wk * rx * ry
+                    m22 += wk * ry * ry
+                    fu0 += wk * v[0, j]
+                    fu1 += wk * v[0, j] * rx
+                    fu2 += wk * v[0, j] * ry
+                    fv0 += wk * v[1, j]
+                    fv1 += wk * v[1, j] * rx
+                    fv2 += wk * v[1, j] * ry
+        if m00 <= 0.0:
+            vvd[0, d] = usx
+            vvd[1, d] = usy
+            continue
+        # value at the mirror point of the fit a + b . r: first row of the inverse moment
+        # matrix (cofactors), applied to the right-hand sides
+        c00 = m11 * m22 - m12 * m12
+        c01 = m02 * m12 - m01 * m22
+        c02 = m01 * m12 - m02 * m11
+        det = m00 * c00 + m01 * c01 + m02 * c02
+        scale = m00 * m11 * m22
+        if scale > 0.0 and det > 1e-3 * scale:
+            vmx = (c00 * fu0 + c01 * fu1 + c02 * fu2) / det
+            vmy = (c00 * fv0 + c01 * fv1 + c02 * fv2) / det
+        else:
+            vmx = fu0 / m00
+            vmy = fv0 / m00
+        vvd[0, d] = 2.0 * usx - vmx
+        vvd[1, d] = 2.0 * usy - vmy
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2, morris,
-              fw, drho, fd, fdp, cd, beta_max, seg_x, seg_a, seg_b, seg_start, body_of, dfl, pg,
-              ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+              fw, drho, gs, dvs, fd, fdp, cd, md, cmd, beta_max, seg_x, seg_a, seg_b, seg_start,
+              body_of, dfl, ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
     """Pair terms between each dummy and its fluid neighbours (serial: the dummies are few, and
     the fluid entries are scattered without races).
 
-    Adds to the fluid: ``fw`` (2, N) forces (N/m) and ``drho`` (N,) density rates; writes for
+    Adds to the fluid: ``fw`` (2, N) forces (N/m), ``drho`` (N,) density rates and ``gs``
+    (2, N) the dummies' share of the transport velocity's shift sums (and, in ``drho``, that
+    of the shift velocity ``dvs`` (2, N) to the continuity equation); writes for
     each dummy ``fd`` (2, D) the reaction on the body (N/m), ``fdp`` its pressure part, and
     ``cd`` (D, 2, 2) its derivative with respect to the dummy's body velocity (N s/m^2).
+
+    Morris's viscous pair force is not central (it is along v_ij, not r_ij), so where it acts
+    matters for the torque: at the dummy, as ``fd`` has it, its lever arm is that of a point
+    up to a kernel support inside the body. ``md`` (D,) is the couple (N m/m) that moves each
+    dummy's viscous reactions to the midpoints of their pairs, near the surface they cross,
+    and ``cmd`` (D, 2) its derivative with respect to the dummy's body velocity.
 
     No slip: with ``beta_max`` = 0 the viscous term sees the dummy at Adami's ``vvd``; with
     ``beta_max`` > 0 at Morris et al.'s (1997) ``u_w - (d_w / d_i) (v_i - u_w)``, i.e. the
     relative velocity ``beta (v_i - u_w)``, beta = min(beta_max, 1 + d_w / d_i), with d_w and
     d_i the distances of dummy and fluid particle to the body's surface (the segments
     seg_start[b]..seg_start[b+1] of seg_a-seg_b over the nodes seg_x; ``dfl`` (N,) caches
-    d_i).
-
-    ``pg`` (Pa): the pressure that the reaction on the body is taken relative to
-    (``gauge_reaction``: the background pressure; 0 otherwise). The fluid always feels the full
-    pressures."""
+    d_i)."""
     hinv = 1.0 / h
     h2 = h * h
     fac = GRAD_2D / (h2 * h2)
@@ -248,6 +382,9 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
         for a in range(2):
             for b in range(2):
                 cd[d, a, b] = 0.0
+        md[d] = 0.0
+        cmd[d, 0] = 0.0
+        cmd[d, 1] = 0.0
         if not active[d]:
             continue
         bd = 0
@@ -266,7 +403,6 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
         irw = 1.0 / rw
         mw = rw * vol
         prw = pd[d] * irw * irw
-        prwg = (pd[d] - pg) * irw * irw
         uwx = ud[0, d]
         uwy = ud[1, d]
         vwx = vvd[0, d]
@@ -300,19 +436,17 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                     f = fac * t * t * t
                     mf = mw * f
                     mi = m[i]
+                    gs[0, i] += mf * rx
+                    gs[1, i] += mf * ry
                     # continuity with the body velocity
-                    drho[i] += mf * ((v[0, i] - uwx) * rx + (v[1, i] - uwy) * ry)
+                    drho[i] += mf * ((v[0, i] + dvs[0, i] - uwx) * rx
+                                     + (v[1, i] + dvs[1, i] - uwy) * ry)
                     # pressure
                     c = mf * (pr2[i] + prw)
-                    pfx = -c * rx
-                    pfy = -c * ry
-                    # the body's share of the pressure pair term, relative to pg
-                    ri = rho[i]
-                    cg = mi * mf * (pr2[i] - pg / (ri * ri) + prwg)
-                    fdp[0, d] += cg * rx
-                    fdp[1, d] += cg * ry
-                    fx = 0.0
-                    fy = 0.0
+                    fx = -c * rx
+                    fy = -c * ry
+                    fdp[0, d] -= mi * fx
+                    fdp[1, d] -= mi * fy
                     if mbeta:
                         di = dfl[i]
                         if di < 0.0:
@@ -338,6 +472,10 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                         kk = dslope * mi * kv
                         cd[d, 0, 0] += kk
                         cd[d, 1, 1] += kk
+                        # the reaction -m_i kv dv moved from x_d to x_d + r_iw / 2
+                        md[d] -= 0.5 * mi * kv * (rx * dvy - ry * dvx)
+                        cmd[d, 0] -= 0.5 * kk * ry
+                        cmd[d, 1] += 0.5 * kk * rx
                     else:
                         kp = cv * mf / ((rho[i] + rw) * (r2 + eta2))
                         vr = dvx * rx + dvy * ry
@@ -350,13 +488,13 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                         cd[d, 1, 1] += kk * ry * ry
                     fx *= mi
                     fy *= mi
-                    fw[0, i] += fx + mi * pfx
-                    fw[1, i] += fy + mi * pfy
-                    fd[0, d] += cg * rx - fx
-                    fd[1, d] += cg * ry - fy
+                    fw[0, i] += fx
+                    fw[1, i] += fy
+                    fd[0, d] -= fx
+                    fd[1, d] -= fy
 
 
-def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
+def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho, gs, dvs) -> None:
     """Adami's extrapolation and the dummy-fluid pair terms for the dummies of ``d`` (a
     :class:`DummySolids` or :class:`DummyWalls`)."""
     fl = d.fluid
@@ -366,11 +504,15 @@ def _apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho) -> None:
            c.length[1] if c.periodic[1] else 1.0, c.split)
     _extrapolate(d.xd, d.ud, d.ad, d.active, d.pd, d.rhod, d.vvd, x, v, rho, pr2, fl.h,
                  fl.gravity[0], fl.gravity[1], fl.rho0, fl.B, fl.p_background, *geo)
+    if d.mirror:
+        _mirror_velocity(d.xd, d.active, d.vvd, d._ws, x, v, rho, m, fl.h, d._sx, d._sv, d._sa,
+                         d._sb, d._sstart, d._body_of, *geo)
     if d.beta_max > 0.0 and d._dfl.shape[0] != x.shape[1]:
         d._dfl = np.empty(x.shape[1])
     _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
-              d._eta2, d._morris, fw, drho, d.fd, d.fdp, d.cd, d.beta_max, d._sx, d._sa, d._sb,
-              d._sstart, d._body_of, d._dfl, d.gauge, *geo)
+              d._eta2, d._morris, fw, drho, gs, dvs, d.fd, d.fdp, d.cd, d.md, d.cmd,
+              d.beta_max, d._sx,
+              d._sa, d._sb, d._sstart, d._body_of, d._dfl, *geo)
 
 
 class DummySolids:
@@ -388,16 +530,17 @@ class DummySolids:
     origin : (2,) lattice origin (the fluid's: the domain's lower corner).
     beta_max : float
         Cap of Morris et al.'s no-slip factor; 0: Adami's mirrored velocity.
-    gauge : bool
-        Take the pressures of the reaction on the bodies relative to the background pressure
-        (``gauge_reaction``): the fluid feels the full pressures, the bodies the difference.
-        A uniform pressure exerts no net force or torque on a closed body in the continuum;
-        on the discrete dummies it does, in proportion to the pressure and to the disorder of
-        the particles around the body.
+    mirror : bool
+        No slip by the velocity at each dummy's mirror point (:func:`_mirror_velocity`)
+        instead of Adami's Shepard average at the dummy.
+    midpoint_torque : bool
+        Let the viscous reactions act at the midpoints of their dummy-fluid pairs instead of
+        at the dummies (:func:`_interact`'s ``md``): a couple per body, spread over its nodes.
     """
 
     def __init__(self, X, V, polygons, dx: float, fluid: FluidParams, origin,
-                 beta_max: float = 0.0, gauge: bool = False):
+                 beta_max: float = 0.0, mirror: bool = False,
+                 midpoint_torque: bool = False):
         X = np.asarray(X, float)
         V = np.asarray(V, float)
         self.fluid = fluid
@@ -449,19 +592,28 @@ class DummySolids:
         self._first = True
         # the surfaces as segments, for the no-slip rule of Morris et al. (beta_max > 0)
         self.beta_max = float(beta_max)
-        self._sx = np.ascontiguousarray(X)
+        self._sx = np.array(X, float)  # a copy: set_state writes into it
+        self._sv = np.array(V, float)
+        self.mirror = bool(mirror)
+        if self.mirror and self.beta_max > 0.0:
+            raise ValueError("no-slip rules 'mirror' and 'morris' exclude each other")
+        self._ws = np.zeros((2, n))  # nearest segment parameter and index (mirror rule)
+        self.md = np.zeros(n)
+        self.cmd = np.zeros((n, 2))
+        self.midpoint_torque = bool(midpoint_torque)
+        self._polys = [np.asarray(p_, np.int64) for p_ in polygons]
         self._sa = np.concatenate([np.asarray(p_, np.int64) for p_ in polygons])
         self._sb = np.concatenate([np.roll(np.asarray(p_, np.int64), -1) for p_ in polygons])
         self._sstart = np.cumsum([0] + [len(p_) for p_ in polygons]).astype(np.int64)
         self._body_of = np.asarray(self.body_of, np.int64)
         self._dfl = np.empty(0)
-        self.gauge = float(fluid.p_background) if gauge else 0.0
 
     def set_state(self, X, V, dt: float | None = None) -> None:
         """New node positions and velocities ((nodes, 2), m and m/s); ``dt`` (s) since the
         last state gives the dummies' acceleration (none on the first call)."""
         self.xd[...] = (self.L @ np.asarray(X, float)).T
         self._sx[...] = X
+        self._sv[...] = V
         u = (self.L @ np.asarray(V, float)).T
         if dt is not None and dt > 0 and not self._first:
             self.ad[...] = (u - self._u_prev) / dt
@@ -469,23 +621,55 @@ class DummySolids:
         self.ud[...] = u
         self._first = False
 
-    def apply(self, x, v, rho, pr2, m, cells, fw, drho) -> None:
+    def apply(self, x, v, rho, pr2, m, cells, fw, drho, gs, dvs) -> None:
         """Add the dummies' forces on the fluid to ``fw`` (2, N) and their density rates to
         ``drho``; store the nodal reactions in :attr:`f` (N/m). ``x, v, rho, pr2, m`` are the
         fluid's arrays in the cell order of ``cells``."""
-        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho)
+        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho, gs, dvs)
         self.f[0] = self.LT @ self.fd[0]
         self.f[1] = self.LT @ self.fd[1]
+        if self.midpoint_torque:
+            for b, e in self._couple_arms():
+                M = self.md[self._body_of == b].sum()
+                self.f[0, self._polys[b]] += M * e[:, 0]
+                self.f[1, self._polys[b]] += M * e[:, 1]
+
+    def _couple_arms(self):
+        """For each body b: (b, e) with e (nodes of b, 2) the nodal forces of a unit couple,
+        e_k = z x (X_k - X_c) / sum_k |X_k - X_c|^2 (no net force, torque 1 about any
+        point), at the current node positions."""
+        for b, nodes in enumerate(self._polys):
+            r = self._sx[nodes] - self._sx[nodes].mean(axis=0)
+            yield b, np.stack([-r[:, 1], r[:, 0]], axis=1) / np.sum(r * r)
 
     def node_damping(self) -> np.ndarray:
         """d f_nodes / d V_nodes of the last :meth:`apply` as a dense (2 nodes, 2 nodes)
         array (the viscous reaction; N s/m^2)."""
         L = self._Ld
         nn = self.n_nodes
+        # the dummies' no-slip velocity follows u_d = L V (Adami, Morris), or with the mirror
+        # rule the surface point's velocity u_s = S V
+        S = L
+        if self.mirror:
+            S = np.zeros_like(L)
+            t = self._ws[0]
+            k = self._ws[1].astype(np.int64)
+            rows = np.arange(self.n)
+            np.add.at(S, (rows, self._sa[k]), 1.0 - t)
+            np.add.at(S, (rows, self._sb[k]), t)
         out = np.zeros((2 * nn, 2 * nn))
         for a in range(2):
             for b in range(2):
-                out[a::2, b::2] = L.T @ (self.cd[:, a, b][:, None] * L)
+                out[a::2, b::2] = L.T @ (self.cd[:, a, b][:, None] * S)
+        if self.midpoint_torque:
+            for b, e in self._couple_arms():
+                sel = self._body_of == b
+                G = self.cmd[sel].T @ S[sel]  # (2, nodes): d M_b / d V
+                rows = self._polys[b]
+                for a in range(2):
+                    for c in range(2):
+                        out[2 * rows[:, None] + a, np.arange(nn)[None, :] * 2 + c] += (
+                            e[:, a][:, None] * G[c][None, :])
         return out
 
     def linearization(self, scale: float = 1.0):
@@ -585,12 +769,14 @@ class DummyWalls:
         self._sstart = np.array([0, len(wseg)], np.int64)
         self._body_of = np.zeros(n, np.int64)
         self._dfl = np.empty(0)
-        self.gauge = 0.0
+        self.mirror = False
+        self.md = np.zeros(n)
+        self.cmd = np.zeros((n, 2))
 
-    def apply(self, x, v, rho, pr2, m, cells, fw, drho) -> None:
+    def apply(self, x, v, rho, pr2, m, cells, fw, drho, gs, dvs) -> None:
         """Add the wall dummies' forces on the fluid to ``fw`` (2, N) and their density rates
         to ``drho`` (fluid arrays in the cell order of ``cells``)."""
-        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho)
+        _apply_dummies(self, x, v, rho, pr2, m, cells, fw, drho, gs, dvs)
         self.force[0] = self.fd[0].sum()
         self.force[1] = self.fd[1].sum()
 

@@ -189,11 +189,12 @@ def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.
 
 
 def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = True,
-                       t_end: float = 4.0e-4, t_avg: float = 1.0e-4) -> float:
+                       t_end: float = 4.0e-4, t_avg: float = 1.0e-4, **fluid) -> float:
     """Inner cylinder R1 = 4 um (a server surface, 64 nodes) turning at 62800 rad/s inside a
     fixed force-field wall R2 = 12 um, through the worker. Returns the steady torque on the
     inner cylinder (mean over t > t_avg) divided by the exact 4 pi mu omega R1^2 R2^2 /
-    (R2^2 - R1^2) (negative torque: the ratio is positive)."""
+    (R2^2 - R1^2) (negative torque: the ratio is positive). ``fluid``: further keys of the
+    fluid map."""
     from .worker import SPHWorker
 
     R1, R2, w, mu = 4e-6, 12e-6, 62800.0, 1e-3
@@ -206,6 +207,7 @@ def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = 
           "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
           "fill": [{"polygon": outer}],
           "walls": [{"name": "outer", "points": outer, "closed": True}]}
+    fm.update(fluid)
     nn = 64
     ang = 2 * np.pi * np.arange(nn) / nn
 

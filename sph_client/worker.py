@@ -56,6 +56,9 @@ class SPHWorker(WorkerHandler):
         self.dt = 0.0
         self.step_done = 0
         self.X0 = self.V0 = None
+        #: the surfaces of the first SETUP (m, m/s): the reference configuration in which the
+        #: dummy particles of closed surfaces were placed (a restart places them the same way)
+        self.Xref = self.Vref = None
         self.writer = None  # SnapshotWriter
         self.t_fluid = 0.0
 
@@ -74,10 +77,11 @@ class SPHWorker(WorkerHandler):
                 lo, hi = offs[k], offs[k + 1]
                 closed |= (seg[:, 0] >= lo) & (seg[:, 0] < hi)
         state = None
+        xr, vr = x, v
         if "restart" in msg.fields:
-            state, x, v = self._read_checkpoint(msg["restart"], len(x))
+            state, x, v, xr, vr = self._read_checkpoint(msg["restart"], len(x))
         try:
-            self.model = FluidModel(cfg, x, v, seg, closed, state=state)
+            self.model = FluidModel(cfg, xr, vr, seg, closed, state=state)
         except ValueError as exc:
             raise SetupError(f"SETUP fluid cannot be built: {exc}") from None
         m = self.model
@@ -90,8 +94,13 @@ class SPHWorker(WorkerHandler):
             self.dt = m.dt
         m.integrator.dt = self.dt / self.n_sub
         self.X0, self.V0 = x, v
+        self.Xref, self.Vref = xr.copy(), vr.copy()
         if state is not None:
             self.step_done = state["step"]
+            if m.solids is not None:
+                # the dummies of the reference configuration, moved to the checkpoint's state
+                # (also the velocity the next step's dummy acceleration starts from)
+                m.solids.set_state(x, v)
         info = m.info()
         info.update(substeps=self.n_sub, fluid_dt=self.dt / self.n_sub)
         log.info("sph: %d particles, coupling dt %.3g s in %d sub-steps", m.n_particles,
@@ -216,16 +225,22 @@ class SPHWorker(WorkerHandler):
         path = os.path.abspath(os.path.join(d, f"sph_checkpoint_{msg['index']:05d}.npz"))
         meta = {"step": self.step_done, "t": float(msg["t"]), "fluid_steps": it.steps,
                 "n": it.n, "dt": self.dt, "n_sub": self.n_sub}
-        np.savez(path, meta=json.dumps(meta), X0=self.X0, V0=self.V0, **st)
+        np.savez(path, meta=json.dumps(meta), X0=self.X0, V0=self.V0, Xref=self.Xref,
+                 Vref=self.Vref, **st)
         return path, os.path.getsize(path)
 
     def _read_checkpoint(self, ref: str, n_nodes: int):
-        """The particle state and the surface state (X0, V0) saved by :meth:`checkpoint`."""
+        """The particle state, the surface state (X0, V0) and the reference surfaces (Xref,
+        Vref) saved by :meth:`checkpoint`."""
         try:
             with np.load(ref) as z:
                 meta = json.loads(str(z["meta"]))
                 st = {k: z[k] for k in ("x", "v", "a", "rho", "drho", "m", "ids")}
+                if "gs" in z:
+                    st["gs"] = z["gs"]
                 X0, V0 = z["X0"], z["V0"]
+                # checkpoints before the reference was saved: the dummies are placed anew
+                Xr, Vr = (z["Xref"], z["Vref"]) if "Xref" in z else (X0, V0)
         except (OSError, ValueError, KeyError) as exc:
             raise SetupError(f"SETUP 'restart' {ref!r} cannot be read: {exc}",
                              field="restart") from None
@@ -233,7 +248,7 @@ class SPHWorker(WorkerHandler):
             raise SetupError(f"SETUP 'restart' {ref!r} holds {len(X0)} surface nodes; this "
                              f"case has {n_nodes}", ErrorCode.BAD_SETUP, field="restart")
         st.update(t=meta["t"], steps=meta["fluid_steps"], step=int(meta["step"]))
-        return st, X0, V0
+        return st, X0, V0, Xr, Vr
 
     def close(self) -> None:
         self.model = None

@@ -136,3 +136,72 @@ def test_a_particle_faster_than_ten_sound_speeds_stops_the_run():
     it.initialise()
     with pytest.raises(FloatingPointError, match="times the speed of sound"):
         it.step()
+
+
+
+def _summation_density(x, m, h, L):
+    """sum_j m_j W_ij of the points x (N, 2) in a periodic square of side L (brute force)."""
+    from sph_client.kernels import SIGMA_2D
+
+    d = x[:, None, :] - x[None, :, :]
+    d -= L * np.round(d / L)
+    q = np.hypot(d[..., 0], d[..., 1]) / h
+    w = SIGMA_2D / h ** 2 * np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
+    return (w * m[None, :]).sum(axis=1)
+
+
+def _jittered_box(p_transport: float, shear: float = 0.0):
+    """A doubly periodic box of fluid on a lattice jittered by up to 0.2 dx, at rho0 (zero
+    pressure); with ``shear`` a sine shear flow (m/s)."""
+    L, rho0, nres = 20e-6, 1000.0, 20
+    dx = L / nres
+    x = lattice((0, 0), (L, L), dx)
+    n = len(x)
+    x = (x + np.random.default_rng(3).uniform(-0.2, 0.2, x.shape) * dx) % L
+    v = np.zeros_like(x)
+    v[:, 0] = shear * np.sin(2 * math.pi * x[:, 1] / L)
+    fp = FluidParams(rho0=rho0, mu=1e-3, c0=3.0, h=1.5 * dx, p_transport=p_transport)
+    dt, _ = time_step(fp, 0.3)
+    m = np.full(n, rho0 * dx * dx)
+    it = Integrator(fp, x, v, np.full(n, rho0), m, (0, 0), (L, L), (True, True), dt)
+    it.initialise()
+    return it, L
+
+
+def test_transport_velocity_evens_out_a_jittered_lattice_and_the_density_follows():
+    """Adami, Hu & Adams (2013): the transport pressure moves the particles towards an even
+    spacing; without it a fluid at rest on the jittered lattice, at rho0, stays exactly as it
+    is. The particles carry their mass with the transport velocity, so the change of their
+    (continuity) density follows that of the summation density of the arrangement, and the
+    pressure that builds up stops the shift where it balances p_t (here, with p_t = 0.44
+    rho0 c0^2, after evening out a fifth of the spread)."""
+    it, L = _jittered_box(4000.0)
+    s0 = np.empty(it.n)
+    s0[it.ids] = _summation_density(it.x.T, it.m, it.fluid.h, L)  # by particle id
+    for _ in range(500):
+        it.step()
+    s1 = _summation_density(it.x.T, it.m, it.fluid.h, L)
+    assert s1.std() < 0.9 * s0.std(), (s0.std(), s1.std())  # 0.81 measured
+    change = s1 - s0[it.ids]
+    miss = (it.rho - 1000.0) - change
+    assert np.sqrt(np.mean(miss ** 2)) < 0.1 * np.sqrt(np.mean(change ** 2))
+    # without it nothing moves at all
+    it0, _ = _jittered_box(0.0)
+    x0 = it0.ordered()["x"]
+    for _ in range(50):
+        it0.step()
+    np.testing.assert_array_equal(it0.ordered()["x"], x0)
+    assert np.all(it0.v == 0.0)
+
+def test_step_end_state_is_recovered_after_the_first_part_with_the_transport_velocity():
+    it, L = _jittered_box(450.0, shear=0.2)
+    for _ in range(5):
+        it.step()
+    before = it.completed_state()
+    it.first_half()
+    after = it.completed_state()
+    ob, oa = np.argsort(before["ids"]), np.argsort(after["ids"])
+    for k in ("x", "v", "a", "gs"):
+        np.testing.assert_allclose(after[k][:, oa], before[k][:, ob], rtol=1e-9,
+                                   atol=1e-12 * np.abs(before[k]).max())
+    np.testing.assert_allclose(after["rho"][oa], before["rho"][ob], rtol=1e-12)

@@ -117,8 +117,10 @@ def test_particle_and_body_momentum_balance():
     np.testing.assert_allclose(dp + J, 0.0, atol=1e-10 * np.abs(p0).max())
 
 
-@pytest.mark.parametrize("no_slip", ["adami", "morris"])
-def test_linearization_matches_finite_differences(no_slip):
+@pytest.mark.parametrize("no_slip, midpoint", [("adami", False), ("morris", False),
+                                               ("mirror", False), ("adami", True),
+                                               ("mirror", True)])
+def test_linearization_matches_finite_differences(no_slip, midpoint):
     """dfdv of FORCES = d f / d V (node velocities) at fixed particle state; the pressure's
     acceleration term is not part of it, so the check uses the first step (no acceleration).
     Both no-slip rules: Adami's mirrored velocity and Morris's beta (v - u_w)."""
@@ -126,7 +128,7 @@ def test_linearization_matches_finite_differences(no_slip):
     X = circle(16)
     V = np.zeros_like(X)
     # traction correction off: its (constant, skew) blocks are tested below
-    fm = _fluid(dx, traction_correction=False, no_slip=no_slip)
+    fm = _fluid(dx, traction_correction=False, no_slip=no_slip, midpoint_torque=midpoint)
     w, dt = _worker(fm, X, V)
     w.prepare_step()
     st = w.model.integrator.completed_state()
@@ -152,6 +154,8 @@ def test_linearization_matches_finite_differences(no_slip):
             fd_col = (outs[0] - outs[1]) / (2 * eps)
             np.testing.assert_allclose(D[:, 2 * j + comp], fd_col, rtol=1e-6,
                                        atol=1e-9 * np.abs(D).max())
+    if no_slip == "mirror" or midpoint:
+        return  # u_s and u_d, or the couple's arms, weigh the nodes differently
     # added damping: symmetric negative semi-definite
     np.testing.assert_allclose(D, D.T, atol=1e-12 * np.abs(D).max())
     assert np.linalg.eigvalsh(0.5 * (D + D.T)).max() <= 1e-12 * np.abs(D).max()
@@ -268,44 +272,59 @@ def test_poiseuille_startup_with_dummy_walls_and_morris_no_slip():
     assert max(r["errors"]) <= 0.01, r["errors"]
 
 
-def _jittered_rest_forces(gauge: bool):
-    """Nodal forces on a dummy disc and the fluid's forces, for fluid at rest at rho0 (so at
-    the uniform pressure p_background) on a jittered lattice."""
+
+def test_mirror_rule_reflects_a_linear_flow_through_the_surface():
+    """no_slip 'mirror': each dummy carries 2 u_s - v(x_m), with x_m its mirror point across
+    the nearest surface point and v(x_m) a linear least-squares fit, which is exact for a
+    linear velocity field. Fixed disc: u_s = 0."""
     dx = 1e-6
     X = circle(48)
-    V = np.zeros_like(X)
-    fm = _fluid(dx, p_background=450.0, gauge_reaction=gauge,
-                initial={"velocity": {"type": "zero"}})
-    w, _ = _worker(fm, X, V)
-    it = w.model.integrator
-    st = it.completed_state()
-    rng = np.random.default_rng(7)
-    st["x"] = st["x"] + rng.uniform(-0.15, 0.15, st["x"].shape) * dx
-    st["v"][...] = 0.0
-    st["a"][...] = 0.0
-    st["rho"][...] = 1000.0
-    st["drho"][...] = 0.0
-    it.load_state(st, 0.0, 0)
-    it.initialise()
-    return w.model.solids.f.copy(), it.fw.copy(), it.ids.copy()
+    w, _ = _worker(_fluid(dx, no_slip="mirror"), X, np.zeros_like(X))
+    it, sol = w.model.integrator, w.model.solids
+    A = np.array([[300.0, -1200.0], [800.0, -300.0]])  # 1/s: shear, rotation, strain
+    c = np.array([0.02, -0.01])
+    v = (A @ it.x) + c[:, None]
+    z = np.zeros_like(it.x)
+    sol.apply(it.x, v, it.rhop, it.pr2, it.m, it.cells, z.copy(), np.zeros(it.n), z.copy(),
+              z.copy())
+    xd = sol.xd.T
+    # mirror points, independently: nearest point of the polygon
+    a, b = X, np.roll(X, -1, axis=0)
+    e = b - a
+    t = np.clip(((xd[:, None, :] - a) * e).sum(-1) / (e * e).sum(-1), 0, 1)
+    p = a + t[..., None] * e
+    d2 = ((xd[:, None, :] - p) ** 2).sum(-1)
+    k = np.argmin(d2, axis=1)
+    xs = p[np.arange(len(xd)), k]
+    xm = 2 * xs - xd
+    expect = -((A @ xm.T) + c[:, None])
+    # dummies within two rows of the surface (their mirror points have fluid all around),
+    # except those equally near two segments (either mirror point is right)
+    d2s = np.sort(d2, axis=1)
+    tie = d2s[:, 1] - d2s[:, 0] < 1e-9 * d2s[:, 0]
+    near = sol.active & (np.hypot(xd[:, 0], xd[:, 1]) > R - 2 * dx) & ~tie
+    assert near.sum() > 30
+    np.testing.assert_allclose(sol.vvd[:, near], expect[:, near], rtol=0,
+                               atol=1e-9 * np.abs(v).max())
 
 
-def test_gauge_reaction_removes_the_force_of_a_uniform_pressure_on_a_disordered_lattice():
-    """A uniform pressure exerts no force on a closed body. On jittered particles the dummies'
-    absolute pressures do give one (the discretisation error, times p_background); with
-    gauge_reaction the body's reaction vanishes, and the fluid's forces are unchanged."""
-    f_abs, fw_abs, ids_abs = _jittered_rest_forces(False)
-    f_g, fw_g, ids_g = _jittered_rest_forces(True)
-    scale = 450.0 * 2 * R  # N/m: the uniform pressure over the diameter
-    assert np.abs(f_abs.sum(axis=1)).max() > 1e-3 * scale  # the error being removed
-    assert np.abs(f_g).max() <= 1e-12 * scale
-    np.testing.assert_array_equal(ids_abs, ids_g)
-    np.testing.assert_array_equal(fw_abs, fw_g)
-
-
-def test_bad_gauge_reaction_is_refused():
-    from protocol.errors import SetupError
-    from sph_client import config
-
-    with pytest.raises(SetupError, match="gauge_reaction.*true or false"):
-        config.parse(_fluid(1e-6, gauge_reaction="yes"))
+def test_midpoint_torque_moves_the_viscous_reactions_to_the_pair_midpoints():
+    """With midpoint_torque the nodal forces keep the dummies' resultant force, and their
+    torque is the dummies' plus the couples md: the viscous reactions at the pairs'
+    midpoints."""
+    dx = 1e-6
+    X = circle(48, phase=0.05)
+    V = 0.2 * np.stack([-X[:, 1], X[:, 0]], axis=1) / R  # turning
+    w, dt = _worker(_fluid(dx, midpoint_torque=True, traction_correction=False), X, V)
+    sol = w.model.solids
+    for k in range(1, 4):
+        w.prepare_step()
+        out = w.step(step_message(k, k * dt, dt, X, V))
+    f = out["f"] - w.model.guard.f.T
+    fd, xd = sol.fd.T, sol.positions()
+    np.testing.assert_allclose(f.sum(axis=0), fd.sum(axis=0), rtol=1e-12, atol=1e-20)
+    c = np.array([1e-6, -2e-6])
+    tq = lambda p, g: np.sum((p[:, 0] - c[0]) * g[:, 1] - (p[:, 1] - c[1]) * g[:, 0])  # noqa: E731
+    M = sol.md.sum()
+    assert abs(M) > 0.05 * abs(tq(xd, fd))  # the couple matters
+    assert abs(tq(X, f) - (tq(xd, fd) + M)) <= 1e-12 * np.abs(f).sum() * R

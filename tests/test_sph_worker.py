@@ -126,10 +126,14 @@ def test_snapshot_after_prepare_describes_the_completed_step(tmp_path):
     assert "Polyvertex" in text and 'GeometryType="XY"' in text and "00000/rho" in text
 
 
-def test_checkpoint_and_restart_continue_the_run(tmp_path):
+@pytest.mark.parametrize("extra", [{}, {"p_transport": 50.0}, {"solid_model": "dummy"}],
+                         ids=["default", "transport-velocity", "dummy-solid"])
+def test_checkpoint_and_restart_continue_the_run(tmp_path, extra):
+    """The restarted worker's next step equals the uninterrupted one, also with the transport
+    velocity, whose shift sums the checkpoint must carry."""
     from protocol.codec import Msg
 
-    w, ready = _worker(tmp_path)
+    w, ready = _worker(tmp_path, **extra)
     dt = ready["dt"]
     for k in (1, 2):
         w.prepare_step()
@@ -142,13 +146,15 @@ def test_checkpoint_and_restart_continue_the_run(tmp_path):
     # a new worker restarting from the checkpoint gives the same step 3
     w2 = SPHWorker(str(tmp_path))
     x, v = _disc(2 * dt)
-    msg = surface_messages(_fluid(), x, v, np.stack([np.arange(16), (np.arange(16) + 1) % 16],
-                                                     1), closed=True, dt=dt)
+    msg = surface_messages(dict(_fluid(), **extra), x, v,
+                           np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1), closed=True,
+                           dt=dt)
     msg.fields["restart"] = ref
     assert w2.setup(msg)["step"] == 2
     w2.prepare_step()
     g3 = w2.step(step_message(3, 3 * dt, dt, *_disc(3 * dt)))["f"]
-    assert np.allclose(g3, f3, rtol=1e-8, atol=1e-10 * np.abs(f3).max())
+    err = np.abs(g3 - f3).max() / np.abs(f3).max()
+    assert np.allclose(g3, f3, rtol=1e-8, atol=1e-10 * np.abs(f3).max()), err
 
 
 @pytest.mark.parametrize("bad, needle", [
