@@ -90,10 +90,6 @@ VARIANTS = {
                     "fluid": {"solid_model": "dummy", "wall_model": "dummy",
                               "no_slip": "mirror", "traction_correction": True,
                               "midpoint_torque": True, "p_transport": 4000.0}},
-    "sph-dw-tv": {"label": "SPH, dummy-particle cell and walls, traction correction, "
-                           "transport velocity (p_transport 450 Pa)",
-                  "fluid": {"solid_model": "dummy", "wall_model": "dummy",
-                            "traction_correction": True, "p_transport": 450.0}},
     "sph-dw-tv4k": {"label": "SPH, dummy-particle cell and walls, traction correction, "
                              "transport velocity (p_transport 4000 Pa)",
                     "fluid": {"solid_model": "dummy", "wall_model": "dummy",
@@ -678,6 +674,11 @@ its own results folder; `--merge` gathers them into results/validation):
     $PY $V --variants sph-ff-pb sph-dummy-pb --cases 2 --ppw 50 --results results/validation_pb
     $PY $V --variants lbm lbm-elastic --cases 4 --ppw 50 100 --results results/validation_c4lb
     $PY $V --variants sph-dummy --cases 4 --ppw 50 --results results/validation_c4sph
+    $PY $V --variants sph-dw sph-dwr sph-dw-tv4k --cases 1 2 --ppw 50 --results results/validation_n
+    $PY $V --variants sph-dwc --cases 2 --ppw 50 --results results/validation_m2
+    $PY $V --variants sph-dwc-tv --cases 1 2 --ppw 25 50 --results results/validation_ct
+    $PY $V --variants sph-dwc-tv --cases 1 2 --ppw 100 --end 3e-3 --results results/validation_ctL
+    $PY $V --variants sph-dwc-tv --cases 3 --ppw 50 --results results/validation_ct3
     $PY benchmarks/lbm_validation.py --cells 25 50 100 200 --case3 50 100
     $PY $V --adopt results/lbm_validation lbm
     $PY $V --merge results/validation_dw   # and so on for each folder
@@ -702,6 +703,12 @@ Fluid variants (docs/sph.md for each model):
 * `sph-ff-pb`, `sph-dummy-pb`: `sph-ff` and `sph-dummy` with a background pressure of 450 Pa;
 * `sph-dw-pb`: the cell and the walls as dummy particles (`wall_model: dummy`), the traction
   correction and a background pressure of 450 Pa;
+* `sph-dw`: as `sph-dw-pb` without the background pressure; `sph-dwr`: the same with the
+  mirror-point no-slip rule on the cell (`no_slip: mirror`); `sph-dwc`: the same with the
+  cell's viscous reactions at the pair midpoints (`midpoint_torque: true`);
+* `sph-dw-tv4k`: `sph-dw` with the transport velocity (`p_transport: 4000`, Adami, Hu &
+  Adams 2013) instead of a background pressure;
+* `sph-dwc-tv`: `sph-dw` with both, the midpoint torque and the transport velocity;
 * `lbm`: the immersed-boundary lattice Boltzmann worker (docs/lbm.md); `lbm-elastic`: case
   4 without the cell's material damping.
 
@@ -743,6 +750,41 @@ What the runs show:
 MD_ANALYSIS = """
 ## What limits the SPH numbers, and what changed
 
+* **Latest (`sph-dwc-tv`): two causes found and removed.** Dummy cell and walls, the
+  cell's viscous reactions at the pair midpoints and the transport velocity. From 25 to 50
+  to 100 per width (100 per width to 3 ms, averages over 1.5-3 ms):
+  - case 1: fx -15.0, +0.2, +0.9 %; fy -68, -11.9, -5.0 %; m -24.1, -1.7, -0.3 %;
+  - case 2: fx -8.7, -2.3, +1.2 %; fy -20.3, -3.4, +1.7 %; m -15.4, -3.5, +3.6 %.
+
+  At 100 per width four of the six numbers meet their targets. Case 1's lift misses its
+  5 % by 0.02 points (-5.02 ± 0.08 %), and case 2's torque its 3 % by 0.6 points: it changes
+  sign between 50 and 100 per width, so that error does not shrink. The free cell of case 3
+  at 50 per width now turns at -17,720 rad/s over the last 0.25 ms, against -17,622 (50) and
+  -17,712 (100 cells per width) in the IB-LB fluid, where `sph-dummy` gave -15,119 and
+  `sph-dw-pb` -16,260. It stays within 2.36 % of b of the IB-LB trajectory (target 3 %) and
+  ends 0.59 um below it, still rising.
+  - *The background pressure slowed the flow.* In the table of mean velocities below, at 50
+    and 100 per width, the runs with `p_background: 450` have flow rates 1.9-5.0 % (dummy
+    walls) and 6.1-8.0 % (force-field walls) below the reference's; with dummy walls and no
+    background pressure (`sph-dw`, `sph-dwr`, `sph-dwc`) they are within 1.3 %. On the
+    disordered particles round and behind the cell a uniform pressure in the momentum
+    equation acts as a random force that the viscosity damps. The lifts followed. Taking the
+    cell's force relative to the background pressure was tried too (commit d855409: case 2
+    at 50 per width, fx -5.6 %, fy -24 % over 1.5-2 ms). It made things worse, because that
+    part of the exchange with the fluid is real momentum. The transport velocity (Adami, Hu &
+    Adams 2013; docs/sph.md) keeps the particles even without entering the momentum equation:
+    `sph-dw-tv4k` against `sph-dw-pb` at 50 per width, case 1's lift -11.8 % against -29.3 %.
+    It leaves the flow rate 1-2 % high at 50 and 100 per width (3-8 % at 25).
+  - *The torque was measured at the wrong radius.* Morris's viscous pair force is not
+    central. Its reaction, taken at the dummy, acts on a lever arm up to a kernel support
+    inside the cell. With `midpoint_torque` it acts at the midpoint of each dummy-fluid pair,
+    near the surface. Case 2's torque at 50 per width goes from -24.4 % (`sph-dw`) to -10.5 %
+    (`sph-dwc`), with fx and fy unchanged, and from -17.4 % (`sph-dw-tv4k`) to -3.5 %
+    (`sph-dwc-tv`). Taylor-Couette, torque / exact, goes from 0.897 to 0.927 at R1 = 4 dx and
+    from 0.960 to 0.981 at 8 dx (docs/sph.md). The midpoint is a modelling choice (docs/sph.md
+    discusses it), but the free cell's rotation rate above is an independent check of it.
+  - The mirror-point no-slip rule (`sph-dwr`) helps less: against `sph-dw` at 50 per width,
+    case 2's torque -21.5 % against -24.4 %, case 1's lift -18.7 % against -27.0 %.
 * **The wake cavitates.** The velocity snapshot above shows it: behind the cell the
   particles have let go and left a void, about 1.6 times the cell's area in case 2 at 50 per
   width (table below). Tait's law has no background pressure here (`p_background: 0`),
@@ -782,8 +824,8 @@ MD_ANALYSIS = """
   and with `sph-dummy` at 100, the fixed cell's torque in case 2 is 13-18 % low. A split of
   the dummies' reaction (docs/sph.md, `benchmarks/dummy_force_split.py`) finds the viscous
   pair terms carrying 0.64 (25 per width) and 0.80 (50) of the reference torque. The
-  pressure pair terms add a spurious +0.06 to +0.08. This, and the lifts, are the open
-  problems for the targets.
+  pressure pair terms add a spurious +0.06 to +0.08. Most of it was the lever arm of the
+  viscous reactions: see `midpoint_torque` above.
 * **Torque on a turning cell.** The Morris viscous term (this SPH's default, docs/sph.md) is
   the Laplacian `div(mu grad v)`. Its pair forces, and the force fields calibrated to them,
   pass a surface the traction of `mu grad v` instead of `mu (grad v + grad v^T)`. The flow

@@ -23,7 +23,11 @@ fluid:
   model: sph
   # Boundary of the cell: the paper's force fields (default), or dummy particles with
   #   solid_model: dummy
-  # (docs/sph.md; the two side by side in docs/validation.md).
+  # (docs/sph.md; the two side by side in docs/validation.md). The most accurate set
+  # in docs/validation.md (variant sph-dwc-tv) adds to it
+  #   wall_model: dummy
+  #   midpoint_torque: true
+  #   p_transport: 4000.0
   # Resolution knob: particles per channel width = b / dx = 50e-6 / dx.
   # 5.0e-7 -> 100 per width (the paper's resolution); 1.0e-6 -> 50; 2.0e-6 -> 25.
   dx: 5.0e-7            # m

@@ -49,3 +49,17 @@ def test_case2_fixed_cell_at_25_per_width(tmp_path):
     assert abs(e["fx"]) < 0.25, e
     assert abs(e["fy"]) < 0.25, e
     assert abs(e["m"]) < 0.55, e
+
+
+BEST = {"solid_model": "dummy", "wall_model": "dummy", "traction_correction": True,
+        "midpoint_torque": True, "p_transport": 4000.0}
+
+
+def test_case2_fixed_cell_at_25_per_width_best_variant(tmp_path):
+    """The most accurate set (docs/validation.md, sph-dwc-tv). Seen at 25 per width: fx -8.7 %,
+    fy -20 %, m -15 % (at 50: -2.3, -3.4, -3.5 %). With the viscous reactions at the dummies
+    (sph-dw-tv4k, no midpoint torque) the torque at 25 per width is -43 %."""
+    e = _run(tmp_path, 2, 25, BEST)
+    assert abs(e["fx"]) < 0.14, e
+    assert abs(e["fy"]) < 0.30, e
+    assert abs(e["m"]) < 0.22, e
