@@ -186,10 +186,16 @@ def _extrapolate(xd, ud, ad, active, pd, rhod, vvd, x, v, rho, pr2, h, gx, gy, r
 
 
 @njit(cache=True, inline="always")
-def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
-    """Distance (m) of the point (qx, qy) to the nearest segment sa[k]-sb[k] (node positions
-    sx (n, 2)) for k in [s0, s1); periodic in x with length lx when ``px``."""
+def _nearest_on_body(qx, qy, sx, sa, sb, s0, s1, lx, px):
+    """The nearest point of the segments sa[k]-sb[k] (node positions sx (n, 2)), k in
+    [s0, s1), to (qx, qy); periodic in x with length lx when ``px``. Returns the squared
+    distance (m^2), the segment k, its parameter t in [0, 1] and the vector from the nearest
+    point to (qx, qy) (m)."""
     best = np.inf
+    bk = s0
+    bt = 0.0
+    bdx = 0.0
+    bdy = 0.0
     for k in range(s0, s1):
         ax = sx[sa[k], 0]
         ay = sx[sa[k], 1]
@@ -205,10 +211,21 @@ def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
             t = min(max((wx * ex + wy * ey) / l2, 0.0), 1.0)
         dxs = wx - t * ex
         dys = wy - t * ey
-        dd = math.sqrt(dxs * dxs + dys * dys)
+        dd = dxs * dxs + dys * dys
         if dd < best:
             best = dd
-    return best
+            bk = k
+            bt = t
+            bdx = dxs
+            bdy = dys
+    return best, bk, bt, bdx, bdy
+
+
+@njit(cache=True, inline="always")
+def _body_distance(qx, qy, sx, sa, sb, s0, s1, lx, px):
+    """Distance (m) of the point (qx, qy) to the nearest of the segments (see
+    :func:`_nearest_on_body`)."""
+    return math.sqrt(_nearest_on_body(qx, qy, sx, sa, sb, s0, s1, lx, px)[0])
 
 
 @njit(cache=True, parallel=True)
@@ -231,33 +248,8 @@ def _mirror_velocity(xd, active, vvd, ws, x, v, rho, m, h, sx, sv, sa, sb, seg_s
         qx = xd[0, d]
         qy = xd[1, d]
         b = body_of[d]
-        best = np.inf
-        bk = seg_start[b]
-        bt = 0.0
-        bdx = 0.0
-        bdy = 0.0
-        for k in range(seg_start[b], seg_start[b + 1]):
-            ax = sx[sa[k], 0]
-            ay = sx[sa[k], 1]
-            ex = sx[sb[k], 0] - ax
-            ey = sx[sb[k], 1] - ay
-            wx = qx - ax
-            if px:
-                wx -= lx * math.floor(wx / lx + 0.5 - (ex * 0.5) / lx)
-            wy = qy - ay
-            l2 = ex * ex + ey * ey
-            t = 0.0
-            if l2 > 0.0:
-                t = min(max((wx * ex + wy * ey) / l2, 0.0), 1.0)
-            dxs = wx - t * ex
-            dys = wy - t * ey
-            dd = dxs * dxs + dys * dys
-            if dd < best:
-                best = dd
-                bk = k
-                bt = t
-                bdx = dxs
-                bdy = dys
+        _, bk, bt, bdx, bdy = _nearest_on_body(qx, qy, sx, sa, sb, seg_start[b],
+                                               seg_start[b + 1], lx, px)
         ws[0, d] = bt
         ws[1, d] = bk
         # mirror point: x_m = x_d - 2 (x_d - x_s)
