@@ -679,12 +679,18 @@ its own results folder; `--merge` gathers them into results/validation):
     $PY $V --variants sph-dwc-tv --cases 1 2 --ppw 25 50 --results results/validation_ct
     $PY $V --variants sph-dwc-tv --cases 1 2 --ppw 100 --end 3e-3 --results results/validation_ctL
     $PY $V --variants sph-dwc-tv --cases 3 --ppw 50 --results results/validation_ct3
+    $PY $V --variants sph-dwrc-tv --cases 1 2 --ppw 50 --results results/validation_rc
+    $PY $V --variants sph-dwrc-tv --cases 1 2 --ppw 100 --end 2.5e-3 --results results/rcL
     $PY benchmarks/lbm_validation.py --cells 25 50 100 200 --case3 50 100
     $PY $V --adopt results/lbm_validation lbm
     $PY $V --merge results/validation_dw   # and so on for each folder
 
-(SPH at 100 per width: 20-25 min per case on one core; the whole set about 3 hours on
-this 2-core machine. Run at most two at once, with `NUMBA_NUM_THREADS=1`.)
+(SPH at 100 per width: 20-28 min per case on one core; the whole set about 5 hours on
+this 2-core machine. Run at most two at once, with `NUMBA_NUM_THREADS=1`.) The script alone,
+`$PY $V`, runs the paper's model (`sph-ff`), the most accurate SPH set (`sph-dwrc-tv`) and
+the lattice Boltzmann worker for cases 1-4 at 25, 50 and 100 per width, each to the case's
+end time (2 ms for cases 1-2; the `sph-dwrc-tv` runs at 100 per width recorded here went
+to 2.5 ms).
 Every number below comes from a coupled run (`mbs-server run` with its local worker) of
 `cases/paper_case{{1,2,3,4}}_*.yaml` (or `cases/lbm_case*.yaml`) at the resolution given
 (particles or cells per channel width, `fluid.dx = 50e-6 / ppw`); the reference is the
@@ -709,6 +715,7 @@ Fluid variants (docs/sph.md for each model):
 * `sph-dw-tv4k`: `sph-dw` with the transport velocity (`p_transport: 4000`, Adami, Hu &
   Adams 2013) instead of a background pressure;
 * `sph-dwc-tv`: `sph-dw` with both, the midpoint torque and the transport velocity;
+  `sph-dwrc-tv`: the same with the mirror-point no-slip rule on the cell;
 * `lbm`: the immersed-boundary lattice Boltzmann worker (docs/lbm.md); `lbm-elastic`: case
   4 without the cell's material damping.
 
@@ -750,7 +757,18 @@ What the runs show:
 MD_ANALYSIS = """
 ## What limits the SPH numbers, and what changed
 
-* **Latest (`sph-dwc-tv`): two causes found and removed.** Dummy cell and walls, the
+* **All six targets met at 100 per width: `sph-dwrc-tv`.** Dummy cell and walls, the
+  mirror-point no-slip rule on the cell, the viscous reactions at the pair midpoints and the
+  transport velocity (`p_transport: 4000`). From 25 to 50 to 100 per width (100 per width
+  to 2.5 ms, averages over 1.25-2.5 ms; 25 and 50 to 2 ms):
+  - case 1: fx -17.8, -0.7, -0.1 %; fy -53, -2.5, -2.0 %; m -11.1, +1.5, -0.0 %;
+  - case 2: fx -7.9, -2.0, +0.2 %; fy -18.0, -2.8, +0.8 %; m -12.6, -5.0, +1.0 %.
+
+  Every error shrinks with resolution, and at 100 per width every one is within its target
+  (3 % for fx and m, 5 % for fy), with standard errors of the time averages of 0.03-0.11 %.
+  Both flow rates are 1.3 % above the reference's. The paper's
+  own MBD-SPH missed case 1's lift by 29 %. How each piece got there follows.
+* **`sph-dwc-tv`: two causes found and removed.** Dummy cell and walls, the
   cell's viscous reactions at the pair midpoints and the transport velocity. From 25 to 50
   to 100 per width (100 per width to 3 ms, averages over 1.5-3 ms):
   - case 1: fx -15.0, +0.2, +0.9 %; fy -68, -11.9, -5.0 %; m -24.1, -1.7, -0.3 %;
@@ -862,7 +880,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50, 100])
     ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3, 4], choices=[1, 2, 3, 4])
-    ap.add_argument("--variants", nargs="+", default=["sph-ff", "sph-dummy", "lbm"],
+    ap.add_argument("--variants", nargs="+", default=["sph-ff", "sph-dwrc-tv", "lbm"],
                     choices=list(VARIANTS))
     ap.add_argument("--end", type=float, default=None, help="end time (s) instead of the case's")
     ap.add_argument("--results", default=str(ROOT / "results" / "validation"))

@@ -22,8 +22,9 @@ fluid:
   # Boundary of the cell: the paper's force fields (default), or dummy particles with
   #   solid_model: dummy
   # (docs/sph.md; the two side by side in docs/validation.md). The most accurate set
-  # in docs/validation.md (variant sph-dwc-tv) adds to it
+  # in docs/validation.md (variant sph-dwrc-tv) adds to it
   #   wall_model: dummy
+  #   no_slip: mirror
   #   midpoint_torque: true
   #   p_transport: 4000.0
   # Resolution knob: particles per channel width = b / dx = 50e-6 / dx.
