@@ -767,7 +767,10 @@ MD_ANALYSIS = """
   Every error shrinks with resolution, and at 100 per width every one is within its target
   (3 % for fx and m, 5 % for fy), with standard errors of the time averages of 0.03-0.11 %.
   Both flow rates are 1.3 % above the reference's. The paper's
-  own MBD-SPH missed case 1's lift by 29 %. How each piece got there follows.
+  own MBD-SPH missed case 1's lift by 29 %. Case 3 with it at 50 per width stays within
+  2.63 % of b of the IB-LB trajectory (target 3 %) and ends 0.65 um below it; the free cell
+  turns at -17,085 rad/s, 3.5 % slower than in the IB-LB fluid (`sph-dwc-tv`, without the
+  mirror rule: -17,720). How each piece got there follows.
 * **`sph-dwc-tv`: two causes found and removed.** Dummy cell and walls, the
   cell's viscous reactions at the pair midpoints and the transport velocity. From 25 to 50
   to 100 per width (100 per width to 3 ms, averages over 1.5-3 ms):
