@@ -2,7 +2,11 @@
 the table of docs/sph.md ("The traction the Morris term does not pass on").
 
     .venv/bin/python benchmarks/taylor_couette.py
+    .venv/bin/python benchmarks/taylor_couette.py --midpoint
 
+``--midpoint``: dummy-particle cylinder with the traction correction, the viscous reactions
+at the dummies against at the pair midpoints (``midpoint_torque``; docs/sph.md, "Where the
+viscous reaction acts").
 R1 = 4 um turning at 62800 rad/s, R2 = 12 um (a force-field wall); torque over the exact
 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2), averaged over 1-4e-4 s.
 """
@@ -18,7 +22,18 @@ from protocol.errors import SolverFailure  # noqa: E402
 from sph_client.validation import run_taylor_couette  # noqa: E402
 
 
+def midpoint() -> int:
+    print("| R1 / dx | at the dummies | at the pair midpoints |")
+    print("|---|---|---|")
+    for dx in (1e-6, 5e-7):
+        r = [run_taylor_couette("dummy", dx, midpoint_torque=mt) for mt in (False, True)]
+        print(f"| {4e-6 / dx:.0f} | {r[0]:.3f} | {r[1]:.3f} |", flush=True)
+    return 0
+
+
 def main() -> int:
+    if "--midpoint" in sys.argv[1:]:
+        return midpoint()
     print("| inner cylinder | R1 / dx | without correction | with correction |")
     print("|---|---|---|---|")
     for model, label in (("force_field", "force fields (the paper's)"),
