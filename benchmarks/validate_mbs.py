@@ -5,9 +5,10 @@
 1. Rigid pendulum (bar pinned at one end, released horizontally) against a tight-tolerance
    ODE solution in the joint angle (scipy solve_ivp, rtol = atol = 1e-12): error at t = 1 s
    for three step sizes, observed order, largest pin violation.
-2. Energy with rho_inf = 1 over 100 periods: the drift (energy after 100 periods minus the
-   initial energy, relative to m g L / 2) for a sequence of step sizes, with the stabilized
-   index-2 formulation (the index-3 trapezoidal rule is unstable in the multipliers).
+2. Energy with rho_inf = 1 over 100 periods, stabilized index-2 formulation (the index-3
+   trapezoidal rule is unstable in the multipliers): the drift at the same phase every period
+   (turning points), the energy at t = 100 T and the largest in-period oscillation, relative to
+   m g L / 2, for a sequence of step sizes.
 """
 
 from __future__ import annotations
@@ -20,10 +21,17 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.special as ss
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_mbs_model import G, J, L, M, _energy, pendulum, pendulum_reference  # noqa: E402
+from test_mbs_model import (  # noqa: E402
+    G,
+    L,
+    M,
+    _energy,
+    _period,
+    pendulum,
+    pendulum_reference,
+)
 
 from mbs_server.integrator import ConvergenceError, GeneralizedAlpha  # noqa: E402
 
@@ -48,34 +56,36 @@ def convergence(formulation: str) -> list[str]:
 
 
 def energy() -> list[str]:
-    JO = J + M * (L / 2) ** 2
     th0 = np.pi / 2
-    Tp = 4 / np.sqrt(M * G * L / 2 / JO) * ss.ellipk(np.sin(th0 / 2) ** 2)
-    rows, prev = [], None
-    for n_per in (100, 200, 400, 800, 1600):
-        s = pendulum(th0)
-        it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index2-stabilized")
-        E0 = _energy(it.initialize())
+    Tp = _period(th0)
+    rows = []
+    for n_per in (50, 100, 200, 400):
+        it = GeneralizedAlpha(pendulum(th0), rho_inf=1.0, formulation="index2-stabilized")
+        st = it.initialize()
+        E0 = _energy(st)
         t0 = time.perf_counter()
-        dev = 0.0
-        for k in range(100 * n_per):
+        prev, osc, Et = st, 0.0, []
+        for _ in range(100 * n_per):
             st = it.step(Tp / n_per)
-            if (k + 1) % n_per == 0:
-                dev = max(dev, abs(_energy(st) - E0))
-        drift = (_energy(st) - E0) / (M * G * L / 2)
-        order = "" if prev is None else f"{np.log2(abs(prev / drift)):.2f}"
-        rows.append(f"| T/{n_per} | {drift:+.3e} | {dev / (M * G * L / 2):.3e} | {order} | "
-                    f"{(time.perf_counter() - t0) / (100 * n_per) * 1e6:.0f} |")
-        prev = drift
-    s = pendulum(th0)
-    it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index3")
+            osc = max(osc, abs(_energy(st) - E0))
+            if prev.v[2] > 0 >= st.v[2] and st.q[2] > 0:  # turning point, release side
+                f = prev.v[2] / (prev.v[2] - st.v[2])
+                Et.append((1 - f) * _energy(prev) + f * _energy(st))
+            prev = st
+        us = (time.perf_counter() - t0) / (100 * n_per) * 1e6
+        ref = M * G * L / 2
+        drift = (Et[-1] - E0) / ref
+        worst = float(np.max(np.abs(np.array(Et) - E0))) / ref
+        rows.append(f"| T/{n_per} | {len(Et)} | {drift:+.2e} | {worst:.2e} | "
+                    f"{(_energy(st) - E0) / ref:+.2e} | {osc / ref:.2e} | {us:.0f} |")
+    it = GeneralizedAlpha(pendulum(th0), rho_inf=1.0, formulation="index3")
     it.initialize()
     try:
         for _ in range(100 * 100):
             it.step(Tp / 100)
-        rows.append("| index 3, T/100 | stable | | | |")
+        rows.append("| index 3, T/100 | stable | | | | | |")
     except ConvergenceError as exc:
-        rows.append(f"| index 3, T/100 | diverged: {str(exc).split(':')[0]} | | | |")
+        rows.append(f"| index 3, T/100 | diverged: {str(exc).split(':')[0]} | | | | | |")
     return rows
 
 
@@ -95,11 +105,25 @@ def main() -> None:
     ]
     lines += convergence("index3") + convergence("index2-stabilized")
     lines += ["", "## Energy with rho_inf = 1 over 100 periods", "",
-              "Drift: energy after 100 periods minus the initial energy, relative to m g L/2; "
-              "max deviation: largest difference at the ends of the 100 periods. Stabilized "
-              "index-2 formulation; the last row is the index-3 scheme, whose multipliers "
-              "oscillate with growing amplitude at rho_inf = 1 (Cardona & Géradin 1989).", "",
-              "| h | drift | max deviation | order | us/step |", "|---|---|---|---|---|"]
+              "The same pendulum, stabilized index-2 formulation, 100 periods T of the exact "
+              "solution. Energies relative to m g L/2. The trapezoidal rule's energy "
+              "oscillates within each period and its period is slightly off, so the energy "
+              "at t = 100 T depends on where in its swing the numerical pendulum is then. "
+              "The drift is therefore read at the same phase every period: at the turning "
+              "points on the release side (omega changes sign from + to -, energy "
+              "interpolated linearly between the two steps around it).", "",
+              "- turning points: how many there were in 100 T;",
+              "- drift: energy at the last turning point minus the initial energy;",
+              "- worst drift: largest such difference over all turning points;",
+              "- at t = 100 T: energy at the end minus the initial energy (drift plus the "
+              "oscillation at that phase);",
+              "- oscillation: largest difference at any step (bounded, O(h^2)).", "",
+              "The last row is the index-3 scheme, whose multipliers oscillate with growing "
+              "amplitude at rho_inf = 1 (Cardona & Géradin 1989). Before the symmetric "
+              "correction (mbs_server/integrator.py docstring) the stabilized formulation "
+              "lost 2.8e-3 over the 100 periods at T/100, steadily, third order in h.", "",
+              "| h | turning points | drift | worst drift | at t = 100 T | oscillation | "
+              "us/step |", "|---|---|---|---|---|---|---|"]
     lines += energy()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -23,6 +23,17 @@ time integrators for constrained flexible systems", ECCOMAS/IMSD). The pure inde
 rho_inf = 1 (the trapezoidal rule) is unstable in the multipliers (Cardona & Géradin 1989); the
 stabilized formulation is stable there too.
 
+The correction here points along the mean of the constraint gradients at both ends of the step,
+q_{n+1} += (C_q(q_n) + C_q(q_{n+1}))^T nu / 2, rather than along C_q(q_{n+1}) alone. At
+rho_inf = 1 (alpha_m = alpha_f, so a = q'') the step is then symmetric: the step with -h from
+the new state returns the old one. A correction along C_q(q_{n+1}) alone is not, and it drains
+energy steadily, by a relative 2.8e-3 over 100 pendulum periods at h = T/100
+(docs/validation-mbs.md). Symmetric (reversible) methods keep the energy error of integrable
+reversible systems bounded, without drift (Hairer 2000, "Symmetric projection methods for
+differential equations on manifolds", BIT 40, 726-734; Hairer, Lubich & Wanner, "Geometric
+Numerical Integration", 2nd ed. 2006, sections V.4.1 and XI). The new state still satisfies
+C = 0 and C_q v + C_t = 0, and the order stays two for any rho_inf (docs/validation-mbs.md).
+
 Newton's method solves for (q''_{n+1}, lambda_{n+1}) with the iteration matrix
 
     [ M + c_q (K + K_c) + c_v D    s C_q^T ] [ dq''   ]     [ R            ]
@@ -137,9 +148,12 @@ class GeneralizedAlpha:
         v_base = st.v + h * (1 - p.gamma) * st.a
         x = st.qdd.copy()
         lam = st.lam.copy()
-        nu = np.zeros(s.n_c)  # position correction q += C_q^T nu (stabilized index 2 only)
+        nu = np.zeros(s.n_c)  # position correction (stabilized index 2 only)
         corr = np.zeros(s.n_q)
         sc = self.scale
+        # the correction's direction is the mean of C_q at both ends of the step, which makes
+        # the step symmetric (time-reversible) at rho_inf = 1: see the module docstring
+        Cq0 = s.constraint_jacobian(st.q, st.t) if self.ggl and s.n_c else None
         dq_small = False  # the last update moved q by round-off only
         for it in range(1, self.max_iter + 1):
             a1 = a_base + ca * x
@@ -172,8 +186,9 @@ class GeneralizedAlpha:
                 blocks = [[S, sc * Cq.T], [sc * Cq, None]]
                 rhs = -np.concatenate([R, sc * C / cq])
             else:
-                blocks = [[S, sc * Cq.T, cq * (Kt @ Cq.T)],
-                          [sc * Cq, None, sc * (Cq @ Cq.T)],
+                Cs = 0.5 * (Cq0 + Cq)
+                blocks = [[S, sc * Cq.T, cq * (Kt @ Cs.T)],
+                          [sc * Cq, None, sc * (Cq @ Cs.T)],
                           [sc * Cq, None, None]]
                 rhs = -np.concatenate([R, sc * C / cq, sc * G / cv])
             try:
@@ -194,7 +209,7 @@ class GeneralizedAlpha:
                 lam += sc * dx[s.n_q:s.n_q + s.n_c]
             if self.ggl and s.n_c:
                 nu += cq * dx[s.n_q + s.n_c:]
-                corr = Cq.T @ nu
+                corr = Cs.T @ nu
             self.newton_iterations += 1
         else:
             raise ConvergenceError(

@@ -93,22 +93,53 @@ def _energy(st):
     return 0.5 * M * (vx**2 + vy**2) + 0.5 * J * om**2 + M * G * y
 
 
-def test_energy_with_rho_one_is_conserved_and_drift_shrinks_with_h3():
+def _period(th0):
     import scipy.special as ss
 
     JO = J + M * (L / 2) ** 2
+    return 4 / np.sqrt(M * G * L / 2 / JO) * ss.ellipk(np.sin(th0 / 2) ** 2)
+
+
+def turning_point_energies(it, h, n_steps):
+    """Energies at the turning points on the release side (omega changes sign from + to -),
+    linearly interpolated between the two steps around each: the same phase of the numerical
+    orbit every period, so their change is the drift without the in-period oscillation."""
+    prev, out = it.state, []
+    for _ in range(n_steps):
+        st = it.step(h)
+        if prev.v[2] > 0 >= st.v[2] and st.q[2] > 0:
+            f = prev.v[2] / (prev.v[2] - st.v[2])
+            out.append((1 - f) * _energy(prev) + f * _energy(st))
+        prev = st
+    return np.array(out)
+
+
+def test_energy_with_rho_one_does_not_drift_over_100_periods():
+    """Issue 4's target: drift <= 1e-6 of m g L / 2 over 100 periods at rho_inf = 1."""
     th0 = np.pi / 2
-    Tp = 4 / np.sqrt(M * G * L / 2 / JO) * ss.ellipk(np.sin(th0 / 2) ** 2)
-    drifts = []
-    for n_per in (100, 200):
-        s = pendulum(th0)
-        it = GeneralizedAlpha(s, rho_inf=1.0, formulation="index2-stabilized")
-        E0 = _energy(it.initialize())
-        for _ in range(10 * n_per):
-            st = it.step(Tp / n_per)
-        drifts.append(abs(_energy(st) - E0) / (M * G * L / 2))
-    assert drifts[0] < 5e-4
-    assert drifts[0] / drifts[1] > 6.0, drifts  # third order in h
+    n_per = 100
+    it = GeneralizedAlpha(pendulum(th0), rho_inf=1.0, formulation="index2-stabilized")
+    E0 = _energy(it.initialize())
+    Et = turning_point_energies(it, _period(th0) / n_per, 100 * n_per)
+    assert len(Et) >= 99
+    drift = np.abs(Et - E0) / (M * G * L / 2)
+    # a correction along C_q(q_{n+1}) alone drained 2.8e-5 per period here (2.8e-3 in all)
+    assert drift.max() <= 1e-6, drift.max()
+
+
+def test_step_is_symmetric_at_rho_one():
+    """At rho_inf = 1 a step with -h from the new state returns the old state."""
+    it = GeneralizedAlpha(pendulum(np.pi / 2), rho_inf=1.0, formulation="index2-stabilized")
+    it.initialize()
+    for _ in range(7):
+        it.step(0.02)
+    old = it.state
+    it.step(0.02)
+    back = it.step(-0.02)
+    assert back.t == pytest.approx(old.t, abs=1e-15)
+    assert np.max(np.abs(back.q - old.q)) < 1e-12
+    assert np.max(np.abs(back.v - old.v)) < 1e-9  # Newton's tolerance on the residual
+    assert np.max(np.abs(back.lam - old.lam)) < 1e-7 * M * G
 
 
 def test_prismatic_joint_slide_under_gravity():
