@@ -234,9 +234,16 @@ def _solve(system, blocks, rhs) -> np.ndarray:
         sizes_r = [next(b.shape[0] for b in row if b is not None) for row in blocks]
         sizes_c = [next(row[j].shape[1] for row in blocks if row[j] is not None)
                    for j in range(len(blocks[0]))]
-        A = np.block([[b if b is not None else np.zeros((r, c))
-                       for b, c in zip(row, sizes_c, strict=True)]
-                      for row, r in zip(blocks, sizes_r, strict=True)])
+        r0, c0 = [0], [0]
+        for n in sizes_r:
+            r0.append(r0[-1] + n)
+        for n in sizes_c:
+            c0.append(c0[-1] + n)
+        A = np.zeros((r0[-1], c0[-1]))
+        for i, row in enumerate(blocks):
+            for j, b in enumerate(row):
+                if b is not None:
+                    A[r0[i]:r0[i + 1], c0[j]:c0[j + 1]] = b
         return np.linalg.solve(A, rhs)
     # minimum degree on A^T + A: 1.6-2.2x faster than the default COLAMD on plane-stress meshes
     # (docs/flexible.md)

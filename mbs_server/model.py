@@ -227,6 +227,8 @@ class Constraint:
     neq: int = 0
     name: str = ""
     row: int = -1  # first global row, set by System.assemble
+    #: the Jacobian does not depend on q or t (and the Hessian is zero): System caches it
+    constant_jacobian: bool = False
 
     def bodies(self) -> list[Body]:
         raise NotImplementedError
@@ -361,6 +363,7 @@ class CoordinateConstraint(Constraint):
     constant f; ``theta = omega t`` or a piston stroke x(t) are others). 1 equation."""
 
     neq = 1
+    constant_jacobian = True
 
     def __init__(self, body: Body, index: int, f: TimeFunction | None = None,
                  name: str = "coordinate"):
@@ -558,6 +561,8 @@ class FluidLoad:
     #: the same linearisation as FORCES blocks (rows, cols, dfdv (K, 2, 2)): small (dense)
     #: systems use it directly, without building a sparse matrix every step
     blocks: tuple | None = None
+    #: D as a dense (2N, 2N) array, made by small (dense) systems when first needed
+    dense: np.ndarray | None = None
 
 
 class System:
@@ -619,6 +624,8 @@ class System:
         self.M = M.toarray() if self.dense else M
         self.Q_gravity = np.concatenate([b.gravity_forces(self.gravity) for b in self.bodies]) \
             if self.bodies else np.zeros(0)
+        self._cq_const = None  # C_q, once known to be constant
+        self._fcache = None  # dense fluid load at the last (q, v): see _fluid_dense
         self.assembled = True
 
     def q0(self) -> np.ndarray:
@@ -638,6 +645,18 @@ class System:
         return out
 
     def constraint_jacobian(self, q, t) -> sp.csr_matrix:
+        """C_q (dense or CSR, as the system is). Do not modify it: when every constraint has
+        a constant Jacobian the same (read-only) matrix is returned every time."""
+        if self._cq_const is not None:
+            return self._cq_const
+        Cq = self._constraint_jacobian(q, t)
+        if self.constraints and all(c.constant_jacobian for c in self.constraints):
+            if self.dense:
+                Cq.flags.writeable = False
+            self._cq_const = Cq
+        return Cq
+
+    def _constraint_jacobian(self, q, t):
         rows, cols, vals = [], [], []
         for c in self.constraints:
             bodies = c.bodies()
@@ -757,9 +776,39 @@ class System:
             vals.append(J.ravel())
         return self._mat(rows, cols, vals, (2 * self.n_nodes, self.n_q))
 
+    def _fluid_dense(self, q, v):
+        """Small (dense) systems: the node Jacobian Jn (2N, n_q), the node velocities and
+        forces (N, 2) and the dense linearisation D_f (2N, 2N) or None, at (q, v). Kept for
+        the last point, since the forces and their tangents are asked for at the same one."""
+        fl = self.fluid
+        c = self._fcache
+        if c is not None and c[0] is fl and np.array_equal(c[1], q) and np.array_equal(c[2], v):
+            return c[3]
+        if fl.dense is None and (fl.blocks is not None or fl.D is not None):
+            n2 = 2 * self.n_nodes
+            if fl.blocks is not None:
+                r, cl, B = (np.asarray(a) for a in fl.blocks)
+                a = np.arange(2)
+                idx = ((2 * r[:, None, None] + a[None, :, None]) * n2
+                       + 2 * cl[:, None, None] + a[None, None, :])
+                fl.dense = np.bincount(idx.ravel(), weights=np.asarray(B, float).ravel(),
+                                       minlength=n2 * n2).reshape(n2, n2)
+            else:
+                fl.dense = fl.D.toarray()
+        Jn = self._node_jacobians(q).reshape(2 * self.n_nodes, self.n_q)
+        vn = (Jn @ v).reshape(-1, 2)  # the node velocities: no body moves its nodes in time
+        f = fl.f0
+        if fl.dense is not None:
+            f = f + (fl.dense @ (vn - fl.v_ref).reshape(-1)).reshape(-1, 2)
+        out = (Jn, vn, f, fl.dense)
+        self._fcache = (fl, q.copy(), v.copy(), out)
+        return out
+
     def nodal_forces(self, q, v) -> np.ndarray:
         """Current fluid nodal forces (N, 2), with the linearisation applied."""
         fl = self.fluid
+        if self.dense:
+            return self._fluid_dense(q, v)[2].copy()
         if fl.blocks is not None:
             rows, cols, B = fl.blocks
             dv = self.surface_velocities(q, v) - fl.v_ref
@@ -783,6 +832,9 @@ class System:
 
     def fluid_generalized(self, q, v) -> np.ndarray:
         """Q_fsi = sum_i J_i^T f_i (virtual work of the nodal forces)."""
+        if self.dense:
+            Jn, _, f, _ = self._fluid_dense(q, v)
+            return Jn.T @ f.reshape(-1)
         f = self.nodal_forces(q, v)
         Q = np.zeros(self.n_q)
         for s in self.surfaces:
@@ -798,6 +850,8 @@ class System:
     def fluid_tangents(self, q, v):
         """K = -dQ_fsi/dq (geometric part, plus the linearisation's dv_nodes/dq part) and
         D = -dQ_fsi/dv = -J^T D_f J (the fluid's added damping)."""
+        if self.dense:
+            return self._fluid_tangents_dense(q, v)
         f = self.nodal_forces(q, v)
         rows, cols, vals = [], [], []
         for s in self.surfaces:
@@ -838,6 +892,19 @@ class System:
         Jvq = self._mat(rows, cols, vals, (2 * self.n_nodes, self.n_q))
         K = K - J.T @ (fl.D @ Jvq)
         return (K, D) if self.dense else (K.tocsr(), D.tocsr())
+
+    def _fluid_tangents_dense(self, q, v):
+        Jn, _, f, Df = self._fluid_dense(q, v)
+        K = np.zeros((self.n_q, self.n_q))
+        for s in self.surfaces:
+            sl = self._sl(s.body)
+            K[sl, sl] -= s.body.point_hessian(q[sl], s.points,
+                                              f[s.node_offset:s.node_offset + s.n_nodes])
+        if Df is None:
+            return K, np.zeros((self.n_q, self.n_q))
+        JtD = Jn.T @ Df
+        Jvn = self._node_jacobians(q, v).reshape(2 * self.n_nodes, self.n_q)
+        return K - JtD @ Jvn, -(JtD @ Jn)
 
     def _mat(self, rows, cols, vals, shape):
         """Assemble triplet blocks (duplicates summed): dense or CSR, as the system is."""

@@ -61,6 +61,8 @@ class SPHWorker(WorkerHandler):
         self.Xref = self.Vref = None
         self.writer = None  # SnapshotWriter
         self.t_fluid = 0.0
+        self._trc_lin = None  # the traction correction's dfdv blocks (constant)
+        self._merge = None  # (keys, unique keys, inverse) of the last dfdv merge
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
@@ -181,7 +183,9 @@ class SPHWorker(WorkerHandler):
             parts.append(surf.linearization())
         trc = self.model.traction
         if trc is not None:  # sub-step k sees V0 + (k/n) (V1 - V0): mean weight (n + 1) / 2n
-            r, c, b = trc.linearization()
+            if self._trc_lin is None:
+                self._trc_lin = trc.linearization()
+            r, c, b = self._trc_lin
             parts.append((r, c, b * (self.n_sub + 1) / (2.0 * self.n_sub)))
         if dsol is not None:
             blk = (dsol / self.n_sub).reshape(nn, 2, nn, 2).transpose(0, 2, 1, 3)
@@ -195,10 +199,16 @@ class SPHWorker(WorkerHandler):
         blocks = np.concatenate([p[2] for p in parts])
         if len(parts) > 1:  # one block per node pair
             key = rows * nn + cols
-            uk, inv = np.unique(key, return_inverse=True)
-            acc = np.zeros((len(uk), 2, 2))
-            np.add.at(acc, inv, blocks)
-            rows, cols, blocks = uk // nn, uk % nn, acc
+            mg = self._merge  # the pattern rarely changes: merge it once
+            if mg is None or mg[0].shape != key.shape or not np.array_equal(mg[0], key):
+                uk, inv = np.unique(key, return_inverse=True)
+                self._merge = mg = (key, uk, inv)
+            _, uk, inv = mg
+            b4 = blocks.reshape(-1, 4)
+            acc = np.empty((len(uk), 4))
+            for j in range(4):
+                acc[:, j] = np.bincount(inv, weights=b4[:, j], minlength=len(uk))
+            rows, cols, blocks = uk // nn, uk % nn, acc.reshape(-1, 2, 2)
         return {"dfdv_rows": rows.astype(np.int32), "dfdv_cols": cols.astype(np.int32),
                 "dfdv": np.ascontiguousarray(blocks)}
 

@@ -9,14 +9,18 @@ from scipy.integrate import solve_ivp
 from mbs_server.integrator import AlphaParameters, ConvergenceError, GeneralizedAlpha
 from mbs_server.model import (
     CoordinateConstraint,
+    FluidLoad,
     Load,
     Marker,
     PointConstraint,
     PrismaticJoint,
     RigidBody2D,
     SpringDamper,
+    Surface,
     System,
     TimeFunction,
+    _blocks_matrix,
+    circle_points,
 )
 
 G, L, M = 9.81, 1.0, 1.0
@@ -204,3 +208,47 @@ def test_dense_and_sparse_linear_algebra_agree():
             st = it.step(0.01)
         out.append(np.concatenate([st.q, st.v, st.lam]))
     np.testing.assert_allclose(out[0], out[1], rtol=1e-10, atol=1e-13)
+
+
+@pytest.mark.parametrize("as_blocks", [True, False])
+def test_fluid_load_dense_path_matches_sparse_and_finite_differences(as_blocks):
+    """Small systems evaluate the linearised fluid load with dense matrices: the same Q, K, D
+    as the sparse path, and K, D equal to -dQ/dq, -dQ/dv by central differences."""
+    rng = np.random.default_rng(3)
+    n = 12
+    systems = []
+    for _ in range(2):
+        s = System()
+        b = s.add(RigidBody2D("disc", 2.0, 0.3, q0=(0.1, -0.2, 0.4)))
+        s.add(RigidBody2D("other", 1.0, 0.1, q0=(1.0, 0.0, 0.0)))
+        s.add(Surface("disc", b, circle_points(0.5, n)))
+        s.assemble()
+        systems.append(s)
+    f0 = rng.normal(size=(n, 2))
+    rows = rng.integers(0, n, 30).astype(np.int32)
+    cols = rng.integers(0, n, 30).astype(np.int32)
+    blk = rng.normal(size=(30, 2, 2))
+    vref = rng.normal(size=(n, 2))
+    q = np.array([0.1, -0.2, 0.4, 1.0, 0.0, 0.0]) + rng.normal(size=6) * 0.1
+    v = rng.normal(size=6)
+    dense, sparse = systems
+    sparse.dense = False
+    out = []
+    for s in systems:
+        D = None if as_blocks else _blocks_matrix(rows, cols, blk, n)
+        s.fluid = FluidLoad(f0, D=D, v_ref=vref, blocks=(rows, cols, blk) if as_blocks else None)
+        K, Dm = s.fluid_tangents(q, v)
+        out.append((s.fluid_generalized(q, v), np.asarray(K.todense() if hasattr(K, "todense")
+                                                           else K),
+                    np.asarray(Dm.todense() if hasattr(Dm, "todense") else Dm)))
+    for a, b in zip(out[0], out[1], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    Q, K, Dm = out[0]
+    eps = 1e-6
+    for j in range(6):
+        e = np.zeros(6)
+        e[j] = eps
+        dq = (dense.fluid_generalized(q + e, v) - dense.fluid_generalized(q - e, v)) / (2 * eps)
+        dv = (dense.fluid_generalized(q, v + e) - dense.fluid_generalized(q, v - e)) / (2 * eps)
+        np.testing.assert_allclose(K[:, j], -dq, rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(Dm[:, j], -dv, rtol=1e-6, atol=1e-8)
