@@ -1,14 +1,18 @@
 """Coupling overhead: a coupled run with a fixed body over the fluid-only run of the same
 particles and steps, same machine, same run (issue 4 target: <= 1.05).
 
-    python benchmarks/coupling_overhead.py [--ppw 100] [--steps 300] [--repeat 2] [--out FILE]
+    python benchmarks/coupling_overhead.py [--ppw 100] [--steps 300] [--repeat 2] [--threads N]
+        [--no-overlap] [--pin] [--out FILE]
 
 The coupled run is ``mbs-server run`` on the demo case (Table 1 case 2, a fixed cell) at
 ``ppw`` particles per channel width; the fluid-only run is ``sph-worker run`` on the same
 fluid map with the cell's 64-node surface as a closed static force-field wall, so both
 compute the same particles, walls and steps. Loop times exclude start-up and compilation:
 the coupled one is the server's step loop (RunSummary.wall_s), the fluid-only one
-run.json's loop_s. Runs alternate, the best of ``repeat`` is kept.
+run.json's loop_s. Runs alternate, the best of ``repeat`` is kept; "all pairs" is the range
+of coupled / fluid-only over every pair of runs (best coupled over worst fluid-only to worst
+over best). ``--pin`` gives each process cores of its own (taskset): the worker and the
+fluid-only run all but the last core, the server the last one.
 """
 
 from __future__ import annotations
@@ -17,7 +21,9 @@ import argparse
 import datetime
 import json
 import math
+import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -55,11 +61,24 @@ def cases(ppw: int, steps: int, tmp: Path, threads: int | None) -> tuple[Path, P
     return coupled, alone
 
 
-def run_coupled(case: Path, tmp: Path, overlap: bool) -> float:
-    worker = (f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp}/w "
-              + ("--overlap" if overlap else "--no-overlap"))
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
-                        str(tmp / "c.h5"), "--worker-cmd", worker], capture_output=True,
+def pinning(pin: bool) -> tuple[list[str], list[str]]:
+    """``taskset`` prefixes for the server and for the worker: with ``pin``, the worker
+    (and the fluid-only run) on every core but the last, the server on the last one."""
+    if not pin:
+        return [], []
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2 or shutil.which("taskset") is None:
+        raise SystemExit("--pin needs at least two cores and taskset (util-linux)")
+    return (["taskset", "-c", str(cpus[-1])],
+            ["taskset", "-c", ",".join(map(str, cpus[:-1]))])
+
+
+def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> float:
+    srv, wrk = pinning(pin)
+    worker = " ".join(wrk + [sys.executable, "-m", "sph_client", "--connect", "{endpoint}",
+                             "--outdir", f"{tmp}/w", "--overlap" if overlap else "--no-overlap"])
+    r = subprocess.run(srv + [sys.executable, "-m", "mbs_server", "run", str(case), "-o",
+                              str(tmp / "c.h5"), "--worker-cmd", worker], capture_output=True,
                        text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
@@ -67,10 +86,10 @@ def run_coupled(case: Path, tmp: Path, overlap: bool) -> float:
     return float(m.group(1))
 
 
-def run_alone(case: Path, tmp: Path) -> tuple[float, int]:
+def run_alone(case: Path, tmp: Path, pin: bool) -> tuple[float, int]:
     out = tmp / "alone"
-    r = subprocess.run([sys.executable, "-m", "sph_client", "run", str(case), "-o", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(pinning(pin)[1] + [sys.executable, "-m", "sph_client", "run", str(case),
+                                          "-o", str(out)], capture_output=True, text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
     s = json.loads((out / "run.json").read_text())
@@ -86,25 +105,34 @@ def main() -> None:
                     help="numba threads of the worker in both runs (default: all)")
     ap.add_argument("--no-overlap", action="store_true",
                     help="the worker runs its fluid part after STEP instead of meanwhile")
+    ap.add_argument("--pin", action="store_true",
+                    help="the worker on all cores but the last, the server on the last one "
+                         "(taskset): each process has cores of its own, as on two machines")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
+    threads = a.threads
+    if a.pin and threads is None:
+        threads = len(os.sched_getaffinity(0)) - 1
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        coupled, alone = cases(a.ppw, a.steps, tmp, a.threads)
+        coupled, alone = cases(a.ppw, a.steps, tmp, threads)
         tc, ta, n = [], [], -1
         for _ in range(a.repeat):
-            tc.append(run_coupled(coupled, tmp, not a.no_overlap))
-            t, n = run_alone(alone, tmp)
+            tc.append(run_coupled(coupled, tmp, not a.no_overlap, a.pin))
+            t, n = run_alone(alone, tmp, a.pin)
             ta.append(t)
     ratio = min(tc) / min(ta)
+    spread = (f"{min(tc) / max(ta):.3f}-{max(tc) / min(ta):.3f}" if a.repeat > 1 else "")
     text = (f"### Coupling overhead ({datetime.date.today()})\n\n"
             f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
             f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
-            + (" --no-overlap" if a.no_overlap else "") + "`\n\n"
-            f"| particles per width | worker threads | overlap | steps | fluid-only loop (s) | "
-            f"coupled loop (s) | coupled / fluid-only |\n|---|---|---|---|---|---|---|\n"
-            f"| {a.ppw} | {a.threads or 'all'} | {'no' if a.no_overlap else 'yes'} | {a.steps} "
-            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} |\n")
+            + (" --no-overlap" if a.no_overlap else "") + (" --pin" if a.pin else "") + "`\n\n"
+            f"| particles per width | worker threads | overlap | pinned | steps | "
+            f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs |\n"
+            f"|---|---|---|---|---|---|---|---|---|\n"
+            f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
+            f"{'yes' if a.pin else 'no'} | {a.steps} "
+            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} |\n")
     print(text)
     if a.out:
         p = Path(a.out)
