@@ -553,7 +553,10 @@ def circle_points(radius: float, n: int) -> np.ndarray:
 @dataclass
 class FluidLoad:
     """Nodal fluid forces held by the system for the current step, with their optional
-    linearisation: f(v_nodes) = f0 + D (v_nodes - v_ref) (D sparse, 2N x 2N)."""
+    linearisation: f(v_nodes) = f0 + D (v_nodes - v_ref) (D sparse, 2N x 2N).
+
+    Treat it as immutable once it is the system's ``fluid``: small systems derive a dense D
+    from it and keep results for the last (q, v); a new load is a new FluidLoad."""
 
     f0: np.ndarray
     D: sp.csr_matrix | None = None

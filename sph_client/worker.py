@@ -69,6 +69,7 @@ class SPHWorker(WorkerHandler):
         from .model import FluidModel
 
         cfg = config.parse(msg["fluid"])
+        self._trc_lin = self._merge = None  # belong to the model made below
         x = np.array(msg["x"], float)
         v = np.array(msg["v"], float)
         seg = np.array(msg["segments"], np.int64).reshape(-1, 2)
