@@ -790,11 +790,8 @@ class System:
         if fl.dense is None and (fl.blocks is not None or fl.D is not None):
             n2 = 2 * self.n_nodes
             if fl.blocks is not None:
-                r, cl, B = (np.asarray(a) for a in fl.blocks)
-                a = np.arange(2)
-                idx = ((2 * r[:, None, None] + a[None, :, None]) * n2
-                       + 2 * cl[:, None, None] + a[None, None, :])
-                fl.dense = np.bincount(idx.ravel(), weights=np.asarray(B, float).ravel(),
+                r, c, vals = _block_entries(*fl.blocks)
+                fl.dense = np.bincount(r * n2 + c, weights=vals,
                                        minlength=n2 * n2).reshape(n2, n2)
             else:
                 fl.dense = fl.D.toarray()
@@ -863,12 +860,6 @@ class System:
             _add_block(rows, cols, vals, s.body.offset, s.body.offset, -H)
         K = self._mat(rows, cols, vals, (self.n_q, self.n_q))
         fl = self.fluid
-        if fl.blocks is not None and self.dense:
-            r, c, B = fl.blocks
-            Jn, Jvn = self._node_jacobians(q), self._node_jacobians(q, v)
-            JtB = np.einsum("kai,kab->kib", Jn[r], B)
-            D = -np.einsum("kib,kbj->ij", JtB, Jn[c])
-            return K + np.einsum("kib,kbj->ij", JtB, Jvn[c]) * -1.0, D
         if fl.blocks is not None and fl.D is None:  # a large system given blocks: sparse
             fl.D = _blocks_matrix(*fl.blocks, self.n_nodes)
         if fl.D is None:
@@ -919,13 +910,20 @@ class System:
         return out
 
 
-def _blocks_matrix(rows, cols, blk, n_nodes: int) -> sp.csr_matrix:
-    """Blocks d f_i / d v_j (K, 2, 2) as a (2N x 2N) sparse matrix (duplicates summed)."""
-    rows, cols, blk = np.asarray(rows), np.asarray(cols), np.asarray(blk)
+def _block_entries(rows, cols, blk) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Blocks d f_i / d v_j (K, 2, 2) as flat (row, column, value) entries of the 2N x 2N
+    matrix (duplicates not yet summed)."""
+    rows, cols, blk = np.asarray(rows), np.asarray(cols), np.asarray(blk, float)
     a = np.arange(2)
     r = np.broadcast_to(2 * rows[:, None, None] + a[None, :, None], blk.shape)
     c = np.broadcast_to(2 * cols[:, None, None] + a[None, None, :], blk.shape)
-    return sp.csr_matrix((blk.ravel(), (r.ravel(), c.ravel())), shape=(2 * n_nodes,) * 2)
+    return r.ravel().astype(np.int64), c.ravel().astype(np.int64), blk.ravel()
+
+
+def _blocks_matrix(rows, cols, blk, n_nodes: int) -> sp.csr_matrix:
+    """Blocks d f_i / d v_j (K, 2, 2) as a (2N x 2N) sparse matrix (duplicates summed)."""
+    r, c, vals = _block_entries(rows, cols, blk)
+    return sp.csr_matrix((vals, (r, c)), shape=(2 * n_nodes,) * 2)
 
 
 def _add_block(rows, cols, vals, r0, c0, blk) -> None:
