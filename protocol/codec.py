@@ -55,10 +55,8 @@ class Msg:
         return self.arrays[key]
 
     def get(self, key: str, default=None):
-        try:
-            return self[key]
-        except KeyError:
-            return default
+        f = self.fields
+        return f[key] if key in f else self.arrays.get(key, default)
 
 
 # --------------------------------------------------------------------------------------------
@@ -67,6 +65,20 @@ class Msg:
 
 
 _WIRE_DTYPES = {np.dtype(d) for d in DTYPES}
+
+# Array layouts ((type, (name, dtype, shape), ...)) that passed every check once, sent and
+# received: a message's array checks depend on its layout alone, and STEP and FORCES keep
+# theirs for a whole session, so the checks run once per layout. Bounded (a peer that keeps
+# changing shapes only empties them).
+_SENT_LAYOUTS: dict = {}
+_RECEIVED_LAYOUTS: dict = {}
+_MAX_LAYOUTS = 256
+
+
+def _remember(cache: dict, key, value) -> None:
+    if len(cache) >= _MAX_LAYOUTS:
+        cache.clear()
+    cache[key] = value
 
 
 def wire_array(a) -> np.ndarray:
@@ -100,14 +112,21 @@ def encode(
     """
     fields = fields if type(fields) is dict else dict(fields or {})
     arrays = {k: wire_array(v) for k, v in arrays.items()} if arrays else {}
-    descs = [{"name": k, "dtype": v.dtype.str, "shape": list(v.shape)}
-             for k, v in arrays.items()]
     if validate:
         spec = message_spec(mtype)
         if spec is None:
             raise ValueError(f"unknown message type {mtype!r}")
         _check_fields(spec, fields, outgoing=True)
-        _check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
+    key = (mtype, *((k, v.dtype, v.shape) for k, v in arrays.items()))
+    known = _SENT_LAYOUTS.get(key)  # (descriptors, checked); the lists are never modified
+    if known is None or (validate and not known[1]):
+        descs = [{"name": k, "dtype": v.dtype.str, "shape": list(v.shape)}
+                 for k, v in arrays.items()]
+        if validate:  # the arrays' checks depend on their layout alone
+            _check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
+        known = (descs, validate)
+        _remember(_SENT_LAYOUTS, key, known)
+    descs = known[0]
     header = {
         "proto": PROTOCOL_NAME,
         "version": list(version),
@@ -152,6 +171,72 @@ def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION
     if not frames:
         raise ProtocolError("empty message", ErrorCode.BAD_FRAME)
     bufs = [_buf(f) for f in frames]
+    msg = _decode_known(bufs, max_message_bytes, expect_major)
+    if msg is not None:
+        return msg
+    return _decode_checked(frames, bufs, max_message_bytes, expect_major)
+
+
+def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg | None:
+    """The message, if it is well formed and its array layout passed :func:`_decode_checked`
+    before; None for anything else (which the full checks then decode or reject, with their
+    error messages). Accepts only what those checks accept: each test here is the same or
+    stricter (``type(x) is int`` where they allow any int but bool)."""
+    b0 = bufs[0]
+    if b0.nbytes > MAX_HEADER_BYTES:
+        return None
+    try:
+        h = msgpack.unpackb(b0, raw=False, strict_map_key=True)
+    except Exception:
+        return None
+    if type(h) is not dict:
+        return None
+    mtype, seq, ver, re = h.get("type"), h.get("seq"), h.get("version"), h.get("re")
+    fields, descs = h.get("fields", {}), h.get("arrays", [])
+    if (h.get("proto") != PROTOCOL_NAME or type(mtype) is not str or type(seq) is not int
+            or seq < 0 or type(ver) is not list or len(ver) != 2 or type(ver[0]) is not int
+            or type(ver[1]) is not int or ver[0] < 0 or ver[1] < 0
+            or (ver[0] != expect_major and mtype not in FROZEN_TYPES)
+            or (re is not None and (type(re) is not int or re < 0))
+            or type(fields) is not dict or type(descs) is not list
+            or len(descs) != len(bufs) - 1):
+        return None
+    key = [mtype]
+    for d in descs:
+        if type(d) is not dict:
+            return None
+        shape = d.get("shape")
+        if type(shape) is not list:
+            return None
+        for n in shape:
+            if type(n) is not int:  # not bool: True == 1 would share 1's layout
+                return None
+        key.append((d.get("name"), d.get("dtype"), tuple(shape)))
+    layout = _RECEIVED_LAYOUTS.get(tuple(key))
+    if layout is None:
+        return None
+    spec, sizes = layout
+    total = b0.nbytes
+    arrays = {}
+    for (name, dtype, shape), size, buf in zip(key[1:], sizes, bufs[1:], strict=True):
+        if buf.nbytes != size:
+            return None
+        total += size
+        arr = (np.frombuffer(buf, dtype=dtype) if size else np.empty(0, dtype=dtype))
+        arr = arr.reshape(shape)
+        arr.flags.writeable = False
+        arrays[name] = arr
+    if total > max_message_bytes:
+        return None
+    try:
+        _check_fields(spec, fields)
+    except ProtocolError:
+        return None
+    return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, h)
+
+
+def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
+                    expect_major: int) -> Msg:
     total = sum(b.nbytes for b in bufs)
     if bufs[0].nbytes > MAX_HEADER_BYTES:
         raise ProtocolError(
@@ -246,6 +331,9 @@ def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION
     except ProtocolError as exc:
         exc.seq = seq
         raise
+    if type(seq) is int and all(type(d) is dict for d in descs):
+        key = (mtype, *((d["name"], d["dtype"], tuple(d["shape"])) for d in descs))
+        _remember(_RECEIVED_LAYOUTS, key, (spec, tuple(v.nbytes for v in arrays.values())))
     return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, header)
 
 
@@ -295,7 +383,16 @@ def _decode_array(d, buf: memoryview, i: int, fail):
 # --------------------------------------------------------------------------------------------
 
 
+_EXACT = {"int": int, "str": str, "bool": bool, "map": dict, "list": list}
+
+
 def _type_ok(f: Field, v) -> bool:
+    tv = type(v)  # the common cases first: a value of exactly the field's type
+    if f.type == "float":
+        if tv is float or tv is int:
+            return math.isfinite(v)
+    elif tv is _EXACT.get(f.type) and f.items is None:
+        return True
     if isinstance(v, bool) and f.type != "bool":
         return False
     if not isinstance(v, FIELD_TYPES[f.type]):

@@ -434,10 +434,16 @@ class ServerSession(_Session):
         self.sock.close()
 
 
+_SMALL = 4096  # entries: below this the direct test costs less than the errstate switch
+
+
 def all_finite(a: np.ndarray) -> bool:
-    """True when no entry is NaN or infinite. One pass of a sum (any NaN or inf makes the sum
-    non-finite), and the exact test only when the sum is not finite (overflow or a bad
-    value): several times faster than ``np.isfinite(a).all()`` on large arrays."""
+    """True when no entry is NaN or infinite. For large arrays one pass of a sum (any NaN or
+    inf makes the sum non-finite), and the exact test only when the sum is not finite
+    (overflow or a bad value): several times faster than ``np.isfinite(a).all()``, which
+    small arrays (most STEP and FORCES messages) take directly."""
+    if a.size < _SMALL:
+        return bool(np.isfinite(a).all())
     with np.errstate(over="ignore", invalid="ignore"):
         if np.isfinite(a.sum()):
             return True

@@ -294,6 +294,15 @@ class Channel:
         start = time.monotonic()
         deadline = None if timeout_s is None else start + timeout_s
         with self._lock:
+            if not self.closed:  # a message that is already here: no poll
+                try:
+                    frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=False)
+                except zmq.Again:
+                    pass
+                else:
+                    frames = self._arrived(frames)
+                    if frames is not None:
+                        return frames
             while True:
                 now = time.monotonic()
                 waits = []
@@ -313,15 +322,9 @@ class Channel:
                     # deliver what the peer sent before it went (its ERROR, say) first
                     raise PeerGone(self._lost)
                 if self.sock in events:
-                    frames = self.sock.recv_multipart(copy=False)
-                    if self.identity is not None:
-                        ident = frames[0].bytes
-                        if ident != self.identity:
-                            self.stranger(ident, frames[1:])
-                            continue
-                        frames = frames[1:]
-                    self.last_recv = time.monotonic()
-                    self.bytes_received += sum(len(f) for f in frames)
+                    frames = self._arrived(self.sock.recv_multipart(copy=False))
+                    if frames is None:
+                        continue
                     return frames
                 now = time.monotonic()
                 if self.heartbeats_enabled:
@@ -335,6 +338,19 @@ class Channel:
                         self.heartbeats_sent += 1
                 if deadline is not None and now >= deadline:
                     return None
+
+    def _arrived(self, frames: list) -> list | None:
+        """The frames of a message from the peer (the routing identity stripped), or None
+        for a message from a stranger (answered and dropped)."""
+        if self.identity is not None:
+            ident = frames[0].bytes
+            if ident != self.identity:
+                self.stranger(ident, frames[1:])
+                return None
+            frames = frames[1:]
+        self.last_recv = time.monotonic()
+        self.bytes_received += sum(len(f) for f in frames)
+        return frames
 
     def recv(self, timeout_s: float | None) -> Msg | None:
         """Receive, decode and sequence-check the next non-heartbeat message (None: timeout).

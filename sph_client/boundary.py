@@ -193,17 +193,18 @@ def segment_integrals(wx, wy, ex, ey, k, rc, rcv, frac, glx, glw):
 @njit(cache=True)
 def _bin_segments(X, seg, reach, ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx, ly,
                   cnt, cstart, eseg, esx, esy, acells):
-    """Enter each segment image into every cell within ``reach`` of it (CSR per cell).
+    """Enter each segment image into every cell within ``reach`` of it.
 
-    Returns (number of entries, number of active cells), or (-entries, 0) when ``eseg`` is
-    too short (the caller grows it and calls again).
+    The result is CSR over the active cells (those with an entry): ``acells[:na]`` the cells
+    in ascending order, ``cstart[q]:cstart[q + 1]`` the entries of ``acells[q]``. The work is
+    O(entries), not O(cells): ``cnt`` (one per cell) must be all zero on entry and is all zero
+    again on return. Returns (number of entries, na), or (-entries, 0) when ``eseg`` is too
+    short (the caller grows it and calls again).
     """
-    nc = nx * ny
     m = seg.shape[0]
     hd = 0.5 * math.sqrt(csx * csx + csy * csy)
     total = 0
-    for c in range(nc):
-        cnt[c] = 0
+    na = 0
     for pas in range(2):
         for s in range(m):
             a = seg[s, 0]
@@ -249,6 +250,9 @@ def _bin_segments(X, seg, reach, ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx,
                                 continue
                             c = cy * nx + cx
                             if pas == 0:
+                                if cnt[c] == 0:
+                                    acells[na] = c
+                                    na += 1
                                 cnt[c] += 1
                             else:
                                 e = cnt[c]
@@ -257,20 +261,20 @@ def _bin_segments(X, seg, reach, ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx,
                                 esy[e] = sy
                                 cnt[c] = e + 1
         if pas == 0:
+            acells[:na].sort()
             total = 0
-            for c in range(nc):
-                cstart[c] = total
+            for q in range(na):
+                c = acells[q]
+                cstart[q] = total
                 total += cnt[c]
-            cstart[nc] = total
+                cnt[c] = cstart[q]  # from here on: the next free entry of cell c
+            cstart[na] = total
             if total > eseg.shape[0]:
+                for q in range(na):
+                    cnt[acells[q]] = 0
                 return -total, 0
-            for c in range(nc):
-                cnt[c] = cstart[c]
-    na = 0
-    for c in range(nc):
-        if cstart[c + 1] > cstart[c]:
-            acells[na] = c
-            na += 1
+    for q in range(na):
+        cnt[acells[q]] = 0
     return total, na
 
 
@@ -299,7 +303,7 @@ def _interact(x, v, X, V, seg, k, t, rc, rcv, frac, glx, glw, start, cstart, ese
                 vyi = v[1, i]
                 sfx = 0.0
                 sfy = 0.0
-                for e in range(cstart[c], cstart[c + 1]):
+                for e in range(cstart[qi], cstart[qi + 1]):
                     s = eseg[e]
                     a = seg[s, 0]
                     b = seg[s, 1]
@@ -428,13 +432,24 @@ class Surfaces:
 
         Four isotropic blocks per segment: (a, a), (a, b), (b, a), (b, b), in N s/m^2.
         """
-        a, b = self.seg[:, 0], self.seg[:, 1]
-        p0, p1, p2 = self.mom
-        rows = np.concatenate([a, a, b, b]).astype(np.int32)
-        cols = np.concatenate([a, b, a, b]).astype(np.int32)
-        scal = -np.concatenate([p0 - 2.0 * p1 + p2, p1 - p2, p1 - p2, p2])
+        rows, cols = self.linearization_pattern()
+        scal = self.linearization_scalars(self.mom)
         blocks = scal[:, None, None] * np.eye(2)[None, :, :]
         return rows, cols, blocks
+
+    def linearization_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns (int32) of :meth:`linearization`'s blocks: fixed by the segments."""
+        a, b = self.seg[:, 0], self.seg[:, 1]
+        return (np.concatenate([a, a, b, b]).astype(np.int32),
+                np.concatenate([a, b, a, b]).astype(np.int32))
+
+    @staticmethod
+    def linearization_scalars(mom) -> np.ndarray:
+        """The blocks of :meth:`linearization` are these scalars times the identity, for the
+        moments ``mom`` (3, segments) (:attr:`mom`, or a mean of them over sub-steps)."""
+        p0, p1, p2 = mom
+        d = p1 - p2
+        return -np.concatenate([p0 - 2.0 * p1 + p2, d, d, p2])
 
 
 # -- defaults and limits ------------------------------------------------------------------------

@@ -784,6 +784,21 @@ def polygon_orientation(X: np.ndarray, poly: np.ndarray) -> float:
     return 1.0 if area >= 0 else -1.0
 
 
+@njit(cache=True)
+def _traction_forces(V, a, b, coef, out):
+    """Add F_ab = coef/2 e_z x (V_b - V_a) to both nodes of every segment a-b (into ``out``,
+    (nodes, 2)): all first nodes, then all second nodes, as ``np.add.at`` twice would."""
+    m = a.shape[0]
+    for pas in range(2):
+        for s in range(m):
+            i = a[s]
+            j = b[s]
+            h = 0.5 * coef[s]
+            k = i if pas == 0 else j
+            out[k, 0] += h * -(V[j, 1] - V[i, 1])
+            out[k, 1] += h * (V[j, 0] - V[i, 0])
+
+
 class TractionCorrection:
     """The part of the viscous traction on closed surfaces that the Morris viscous term misses.
 
@@ -820,12 +835,8 @@ class TractionCorrection:
 
     def forces(self, V) -> np.ndarray:
         """Nodal forces (nodes, 2), N/m, for node velocities V (nodes, 2), m/s."""
-        V = np.asarray(V, float)
-        dv = V[self.b] - V[self.a]
-        F = 0.5 * self.coef[:, None] * np.stack([-dv[:, 1], dv[:, 0]], axis=1)
         out = np.zeros((self.n_nodes, 2))
-        np.add.at(out, self.a, F)
-        np.add.at(out, self.b, F)
+        _traction_forces(np.asarray(V, float), self.a, self.b, self.coef, out)
         return out
 
     def linearization(self):

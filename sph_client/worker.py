@@ -61,15 +61,14 @@ class SPHWorker(WorkerHandler):
         self.Xref = self.Vref = None
         self.writer = None  # SnapshotWriter
         self.t_fluid = 0.0
-        self._trc_lin = None  # the traction correction's dfdv blocks (constant)
-        self._merge = None  # (keys, unique keys, inverse) of the last dfdv merge
+        self._lin = None  # the fixed dfdv pattern (see _fixed_pattern), per model
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
         from .model import FluidModel
 
         cfg = config.parse(msg["fluid"])
-        self._trc_lin = self._merge = None  # belong to the model made below
+        self._lin = None  # belongs to the model made below
         x = np.array(msg["x"], float)
         v = np.array(msg["v"], float)
         seg = np.array(msg["segments"], np.int64).reshape(-1, 2)
@@ -129,34 +128,36 @@ class SPHWorker(WorkerHandler):
         sol = m.solids
         trc = m.traction
         lin = bool(msg.get("linearization"))
-        f = np.zeros((2, len(X1)))
-        mom = np.zeros((3, surf.seg.shape[0])) if surf is not None else None
-        dsol = None
+        n = self.n_sub
+        f = mom = dsol = None  # summed over the sub-steps: f (nodes, 2), surf.mom, dsol
         t_fluid = self.t_fluid
         t0 = time.perf_counter()
-        dts = self.dt / self.n_sub
         try:
-            for k in range(1, self.n_sub + 1):
+            for k in range(1, n + 1):
                 if k > 1:
                     t1 = time.perf_counter()
                     it.first_half()
                     t_fluid += time.perf_counter() - t1
-                w = k / self.n_sub
-                Xk = self.X0 + w * (X1 - self.X0)
-                Vk = self.V0 + w * (V1 - self.V0)
+                if k < n:
+                    w = k / n
+                    Xk = self.X0 + w * (X1 - self.X0)
+                    Vk = self.V0 + w * (V1 - self.V0)
+                else:  # the last sub-step sees the server's state itself
+                    w, Xk, Vk = 1.0, X1, V1
                 if surf is not None:
                     surf.set_state(Xk, Vk)
                 if sol is not None:
-                    sol.set_state(Xk, Vk, dts)
+                    sol.set_state(Xk, Vk, self.dt / n)
                     m.guard.set_state(Xk, Vk)
                 it.second_half()
                 if surf is not None:
-                    f += surf.f
-                    mom += w * surf.mom
+                    f = _accumulate(f, surf.f.T)
+                    if lin:
+                        mom = surf.mom if n == 1 else _accumulate(mom, w * surf.mom)
                 if trc is not None:
-                    f += trc.forces(Vk).T
+                    f = _accumulate(f, trc.forces(Vk))
                 if sol is not None:
-                    f += sol.f + m.guard.f
+                    f = _accumulate(f, (sol.f + m.guard.f).T)
                     if lin:
                         d = sol.node_damping() * w
                         dsol = d if dsol is None else dsol + d
@@ -164,54 +165,85 @@ class SPHWorker(WorkerHandler):
             raise SolverFailure(f"the SPH fluid blew up at step {msg['step']}: {exc}") from None
         t_fsi = time.perf_counter() - t0 - (t_fluid - self.t_fluid)
         self.t_fluid = 0.0
-        f /= self.n_sub
-        self.X0, self.V0 = X1.copy(), V1.copy()
+        if f is None:
+            f = np.zeros((len(X1), 2))
+        elif n > 1:
+            f /= n
+        # message arrays are read-only views that stay valid while referenced: no copies
+        self.X0, self.V0 = X1, V1
         self.step_done = int(msg["step"])
-        out = {"f": np.ascontiguousarray(f.T),
-               "fields": {"wall_fluid_s": t_fluid, "wall_fsi_s": max(t_fsi, 0.0)}}
+        out = {"f": f, "fields": {"wall_fluid_s": t_fluid, "wall_fsi_s": max(t_fsi, 0.0)}}
         if lin:
             out.update(self._linearization(len(X1), mom, dsol))
         return out
 
     def _linearization(self, nn: int, mom, dsol) -> dict:
-        """FORCES dfdv: the force fields' blocks (moments ``mom`` summed over the sub-steps)
-        and the dummy solids' (``dsol``, dense (2 nn, 2 nn), summed), each divided by the
-        number of sub-steps; blocks of the same node pair added."""
-        surf = self.model.surfaces
+        """FORCES dfdv: the force fields' blocks (``mom``, the surface moments summed over the
+        sub-steps), the traction correction's (constant) and the dummy solids' (``dsol``,
+        dense (2 nn, 2 nn), summed), each divided by the number of sub-steps; blocks of the
+        same node pair added. Without dummy solids the pattern is fixed: it is merged once and
+        each step only scatters the force fields' scalars into it."""
+        n = self.n_sub
+        if mom is not None and n > 1:
+            mom = mom / n
+        if dsol is None:
+            if self._lin is None:
+                self._lin = self._fixed_pattern(nn)
+            rows, cols, where, base = self._lin
+            blocks = base.copy()
+            if where is not None:
+                s = np.bincount(where, self.model.surfaces.linearization_scalars(mom),
+                                minlength=len(rows))
+                blocks[:, 0, 0] += s
+                blocks[:, 1, 1] += s
+            return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
         parts = []
+        surf = self.model.surfaces
         if surf is not None:
-            surf.mom[...] = mom / self.n_sub
-            parts.append(surf.linearization())
-        trc = self.model.traction
-        if trc is not None:  # sub-step k sees V0 + (k/n) (V1 - V0): mean weight (n + 1) / 2n
-            if self._trc_lin is None:
-                self._trc_lin = trc.linearization()
-            r, c, b = self._trc_lin
-            parts.append((r, c, b * (self.n_sub + 1) / (2.0 * self.n_sub)))
-        if dsol is not None:
-            blk = (dsol / self.n_sub).reshape(nn, 2, nn, 2).transpose(0, 2, 1, 3)
-            r, c = np.nonzero(np.abs(blk).sum(axis=(2, 3)) > 0)
-            parts.append((r.astype(np.int32), c.astype(np.int32), blk[r, c]))
-        if not parts:
-            return {"dfdv_rows": np.zeros(0, np.int32), "dfdv_cols": np.zeros(0, np.int32),
-                    "dfdv": np.zeros((0, 2, 2))}
-        rows = np.concatenate([p[0] for p in parts]).astype(np.int64)
-        cols = np.concatenate([p[1] for p in parts]).astype(np.int64)
-        blocks = np.concatenate([p[2] for p in parts])
-        if len(parts) > 1:  # one block per node pair
-            key = rows * nn + cols
-            mg = self._merge  # the pattern rarely changes: merge it once
-            if mg is None or mg[0].shape != key.shape or not np.array_equal(mg[0], key):
-                uk, inv = np.unique(key, return_inverse=True)
-                self._merge = mg = (key, uk, inv)
-            _, uk, inv = mg
-            b4 = blocks.reshape(-1, 4)
-            acc = np.empty((len(uk), 4))
+            r, c = surf.linearization_pattern()
+            parts.append((r, c, surf.linearization_scalars(mom)[:, None, None] * np.eye(2)))
+        if self.model.traction is not None:
+            r, c, b = self._traction_blocks()
+            parts.append((r, c, b))
+        blk = (dsol / n).reshape(nn, 2, nn, 2).transpose(0, 2, 1, 3)
+        r, c = np.nonzero(np.abs(blk).sum(axis=(2, 3)) > 0)
+        parts.append((r.astype(np.int32), c.astype(np.int32), blk[r, c]))
+        rows, cols, where = _merge_pattern([p[0] for p in parts], [p[1] for p in parts], nn)
+        blocks = np.zeros((len(rows), 2, 2))
+        for (_, _, b), idx in zip(parts, where, strict=True):
+            b4 = b.reshape(-1, 4)
             for j in range(4):
-                acc[:, j] = np.bincount(inv, weights=b4[:, j], minlength=len(uk))
-            rows, cols, blocks = uk // nn, uk % nn, acc.reshape(-1, 2, 2)
-        return {"dfdv_rows": rows.astype(np.int32), "dfdv_cols": cols.astype(np.int32),
-                "dfdv": np.ascontiguousarray(blocks)}
+                blocks.reshape(-1, 4)[:, j] += np.bincount(idx, b4[:, j], minlength=len(rows))
+        return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
+
+    def _traction_blocks(self):
+        """The traction correction's dfdv blocks, weighted for the sub-steps: sub-step k sees
+        V0 + (k/n) (V1 - V0), so the mean weight is (n + 1) / 2n."""
+        r, c, b = self.model.traction.linearization()
+        return r, c, b * ((self.n_sub + 1) / (2.0 * self.n_sub))
+
+    def _fixed_pattern(self, nn: int):
+        """(rows, cols, where, base) of the FORCES dfdv without dummy solids: the merged
+        pattern, the merged index of each force-field block (None without moving surfaces)
+        and the constant part (the traction correction's blocks), merged."""
+        surf, trc = self.model.surfaces, self.model.traction
+        rs, cs = [], []
+        if surf is not None:
+            r, c = surf.linearization_pattern()
+            rs.append(r)
+            cs.append(c)
+        if trc is not None:
+            rt, ct, bt = self._traction_blocks()
+            rs.append(rt)
+            cs.append(ct)
+        rows, cols, where = _merge_pattern(rs, cs, nn)
+        base = np.zeros((len(rows), 2, 2))
+        if trc is not None:
+            idx = where[-1]
+            for j in range(4):
+                base.reshape(-1, 4)[:, j] = np.bincount(idx, bt.reshape(-1, 4)[:, j],
+                                                        minlength=len(rows))
+        return rows, cols, (where[0] if surf is not None else None), base
 
     # -- outputs ------------------------------------------------------------------------------
     def snapshot(self, msg: Msg):
@@ -263,3 +295,24 @@ class SPHWorker(WorkerHandler):
 
     def close(self) -> None:
         self.model = None
+
+
+def _accumulate(acc, x):
+    """``acc + x``, in place after the first term (a C-contiguous copy of ``x``)."""
+    if acc is None:
+        return np.array(x, order="C")
+    acc += x
+    return acc
+
+
+def _merge_pattern(rows: list, cols: list, nn: int):
+    """Merge block patterns: the unique (row, col) pairs (int32, sorted by row, then column)
+    and, for each input pattern, the index of each of its blocks among them."""
+    if not rows:
+        return np.zeros(0, np.int32), np.zeros(0, np.int32), []
+    key = np.concatenate([np.asarray(r, np.int64) * nn + c for r, c in zip(rows, cols,
+                                                                             strict=True)])
+    uk, inv = np.unique(key, return_inverse=True)
+    bounds = np.cumsum([0] + [len(r) for r in rows])
+    where = [inv[bounds[i]:bounds[i + 1]] for i in range(len(rows))]
+    return (uk // nn).astype(np.int32), (uk % nn).astype(np.int32), where

@@ -171,3 +171,48 @@ def test_encode_validates_outgoing_messages():
         encode("BYE", 0, {})
     with pytest.raises(ValueError, match="unknown message type"):
         encode("NOPE", 0)
+
+
+def test_a_known_layout_still_gets_every_check():
+    """After a layout passed once (its array checks are then skipped), each violation that
+    does not change the layout is still caught, with the same code, field and seq."""
+    x = np.zeros((4, 2))
+    ok = {"step": 1, "t": 1.0, "dt": 1.0}
+    decode(encode("STEP", 0, ok, {"x": x, "v": x}), BIG)  # the layout is now known
+    for fields, field in [({"step": 1, "t": float("inf"), "dt": 1.0}, "t"),
+                          ({"step": True, "t": 1.0, "dt": 1.0}, "step"),
+                          ({"t": 1.0, "dt": 1.0}, "step"),
+                          ({"step": 1, "t": 1.0, "dt": 0.0}, "dt")]:
+        err = _code(encode("STEP", 3, fields, {"x": x, "v": x}, validate=False))
+        assert (err.code, err.field, err.seq) == (ErrorCode.BAD_FIELD if fields.get("step")
+                                                  is not None else ErrorCode.MISSING_FIELD,
+                                                  field, 3)
+    frames = encode("STEP", 5, ok, {"x": x, "v": x})
+    short = [frames[0], frames[1], bytes(frames[2])[:-8]]  # same header, a short frame
+    err = _code(short)
+    assert (err.code, err.field, err.seq) == (ErrorCode.BAD_SHAPE, "v", 5)
+    err = _code(frames, limit=len(frames[0]) + 100)
+    assert (err.code, err.seq) == (ErrorCode.TOO_LARGE, 5)
+    assert _code(frames[:2]).code == ErrorCode.BAD_FRAME  # a frame missing
+    # a shape [True, 2] equals (1, 2) as a tuple: it must not pass as the known [1, 2]
+    one = np.zeros((1, 2))
+    decode(encode("STEP", 0, ok, {"x": one, "v": one}), BIG)
+    h = msgpack.unpackb(encode("STEP", 0, ok, {"x": one, "v": one})[0])
+    h["arrays"][0]["shape"] = [True, 2]
+    err = _code([msgpack.packb(h), one.tobytes(), one.tobytes()])
+    assert (err.code, err.field) == (ErrorCode.BAD_SHAPE, "x")
+    h["arrays"][0]["shape"] = [1, 2]
+    h["version"] = [2, 0]
+    assert _code([msgpack.packb(h), one.tobytes(), one.tobytes()]).code == \
+        ErrorCode.VERSION_MISMATCH
+
+
+def test_encode_checks_a_known_layout_again_after_an_unchecked_one():
+    x = np.zeros((3, 2))
+    encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, {"x": x, "v": x}, validate=False)
+    with pytest.raises(ProtocolError, match="'t' is nan"):
+        encode("STEP", 0, {"step": 1, "t": float("nan"), "dt": 1.0}, {"x": x, "v": x})
+    bad = {"x": x.astype("<f4"), "v": x}
+    encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, bad, validate=False)
+    with pytest.raises(ProtocolError, match="dtype <f4"):
+        encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, bad)

@@ -124,6 +124,28 @@ def test_segments_found_through_cells_equal_all_pairs():
     assert np.allclose(fp, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
 
 
+def test_binning_is_reused_and_regrown_without_stale_entries():
+    """The binning keeps its per-cell counters zero between calls: a surface moved, binned
+    again (once with a too short entry buffer, which makes it grow) gives what a fresh
+    Surfaces gives at the new place."""
+    surf, x, v, cells = _random_setup(seed=4)
+    surf.apply(x, v, cells, np.zeros_like(x))
+    moved = surf.X.T + np.array([0.7, -0.4])
+    surf.set_state(moved, surf.V.T)
+    surf._eseg = np.zeros(1, np.int64)  # too short: the first pass asks for more
+    surf._esx, surf._esy = np.zeros(1), np.zeros(1)
+    fp = np.zeros_like(x)
+    surf.apply(x, v, cells, fp)
+    assert surf._eseg.size > 1
+    assert not surf._cnt.any()
+    fresh = Surfaces(moved, surf.V.T, surf.seg, surf.ff)
+    fp_ref = np.zeros_like(x)
+    fresh.apply(x, v, cells, fp_ref)
+    assert np.abs(fp_ref).sum() > 10.0
+    assert np.array_equal(fp, fp_ref)
+    assert np.array_equal(surf.f, fresh.f)
+
+
 def test_dfdv_is_the_exact_derivative_of_the_nodal_forces():
     surf, x, v, cells = _random_setup(seed=3)
     fp = np.zeros_like(x)

@@ -71,7 +71,9 @@ def test_step_returns_forces_and_exact_linearization(tmp_path):
     f = out["f"]
     assert f.shape == (16, 2) and np.all(np.isfinite(f)) and np.abs(f).max() > 0
     rows, cols, blocks = out["dfdv_rows"], out["dfdv_cols"], out["dfdv"]
-    assert rows.dtype == np.int32 and len(rows) == len(cols) == len(blocks) == 4 * 16
+    # one block per node pair of the closed 16-gon: each node with itself and its neighbours
+    assert rows.dtype == np.int32 and len(rows) == len(cols) == len(blocks) == 3 * 16
+    assert len(set(zip(rows.tolist(), cols.tolist(), strict=True))) == 3 * 16
     assert np.all(blocks[:, 0, 1] == 0) and np.all(blocks[:, 0, 0] == blocks[:, 1, 1])
     assert np.all(blocks[rows == cols, 0, 0] <= 0)  # added damping
     assert out["fields"]["wall_fluid_s"] >= 0 and out["fields"]["wall_fsi_s"] >= 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from protocol.errors import PeerGone, PeerTimeout
-from protocol.roles import negotiate
+from protocol.roles import all_finite, negotiate
 from protocol.schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR
 from protocol.transport import ServerSocket, WorkerSocket, normalize_endpoint
 
@@ -140,3 +140,19 @@ def test_a_signal_inside_a_send_is_deferred_until_the_message_is_numbered():
     assert seen == ["finished the section"]
     with pytest.raises(KeyboardInterrupt):
         defer_or_raise(KeyboardInterrupt())  # outside a section: at once
+
+
+@pytest.mark.parametrize("n", [3, 5000])  # both branches: direct test, and sum first
+@pytest.mark.parametrize("bad", [None, np.nan, np.inf, -np.inf])
+def test_all_finite(n, bad):
+    a = np.linspace(-1.0, 1.0, 2 * n).reshape(n, 2)
+    if bad is not None:
+        a[n // 2, 1] = bad
+    assert all_finite(a) is (bad is None)
+
+
+def test_all_finite_when_the_sum_overflows():
+    a = np.full((5000, 2), 1e308)  # every entry finite, the sum is not
+    assert all_finite(a) is True
+    a[7, 0] = np.nan
+    assert all_finite(a) is False
