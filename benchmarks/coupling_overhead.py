@@ -2,14 +2,16 @@
 particles and steps, same machine, same run (issue 4 target: <= 1.05).
 
     python benchmarks/coupling_overhead.py [--ppw 100] [--steps 300] [--repeat 2] [--threads N]
-        [--no-overlap] [--pin] [--out FILE]
+        [--no-overlap] [--pin] [--substeps K] [--out FILE]
 
 The coupled run is ``mbs-server run`` on the demo case (Table 1 case 2, a fixed cell) at
 ``ppw`` particles per channel width; the fluid-only run is ``sph-worker run`` on the same
 fluid map with the cell's 64-node surface as a closed static force-field wall, so both
 compute the same particles, walls and steps. Loop times exclude start-up and compilation:
 the coupled one is the server's step loop (RunSummary.wall_s), the fluid-only one
-run.json's loop_s. Runs alternate, the best of ``repeat`` is kept; "all pairs" is the range
+run.json's loop_s. ``--substeps K`` couples every K fluid steps (the case's ``time.substeps``;
+the worker sub-cycles), so the coupled run makes steps / K exchanges for the same fluid steps.
+Runs alternate, the best of ``repeat`` is kept; "all pairs" is the range
 of coupled / fluid-only over every pair of runs (best coupled over worst fluid-only to worst
 over best). ``--pin`` gives each process cores of its own (taskset): the worker and the
 fluid-only run all but the last core, the server the last one.
@@ -35,12 +37,14 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cases(ppw: int, steps: int, tmp: Path, threads: int | None) -> tuple[Path, Path]:
+def cases(ppw: int, steps: int, tmp: Path, threads: int | None,
+          substeps: int = 1) -> tuple[Path, Path]:
     c = yaml.safe_load((ROOT / "cases/demo_cell_channel.yaml").read_text())
+    c["time"]["substeps"] = substeps
     c["fluid"]["dx"] = 50e-6 / ppw
     if threads:
         c["fluid"]["threads"] = threads
-    # the coupled run takes 'steps' worker steps; READY's dt is the stable step
+    # the coupled run takes 'steps' fluid steps; READY's dt is 'substeps' stable steps
     from sph_client import config
     from sph_client.model import FluidModel
 
@@ -108,6 +112,8 @@ def main() -> None:
     ap.add_argument("--pin", action="store_true",
                     help="the worker on all cores but the last, the server on the last one "
                          "(taskset): each process has cores of its own, as on two machines")
+    ap.add_argument("--substeps", type=int, default=1,
+                    help="fluid steps per coupling step (time.substeps; default 1: every step)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     threads = a.threads
@@ -115,7 +121,9 @@ def main() -> None:
         threads = len(os.sched_getaffinity(0)) - 1
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        coupled, alone = cases(a.ppw, a.steps, tmp, threads)
+        if a.steps % a.substeps:
+            raise SystemExit("--steps must be a multiple of --substeps")
+        coupled, alone = cases(a.ppw, a.steps, tmp, threads, a.substeps)
         tc, ta, n = [], [], -1
         for _ in range(a.repeat):
             tc.append(run_coupled(coupled, tmp, not a.no_overlap, a.pin))
@@ -126,12 +134,14 @@ def main() -> None:
     text = (f"### Coupling overhead ({datetime.date.today()})\n\n"
             f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
             f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
-            + (" --no-overlap" if a.no_overlap else "") + (" --pin" if a.pin else "") + "`\n\n"
+            + (" --no-overlap" if a.no_overlap else "") + (" --pin" if a.pin else "")
+            + (f" --substeps {a.substeps}" if a.substeps > 1 else "") + "`\n\n"
             f"| particles per width | worker threads | overlap | pinned | steps | "
+            f"fluid steps per exchange | "
             f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs |\n"
-            f"|---|---|---|---|---|---|---|---|---|\n"
+            f"|---|---|---|---|---|---|---|---|---|---|\n"
             f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
-            f"{'yes' if a.pin else 'no'} | {a.steps} "
+            f"{'yes' if a.pin else 'no'} | {a.steps} | {a.substeps} "
             f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} |\n")
     print(text)
     if a.out:

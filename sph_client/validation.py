@@ -124,13 +124,14 @@ def run_hydrostatic(nres: int = 20, depth: float = 0.02, g: float = 9.81, mu: fl
             "x_max": float(o["x"][:, 0].max()), "width": width, "dx": dx, "model": model}
 
 
-def surface_messages(fluid: dict, x0, v0, segments, closed=False, dt: float = 0.0):
+def surface_messages(fluid: dict, x0, v0, segments, closed=False, dt: float = 0.0,
+                     substeps: int = 1):
     """A SETUP message for :class:`~sph_client.worker.SPHWorker` with one surface."""
     from protocol.codec import Msg
 
     x0 = np.asarray(x0, float)
     return Msg("SETUP", 1, (1, 0), fields={
-        "dim": 2, "t0": 0.0, "dt": dt, "substeps": 1, "fluid": fluid,
+        "dim": 2, "t0": 0.0, "dt": dt, "substeps": substeps, "fluid": fluid,
         "surfaces": [{"name": "s", "body": "b", "closed": bool(closed)}]},
         arrays={"x": x0, "v": np.asarray(v0, float),
                 "node_offsets": np.array([0, len(x0)], np.int64),

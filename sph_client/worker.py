@@ -2,11 +2,11 @@
 
 SETUP builds the fluid from ``fluid`` (the map of :mod:`sph_client.config`, ``model: sph``) and
 the moving surfaces from the arrays ``x``, ``v``, ``segments``; closed surfaces are solids (no
-particles inside). The coupling step is the server's ``dt`` when it is > 0, otherwise the
-fluid's stable step; a coupling step longer than the stable step is split into n equal fluid
-sub-steps (the protocol leaves the motion within a step to the worker): the surface nodes
-move linearly from their state at t_n to that of the STEP at t_{n+1}, sub-step k seeing the
-state at t_n + k dt / n.
+particles inside). The coupling step is the server's ``dt`` when it is > 0, otherwise SETUP's
+``substeps`` (k, default 1) times the fluid's stable step. A coupling step is split into n
+equal fluid sub-steps, n the smallest multiple of k for which none is longer than the stable
+step (SPEC 6.5, capability ``subcycling``): the surface nodes move linearly from their state
+at t_n to that of the STEP at t_{n+1}, sub-step j seeing the state at t_n + j dt / n.
 
 Each coupling step:
 
@@ -47,7 +47,7 @@ class SPHWorker(WorkerHandler):
 
     name = "fsi-cosim sph"
     impl_version = __version__
-    capabilities = ("linearization", "snapshot", "checkpoint")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
 
     def __init__(self, outdir: str | None = None):
         self.outdir = outdir
@@ -87,13 +87,13 @@ class SPHWorker(WorkerHandler):
         except ValueError as exc:
             raise SetupError(f"SETUP fluid cannot be built: {exc}") from None
         m = self.model
-        dt_c = float(msg["dt"])
-        if dt_c > 0:
-            self.n_sub = max(1, math.ceil(dt_c / m.dt * (1.0 - 1e-9)))
+        dt_c, k = float(msg["dt"]), int(msg["substeps"])
+        if dt_c > 0:  # n sub-steps, a multiple of k, none longer than the stable step
+            self.n_sub = k * max(1, math.ceil(dt_c / (k * m.dt) * (1.0 - 1e-9)))
             self.dt = dt_c
-        else:
-            self.n_sub = 1
-            self.dt = m.dt
+        else:  # k stable steps per coupling step
+            self.n_sub = k
+            self.dt = k * m.dt
         m.integrator.dt = self.dt / self.n_sub
         self.X0, self.V0 = x, v
         self.Xref, self.Vref = xr.copy(), vr.copy()

@@ -55,6 +55,23 @@ def test_ready_fields_and_substeps(tmp_path):
     assert np.all(np.hypot(x[:, 0], x[:, 1]) > 1e-3)  # the closed surface is a solid
 
 
+@pytest.mark.parametrize("dt, k", [(0.0, 3), (1e-3, 4), (1e-3, 1)])
+def test_substeps_are_a_multiple_of_setups(tmp_path, dt, k):
+    """SETUP substeps k: n sub-steps per coupling step, a multiple of k, none longer than the
+    stable step; with dt = 0 the coupling step is k stable steps."""
+    w = SPHWorker(str(tmp_path))
+    x, v = _disc(0.0)
+    seg = np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1)
+    ready = w.setup(surface_messages(_fluid(), x, v, seg, closed=True, dt=dt, substeps=k))
+    n, st = ready["info"]["substeps"], ready["dt_stable"]
+    assert n % k == 0 and ready["dt"] / n <= st * (1 + 1e-12)
+    if dt == 0.0:
+        assert n == k and ready["dt"] == pytest.approx(k * st, rel=1e-12)
+    else:
+        assert ready["dt"] == dt and ready["dt"] / (n - k) > st  # the smallest such multiple
+    assert "subcycling" in SPHWorker.capabilities
+
+
 def _two_steps(w, dt):
     for k in (1, 2):
         w.prepare_step()
