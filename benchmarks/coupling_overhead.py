@@ -13,8 +13,10 @@ run.json's loop_s. ``--substeps K`` couples every K fluid steps (the case's ``ti
 the worker sub-cycles), so the coupled run makes steps / K exchanges for the same fluid steps.
 Runs alternate, the best of ``repeat`` is kept; "all pairs" is the range
 of coupled / fluid-only over every pair of runs (best coupled over worst fluid-only to worst
-over best). ``--pin`` gives each process cores of its own (taskset): the worker and the
-fluid-only run all but the last core, the server the last one.
+over best). The median ratio compares the median wall time per fluid step of the two runs
+(best of ``repeat``): the same quantity without the steps that a busy machine (or an
+output) made slow, which a shared VM needs. ``--pin`` gives each process cores of its own
+(taskset): the worker and the fluid-only run all but the last core, the server the last one.
 """
 
 from __future__ import annotations
@@ -77,7 +79,8 @@ def pinning(pin: bool) -> tuple[list[str], list[str]]:
             ["taskset", "-c", ",".join(map(str, cpus[:-1]))])
 
 
-def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> float:
+def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> tuple[float, float]:
+    """(loop wall time, median wall time of a coupling step), s."""
     srv, wrk = pinning(pin)
     worker = " ".join(wrk + [sys.executable, "-m", "sph_client", "--connect", "{endpoint}",
                              "--outdir", f"{tmp}/w", "--overlap" if overlap else "--no-overlap"])
@@ -86,18 +89,19 @@ def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> float:
                        text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
-    m = re.search(r"in ([0-9.]+) s \(", r.stderr)
-    return float(m.group(1))
+    m = re.search(r"in ([0-9.]+) s \(.*median step ([0-9.]+) ms\)", r.stderr)
+    return float(m.group(1)), float(m.group(2)) * 1e-3
 
 
-def run_alone(case: Path, tmp: Path, pin: bool) -> tuple[float, int]:
+def run_alone(case: Path, tmp: Path, pin: bool) -> tuple[float, float]:
+    """(loop time, median time of a step), s."""
     out = tmp / "alone"
     r = subprocess.run(pinning(pin)[1] + [sys.executable, "-m", "sph_client", "run", str(case),
                                           "-o", str(out)], capture_output=True, text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
     s = json.loads((out / "run.json").read_text())
-    return s["loop_s"], -1
+    return s["loop_s"], s["step_median_s"]
 
 
 def main() -> None:
@@ -124,13 +128,17 @@ def main() -> None:
         if a.steps % a.substeps:
             raise SystemExit("--steps must be a multiple of --substeps")
         coupled, alone = cases(a.ppw, a.steps, tmp, threads, a.substeps)
-        tc, ta, n = [], [], -1
+        tc, ta, mc, ma = [], [], [], []
         for _ in range(a.repeat):
-            tc.append(run_coupled(coupled, tmp, not a.no_overlap, a.pin))
-            t, n = run_alone(alone, tmp, a.pin)
+            t, m = run_coupled(coupled, tmp, not a.no_overlap, a.pin)
+            tc.append(t)
+            mc.append(m / a.substeps)
+            t, m = run_alone(alone, tmp, a.pin)
             ta.append(t)
+            ma.append(m)
     ratio = min(tc) / min(ta)
     spread = (f"{min(tc) / max(ta):.3f}-{max(tc) / min(ta):.3f}" if a.repeat > 1 else "")
+    mratio = min(mc) / min(ma)
     text = (f"### Coupling overhead ({datetime.date.today()})\n\n"
             f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
             f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
@@ -138,11 +146,13 @@ def main() -> None:
             + (f" --substeps {a.substeps}" if a.substeps > 1 else "") + "`\n\n"
             f"| particles per width | worker threads | overlap | pinned | steps | "
             f"fluid steps per exchange | "
-            f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs |\n"
-            f"|---|---|---|---|---|---|---|---|---|---|\n"
+            f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs | "
+            f"median fluid step, fluid-only / coupled (ms) | median ratio |\n"
+            f"|---|---|---|---|---|---|---|---|---|---|---|---|\n"
             f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
             f"{'yes' if a.pin else 'no'} | {a.steps} | {a.substeps} "
-            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} |\n")
+            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} "
+            f"| {min(ma) * 1e3:.3f} / {min(mc) * 1e3:.3f} | {mratio:.3f} |\n")
     print(text)
     if a.out:
         p = Path(a.out)

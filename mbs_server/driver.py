@@ -74,12 +74,20 @@ class RunSummary:
     worker: str = ""
     output: str = ""
     final_q: dict = field(default_factory=dict)
+    #: wall time of each coupling step of the loop (s), everything included
+    step_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def step_median_s(self) -> float:
+        """Median wall time of a coupling step (s): the loop's pace without the steps that
+        an output or a busy machine made slow."""
+        return float(np.median(self.step_s[:self.steps])) if self.steps else 0.0
 
     def line(self) -> str:
         return (f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
                 f"'{self.worker}' in {self.wall_s:.2f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
-                f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s); "
-                f"results in {self.output}")
+                f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s; "
+                f"median step {self.step_median_s * 1e3:.3f} ms); results in {self.output}")
 
 
 def linearization_matrix(msg, n_nodes: int) -> sp.csr_matrix:
@@ -170,9 +178,11 @@ class CoupledRun:
         snap_dt, ck_dt = out["snapshot_interval"], out["checkpoint_interval"]
         next_snap, next_ck = (0.0 if snap_dt else math.inf), (ck_dt or math.inf)
         n_snap = n_ck = 0
+        summary.step_s = np.zeros(n_steps)
         t_start = time.monotonic()
         try:
             writer.record(0, 0.0, st.q, st.v, st.lam, body_resultants(s, st.q, f), {})
+            t_step = time.perf_counter()
             for n in range(1, n_steps + 1):
                 t_prev = st.t
                 if next_snap <= t_prev + 1e-12 * dt and "snapshot" in sess.capabilities:
@@ -205,6 +215,9 @@ class CoupledRun:
                     next_ck += ck_dt
                 summary.steps, summary.t = n, st.t
                 self.progress.update(st.t, n)
+                t_end = time.perf_counter()
+                summary.step_s[n - 1] = t_end - t_step
+                t_step = t_end
             complete = True
         except KeyboardInterrupt:
             raise Interrupted("keyboard interrupt") from None

@@ -93,10 +93,12 @@ def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None,
     snap()
     echo(f"sph: {it.n} particles, dt {it.dt:.4g} s, {steps} steps, {model.threads} threads")
     t_loop = 0.0
+    step_s = np.zeros(steps)
     for s in range(1, steps + 1):
         t1 = time.perf_counter()
         it.step()
-        t_loop += time.perf_counter() - t1
+        step_s[s - 1] = time.perf_counter() - t1
+        t_loop += step_s[s - 1]
         if every and s % every == 0 and s != steps:
             snap()
         if run["log_every"] and s % run["log_every"] == 0:
@@ -105,6 +107,7 @@ def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None,
     snap()
     summary = {"info": model.info(), "steps": steps, "t": it.t, "build_s": t_build,
                "loop_s": t_loop,
+               "step_median_s": float(np.median(step_s)) if steps else 0.0,
                "particle_steps_per_s": it.n * steps / t_loop if t_loop > 0 else None,
                "v_max": float(np.sqrt(it.v2max))}
     if outdir:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -49,8 +50,13 @@ def oscillator_reference(t, m, k=20.0, c=5.0, U=0.5, r=0.01, n=64):
 
 def test_demo_case_matches_the_damped_oscillator(tmp_path):
     out = tmp_path / "demo.h5"
-    r = _run(DEMO, out)
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o", str(out)],
+                       capture_output=True, text=True, timeout=300)  # not quiet: the summary
     assert r.returncode == 0, r.stderr
+    m = re.search(r"(\d+) steps to .* in ([0-9.]+) s \(.*median step ([0-9.]+) ms\)", r.stderr)
+    assert m, r.stderr
+    steps, wall, median = int(m.group(1)), float(m.group(2)), float(m.group(3)) * 1e-3
+    assert 0 < median and steps * median <= 2 * wall + 0.01
     with h5py.File(out, "r") as f:
         assert f.attrs["complete"] and f.attrs["coupling"] == "linearized"
         t, x = f["time"][:], f["bodies/disc/q"][:, 0]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -216,7 +217,9 @@ def test_standalone_run_subcommand(tmp_path):
     assert "particle-steps/s" in r.stderr
     with h5py.File(out / "sph_fields.h5") as f:
         assert sorted(f["snapshots"]) == ["00000", "00001", "00002"]
-    assert (out / "run.json").exists()
+    summary = json.loads((out / "run.json").read_text())
+    assert summary["steps"] == 20
+    assert 0 < 20 * summary["step_median_s"] <= 2 * summary["loop_s"]
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(dict(case, run={"stepz": 3})))
     r = subprocess.run([PY, "-m", "sph_client", "run", str(bad)], capture_output=True,
