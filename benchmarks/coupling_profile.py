@@ -1,0 +1,154 @@
+"""Where the worker's time goes in a coupled run: per-step medians of its pieces.
+
+    python benchmarks/coupling_profile.py [--ppw 100] [--steps 400] [--pin] [--substeps K]
+
+Runs the case of ``coupling_overhead.py`` (the demo's fixed cell) coupled, with the SPH
+worker's pieces wrapped in timers (the fluid parts, the force fields, the dfdv, receiving,
+decoding, checking and sending messages), and the fluid-only run the same way. Prints, for
+each piece, its median per call and its total per coupling step (us). The timers cost about
+a microsecond a call; the loop times are therefore a little longer than
+``coupling_overhead.py``'s. Nothing here is used by the code: it monkeypatches a worker
+process started with ``--as-worker`` (or ``--as-fluid-only``) for this measurement only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent
+
+# (label, module, attribute path): the pieces timed in the worker
+PIECES = [
+    ("cycle: FORCES to FORCES", None, None),
+    ("fluid-only part (first_half)", "sph_client.integrator", "Integrator.first_half"),
+    ("FSI part (second_half)", "sph_client.integrator", "Integrator.second_half"),
+    ("  force fields (Surfaces.apply)", "sph_client.boundary", "Surfaces.apply"),
+    ("    binning (Surfaces._bin)", "sph_client.boundary", "Surfaces._bin"),
+    ("whole fluid step (fluid-only run)", "sph_client.integrator", "Integrator.step"),
+    ("handler step (SPHWorker.step)", "sph_client.worker", "SPHWorker.step"),
+    ("  traction correction forces", "sph_client.solids", "TractionCorrection.forces"),
+    ("  dfdv (SPHWorker._linearization)", "sph_client.worker", "SPHWorker._linearization"),
+    ("receive STEP (Channel.recv_frames)", "protocol.transport", "Channel.recv_frames"),
+    ("decode (codec.decode)", "protocol.transport", "decode"),
+    ("check STEP (WorkerSession._check_step)", "protocol.roles", "WorkerSession._check_step"),
+    ("send FORCES (WorkerSession._send)", "protocol.roles", "WorkerSession._send"),
+    ("  encode (codec.encode)", "protocol.transport", "encode"),
+    ("  zmq sends (Channel._send_parts)", "protocol.transport", "Channel._send_parts"),
+]
+
+
+def _instrument(out: str) -> None:
+    """Wrap PIECES in timers in this process; write {label: [calls, total s, median s]}."""
+    import importlib
+
+    times: dict[str, list[float]] = {}
+
+    def wrap(label, owner, name):
+        fn = getattr(owner, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                times.setdefault(label, []).append(time.perf_counter() - t0)
+
+        setattr(owner, name, timed)
+
+    for label, mod, path in PIECES:
+        if mod is None:
+            continue
+        owner = importlib.import_module(mod)
+        *outer, name = path.split(".")
+        for o in outer:
+            owner = getattr(owner, o)
+        wrap(label, owner, name)
+    from protocol import roles
+
+    send = roles.WorkerSession._send
+    last = [None]
+
+    def cycle(self, mtype, *a, **k):
+        r = send(self, mtype, *a, **k)
+        if mtype == "FORCES":
+            t = time.perf_counter()
+            if last[0] is not None:
+                times.setdefault(PIECES[0][0], []).append(t - last[0])
+            last[0] = t
+        return r
+
+    roles.WorkerSession._send = cycle
+
+    def dump():
+        with open(out, "w") as fh:
+            json.dump({k: [len(v), float(np.sum(v)), float(np.median(v))]
+                       for k, v in times.items()}, fh)
+
+    atexit.register(dump)
+
+
+def main() -> None:
+    if len(sys.argv) > 2 and sys.argv[1] in ("--as-worker", "--as-fluid-only"):
+        sys.path.insert(0, str(ROOT.parent))  # this checkout's packages, not an installed one
+        _instrument(sys.argv[2])
+        from sph_client.cli import main as worker_main
+
+        sys.argv = [sys.argv[0]] + sys.argv[3:]
+        worker_main()
+        return
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ppw", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--pin", action="store_true")
+    ap.add_argument("--substeps", type=int, default=1)
+    a = ap.parse_args()
+    sys.path.insert(0, str(ROOT))
+    import coupling_overhead as co
+
+    srv, wrk = co.pinning(a.pin)
+    threads = len(os.sched_getaffinity(0)) - 1 if a.pin else None
+    me = [sys.executable, str(Path(__file__).resolve())]
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        coupled, alone = co.cases(a.ppw, a.steps, tmp, threads, a.substeps)
+        worker = " ".join(wrk + me + ["--as-worker", str(tmp / "w.json"), "--connect",
+                                      "{endpoint}", "--outdir", str(tmp / "w")])
+        r = subprocess.run(srv + [sys.executable, "-m", "mbs_server", "run", str(coupled),
+                                  "-o", str(tmp / "c.h5"), "--worker-cmd", worker],
+                           capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(r.stderr)
+        r = subprocess.run(wrk + me + ["--as-fluid-only", str(tmp / "a.json"), "run",
+                                       str(alone), "-o", str(tmp / "alone")],
+                           capture_output=True, text=True)
+        if r.returncode:
+            raise SystemExit(r.stderr)
+        w = json.loads((tmp / "w.json").read_text())
+        f = json.loads((tmp / "a.json").read_text())
+    n = a.steps // a.substeps
+    print(f"`python benchmarks/coupling_profile.py --ppw {a.ppw} --steps {a.steps}"
+          + (" --pin" if a.pin else "") + (f" --substeps {a.substeps}" if a.substeps > 1
+                                          else "") + "`\n")
+    print("| piece | run | calls | median per call (us) | per coupling step (us) |")
+    print("|---|---|---:|---:|---:|")
+    for label, _, _ in PIECES:
+        for run, data, per in (("coupled", w, n), ("fluid-only", f, a.steps)):
+            if label in data:
+                calls, total, med = data[label]
+                print(f"| {label.strip()} | {run} | {calls} | {med * 1e6:,.1f} | "
+                      f"{total / per * 1e6 * (a.substeps if run == 'fluid-only' else 1):,.1f}"
+                      " |")
+
+
+if __name__ == "__main__":
+    main()
