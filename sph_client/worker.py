@@ -211,9 +211,7 @@ class SPHWorker(WorkerHandler):
         rows, cols, where = _merge_pattern([p[0] for p in parts], [p[1] for p in parts], nn)
         blocks = np.zeros((len(rows), 2, 2))
         for (_, _, b), idx in zip(parts, where, strict=True):
-            b4 = b.reshape(-1, 4)
-            for j in range(4):
-                blocks.reshape(-1, 4)[:, j] += np.bincount(idx, b4[:, j], minlength=len(rows))
+            _scatter_blocks(blocks, idx, b)
         return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
 
     def _traction_blocks(self):
@@ -239,10 +237,7 @@ class SPHWorker(WorkerHandler):
         rows, cols, where = _merge_pattern(rs, cs, nn)
         base = np.zeros((len(rows), 2, 2))
         if trc is not None:
-            idx = where[-1]
-            for j in range(4):
-                base.reshape(-1, 4)[:, j] = np.bincount(idx, bt.reshape(-1, 4)[:, j],
-                                                        minlength=len(rows))
+            _scatter_blocks(base, where[-1], bt)
         return rows, cols, (where[0] if surf is not None else None), base
 
     # -- outputs ------------------------------------------------------------------------------
@@ -303,6 +298,13 @@ def _accumulate(acc, x):
         return np.array(x, order="C")
     acc += x
     return acc
+
+
+def _scatter_blocks(acc, idx, blocks) -> None:
+    """acc[idx[k]] += blocks[k] for the (K, 2, 2) ``blocks`` (repeated indices summed)."""
+    a4, b4 = acc.reshape(-1, 4), blocks.reshape(-1, 4)
+    for j in range(4):
+        a4[:, j] += np.bincount(idx, b4[:, j], minlength=len(a4))
 
 
 def _merge_pattern(rows: list, cols: list, nn: int):
