@@ -799,6 +799,45 @@ def _traction_forces(V, a, b, coef, out):
             out[k, 1] += h * (V[j, 0] - V[i, 0])
 
 
+@njit(cache=True)
+def forces_and_dfdv(sf, mom, where, ta, tb, tcoef, V, f, blocks, lin, has_surf):
+    """FORCES of one sub-step without dummy solids, in place: ``f`` (nodes, 2) the force
+    fields' nodal forces ``sf`` (2, nodes) plus the traction correction's (segments ``ta`` -
+    ``tb``, coefficients ``tcoef``, for the node velocities ``V``); with ``lin``, the force
+    fields' dfdv scalars (``Surfaces.linearization_scalars`` of ``mom``) added into the
+    merged ``blocks`` (holding the constant part) at ``where``. Every sum is taken in the
+    order of ``SPHWorker.step``'s general path (and of ``np.bincount``)."""
+    nn = f.shape[0]
+    tr = np.zeros((nn, 2))
+    _traction_forces(V, ta, tb, tcoef, tr)
+    for i in range(nn):
+        if has_surf:
+            f[i, 0] = sf[0, i] + tr[i, 0]
+            f[i, 1] = sf[1, i] + tr[i, 1]
+        else:
+            f[i, 0] = tr[i, 0]
+            f[i, 1] = tr[i, 1]
+    if lin and has_surf:
+        ns = mom.shape[1]
+        acc = np.zeros(blocks.shape[0])
+        for part in range(4):  # -[p0 - 2 p1 + p2, p1 - p2, p1 - p2, p2]
+            for s in range(ns):
+                p0 = mom[0, s]
+                p1 = mom[1, s]
+                p2 = mom[2, s]
+                if part == 0:
+                    c = -(p0 - 2.0 * p1 + p2)
+                elif part == 3:
+                    c = -p2
+                else:
+                    c = -(p1 - p2)
+                acc[where[part * ns + s]] += c
+        for k in range(blocks.shape[0]):
+            blocks[k, 0, 0] += acc[k]
+            blocks[k, 1, 1] += acc[k]
+
+
+
 class TractionCorrection:
     """The part of the viscous traction on closed surfaces that the Morris viscous term misses.
 

@@ -62,10 +62,16 @@ class SPHWorker(WorkerHandler):
         self.writer = None  # SnapshotWriter
         self.t_fluid = 0.0
         self._lin = None  # the fixed dfdv pattern (see _fixed_pattern), per model
+        #: one sub-step without dummy solids takes the compiled path (off: the general one)
+        self.fused = True
+        self._kernel = None  # solids.forces_and_dfdv, loaded with the model
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
         from .model import FluidModel
+        from .solids import forces_and_dfdv
+
+        self._kernel = forces_and_dfdv
 
         cfg = config.parse(msg["fluid"])
         self._lin = None  # belongs to the model made below
@@ -129,6 +135,8 @@ class SPHWorker(WorkerHandler):
         trc = m.traction
         lin = bool(msg.get("linearization"))
         n = self.n_sub
+        if n == 1 and sol is None and self.fused:
+            return self._step_fused(msg, X1, V1, lin)
         f = mom = dsol = None  # summed over the sub-steps: f (nodes, 2), surf.mom, dsol
         t_fluid = self.t_fluid
         t0 = time.perf_counter()
@@ -175,6 +183,42 @@ class SPHWorker(WorkerHandler):
         out = {"f": f, "fields": {"wall_fluid_s": t_fluid, "wall_fsi_s": max(t_fsi, 0.0)}}
         if lin:
             out.update(self._linearization(len(X1), mom, dsol))
+        return out
+
+    def _step_fused(self, msg: Msg, X1, V1, lin: bool) -> dict:
+        """:meth:`step` for one sub-step without dummy solids (the common case): the nodal
+        forces and the dfdv come from one compiled call, the same numbers in the same order
+        of additions as the general path (tested bit for bit)."""
+        m = self.model
+        surf, trc = m.surfaces, m.traction
+        t0 = time.perf_counter()
+        if surf is not None:
+            surf.set_state(X1, V1)
+        try:
+            m.integrator.second_half()
+        except FloatingPointError as exc:
+            raise SolverFailure(f"the SPH fluid blew up at step {msg['step']}: {exc}") from None
+        nn = len(X1)
+        if self._lin is None:
+            self._lin = self._fixed_pattern(nn)
+        rows, cols, where, base = self._lin
+        f = np.empty((nn, 2))
+        blocks = base.copy() if lin else base[:0]
+        z = _EMPTY
+        self._kernel(surf.f if surf is not None else _EMPTY2,
+                         surf.mom if surf is not None else _EMPTY2,
+                         where if where is not None else _EMPTYI,
+                         trc.a if trc is not None else _EMPTYI,
+                         trc.b if trc is not None else _EMPTYI,
+                         trc.coef if trc is not None else z, V1, f, blocks, lin,
+                         surf is not None)
+        t_fsi = time.perf_counter() - t0
+        t_fluid, self.t_fluid = self.t_fluid, 0.0
+        self.X0, self.V0 = X1, V1
+        self.step_done = int(msg["step"])
+        out = {"f": f, "fields": {"wall_fluid_s": t_fluid, "wall_fsi_s": t_fsi}}
+        if lin:
+            out.update(dfdv_rows=rows, dfdv_cols=cols, dfdv=blocks)
         return out
 
     def _linearization(self, nn: int, mom, dsol) -> dict:
@@ -290,6 +334,11 @@ class SPHWorker(WorkerHandler):
 
     def close(self) -> None:
         self.model = None
+
+
+_EMPTY = np.zeros(0)
+_EMPTY2 = np.zeros((0, 0))
+_EMPTYI = np.zeros(0, np.int64)
 
 
 def _accumulate(acc, x):

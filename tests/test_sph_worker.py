@@ -119,6 +119,37 @@ def test_step_returns_forces_and_exact_linearization(tmp_path):
     assert len(pairs) == len(out2["dfdv_rows"])
 
 
+@pytest.mark.parametrize("traction", [True, False])
+def test_one_sub_step_path_is_the_general_one_bit_for_bit(tmp_path, traction):
+    """One fluid sub-step per coupling step without dummy solids (dt auto) takes a compiled
+    path for f and dfdv: the same numbers, to the last bit, as the general sub-step loop."""
+    outs = []
+    for fused in (True, False):
+        w = SPHWorker(str(tmp_path / str(fused)))
+        x, v = _disc(0.0)
+        seg = np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1)
+        w.setup(surface_messages(_fluid() | {"traction_correction": traction}, x, v, seg,
+                                 closed=True, dt=0.0))
+        assert w.n_sub == 1 and w.model.solids is None
+        assert (w.model.traction is not None) == traction
+        w.fused = fused
+        dt = w.dt
+        run = []
+        for k in (1, 2, 3):
+            w.prepare_step()
+            x, v = _disc(k * dt)
+            run.append(w.step(step_message(k, k * dt, dt, x, v, linearization=k != 2)))
+        outs.append(run)
+    for a, b in zip(*outs, strict=True):
+        assert a.keys() == b.keys()
+        for key in ("f", "dfdv_rows", "dfdv_cols", "dfdv"):
+            if key in a:
+                assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape
+                assert np.array_equal(a[key], b[key]), key
+    assert np.abs(outs[0][0]["f"]).max() > 0 and "dfdv" not in outs[0][1]
+    assert np.abs(outs[0][2]["dfdv"]).max() > 0
+
+
 def test_snapshot_after_prepare_describes_the_completed_step(tmp_path):
     w, ready = _worker(tmp_path)
     dt = ready["dt"]
