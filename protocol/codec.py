@@ -215,17 +215,19 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     layout = _RECEIVED_LAYOUTS.get(tuple(key))
     if layout is None:
         return None
-    spec, sizes = layout
+    spec, entries = layout
     total = b0.nbytes
     arrays = {}
-    for (name, dtype, shape), size, buf in zip(key[1:], sizes, bufs[1:], strict=True):
+    for (name, dtype, shape, size), buf in zip(entries, bufs[1:], strict=True):
         if buf.nbytes != size:
             return None
         total += size
-        arr = (np.frombuffer(buf, dtype=dtype) if size else np.empty(0, dtype=dtype))
-        arr = arr.reshape(shape)
-        arr.flags.writeable = False
-        arrays[name] = arr
+        if size:  # a read-only view of the frame (one constructor call: cheapest cold)
+            arrays[name] = np.ndarray(shape, dtype, buf.toreadonly())
+        else:
+            arr = np.empty(shape, dtype)
+            arr.flags.writeable = False
+            arrays[name] = arr
     if total > max_message_bytes:
         return None
     try:
@@ -333,7 +335,9 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
         raise
     if type(seq) is int and all(type(d) is dict for d in descs):
         key = (mtype, *((d["name"], d["dtype"], tuple(d["shape"])) for d in descs))
-        _remember(_RECEIVED_LAYOUTS, key, (spec, tuple(v.nbytes for v in arrays.values())))
+        # per array: name, dtype, shape, bytes
+        entries = tuple((k, v.dtype, v.shape, v.nbytes) for k, v in arrays.items())
+        _remember(_RECEIVED_LAYOUTS, key, (spec, entries))
     return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, header)
 
 

@@ -13,6 +13,7 @@ ends the session with an exception whose ``str`` is a one-line reason.
 from __future__ import annotations
 
 import logging
+import math
 import signal
 import subprocess
 import sys
@@ -437,12 +438,23 @@ class ServerSession(_Session):
 _SMALL = 4096  # entries: below this the direct test costs less than the errstate switch
 
 
+_NATIVE_F8 = "<f8" if sys.byteorder == "little" else ">f8"
+
+
 def all_finite(a: np.ndarray) -> bool:
-    """True when no entry is NaN or infinite. For large arrays one pass of a sum (any NaN or
-    inf makes the sum non-finite), and the exact test only when the sum is not finite
-    (overflow or a bad value): several times faster than ``np.isfinite(a).all()``, which
-    small arrays (most STEP and FORCES messages) take directly."""
+    """True when no entry is NaN or infinite. A sum is taken first (any NaN or inf makes the
+    sum non-finite), and the exact test only when the sum is not finite (overflow or a bad
+    value). Large arrays: one numpy pass, several times faster than
+    ``np.isfinite(a).all()``. Small float64 arrays (most STEP and FORCES messages): Python's
+    own sum over the buffer, which right after a compiled fluid step (cold caches) costs a
+    fraction of a numpy call; other small arrays take the exact test directly."""
     if a.size < _SMALL:
+        if a.dtype.str == _NATIVE_F8:
+            try:
+                if math.isfinite(sum(memoryview(a).cast("B").cast("d"))):
+                    return True
+            except TypeError:  # not C-contiguous
+                pass
         return bool(np.isfinite(a).all())
     with np.errstate(over="ignore", invalid="ignore"):
         if np.isfinite(a.sum()):

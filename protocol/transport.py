@@ -45,6 +45,11 @@ ZMTP_MIN_TIMEOUT_MS = 60000
 _PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
 _PROBE_EVERY_S = 0.02
 _ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
+# the frames of a small message go straight to pyzmq's compiled send (the Python layer of
+# zmq.Socket.send only routes a copying send of a buffer there), flags as plain ints
+_SEND = zmq.backend.Socket.send
+_NB = int(zmq.NOBLOCK)
+_MORE = int(zmq.SNDMORE)
 
 
 def normalize_endpoint(addr: str, *, bind: bool = False) -> str:
@@ -235,7 +240,7 @@ class Channel:
         if nbytes is None:
             nbytes = sum(memoryview(f).nbytes for f in frames)
         try:
-            self._send_parts(parts, nbytes, zmq.NOBLOCK)
+            self._send_parts(parts, nbytes, _NB)
         except zmq.Again:
             if not block:
                 return False
@@ -260,10 +265,10 @@ class Channel:
         message is atomic: only the first frame can meet a full queue (EAGAIN)."""
         sock = self.sock
         if nbytes < _ZERO_COPY_BYTES:
-            more = flags | zmq.SNDMORE
+            more = flags | _MORE
             for p in parts[:-1]:
-                sock.send(p, more)
-            sock.send(parts[-1], flags)
+                _SEND(sock, p, more)
+            _SEND(sock, parts[-1], flags)
         else:
             sock.send_multipart(parts, copy=False, flags=flags)
 

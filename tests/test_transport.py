@@ -151,8 +151,26 @@ def test_all_finite(n, bad):
     assert all_finite(a) is (bad is None)
 
 
-def test_all_finite_when_the_sum_overflows():
-    a = np.full((5000, 2), 1e308)  # every entry finite, the sum is not
+@pytest.mark.parametrize("n", [3, 5000])
+def test_all_finite_when_the_sum_overflows(n):
+    a = np.full((n, 2), 1e308)  # every entry finite, the sum is not
     assert all_finite(a) is True
-    a[7, 0] = np.nan
+    a[1, 0] = np.nan
     assert all_finite(a) is False
+
+
+@pytest.mark.parametrize("bad", [None, np.nan, np.inf])
+@pytest.mark.parametrize("kind", ["strided", "big-endian", "float32", "read-only view"])
+def test_all_finite_for_other_small_layouts(kind, bad):
+    a = np.linspace(-1.0, 1.0, 40).reshape(20, 2)
+    if bad is not None:
+        a[5, 0] = bad
+    if kind == "strided":
+        a = np.repeat(a, 2, axis=1)[:, ::2]
+    elif kind == "big-endian":
+        a = a.astype(">f8")  # a NaN read in the wrong byte order may look finite
+    elif kind == "float32":
+        a = a.astype(np.float32)
+    else:
+        a = np.frombuffer(a.tobytes()).reshape(20, 2)
+    assert all_finite(a) is (bad is None)
