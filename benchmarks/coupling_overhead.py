@@ -15,8 +15,10 @@ Runs alternate, the best of ``repeat`` is kept; "all pairs" is the range
 of coupled / fluid-only over every pair of runs (best coupled over worst fluid-only to worst
 over best). The median ratio compares the median wall time per fluid step of the two runs
 (best of ``repeat``): the same quantity without the steps that a busy machine (or an
-output) made slow, which a shared VM needs. ``--pin`` gives each process cores of its own
-(taskset): the worker and the fluid-only run all but the last core, the server the last one.
+output) made slow, which a shared VM needs. ``--pin`` is ``mbs-server run --layout split``:
+the worker (and the fluid-only run) on all but the last core, the server and the ZeroMQ I/O
+threads of both processes on the last one (``--io-core worker``: the worker's I/O thread on
+the worker's cores, as before 2026-12-15).
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ import json
 import math
 import os
 import re
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -67,25 +68,34 @@ def cases(ppw: int, steps: int, tmp: Path, threads: int | None,
     return coupled, alone
 
 
-def pinning(pin: bool) -> tuple[list[str], list[str]]:
-    """``taskset`` prefixes for the server and for the worker: with ``pin``, the worker
-    (and the fluid-only run) on every core but the last, the server on the last one."""
+def layout_args(pin: bool, io_core: str = "server") -> tuple[list[str], list[str]]:
+    """Extra arguments of ``mbs-server run`` and of its worker command. With ``pin``, the
+    server's ``--layout split``: the worker on every core but the last (``--cpus``), the
+    server on the last one, and the worker's ZeroMQ I/O thread there too (``io_core``
+    "server") or on the worker's cores ("worker"). Without, ``--layout shared``."""
     if not pin:
-        return [], []
+        return ["--layout", "shared"], []
+    if len(os.sched_getaffinity(0)) < 2:
+        raise SystemExit("--pin needs at least two cores")
+    return (["--layout", "split"],
+            ["--cpus", "{cpus}"] + (["--io-cpus", "{io_cpus}"] if io_core == "server" else []))
+
+
+def alone_args(pin: bool) -> list[str]:
+    """``sph-worker`` options of the fluid-only run: with ``pin``, the worker's cores."""
     cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2 or shutil.which("taskset") is None:
-        raise SystemExit("--pin needs at least two cores and taskset (util-linux)")
-    return (["taskset", "-c", str(cpus[-1])],
-            ["taskset", "-c", ",".join(map(str, cpus[:-1]))])
+    return ["--cpus", ",".join(map(str, cpus[:-1]))] if pin else []
 
 
-def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> tuple[float, float]:
+def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool,
+                io_core: str = "server") -> tuple[float, float]:
     """(loop wall time, median wall time of a coupling step), s."""
-    srv, wrk = pinning(pin)
-    worker = " ".join(wrk + [sys.executable, "-m", "sph_client", "--connect", "{endpoint}",
-                             "--outdir", f"{tmp}/w", "--overlap" if overlap else "--no-overlap"])
-    r = subprocess.run(srv + [sys.executable, "-m", "mbs_server", "run", str(case), "-o",
-                              str(tmp / "c.h5"), "--worker-cmd", worker], capture_output=True,
+    srv, wrk = layout_args(pin, io_core)
+    worker = " ".join([sys.executable, "-m", "sph_client", "--connect", "{endpoint}",
+                       "--outdir", f"{tmp}/w", "--overlap" if overlap else "--no-overlap"]
+                      + wrk)
+    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
+                        str(tmp / "c.h5"), "--worker-cmd", worker] + srv, capture_output=True,
                        text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
@@ -96,8 +106,8 @@ def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool) -> tuple[float,
 def run_alone(case: Path, tmp: Path, pin: bool) -> tuple[float, float]:
     """(loop time, median time of a step), s."""
     out = tmp / "alone"
-    r = subprocess.run(pinning(pin)[1] + [sys.executable, "-m", "sph_client", "run", str(case),
-                                          "-o", str(out)], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "sph_client"] + alone_args(pin)
+                       + ["run", str(case), "-o", str(out)], capture_output=True, text=True)
     if r.returncode:
         raise SystemExit(r.stderr)
     s = json.loads((out / "run.json").read_text())
@@ -114,8 +124,11 @@ def main() -> None:
     ap.add_argument("--no-overlap", action="store_true",
                     help="the worker runs its fluid part after STEP instead of meanwhile")
     ap.add_argument("--pin", action="store_true",
-                    help="the worker on all cores but the last, the server on the last one "
-                         "(taskset): each process has cores of its own, as on two machines")
+                    help="mbs-server's --layout split: the worker on all cores but the last, "
+                         "the server and the messages on the last one (the fluid-only run "
+                         "on the worker's cores)")
+    ap.add_argument("--io-core", choices=["server", "worker"], default="server",
+                    help="with --pin: where the worker's ZeroMQ I/O thread runs")
     ap.add_argument("--substeps", type=int, default=1,
                     help="fluid steps per coupling step (time.substeps; default 1: every step)")
     ap.add_argument("--out", default=None)
@@ -130,7 +143,7 @@ def main() -> None:
         coupled, alone = cases(a.ppw, a.steps, tmp, threads, a.substeps)
         tc, ta, mc, ma = [], [], [], []
         for _ in range(a.repeat):
-            t, m = run_coupled(coupled, tmp, not a.no_overlap, a.pin)
+            t, m = run_coupled(coupled, tmp, not a.no_overlap, a.pin, a.io_core)
             tc.append(t)
             mc.append(m / a.substeps)
             t, m = run_alone(alone, tmp, a.pin)
@@ -143,14 +156,15 @@ def main() -> None:
             f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
             f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
             + (" --no-overlap" if a.no_overlap else "") + (" --pin" if a.pin else "")
+            + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
             + (f" --substeps {a.substeps}" if a.substeps > 1 else "") + "`\n\n"
-            f"| particles per width | worker threads | overlap | pinned | steps | "
+            f"| particles per width | worker threads | overlap | pinned (I/O thread) | steps | "
             f"fluid steps per exchange | "
             f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs | "
             f"median fluid step, fluid-only / coupled (ms) | median ratio |\n"
             f"|---|---|---|---|---|---|---|---|---|---|---|---|\n"
             f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
-            f"{'yes' if a.pin else 'no'} | {a.steps} | {a.substeps} "
+            f"{f'yes ({a.io_core} core)' if a.pin else 'no'} | {a.steps} | {a.substeps} "
             f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} "
             f"| {min(ma) * 1e3:.3f} / {min(mc) * 1e3:.3f} | {mratio:.3f} |\n")
     print(text)

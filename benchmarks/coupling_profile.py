@@ -1,6 +1,7 @@
 """Where the worker's time goes in a coupled run: per-step medians of its pieces.
 
-    python benchmarks/coupling_profile.py [--ppw 100] [--steps 400] [--pin] [--substeps K]
+    python benchmarks/coupling_profile.py [--ppw 100] [--steps 400] [--pin]
+        [--io-core server|worker] [--substeps K] [--repeat R]
 
 Runs the case of ``coupling_overhead.py`` (the demo's fixed cell) coupled, with the SPH
 worker's pieces wrapped in timers (the fluid parts, the force fields, the dfdv, receiving,
@@ -9,6 +10,9 @@ each piece, its median per call and its total per coupling step (us). The timers
 a microsecond a call; the loop times are therefore a little longer than
 ``coupling_overhead.py``'s. Nothing here is used by the code: it monkeypatches a worker
 process started with ``--as-worker`` (or ``--as-fluid-only``) for this measurement only.
+``--pin`` and ``--io-core`` as in ``coupling_overhead.py``. The last lines give the worker's
+work besides the fluid per exchange (each coupled run's median cycle less the medians of its
+fluid parts) and the ratio of the median cycle to the fluid-only run's median step.
 """
 
 from __future__ import annotations
@@ -111,44 +115,69 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--pin", action="store_true")
     ap.add_argument("--substeps", type=int, default=1)
+    ap.add_argument("--io-core", choices=["server", "worker"], default="server",
+                    help="with --pin: where the worker's ZeroMQ I/O thread runs")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="pairs of runs (coupled, then fluid-only); each median is the "
+                         "smallest of its runs' (the least disturbed on a shared machine)")
     a = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     import coupling_overhead as co
 
-    srv, wrk = co.pinning(a.pin)
+    srv, wrk = co.layout_args(a.pin, a.io_core)
     threads = len(os.sched_getaffinity(0)) - 1 if a.pin else None
     me = [sys.executable, str(Path(__file__).resolve())]
+    runs = []  # (coupled, fluid-only) {label: [calls, total s, median s]} per pair
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         coupled, alone = co.cases(a.ppw, a.steps, tmp, threads, a.substeps)
-        worker = " ".join(wrk + me + ["--as-worker", str(tmp / "w.json"), "--connect",
-                                      "{endpoint}", "--outdir", str(tmp / "w")])
-        r = subprocess.run(srv + [sys.executable, "-m", "mbs_server", "run", str(coupled),
-                                  "-o", str(tmp / "c.h5"), "--worker-cmd", worker],
-                           capture_output=True, text=True)
-        if r.returncode:
-            raise SystemExit(r.stderr)
-        r = subprocess.run(wrk + me + ["--as-fluid-only", str(tmp / "a.json"), "run",
-                                       str(alone), "-o", str(tmp / "alone")],
-                           capture_output=True, text=True)
-        if r.returncode:
-            raise SystemExit(r.stderr)
-        w = json.loads((tmp / "w.json").read_text())
-        f = json.loads((tmp / "a.json").read_text())
+        for _ in range(a.repeat):
+            worker = " ".join(me + ["--as-worker", str(tmp / "w.json"), "--connect",
+                                    "{endpoint}", "--outdir", str(tmp / "w")] + wrk)
+            r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(coupled),
+                                "-o", str(tmp / "c.h5"), "--worker-cmd", worker] + srv,
+                               capture_output=True, text=True)
+            if r.returncode:
+                raise SystemExit(r.stderr)
+            r = subprocess.run(me + ["--as-fluid-only", str(tmp / "a.json")]
+                               + co.alone_args(a.pin) + ["run", str(alone), "-o",
+                                                         str(tmp / "alone")],
+                               capture_output=True, text=True)
+            if r.returncode:
+                raise SystemExit(r.stderr)
+            runs.append((json.loads((tmp / "w.json").read_text()),
+                         json.loads((tmp / "a.json").read_text())))
     n = a.steps // a.substeps
     print(f"`python benchmarks/coupling_profile.py --ppw {a.ppw} --steps {a.steps}"
           + (" --pin" if a.pin else "") + (f" --substeps {a.substeps}" if a.substeps > 1
-                                          else "") + "`\n")
+                                          else "")
+          + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
+          + (f" --repeat {a.repeat}" if a.repeat > 1 else "") + "`\n")
     print("| piece | run | calls | median per call (us) | per coupling step (us) |")
     print("|---|---|---:|---:|---:|")
+    best = {}
     for label, _, _ in PIECES:
-        for run, data, per in (("coupled", w, n), ("fluid-only", f, a.steps)):
-            if label in data:
-                calls, total, med = data[label]
-                print(f"| {label.strip()} | {run} | {calls} | {med * 1e6:,.1f} | "
-                      f"{total / per * 1e6 * (a.substeps if run == 'fluid-only' else 1):,.1f}"
-                      " |")
-
+        for i, (run, per) in enumerate((("coupled", n), ("fluid-only", a.steps))):
+            got = [pair[i][label] for pair in runs if label in pair[i]]
+            if not got:
+                continue
+            calls, total, med = min(got, key=lambda g: g[2])
+            best[run, label] = med
+            print(f"| {label.strip()} | {run} | {calls} | {med * 1e6:,.1f} | "
+                  f"{total / per * 1e6 * (a.substeps if run == 'fluid-only' else 1):,.1f}"
+                  " |")
+    # the worker's work besides the fluid, per exchange, in each coupled run
+    parts = ("cycle: FORCES to FORCES", "fluid-only part (first_half)", "FSI part (second_half)")
+    extra = [c[parts[0]][2] - a.substeps * (c[parts[1]][2] + c[parts[2]][2])
+             for c, _ in runs]
+    whole = best.get(("fluid-only", "whole fluid step (fluid-only run)"))
+    cycle = best.get(("coupled", parts[0]))
+    print(f"\nthe worker's work besides the fluid per exchange (median cycle - "
+          f"{a.substeps} x the medians of its fluid parts): "
+          + ", ".join(f"{e * 1e6:,.0f}" for e in extra) + " us")
+    if whole and cycle:
+        print(f"median cycle / (substeps x median whole fluid step of the fluid-only run): "
+              f"{cycle / (a.substeps * whole):.3f}")
 
 if __name__ == "__main__":
     main()

@@ -65,25 +65,67 @@ def validate(case_file):
                f"({s.n_nodes} nodes); fluid model '{case['fluid']['model']}'")
 
 
-def local_worker_env() -> dict:
-    """Environment of a worker on this host: numba threads (an explicit NUMBA_NUM_THREADS
-    wins). See :func:`default_worker_cmd`."""
+def plan_layout(layout: str, custom_worker: bool = False) -> dict:
+    """Where the server and a local worker run. ``layout``:
+
+    * ``split``: the fluid on all CPUs of this process's set but the last (its own threads
+      there, the fluid-only part overlapped with the server's step, the paper's scheme);
+      the server, its ZeroMQ I/O thread and the worker's on the last CPU, so that no
+      message and no server step preempts a fluid thread: a parallel loop waits for its
+      slowest thread, so one preempted thread delays them all.
+    * ``shared``: nothing bound. With more than two CPUs the worker overlaps on all but one;
+      on two or fewer the server's step would preempt the worker's parallel loops, so the
+      worker takes every CPU and runs its fluid-only part after STEP.
+    * ``auto``: ``split`` with three CPUs or more and the default worker command, otherwise
+      ``shared`` (on two CPUs a fluid on one of them is slower than one shared by both).
+
+    Returns {"layout", "server_cpus", "worker_cpus", "io_cpus", "threads", "overlap"} (the
+    CPU entries None when nothing is bound). Measured: docs/benchmarks.md, "Coupling
+    overhead"."""
+    cpus = tuple(sorted(os.sched_getaffinity(0)))
+    if layout == "auto":
+        layout = "split" if len(cpus) >= 3 and not custom_worker else "shared"
+    if layout == "split":
+        if len(cpus) < 2:
+            raise click.UsageError(f"--layout split needs two CPUs or more; this process may "
+                                   f"use {len(cpus)}")
+        return {"layout": "split", "server_cpus": cpus[-1:], "worker_cpus": cpus[:-1],
+                "io_cpus": cpus[-1:], "threads": len(cpus) - 1, "overlap": True}
+    n = len(cpus)
+    return {"layout": "shared", "server_cpus": None, "worker_cpus": None, "io_cpus": None,
+            "threads": n if n <= 2 else n - 1, "overlap": n > 2}
+
+
+def _cpu_arg(cpus) -> str:
+    return ",".join(map(str, cpus))
+
+
+def local_worker_env(plan: dict | None = None) -> dict:
+    """Environment of a worker on this host: its numba threads (an explicit
+    NUMBA_NUM_THREADS wins). See :func:`plan_layout`."""
     env = dict(os.environ)
-    cores = os.cpu_count() or 2
-    env.setdefault("NUMBA_NUM_THREADS", str(cores if cores <= 2 else cores - 1))
+    env.setdefault("NUMBA_NUM_THREADS", str((plan or plan_layout("shared"))["threads"]))
     return env
 
 
-def default_worker_cmd(outdir: Path) -> str:
-    """The local worker. With more than two cores it runs its fluid-only part while the
-    server integrates (the paper's overlap) on all cores but one; on two cores or fewer the
-    server's step would preempt the worker's parallel loops, which then wait in every
-    parallel region, so the worker takes both cores and runs the fluid part after STEP
-    (measured: docs/benchmarks.md, "Coupling overhead")."""
-    cores = os.cpu_count() or 2
-    overlap = "--overlap" if cores > 2 else "--no-overlap"
-    return (f"{shlex.quote(sys.executable)} -m sph_client --connect {{endpoint}} "
-            f"--outdir {shlex.quote(str(outdir))} {overlap}")
+def default_worker_cmd(outdir: Path, plan: dict | None = None) -> str:
+    """The local worker's command for the layout ``plan`` (:func:`plan_layout`)."""
+    plan = plan or plan_layout("shared")
+    cmd = (f"{shlex.quote(sys.executable)} -m sph_client --connect {{endpoint}} "
+           f"--outdir {shlex.quote(str(outdir))} "
+           + ("--overlap" if plan["overlap"] else "--no-overlap"))
+    if plan["worker_cpus"]:
+        cmd += " --cpus {cpus} --io-cpus {io_cpus}"
+    return cmd
+
+
+def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
+    """The local worker's argv: ``template`` with {endpoint}, {cpus} and {io_cpus} filled in
+    (the CPU lists of ``plan``; all of this process's CPUs where nothing is bound)."""
+    every = _cpu_arg(sorted(os.sched_getaffinity(0)))
+    return shlex.split(template.replace("{endpoint}", endpoint)
+                       .replace("{cpus}", _cpu_arg(plan["worker_cpus"] or ()) or every)
+                       .replace("{io_cpus}", _cpu_arg(plan["io_cpus"] or ()) or every))
 
 
 @main.command()
@@ -92,7 +134,8 @@ def default_worker_cmd(outdir: Path) -> str:
               help="wait for an external worker on this endpoint (e.g. tcp://*:5555); "
                    "default: start a local worker on loopback")
 @click.option("--worker-cmd", default=None,
-              help="command of the local worker; {endpoint} is replaced "
+              help="command of the local worker; {endpoint}, {cpus} and {io_cpus} (the "
+                   "CPU lists of --layout) are replaced "
                    "[default: sph-worker --connect {endpoint}]")
 @click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
               help="results file [default: from the case, or results/<name>.h5]")
@@ -102,13 +145,21 @@ def default_worker_cmd(outdir: Path) -> str:
               type=click.IntRange(schema.MIN_HEARTBEAT_MS))
 @click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True,
               type=click.IntRange(schema.MIN_HEARTBEAT_MS))
+@click.option("--layout", type=click.Choice(["auto", "split", "shared"]), default="auto",
+              show_default=True,
+              help="CPUs of the local worker: split = the fluid on all but the last, the "
+                   "server and the messages on the last; shared = nothing bound; auto = "
+                   "split with 3 CPUs or more and the default worker")
 @click.option("-q", "--quiet", is_flag=True, help="no progress line")
-def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, quiet):
+def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, layout, quiet):
     """Run a coupled case."""
     logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(name)s: %(message)s")
     case, system = _load(case_file)
     out = output_path(case, output)
     embedded = bind is None
+    plan = plan_layout(layout if embedded else "shared", custom_worker=worker_cmd is not None)
+    if plan["server_cpus"]:  # before the socket: its I/O thread inherits the binding
+        os.sched_setaffinity(0, plan["server_cpus"])
     try:
         sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
@@ -116,13 +167,17 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, q
         raise SystemExit(die(PROG, exc)) from None
     if not quiet:
         click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}", err=True)
+        if embedded and plan["worker_cpus"]:
+            click.echo(f"{PROG}: layout split: the fluid on CPUs {_cpu_arg(plan['worker_cpus'])}"
+                       f", the server and the messages on {_cpu_arg(plan['server_cpus'])}",
+                       err=True)
     session = ServerSession(sock, name=f"fsi-cosim mbs-server {__version__}",
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
     child = None
     if embedded:
-        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid")
-        child = subprocess.Popen(shlex.split(template.replace("{endpoint}", sock.endpoint)),
-                                 env=local_worker_env())
+        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid", plan)
+        child = subprocess.Popen(worker_command(template, sock.endpoint, plan),
+                                 env=local_worker_env(plan))
     status = EXIT_OK
     try:
         with interrupts_raise():

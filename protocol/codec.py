@@ -111,17 +111,23 @@ def encode(
     STEP and FORCES).
     """
     fields = fields if type(fields) is dict else dict(fields or {})
-    arrays = {k: wire_array(v) for k, v in arrays.items()} if arrays else {}
+    wire = []  # the arrays fit for the wire, and the layout key, in one pass
+    key = [mtype]
+    if arrays:
+        for k, v in arrays.items():
+            if not (type(v) is np.ndarray and v.dtype in _WIRE_DTYPES and v.flags.c_contiguous):
+                v = wire_array(v)
+            wire.append(v)
+            key.append((k, v.dtype, v.shape))
     if validate:
         spec = message_spec(mtype)
         if spec is None:
             raise ValueError(f"unknown message type {mtype!r}")
         _check_fields(spec, fields, outgoing=True)
-    key = (mtype, *((k, v.dtype, v.shape) for k, v in arrays.items()))
+    key = tuple(key)
     known = _SENT_LAYOUTS.get(key)  # (descriptors, checked); the lists are never modified
     if known is None or (validate and not known[1]):
-        descs = [{"name": k, "dtype": v.dtype.str, "shape": list(v.shape)}
-                 for k, v in arrays.items()]
+        descs = [{"name": k, "dtype": dt.str, "shape": list(sh)} for k, dt, sh in key[1:]]
         if validate:  # the arrays' checks depend on their layout alone
             _check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
         known = (descs, validate)
@@ -137,9 +143,10 @@ def encode(
     }
     if re is not None:
         header["re"] = int(re)
-    return [msgpack.packb(header, use_bin_type=True)] + [
-        memoryview(v).cast("B") if v.size else b"" for v in arrays.values()
-    ]
+    frames = [msgpack.packb(header, use_bin_type=True)]
+    for v in wire:
+        frames.append(memoryview(v).cast("B") if v.size else b"")
+    return frames
 
 
 def encode_header(header: Mapping) -> bytes:

@@ -52,6 +52,45 @@ _NB = int(zmq.NOBLOCK)
 _MORE = int(zmq.SNDMORE)
 
 
+def parse_cpus(spec) -> tuple[int, ...]:
+    """CPU numbers from a list such as ``"3"``, ``"0,2"``, ``"0-6"`` or ``"0,4-7"`` (or an
+    iterable of ints), sorted and unique. ValueError names the list and this machine's CPUs
+    when it is malformed, empty or names a CPU the machine does not have."""
+    have = os.cpu_count() or 1
+    cpus: set[int] = set()
+    try:
+        if isinstance(spec, str):
+            for part in spec.replace(" ", "").split(","):
+                lo, sep, hi = part.partition("-")
+                a, b = int(lo), int(hi) if sep else int(lo)
+                if a > b:
+                    raise ValueError
+                cpus.update(range(a, b + 1))
+        else:
+            cpus.update(int(c) for c in spec)
+    except (TypeError, ValueError):
+        raise ValueError(f"CPU list {spec!r} is not of the form 0,2-3") from None
+    if not cpus or min(cpus) < 0 or max(cpus) >= have:
+        raise ValueError(f"CPU list {spec!r} names CPUs this machine does not have "
+                         f"(it has 0-{have - 1})")
+    return tuple(sorted(cpus))
+
+
+def _context(context: zmq.Context | None, io_cpus) -> tuple[zmq.Context, bool]:
+    """The ZeroMQ context of a socket, and whether the socket owns it: with ``io_cpus`` a
+    context of its own whose I/O thread runs on those CPUs (libzmq's
+    ZMQ_THREAD_AFFINITY_CPU_ADD), so that receiving and sending does not preempt the
+    computation on the others; otherwise the process's shared one."""
+    if context is not None:
+        return context, False
+    if not io_cpus:
+        return zmq.Context.instance(), False
+    ctx = zmq.Context()
+    for c in parse_cpus(io_cpus):
+        ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, c)
+    return ctx, True
+
+
 def normalize_endpoint(addr: str, *, bind: bool = False) -> str:
     """Turn ``host``, ``host:port`` or a ZeroMQ endpoint into ``tcp://host:port``.
 
@@ -449,13 +488,17 @@ def _monitor(sock: zmq.Socket) -> zmq.Socket:
 
 
 class ServerSocket:
-    """The server's bound ROUTER socket. Accepts one worker session at a time."""
+    """The server's bound ROUTER socket. Accepts one worker session at a time.
+
+    ``io_cpus`` (a CPU list, see :func:`parse_cpus`): run this socket's ZeroMQ I/O thread on
+    those CPUs (the socket then has a ZeroMQ context of its own).
+    """
 
     def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                  timeout_ms: int = DEFAULT_TIMEOUT_MS,
                  max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None):
-        self.ctx = context or zmq.Context.instance()
+                 context: zmq.Context | None = None, io_cpus=None):
+        self.ctx, self._own_ctx = _context(context, io_cpus)
         self.sock = self.ctx.socket(zmq.ROUTER)
         self.sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
         _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
@@ -514,17 +557,20 @@ class ServerSocket:
             pass
         self.monitor.close(linger=0)
         self.sock.close()
+        if self._own_ctx:
+            self.ctx.term()  # waits for queued messages up to the linger time
 
 
 class WorkerSocket:
-    """The worker's DEALER socket, connected to the server's endpoint."""
+    """The worker's DEALER socket, connected to the server's endpoint. ``io_cpus``: as for
+    :class:`ServerSocket`."""
 
     def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                  timeout_ms: int = DEFAULT_TIMEOUT_MS,
                  max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None):
-        self.ctx = context or zmq.Context.instance()
+                 context: zmq.Context | None = None, io_cpus=None):
         self.endpoint = normalize_endpoint(endpoint)
+        self.ctx, self._own_ctx = _context(context, io_cpus)
         self.sock = self.ctx.socket(zmq.DEALER)
         _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
         # libzmq retries the connection until the server is up (a worker may start first);
@@ -550,6 +596,8 @@ class WorkerSocket:
             pass
         self.monitor.close(linger=0)
         self.sock.close()
+        if self._own_ctx:
+            self.ctx.term()  # waits for queued messages up to the linger time
 
 
 def host_info() -> dict:

@@ -1,8 +1,13 @@
 """``sph-worker``: the fluid worker process.
 
 ``sph-worker --connect HOST[:PORT]`` joins a server and serves one session. The fluid model
-is chosen by the server's SETUP (``fluid.model``) from :data:`FLUID_MODELS`; today that is the
-analytic ``mock-drag`` fluid; the SPH solver registers itself here when it lands.
+is chosen by the server's SETUP (``fluid.model``) from :data:`FLUID_MODELS`: the SPH solver
+(``sph``), the lattice Boltzmann one (``lbm``) or the analytic ``mock-drag`` fluid.
+``sph-worker run CASE`` runs a fluid-only case without a server.
+
+Placement: ``--cpus`` binds the process (and its fluid threads) to a CPU list, ``--io-cpus``
+puts ZeroMQ's I/O thread on others (for instance the server's core), so that receiving STEP
+and sending FORCES do not preempt the fluid (docs/benchmarks.md, "Coupling overhead").
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from protocol.errors import SetupError
 from protocol.mock_worker import MOCK_MODEL, MockDragWorker
 from protocol.roles import WorkerHandler, run_worker
 from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+from protocol.transport import parse_cpus
 
 from . import __version__
 
@@ -78,6 +84,15 @@ class DispatchingWorker(WorkerHandler):
             self.impl.close()
 
 
+def _cpu_list(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        return parse_cpus(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 @click.group(invoke_without_command=True,
              context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="sph-worker")
@@ -95,26 +110,42 @@ class DispatchingWorker(WorkerHandler):
 @click.option("--overlap/--no-overlap", default=True, show_default=True,
               help="run the fluid-only part while the server integrates (off: when STEP "
                    "arrives; faster when worker and server share two cores)")
+@click.option("--cpus", default=None, metavar="LIST", callback=_cpu_list,
+              envvar="FSIC_WORKER_CPUS",
+              help="run on these CPUs only (e.g. 0-6), with one fluid thread on each unless "
+                   "NUMBA_NUM_THREADS is set [env FSIC_WORKER_CPUS]")
+@click.option("--io-cpus", default=None, metavar="LIST", callback=_cpu_list,
+              envvar="FSIC_IO_CPUS",
+              help="run ZeroMQ's I/O thread on these CPUs (e.g. the server's core), off the "
+                   "fluid's [env FSIC_IO_CPUS]")
 @click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
 @click.pass_context
-def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, verbose):
+def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, cpus,
+         io_cpus, verbose):
     """SPH fluid worker of fsi-cosim.
 
     Join a server with --connect; the server's SETUP chooses the fluid model.
     """
+    import os
+
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
                         format="sph-worker: %(name)s: %(message)s")
+    if cpus is not None:  # before numba starts its threads: they inherit the binding
+        try:
+            os.sched_setaffinity(0, cpus)
+        except OSError as exc:
+            raise click.BadParameter(f"cannot bind to CPUs {list(cpus)}: {exc}",
+                                     param_hint="--cpus") from None
+        os.environ.setdefault("NUMBA_NUM_THREADS", str(len(cpus)))
     if ctx.invoked_subcommand is not None:
         return
     if connect is None:
         click.echo(ctx.get_help())
         ctx.exit(2)
-    import os
-
     os.makedirs(outdir, exist_ok=True)
     ctx.exit(run_worker(DispatchingWorker(outdir), connect, prog="sph-worker",
                         connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                        timeout_ms=timeout_ms, overlap=overlap))
+                        timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus))
 
 
 @main.command("run")

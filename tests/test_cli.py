@@ -91,6 +91,39 @@ def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
         worker.kill()
 
 
+@pytest.mark.parametrize("opt, value, needle", [
+    ("--cpus", "99999", "does not have"), ("--io-cpus", "x", "not of the form")])
+def test_worker_bad_cpu_list_is_named(opt, value, needle):
+    r = run("-m", "sph_client", opt, value, "--connect", "127.0.0.1:1", timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert opt in r.stderr and value in r.stderr and needle in r.stderr
+
+
+def test_layout_plans(monkeypatch):
+    from mbs_server import cli
+
+    monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    split = cli.plan_layout("auto")
+    assert split == {"layout": "split", "server_cpus": (3,), "worker_cpus": (0, 1, 2),
+                     "io_cpus": (3,), "threads": 3, "overlap": True}
+    assert cli.plan_layout("auto", custom_worker=True)["layout"] == "shared"
+    cmd = cli.worker_command(cli.default_worker_cmd("out", split), "tcp://h:1", split)
+    assert cmd[-5:] == ["--overlap", "--cpus", "0,1,2", "--io-cpus", "3"]
+    assert "tcp://h:1" in cmd
+    assert cli.local_worker_env(split)["NUMBA_NUM_THREADS"] in ("3", cli.os.environ.get(
+        "NUMBA_NUM_THREADS"))
+    shared = cli.plan_layout("shared")
+    assert shared["worker_cpus"] is None and shared["threads"] == 3 and shared["overlap"]
+    assert cli.worker_command("w {cpus} {io_cpus}", "e", shared) == ["w", "0,1,2,3", "0,1,2,3"]
+    monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {0, 1})
+    two = cli.plan_layout("auto")
+    assert two["layout"] == "shared" and two["threads"] == 2 and not two["overlap"]
+    assert cli.plan_layout("split")["worker_cpus"] == (0,)
+    monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {5})
+    with pytest.raises(Exception, match="needs two CPUs or more"):
+        cli.plan_layout("split")
+
+
 def test_mbs_server_prints_the_schema():
     r = run("-m", "mbs_server", "protocol", "--json")
     assert r.returncode == 0

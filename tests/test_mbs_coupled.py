@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -212,6 +213,26 @@ def test_worker_without_overlap_gives_the_same_results(tmp_path):
                  f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp_path} "
                  f"{flag}")
         assert r.returncode == 0, r.stderr
+        with h5py.File(out, "r") as f:
+            q.append(f["bodies/disc/q"][:])
+    np.testing.assert_array_equal(q[0], q[1])
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
+def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
+    """--layout split: the fluid on all CPUs but the last, the server and the messages on
+    the last; the physics is that of the shared layout."""
+    q = []
+    for layout in ("split", "shared"):
+        out = tmp_path / f"{layout}.h5"
+        r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o",
+                            str(out), "--layout", layout], capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0, r.stderr
+        cpus = sorted(os.sched_getaffinity(0))
+        line = (f"layout split: the fluid on CPUs {','.join(map(str, cpus[:-1]))}, the server "
+                f"and the messages on {cpus[-1]}")
+        assert (line in r.stderr) == (layout == "split")
         with h5py.File(out, "r") as f:
             q.append(f["bodies/disc/q"][:])
     np.testing.assert_array_equal(q[0], q[1])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
@@ -11,7 +12,7 @@ import pytest
 from protocol.errors import PeerGone, PeerTimeout
 from protocol.roles import all_finite, negotiate
 from protocol.schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR
-from protocol.transport import ServerSocket, WorkerSocket, normalize_endpoint
+from protocol.transport import ServerSocket, WorkerSocket, normalize_endpoint, parse_cpus
 
 
 @pytest.mark.parametrize("addr, bind, expected", [
@@ -43,6 +44,56 @@ def test_bind_conflict_is_a_clear_error():
             ServerSocket(f"tcp://127.0.0.1:{a.port}")
     finally:
         a.close()
+
+
+def test_parse_cpus():
+    n = os.cpu_count()
+    assert parse_cpus("0") == (0,)
+    assert parse_cpus(f"{n - 1},0") == tuple(sorted({0, n - 1}))
+    assert parse_cpus(f"0-{n - 1}") == tuple(range(n))
+    assert parse_cpus([0, 0]) == (0,)
+    for bad in ("", "a", "1-0", "0-", "-1", "0,,1"):
+        with pytest.raises(ValueError, match="not of the form"):
+            parse_cpus(bad)
+    with pytest.raises(ValueError, match=f"does not have \\(it has 0-{n - 1}\\)"):
+        parse_cpus(str(n))
+
+
+def _io_threads() -> dict[int, set]:
+    """This process's ZeroMQ I/O threads: {thread id: CPUs it may run on} (Linux /proc)."""
+    out = {}
+    for t in os.listdir(f"/proc/{os.getpid()}/task"):
+        with open(f"/proc/{os.getpid()}/task/{t}/comm") as fh:
+            if fh.read().startswith("ZMQbg/IO"):
+                out[int(t)] = os.sched_getaffinity(int(t))
+    return out
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="needs Linux /proc")
+def test_io_cpus_put_the_sockets_io_thread_on_those_cpus():
+    """A socket with io_cpus has a context of its own whose I/O thread runs on those CPUs
+    only (and ends with the socket); messages still flow."""
+    cpu = os.cpu_count() - 1
+    before = set(_io_threads())
+    srv = ServerSocket("tcp://127.0.0.1:*", io_cpus=[cpu])
+    wrk = WorkerSocket(srv.endpoint, io_cpus=str(cpu))
+    try:
+        deadline = time.monotonic() + 5.0  # each thread names and binds itself as it starts
+        while True:
+            new = {t: c for t, c in _io_threads().items() if t not in before}
+            if (len(new) == 2 and all(c == {cpu} for c in new.values())
+                    or time.monotonic() > deadline):
+                break
+            time.sleep(0.01)
+        assert len(new) == 2 and all(c == {cpu} for c in new.values()), new
+        wrk.sock.send(b"hello")
+        ident, frames = srv.wait_first(5.0)
+        assert frames[0].bytes == b"hello"
+    finally:
+        wrk.close()
+        srv.close()
+    time.sleep(0.1)
+    assert not set(new) & set(_io_threads())
 
 
 def test_negotiation_rules():
