@@ -27,9 +27,14 @@ def start_worker(worker_cmd):
     """start_worker(**FakeServer kwargs) -> (FakeServer, PeerProcess of the worker)."""
     made: list = []
 
-    def start(**server_kw):
+    def start(worker_liveness=False, **server_kw):
+        # {heartbeat_ms} and {timeout_ms} in the worker's command: the protocol's defaults, or
+        # with worker_liveness the fake server's own (so that a time-out test takes the
+        # fake server's short time-out, not the larger of the two)
         srv = FakeServer(**server_kw)
-        proc = PeerProcess(worker_cmd, srv.endpoint)
+        live = ({"heartbeat_ms": server_kw.get("heartbeat_ms", 200),
+                 "timeout_ms": server_kw.get("timeout_ms", 5000)} if worker_liveness else {})
+        proc = PeerProcess(worker_cmd, srv.endpoint, **live)
         made.append((srv, proc))
         return srv, proc
 

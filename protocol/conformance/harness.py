@@ -22,7 +22,7 @@ import numpy as np
 from ..codec import Msg, decode, encode, peek_header
 from ..mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
 from ..roles import ServerSession
-from ..schema import PROTOCOL_NAME, VERSION
+from ..schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, PROTOCOL_NAME, VERSION
 from ..transport import ServerSocket, WorkerSocket
 
 PY = shlex.quote(sys.executable)
@@ -39,11 +39,14 @@ class PeerProcess:
 
     ``{endpoint}`` in the template is replaced by the endpoint to bind or connect to and
     ``{python}`` by the running interpreter, ``{tmpdir}`` by a fresh folder for its outputs
-    (removed with the process).
+    (removed with the process), ``{name}`` by the keyword ``name`` (``{heartbeat_ms}`` and
+    ``{timeout_ms}`` by the protocol's defaults unless given).
     """
 
     def __init__(self, template: str, endpoint: str, extra_env: Mapping | None = None,
                  **placeholders):
+        placeholders.setdefault("heartbeat_ms", DEFAULT_HEARTBEAT_MS)
+        placeholders.setdefault("timeout_ms", DEFAULT_TIMEOUT_MS)
         self.tmpdir = tempfile.mkdtemp(prefix="fsic-peer-")
         cmd = (template.replace("{endpoint}", endpoint).replace("{python}", PY)
                .replace("{tmpdir}", shlex.quote(self.tmpdir)))

@@ -4,7 +4,10 @@ Options
 -------
 ``--worker-cmd CMD``
     command that starts a worker under test; ``{endpoint}`` is replaced by the server endpoint
-    it must connect to, ``{python}`` by the interpreter. May be given several times.
+    it must connect to, ``{python}`` by the interpreter, and ``{heartbeat_ms}`` and
+    ``{timeout_ms}``, where the template has them, by the liveness settings a test needs (the
+    silent-server test waits for the larger of the worker's time-out and its own without
+    them: 30 s with the protocol's default). May be given several times.
 ``--worker-fluid FILE``
     YAML map sent as SETUP ``fluid`` to the workers under test (default: the mock drag fluid).
 ``--server-cmd CMD``
@@ -30,11 +33,14 @@ import pytest
 
 _SPH_FLUID = Path(__file__).resolve().parents[2] / "sph_client" / "cases" / "conformance.yaml"
 _LBM_FLUID = Path(__file__).resolve().parents[2] / "lbm_worker" / "cases" / "conformance.yaml"
+_LIVENESS = " --heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
 DEFAULT_WORKERS = {
-    "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}",
-    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
-    "sph-worker-sph-fluid": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}/sph",
-    "lbm-worker-lbm-fluid": "{python} -m lbm_worker --connect {endpoint} --outdir {tmpdir}/lbm",
+    "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}" + _LIVENESS,
+    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}" + _LIVENESS,
+    "sph-worker-sph-fluid": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}/sph"
+    + _LIVENESS,
+    "lbm-worker-lbm-fluid": "{python} -m lbm_worker --connect {endpoint} --outdir {tmpdir}/lbm"
+    + _LIVENESS,
 }
 #: SETUP fluid file for a default worker target (the others get --worker-fluid, or the mock
 #: drag fluid)

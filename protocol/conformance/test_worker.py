@@ -294,7 +294,7 @@ def test_fatal_error_from_server_ends_worker(start_worker, worker_fluid):
 
 
 def test_silent_server_times_out(start_worker, worker_fluid):
-    srv, proc = start_worker(heartbeat_ms=50, timeout_ms=300)
+    srv, proc = start_worker(heartbeat_ms=50, timeout_ms=300, worker_liveness=True)
     _setup(srv, worker_fluid)
     timeout_ms = srv.session.welcome["timeout_ms"]
     srv.go_silent()
