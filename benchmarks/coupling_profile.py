@@ -12,7 +12,9 @@ a microsecond a call; the loop times are therefore a little longer than
 process started with ``--as-worker`` (or ``--as-fluid-only``) for this measurement only.
 ``--pin`` and ``--io-core`` as in ``coupling_overhead.py``. The last lines give the worker's
 work besides the fluid per exchange (each coupled run's median cycle less the medians of its
-fluid parts) and the ratio of the median cycle to the fluid-only run's median step.
+fluid parts), the ratio of the median cycle to the fluid-only run's median step, and the
+worker's CPU time per exchange by thread (Linux schedstat, between the 10th and the last
+50th FORCES): the main thread, ZeroMQ's I/O thread, the others.
 """
 
 from __future__ import annotations
@@ -51,6 +53,25 @@ PIECES = [
 ]
 
 
+def _thread_cpu() -> dict[str, float]:
+    """CPU time (s) of this process's threads so far, by kind: the main thread, ZeroMQ's
+    I/O thread(s), the rest (Linux /proc/<pid>/task/<tid>/schedstat, nanoseconds)."""
+    cpu = {"main": 0.0, "zmq I/O": 0.0, "other": 0.0}
+    pid = os.getpid()
+    for t in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{t}/schedstat") as fh:
+                ns = int(fh.read().split()[0])
+            with open(f"/proc/{pid}/task/{t}/comm") as fh:
+                comm = fh.read()
+        except (OSError, ValueError, IndexError):
+            continue  # a thread that ended meanwhile
+        kind = ("main" if int(t) == pid else
+                "zmq I/O" if comm.startswith("ZMQbg/IO") else "other")
+        cpu[kind] += ns * 1e-9
+    return cpu
+
+
 def _instrument(out: str) -> None:
     """Wrap PIECES in timers in this process; write {label: [calls, total s, median s]}."""
     import importlib
@@ -81,6 +102,8 @@ def _instrument(out: str) -> None:
 
     send = roles.WorkerSession._send
     last = [None]
+    n_forces = [0]
+    cpu = {}  # (FORCES count, wall time, thread CPU times) after the 10th and the latest 50th
 
     def cycle(self, mtype, *a, **k):
         r = send(self, mtype, *a, **k)
@@ -89,14 +112,21 @@ def _instrument(out: str) -> None:
             if last[0] is not None:
                 times.setdefault(PIECES[0][0], []).append(t - last[0])
             last[0] = t
+            n_forces[0] += 1
+            if n_forces[0] == 10 or (n_forces[0] > 10 and n_forces[0] % 50 == 0):
+                cpu["first" if n_forces[0] == 10 else "last"] = (n_forces[0], t, _thread_cpu())
         return r
 
     roles.WorkerSession._send = cycle
 
     def dump():
+        res = {k: [len(v), float(np.sum(v)), float(np.median(v))] for k, v in times.items()}
+        if "last" in cpu:  # CPU per exchange by thread, and the wall time per exchange
+            (n0, t0, c0), (n1, t1, c1) = cpu["first"], cpu["last"]
+            res["threads"] = {k: (c1[k] - c0[k]) / (n1 - n0) for k in c0}
+            res["threads"]["wall"] = (t1 - t0) / (n1 - n0)
         with open(out, "w") as fh:
-            json.dump({k: [len(v), float(np.sum(v)), float(np.median(v))]
-                       for k, v in times.items()}, fh)
+            json.dump(res, fh)
 
     atexit.register(dump)
 
@@ -178,6 +208,12 @@ def main() -> None:
     if whole and cycle:
         print(f"median cycle / (substeps x median whole fluid step of the fluid-only run): "
               f"{cycle / (a.substeps * whole):.3f}")
+    for c, _ in runs:  # where the worker's CPU time goes, per exchange
+        th = c.get("threads")
+        if th:
+            print(f"worker CPU per exchange (us): main thread {th['main'] * 1e6:,.0f}, "
+                  f"ZeroMQ I/O thread {th['zmq I/O'] * 1e6:,.0f}, other threads "
+                  f"{th['other'] * 1e6:,.0f}; wall time per exchange {th['wall'] * 1e6:,.0f}")
 
 if __name__ == "__main__":
     main()

@@ -561,6 +561,7 @@ class WorkerSession(_Session):
         self.steps_done = 0
         self.t_wait = 0.0  # wall times of the last step: waiting for STEP, fluid-only part
         self.t_fluid = 0.0
+        self._caps = frozenset()  # the negotiated capabilities (from WELCOME)
 
     @property
     def capabilities(self) -> list[str]:
@@ -593,6 +594,7 @@ class WorkerSession(_Session):
             raise Rejected(f"server rejected us: {msg['message']}", _code(msg["code"]))
         self._check_welcome(msg)
         self.welcome = msg
+        self._caps = frozenset(msg["capabilities"])
         self.chan.negotiated(msg["version"], msg["heartbeat_ms"], msg["timeout_ms"],
                              msg["max_message_bytes"])
         msg = self._expect(("SETUP",), None)
@@ -734,7 +736,7 @@ class WorkerSession(_Session):
             self._violation(ProtocolError(
                 f"STEP field 'step' is {msg['step']}, expected {self.steps_done + 1}",
                 ErrorCode.BAD_FIELD, field="step", seq=msg.seq))
-        if msg.get("linearization") and "linearization" not in self.capabilities:
+        if msg.get("linearization") and "linearization" not in self._caps:
             self._violation(ProtocolError(
                 "STEP asks for linearization, which was not negotiated", ErrorCode.UNSUPPORTED,
                 field="linearization", seq=msg.seq))

@@ -261,7 +261,7 @@ class Channel:
     def _send_numbered(self, mtype, fields, arrays, re, block: bool) -> int:
         seq = self.send_seq
         frames = encode(mtype, seq, fields, arrays, re=re, version=self.version)
-        nbytes = sum(memoryview(f).nbytes for f in frames)
+        nbytes = sum(map(len, frames))  # bytes and 1-D byte views: len is the size
         if nbytes > self.max_message_bytes:
             raise CosimError(
                 f"outgoing {mtype} of {nbytes} bytes exceeds the negotiated limit of "
@@ -393,7 +393,7 @@ class Channel:
                 return None
             frames = frames[1:]
         self.last_recv = time.monotonic()
-        self.bytes_received += sum(len(f) for f in frames)
+        self.bytes_received += sum(map(len, frames))
         return frames
 
     def recv(self, timeout_s: float | None) -> Msg | None:
