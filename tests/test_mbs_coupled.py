@@ -221,11 +221,17 @@ def test_worker_without_overlap_gives_the_same_results(tmp_path):
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
 def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
     """--layout split: the fluid on all CPUs but the last, the server and the messages on
-    the last; the physics is that of the shared layout."""
-    q = []
+    the last; the SPH forces are those of the shared layout to the last bit (another thread
+    count, the fluid-only part overlapped or not)."""
+    c = yaml.safe_load((ROOT / "cases" / "demo_cell_channel.yaml").read_text())
+    c["time"]["end"] = 200 * 2.273e-7  # 200 steps of the demo
+    c["output"] = {"every": 10, "flush_every": 10, "snapshot_interval": 0.0}
+    case = tmp_path / "cell.yaml"
+    case.write_text(yaml.safe_dump(c))
+    res = []
     for layout in ("split", "shared"):
         out = tmp_path / f"{layout}.h5"
-        r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o",
+        r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
                             str(out), "--layout", layout], capture_output=True, text=True,
                            timeout=300)
         assert r.returncode == 0, r.stderr
@@ -234,5 +240,7 @@ def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
                 f"and the messages on {cpus[-1]}")
         assert (line in r.stderr) == (layout == "split")
         with h5py.File(out, "r") as f:
-            q.append(f["bodies/disc/q"][:])
-    np.testing.assert_array_equal(q[0], q[1])
+            res.append((f["bodies/cell/fsi_force"][:], f["bodies/cell/fsi_torque"][:]))
+    assert len(res[0][0]) >= 20 and np.abs(res[0][0]).max() > 0
+    for a, b in zip(*res, strict=True):
+        np.testing.assert_array_equal(a, b)
