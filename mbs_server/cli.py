@@ -82,10 +82,13 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
     Returns {"layout", "server_cpus", "worker_cpus", "io_cpus", "threads", "overlap"} (the
     CPU entries None when nothing is bound). Measured: docs/benchmarks.md, "Coupling
     overhead"."""
-    cpus = tuple(sorted(os.sched_getaffinity(0)))
+    can_bind = hasattr(os, "sched_setaffinity")
+    cpus = _cpus()
     if layout == "auto":
-        layout = "split" if len(cpus) >= 3 and not custom_worker else "shared"
+        layout = "split" if len(cpus) >= 3 and not custom_worker and can_bind else "shared"
     if layout == "split":
+        if not can_bind:
+            raise click.UsageError("--layout split needs CPU binding (Linux); use shared")
         if len(cpus) < 2:
             raise click.UsageError(f"--layout split needs two CPUs or more; this process may "
                                    f"use {len(cpus)}")
@@ -94,6 +97,13 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
     n = len(cpus)
     return {"layout": "shared", "server_cpus": None, "worker_cpus": None, "io_cpus": None,
             "threads": n if n <= 2 else n - 1, "overlap": n > 2}
+
+
+def _cpus() -> tuple[int, ...]:
+    """The CPUs this process may run on."""
+    if hasattr(os, "sched_getaffinity"):
+        return tuple(sorted(os.sched_getaffinity(0)))
+    return tuple(range(os.cpu_count() or 1))
 
 
 def _cpu_arg(cpus) -> str:
@@ -122,7 +132,7 @@ def default_worker_cmd(outdir: Path, plan: dict | None = None) -> str:
 def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
     """The local worker's argv: ``template`` with {endpoint}, {cpus} and {io_cpus} filled in
     (the CPU lists of ``plan``; all of this process's CPUs where nothing is bound)."""
-    every = _cpu_arg(sorted(os.sched_getaffinity(0)))
+    every = _cpu_arg(_cpus())
     return shlex.split(template.replace("{endpoint}", endpoint)
                        .replace("{cpus}", _cpu_arg(plan["worker_cpus"] or ()) or every)
                        .replace("{io_cpus}", _cpu_arg(plan["io_cpus"] or ()) or every))
@@ -157,9 +167,17 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
     case, system = _load(case_file)
     out = output_path(case, output)
     embedded = bind is None
+    if not embedded and layout == "split":
+        raise click.UsageError("--layout places the local worker; with --bind, bind the "
+                               "worker itself (sph-worker --cpus, --io-cpus)")
     plan = plan_layout(layout if embedded else "shared", custom_worker=worker_cmd is not None)
     if plan["server_cpus"]:  # before the socket: its I/O thread inherits the binding
-        os.sched_setaffinity(0, plan["server_cpus"])
+        try:
+            os.sched_setaffinity(0, plan["server_cpus"])
+        except OSError as exc:
+            raise click.UsageError(f"cannot bind the server to CPU "
+                                   f"{_cpu_arg(plan['server_cpus'])}: {exc}; try "
+                                   "--layout shared") from None
     try:
         sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)

@@ -133,7 +133,7 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overla
     if cpus is not None:  # before numba starts its threads: they inherit the binding
         try:
             os.sched_setaffinity(0, cpus)
-        except OSError as exc:
+        except (OSError, AttributeError) as exc:  # AttributeError: no binding on this OS
             raise click.BadParameter(f"cannot bind to CPUs {list(cpus)}: {exc}",
                                      param_hint="--cpus") from None
         os.environ.setdefault("NUMBA_NUM_THREADS", str(len(cpus)))
