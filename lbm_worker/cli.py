@@ -13,6 +13,7 @@ import click
 
 from protocol.codec import Msg
 from protocol.errors import SetupError
+from protocol.placement import bind_process, placement_options
 from protocol.roles import WorkerHandler, run_worker
 from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 
@@ -77,15 +78,18 @@ class LBMOnlyWorker(WorkerHandler):
 @click.option("--overlap/--no-overlap", default=True, show_default=True,
               help="run the fluid-only part while the server integrates (the LB worker has "
                    "none: every LB step needs the new surface state)")
+@placement_options
 @click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
 @click.pass_context
-def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, verbose):
+def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, cpus,
+         io_cpus, verbose):
     """Lattice Boltzmann fluid worker of fsi-cosim (fluid model 'lbm').
 
     Join a server with --connect.
     """
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
                         format="lbm-worker: %(name)s: %(message)s")
+    bind_process(cpus)  # before numba starts its threads: they inherit the binding
     if connect is None:
         click.echo(ctx.get_help())
         ctx.exit(2)
@@ -97,4 +101,4 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overla
     warm_up()  # numba kernels loaded before HELLO: SETUP then answers at once
     ctx.exit(run_worker(LBMOnlyWorker(outdir), connect, prog="lbm-worker",
                         connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                        timeout_ms=timeout_ms, overlap=overlap))
+                        timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus))

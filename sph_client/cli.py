@@ -19,9 +19,9 @@ import click
 from protocol.codec import Msg
 from protocol.errors import SetupError
 from protocol.mock_worker import MOCK_MODEL, MockDragWorker
+from protocol.placement import bind_process, placement_options
 from protocol.roles import WorkerHandler, run_worker
 from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
-from protocol.transport import parse_cpus
 
 from . import __version__
 
@@ -84,15 +84,6 @@ class DispatchingWorker(WorkerHandler):
             self.impl.close()
 
 
-def _cpu_list(ctx, param, value):
-    if value is None:
-        return None
-    try:
-        return parse_cpus(value)
-    except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
-
-
 @click.group(invoke_without_command=True,
              context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="sph-worker")
@@ -110,14 +101,7 @@ def _cpu_list(ctx, param, value):
 @click.option("--overlap/--no-overlap", default=True, show_default=True,
               help="run the fluid-only part while the server integrates (off: when STEP "
                    "arrives; faster when worker and server share two cores)")
-@click.option("--cpus", default=None, metavar="LIST", callback=_cpu_list,
-              envvar="FSIC_WORKER_CPUS",
-              help="run on these CPUs only (e.g. 0-6), with one fluid thread on each unless "
-                   "NUMBA_NUM_THREADS is set [env FSIC_WORKER_CPUS]")
-@click.option("--io-cpus", default=None, metavar="LIST", callback=_cpu_list,
-              envvar="FSIC_IO_CPUS",
-              help="run ZeroMQ's I/O thread on these CPUs (e.g. the server's core), off the "
-                   "fluid's [env FSIC_IO_CPUS]")
+@placement_options
 @click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
 @click.pass_context
 def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, cpus,
@@ -130,13 +114,7 @@ def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overla
 
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
                         format="sph-worker: %(name)s: %(message)s")
-    if cpus is not None:  # before numba starts its threads: they inherit the binding
-        try:
-            os.sched_setaffinity(0, cpus)
-        except (OSError, AttributeError) as exc:  # AttributeError: no binding on this OS
-            raise click.BadParameter(f"cannot bind to CPUs {list(cpus)}: {exc}",
-                                     param_hint="--cpus") from None
-        os.environ.setdefault("NUMBA_NUM_THREADS", str(len(cpus)))
+    bind_process(cpus)  # before numba starts its threads: they inherit the binding
     if ctx.invoked_subcommand is not None:
         return
     if connect is None:

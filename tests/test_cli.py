@@ -91,10 +91,11 @@ def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
         worker.kill()
 
 
+@pytest.mark.parametrize("prog", ["sph_client", "lbm_worker"])
 @pytest.mark.parametrize("opt, value, needle", [
     ("--cpus", "99999", "does not have"), ("--io-cpus", "x", "not of the form")])
-def test_worker_bad_cpu_list_is_named(opt, value, needle):
-    r = run("-m", "sph_client", opt, value, "--connect", "127.0.0.1:1", timeout=60)
+def test_worker_bad_cpu_list_is_named(prog, opt, value, needle):
+    r = run("-m", prog, opt, value, "--connect", "127.0.0.1:1", timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert opt in r.stderr and value in r.stderr and needle in r.stderr
 
