@@ -18,6 +18,7 @@ import click
 
 from protocol import schema
 from protocol.errors import CosimError, Interrupted
+from protocol.placement import bind_threads
 from protocol.roles import (
     EXIT_OK,
     ServerSession,
@@ -27,7 +28,7 @@ from protocol.roles import (
     reap_worker,
 )
 from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
-from protocol.transport import ServerSocket
+from protocol.transport import ServerSocket, allowed_cpus
 
 from . import __version__
 from .case import build_system, load_case, output_path
@@ -83,7 +84,7 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
     CPU entries None when nothing is bound). Measured: docs/benchmarks.md, "Coupling
     overhead"."""
     can_bind = hasattr(os, "sched_setaffinity")
-    cpus = _cpus()
+    cpus = allowed_cpus()
     if layout == "auto":
         layout = "split" if len(cpus) >= 3 and not custom_worker and can_bind else "shared"
     if layout == "split":
@@ -97,13 +98,6 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
     n = len(cpus)
     return {"layout": "shared", "server_cpus": None, "worker_cpus": None, "io_cpus": None,
             "threads": n if n <= 2 else n - 1, "overlap": n > 2}
-
-
-def _cpus() -> tuple[int, ...]:
-    """The CPUs this process may run on."""
-    if hasattr(os, "sched_getaffinity"):
-        return tuple(sorted(os.sched_getaffinity(0)))
-    return tuple(range(os.cpu_count() or 1))
 
 
 def _cpu_arg(cpus) -> str:
@@ -132,7 +126,7 @@ def default_worker_cmd(outdir: Path, plan: dict | None = None) -> str:
 def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
     """The local worker's argv: ``template`` with {endpoint}, {cpus} and {io_cpus} filled in
     (the CPU lists of ``plan``; all of this process's CPUs where nothing is bound)."""
-    every = _cpu_arg(_cpus())
+    every = _cpu_arg(allowed_cpus())
     return shlex.split(template.replace("{endpoint}", endpoint)
                        .replace("{cpus}", _cpu_arg(plan["worker_cpus"] or ()) or every)
                        .replace("{io_cpus}", _cpu_arg(plan["io_cpus"] or ()) or every))
@@ -171,16 +165,10 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
         raise click.UsageError("--layout places the local worker; with --bind, bind the "
                                "worker itself (sph-worker --cpus, --io-cpus)")
     plan = plan_layout(layout if embedded else "shared", custom_worker=worker_cmd is not None)
-    if plan["server_cpus"]:  # before the socket: its I/O thread inherits the binding
-        try:
-            os.sched_setaffinity(0, plan["server_cpus"])
-        except OSError as exc:
-            raise click.UsageError(f"cannot bind the server to CPU "
-                                   f"{_cpu_arg(plan['server_cpus'])}: {exc}; try "
-                                   "--layout shared") from None
     try:
         sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
-                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
+                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
+                            io_cpus=plan["io_cpus"])
     except (OSError, ValueError) as exc:
         raise SystemExit(die(PROG, exc)) from None
     if not quiet:
@@ -198,6 +186,13 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
                                  env=local_worker_env(plan))
     status = EXIT_OK
     try:
+        if plan["server_cpus"]:  # after the worker started: it must not inherit the binding
+            try:
+                bind_threads(plan["server_cpus"])
+            except OSError as exc:
+                raise CosimError(f"cannot bind the server to CPU "
+                                 f"{_cpu_arg(plan['server_cpus'])}: {exc}; try --layout "
+                                 "shared", ErrorCode.INTERNAL) from None
         with interrupts_raise():
             accept_with_child(session, child, wait_s)
             driver = CoupledRun(case, system, session, str(out),

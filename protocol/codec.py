@@ -218,7 +218,10 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
         for n in shape:
             if type(n) is not int:  # not bool: True == 1 would share 1's layout
                 return None
-        key.append((d.get("name"), d.get("dtype"), tuple(shape)))
+        name, dtype = d.get("name"), d.get("dtype")
+        if type(name) is not str or type(dtype) is not str:  # (a list would not hash)
+            return None
+        key.append((name, dtype, tuple(shape)))
     layout = _RECEIVED_LAYOUTS.get(tuple(key))
     if layout is None:
         return None

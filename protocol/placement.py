@@ -40,14 +40,30 @@ def placement_options(f):
     return f
 
 
+def bind_threads(cpus) -> None:
+    """Bind every thread of this process to ``cpus`` (threads started later inherit the
+    binding of the thread that starts them). OSError where a CPU is refused, AttributeError
+    where the OS has no binding."""
+    os.sched_setaffinity(0, cpus)
+    try:
+        tasks = os.listdir("/proc/self/task")  # the threads already running (numpy's BLAS)
+    except OSError:
+        return
+    for t in tasks:
+        try:
+            os.sched_setaffinity(int(t), cpus)
+        except (OSError, ValueError):  # a thread that ended meanwhile
+            pass
+
+
 def bind_process(cpus) -> None:
-    """Bind this process to ``cpus`` (None: leave it), before it starts any thread, and make
-    numba start one thread per CPU unless NUMBA_NUM_THREADS says otherwise. A CPU the OS
-    refuses, or an OS without binding, is a usage error naming ``--cpus``."""
+    """Bind this process to ``cpus`` (None: leave it), before it starts its fluid threads,
+    and make numba start one thread per CPU unless NUMBA_NUM_THREADS says otherwise. A CPU
+    the OS refuses, or an OS without binding, is a usage error naming ``--cpus``."""
     if cpus is None:
         return
     try:
-        os.sched_setaffinity(0, cpus)
+        bind_threads(cpus)
     except (OSError, AttributeError) as exc:  # AttributeError: no binding on this OS
         raise click.BadParameter(f"cannot bind to CPUs {list(cpus)}: {exc}",
                                  param_hint="--cpus") from None

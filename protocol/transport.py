@@ -52,27 +52,55 @@ _NB = int(zmq.NOBLOCK)
 _MORE = int(zmq.SNDMORE)
 
 
-def parse_cpus(spec) -> tuple[int, ...]:
+def allowed_cpus() -> tuple[int, ...]:
+    """The CPUs this process may run on (its affinity mask: a cgroup cpuset or taskset may
+    allow fewer than the machine has, and their numbers need not be contiguous)."""
+    if hasattr(os, "sched_getaffinity"):
+        return tuple(sorted(os.sched_getaffinity(0)))
+    return tuple(range(os.cpu_count() or 1))
+
+
+#: the CPUs this process could use when it started: binding a thread later (``--cpus``)
+#: narrows that thread's mask, not the CPUs another thread may be put on (``--io-cpus``)
+_START_CPUS = allowed_cpus()
+
+
+def _span(cpus) -> str:
+    """'0-3,6' for (0, 1, 2, 3, 6)."""
+    out, run = [], []
+    for c in cpus:
+        if run and c != run[-1] + 1:
+            out.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+            run = []
+        run.append(c)
+    if run:
+        out.append(f"{run[0]}-{run[-1]}" if len(run) > 1 else str(run[0]))
+    return ",".join(out)
+
+
+def parse_cpus(spec, allowed=None) -> tuple[int, ...]:
     """CPU numbers from a list such as ``"3"``, ``"0,2"``, ``"0-6"`` or ``"0,4-7"`` (or an
-    iterable of ints), sorted and unique. ValueError names the list and this machine's CPUs
-    when it is malformed, empty or names a CPU the machine does not have."""
-    have = os.cpu_count() or 1
+    iterable of ints), sorted and unique. ValueError names the list and the CPUs allowed
+    (``allowed``, default: those this process could use when it started) when it is
+    malformed, empty or names a CPU outside them."""
+    allowed = tuple(_START_CPUS if allowed is None else allowed)
+    top = max(allowed, default=0)
     cpus: set[int] = set()
     try:
         if isinstance(spec, str):
             for part in spec.replace(" ", "").split(","):
                 lo, sep, hi = part.partition("-")
                 a, b = int(lo), int(hi) if sep else int(lo)
-                if a > b:
+                if a > b or a < 0:
                     raise ValueError
-                cpus.update(range(a, b + 1))
+                cpus.update(range(a, min(b, top + 1) + 1))  # bounded: "0-99999999999"
         else:
             cpus.update(int(c) for c in spec)
     except (TypeError, ValueError):
         raise ValueError(f"CPU list {spec!r} is not of the form 0,2-3") from None
-    if not cpus or min(cpus) < 0 or max(cpus) >= have:
-        raise ValueError(f"CPU list {spec!r} names CPUs this machine does not have "
-                         f"(it has 0-{have - 1})")
+    if not cpus or not cpus <= set(allowed):
+        raise ValueError(f"CPU list {spec!r} names CPUs this process may not use "
+                         f"(it may use {_span(allowed)})")
     return tuple(sorted(cpus))
 
 
@@ -80,14 +108,20 @@ def _context(context: zmq.Context | None, io_cpus) -> tuple[zmq.Context, bool]:
     """The ZeroMQ context of a socket, and whether the socket owns it: with ``io_cpus`` a
     context of its own whose I/O thread runs on those CPUs (libzmq's
     ZMQ_THREAD_AFFINITY_CPU_ADD), so that receiving and sending does not preempt the
-    computation on the others; otherwise the process's shared one."""
+    computation on the others; otherwise the process's shared one. ValueError for a CPU list
+    this process may not use (libzmq would abort the process when its thread cannot bind)."""
     if context is not None:
         return context, False
     if not io_cpus:
         return zmq.Context.instance(), False
+    cpus = parse_cpus(io_cpus)
     ctx = zmq.Context()
-    for c in parse_cpus(io_cpus):
-        ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, c)
+    try:
+        for c in cpus:
+            ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, c)
+    except zmq.ZMQError as exc:
+        ctx.term()
+        raise OSError(f"cannot bind ZeroMQ's I/O thread to CPUs {_span(cpus)}: {exc}") from None
     return ctx, True
 
 
@@ -499,10 +533,14 @@ class ServerSocket:
                  max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
                  context: zmq.Context | None = None, io_cpus=None):
         self.ctx, self._own_ctx = _context(context, io_cpus)
-        self.sock = self.ctx.socket(zmq.ROUTER)
-        self.sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
-        _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
-        self.monitor = _monitor(self.sock)
+        try:
+            self.sock = self.ctx.socket(zmq.ROUTER)
+            self.sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
+            _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+            self.monitor = _monitor(self.sock)
+        except zmq.ZMQError as exc:
+            self._abandon()
+            raise OSError(f"cannot open the server socket: {exc}") from None
         self.heartbeat_ms, self.timeout_ms = heartbeat_ms, timeout_ms
         self.max_message_bytes = max_message_bytes
         ep = normalize_endpoint(endpoint, bind=True)
@@ -560,6 +598,15 @@ class ServerSocket:
         if self._own_ctx:
             self.ctx.term()  # waits for queued messages up to the linger time
 
+    def _abandon(self) -> None:
+        """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
+        for name in ("monitor", "sock"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                obj.close(linger=0)
+        if self._own_ctx:
+            self.ctx.term()
+
 
 class WorkerSocket:
     """The worker's DEALER socket, connected to the server's endpoint. ``io_cpus``: as for
@@ -571,12 +618,17 @@ class WorkerSocket:
                  context: zmq.Context | None = None, io_cpus=None):
         self.endpoint = normalize_endpoint(endpoint)
         self.ctx, self._own_ctx = _context(context, io_cpus)
-        self.sock = self.ctx.socket(zmq.DEALER)
-        _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
-        # libzmq retries the connection until the server is up (a worker may start first);
-        # once a session has begun, a lost connection ends it (Channel._on_disconnect).
-        self.sock.setsockopt(zmq.RECONNECT_IVL, 100)
-        self.monitor = _monitor(self.sock)
+        try:
+            self.sock = self.ctx.socket(zmq.DEALER)
+            _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+            # libzmq retries the connection until the server is up (a worker may start
+            # first); once a session has begun, a lost connection ends it
+            # (Channel._on_disconnect).
+            self.sock.setsockopt(zmq.RECONNECT_IVL, 100)
+            self.monitor = _monitor(self.sock)
+        except zmq.ZMQError as exc:
+            self._abandon()
+            raise OSError(f"cannot open the worker socket: {exc}") from None
         self.heartbeat_ms, self.timeout_ms = heartbeat_ms, timeout_ms
         self.max_message_bytes = max_message_bytes
         try:
@@ -598,6 +650,15 @@ class WorkerSocket:
         self.sock.close()
         if self._own_ctx:
             self.ctx.term()  # waits for queued messages up to the linger time
+
+    def _abandon(self) -> None:
+        """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
+        for name in ("monitor", "sock"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                obj.close(linger=0)
+        if self._own_ctx:
+            self.ctx.term()
 
 
 def host_info() -> dict:

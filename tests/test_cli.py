@@ -93,7 +93,8 @@ def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
 
 @pytest.mark.parametrize("prog", ["sph_client", "lbm_worker"])
 @pytest.mark.parametrize("opt, value, needle", [
-    ("--cpus", "99999", "does not have"), ("--io-cpus", "x", "not of the form")])
+    ("--cpus", "99999", "may not use"), ("--io-cpus", "99999", "may not use"),
+    ("--io-cpus", "x", "not of the form")])
 def test_worker_bad_cpu_list_is_named(prog, opt, value, needle):
     r = run("-m", prog, opt, value, "--connect", "127.0.0.1:1", timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr

@@ -205,6 +205,15 @@ def test_a_known_layout_still_gets_every_check():
     h["version"] = [2, 0]
     assert _code([msgpack.packb(h), one.tobytes(), one.tobytes()]).code == \
         ErrorCode.VERSION_MISMATCH
+    # an array's name or dtype that is not a string (a list would not even hash) is a
+    # protocol error, not a TypeError
+    h["version"] = [1, 0]
+    for key in ("name", "dtype"):
+        for bad in (["x"], {"x": 1}):
+            h2 = dict(h, arrays=[dict(a) for a in h["arrays"]])
+            h2["arrays"][0][key] = bad
+            err = _code([msgpack.packb(h2), one.tobytes(), one.tobytes()])
+            assert err.code == ErrorCode.MISSING_FIELD and err.seq == 0
 
 
 def test_encode_checks_a_known_layout_again_after_an_unchecked_one():

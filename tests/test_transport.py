@@ -12,7 +12,13 @@ import pytest
 from protocol.errors import PeerGone, PeerTimeout
 from protocol.roles import all_finite, negotiate
 from protocol.schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR
-from protocol.transport import ServerSocket, WorkerSocket, normalize_endpoint, parse_cpus
+from protocol.transport import (
+    ServerSocket,
+    WorkerSocket,
+    allowed_cpus,
+    normalize_endpoint,
+    parse_cpus,
+)
 
 
 @pytest.mark.parametrize("addr, bind, expected", [
@@ -47,16 +53,24 @@ def test_bind_conflict_is_a_clear_error():
 
 
 def test_parse_cpus():
-    n = os.cpu_count()
-    assert parse_cpus("0") == (0,)
-    assert parse_cpus(f"{n - 1},0") == tuple(sorted({0, n - 1}))
-    assert parse_cpus(f"0-{n - 1}") == tuple(range(n))
-    assert parse_cpus([0, 0]) == (0,)
+    have = allowed_cpus()
+    assert parse_cpus(str(have[0])) == have[:1]
+    assert parse_cpus(f"{have[-1]},{have[0]}") == tuple(sorted({have[0], have[-1]}))
+    assert parse_cpus(",".join(map(str, have))) == have
+    assert parse_cpus([have[0], have[0]]) == have[:1]
     for bad in ("", "a", "1-0", "0-", "-1", "0,,1"):
         with pytest.raises(ValueError, match="not of the form"):
             parse_cpus(bad)
-    with pytest.raises(ValueError, match=f"does not have \\(it has 0-{n - 1}\\)"):
-        parse_cpus(str(n))
+    with pytest.raises(ValueError, match="may not use"):
+        parse_cpus(str(have[-1] + 1))
+    # the CPUs this process may use, which need not be contiguous (a cgroup cpuset)
+    assert parse_cpus("0,2-3", allowed=(0, 2, 3, 5)) == (0, 2, 3)
+    with pytest.raises(ValueError, match=r"may not use \(it may use 0,2-3,5\)"):
+        parse_cpus("1", allowed=(0, 2, 3, 5))
+    t0 = time.monotonic()  # a huge range is refused without being enumerated
+    with pytest.raises(ValueError, match="may not use"):
+        parse_cpus("0-99999999999", allowed=(0, 1))
+    assert time.monotonic() - t0 < 1.0
 
 
 def _io_threads() -> dict[int, set]:
@@ -73,7 +87,7 @@ def _io_threads() -> dict[int, set]:
 def test_io_cpus_put_the_sockets_io_thread_on_those_cpus():
     """A socket with io_cpus has a context of its own whose I/O thread runs on those CPUs
     only (and ends with the socket); messages still flow."""
-    cpu = os.cpu_count() - 1
+    cpu = allowed_cpus()[-1]
     before = set(_io_threads())
     srv = ServerSocket("tcp://127.0.0.1:*", io_cpus=[cpu])
     wrk = WorkerSocket(srv.endpoint, io_cpus=str(cpu))
