@@ -521,7 +521,36 @@ def _monitor(sock: zmq.Socket) -> zmq.Socket:
     )
 
 
-class ServerSocket:
+class _Socket:
+    """What the two sockets share: a ZeroMQ socket ``sock`` with its ``monitor``, in the
+    context ``ctx`` (``_own_ctx``: made for this socket, ended with it)."""
+
+    sock: zmq.Socket
+    monitor: zmq.Socket
+    ctx: zmq.Context
+    _own_ctx: bool
+
+    def close(self) -> None:
+        try:
+            self.sock.disable_monitor()
+        except zmq.ZMQError:
+            pass
+        self.monitor.close(linger=0)
+        self.sock.close()
+        if self._own_ctx:
+            self.ctx.term()  # waits for queued messages up to the linger time
+
+    def _abandon(self) -> None:
+        """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
+        for name in ("monitor", "sock"):
+            obj = getattr(self, name, None)
+            if obj is not None:
+                obj.close(linger=0)
+        if self._own_ctx:
+            self.ctx.term()
+
+
+class ServerSocket(_Socket):
     """The server's bound ROUTER socket. Accepts one worker session at a time.
 
     ``io_cpus`` (a CPU list, see :func:`parse_cpus`): run this socket's ZeroMQ I/O thread on
@@ -588,27 +617,8 @@ class ServerSocket:
         except zmq.ZMQError as exc:
             log.info("could not answer a stray peer: %s", exc)
 
-    def close(self) -> None:
-        try:
-            self.sock.disable_monitor()
-        except zmq.ZMQError:
-            pass
-        self.monitor.close(linger=0)
-        self.sock.close()
-        if self._own_ctx:
-            self.ctx.term()  # waits for queued messages up to the linger time
 
-    def _abandon(self) -> None:
-        """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
-        for name in ("monitor", "sock"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                obj.close(linger=0)
-        if self._own_ctx:
-            self.ctx.term()
-
-
-class WorkerSocket:
+class WorkerSocket(_Socket):
     """The worker's DEALER socket, connected to the server's endpoint. ``io_cpus``: as for
     :class:`ServerSocket`."""
 
@@ -640,25 +650,6 @@ class WorkerSocket:
     def channel(self) -> Channel:
         return Channel(self.sock, self.monitor, None, heartbeat_ms=self.heartbeat_ms,
                        timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
-
-    def close(self) -> None:
-        try:
-            self.sock.disable_monitor()
-        except zmq.ZMQError:
-            pass
-        self.monitor.close(linger=0)
-        self.sock.close()
-        if self._own_ctx:
-            self.ctx.term()  # waits for queued messages up to the linger time
-
-    def _abandon(self) -> None:
-        """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
-        for name in ("monitor", "sock"):
-            obj = getattr(self, name, None)
-            if obj is not None:
-                obj.close(linger=0)
-        if self._own_ctx:
-            self.ctx.term()
 
 
 def host_info() -> dict:
