@@ -28,7 +28,7 @@ from protocol.roles import (
     reap_worker,
 )
 from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
-from protocol.transport import ServerSocket, allowed_cpus
+from protocol.transport import ServerSocket, allowed_cpus, format_cpus
 
 from . import __version__
 from .case import build_system, load_case, output_path
@@ -100,10 +100,6 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
             "threads": n if n <= 2 else n - 1, "overlap": n > 2}
 
 
-def _cpu_arg(cpus) -> str:
-    return ",".join(map(str, cpus))
-
-
 def local_worker_env(plan: dict | None = None) -> dict:
     """Environment of a worker on this host: its numba threads (an explicit
     NUMBA_NUM_THREADS wins). See :func:`plan_layout`."""
@@ -126,10 +122,10 @@ def default_worker_cmd(outdir: Path, plan: dict | None = None) -> str:
 def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
     """The local worker's argv: ``template`` with {endpoint}, {cpus} and {io_cpus} filled in
     (the CPU lists of ``plan``; all of this process's CPUs where nothing is bound)."""
-    every = _cpu_arg(allowed_cpus())
+    every = format_cpus(allowed_cpus())
     return shlex.split(template.replace("{endpoint}", endpoint)
-                       .replace("{cpus}", _cpu_arg(plan["worker_cpus"] or ()) or every)
-                       .replace("{io_cpus}", _cpu_arg(plan["io_cpus"] or ()) or every))
+                       .replace("{cpus}", format_cpus(plan["worker_cpus"] or ()) or every)
+                       .replace("{io_cpus}", format_cpus(plan["io_cpus"] or ()) or every))
 
 
 @main.command()
@@ -174,8 +170,8 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
     if not quiet:
         click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}", err=True)
         if embedded and plan["worker_cpus"]:
-            click.echo(f"{PROG}: layout split: the fluid on CPUs {_cpu_arg(plan['worker_cpus'])}"
-                       f", the server and the messages on {_cpu_arg(plan['server_cpus'])}",
+            click.echo(f"{PROG}: layout split: the fluid on CPUs {format_cpus(plan['worker_cpus'])}"
+                       f", the server and the messages on {format_cpus(plan['server_cpus'])}",
                        err=True)
     session = ServerSession(sock, name=f"fsi-cosim mbs-server {__version__}",
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
@@ -191,7 +187,7 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
                 bind_threads(plan["server_cpus"])
             except OSError as exc:
                 raise CosimError(f"cannot bind the server to CPU "
-                                 f"{_cpu_arg(plan['server_cpus'])}: {exc}; try --layout "
+                                 f"{format_cpus(plan['server_cpus'])}: {exc}; try --layout "
                                  "shared", ErrorCode.INTERNAL) from None
         with interrupts_raise():
             accept_with_child(session, child, wait_s)

@@ -65,8 +65,8 @@ def allowed_cpus() -> tuple[int, ...]:
 _START_CPUS = allowed_cpus()
 
 
-def _span(cpus) -> str:
-    """'0-3,6' for (0, 1, 2, 3, 6)."""
+def format_cpus(cpus) -> str:
+    """A CPU list as :func:`parse_cpus` reads it: '0-3,6' for (0, 1, 2, 3, 6)."""
     out, run = [], []
     for c in cpus:
         if run and c != run[-1] + 1:
@@ -100,7 +100,7 @@ def parse_cpus(spec, allowed=None) -> tuple[int, ...]:
         raise ValueError(f"CPU list {spec!r} is not of the form 0,2-3") from None
     if not cpus or not cpus <= set(allowed):
         raise ValueError(f"CPU list {spec!r} names CPUs this process may not use "
-                         f"(it may use {_span(allowed)})")
+                         f"(it may use {format_cpus(allowed)})")
     return tuple(sorted(cpus))
 
 
@@ -121,7 +121,8 @@ def _context(context: zmq.Context | None, io_cpus) -> tuple[zmq.Context, bool]:
             ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, c)
     except zmq.ZMQError as exc:
         ctx.term()
-        raise OSError(f"cannot bind ZeroMQ's I/O thread to CPUs {_span(cpus)}: {exc}") from None
+        raise OSError(f"cannot bind ZeroMQ's I/O thread to CPUs {format_cpus(cpus)}: "
+                      f"{exc}") from None
     return ctx, True
 
 

@@ -204,14 +204,13 @@ class SPHWorker(WorkerHandler):
         rows, cols, where, base = self._lin
         f = np.empty((nn, 2))
         blocks = base.copy() if lin else base[:0]
-        z = _EMPTY
         self._kernel(surf.f if surf is not None else _EMPTY2,
-                         surf.mom if surf is not None else _EMPTY2,
-                         where if where is not None else _EMPTYI,
-                         trc.a if trc is not None else _EMPTYI,
-                         trc.b if trc is not None else _EMPTYI,
-                         trc.coef if trc is not None else z, V1, f, blocks, lin,
-                         surf is not None)
+                     surf.mom if surf is not None else _EMPTY2,
+                     where if where is not None else _EMPTYI,
+                     trc.a if trc is not None else _EMPTYI,
+                     trc.b if trc is not None else _EMPTYI,
+                     trc.coef if trc is not None else _EMPTY, V1, f, blocks, lin,
+                     surf is not None)
         t_fsi = time.perf_counter() - t0
         t_fluid, self.t_fluid = self.t_fluid, 0.0
         self.X0, self.V0 = X1, V1

@@ -110,13 +110,13 @@ def test_layout_plans(monkeypatch):
                      "io_cpus": (3,), "threads": 3, "overlap": True}
     assert cli.plan_layout("auto", custom_worker=True)["layout"] == "shared"
     cmd = cli.worker_command(cli.default_worker_cmd("out", split), "tcp://h:1", split)
-    assert cmd[-5:] == ["--overlap", "--cpus", "0,1,2", "--io-cpus", "3"]
+    assert cmd[-5:] == ["--overlap", "--cpus", "0-2", "--io-cpus", "3"]
     assert "tcp://h:1" in cmd
     assert cli.local_worker_env(split)["NUMBA_NUM_THREADS"] in ("3", cli.os.environ.get(
         "NUMBA_NUM_THREADS"))
     shared = cli.plan_layout("shared")
     assert shared["worker_cpus"] is None and shared["threads"] == 3 and shared["overlap"]
-    assert cli.worker_command("w {cpus} {io_cpus}", "e", shared) == ["w", "0,1,2,3", "0,1,2,3"]
+    assert cli.worker_command("w {cpus} {io_cpus}", "e", shared) == ["w", "0-3", "0-3"]
     monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {0, 1})
     two = cli.plan_layout("auto")
     assert two["layout"] == "shared" and two["threads"] == 2 and not two["overlap"]

@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp
 
 from mbs_server.output import open_results
 from protocol.conformance.harness import PeerProcess, free_port
+from protocol.transport import format_cpus
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "cases" / "demo_spring_disc.yaml"
@@ -236,8 +237,8 @@ def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
                            timeout=300)
         assert r.returncode == 0, r.stderr
         cpus = sorted(os.sched_getaffinity(0))
-        line = (f"layout split: the fluid on CPUs {','.join(map(str, cpus[:-1]))}, the server "
-                f"and the messages on {cpus[-1]}")
+        line = (f"layout split: the fluid on CPUs {format_cpus(cpus[:-1])}, the server and "
+                f"the messages on {cpus[-1]}")
         assert (line in r.stderr) == (layout == "split")
         with h5py.File(out, "r") as f:
             res.append((f["bodies/cell/fsi_force"][:], f["bodies/cell/fsi_torque"][:]))
