@@ -41,7 +41,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from lbm_worker.validation import REFERENCE, poiseuille  # noqa: E402
+from fsi_common.table1_reference import REFERENCE  # noqa: E402
+from lbm_worker.validation import poiseuille  # noqa: E402
 from mbs_server.output import open_results  # noqa: E402
 
 B = 50e-6

@@ -11,13 +11,12 @@ import math
 
 import numpy as np
 
+from fsi_common.table1_reference import REFERENCE
 from protocol.codec import Msg
 
 B_CHANNEL = 50e-6  # m
 L_CHANNEL = 250e-6  # m
 NU = 1e-6  # m^2/s
-#: converged reference of PHYSICS.md section 2 (N/m, N/m, N m/m)
-REFERENCE = {1: (2.6068e-3, -7.6378e-4, -12.950e-9), 2: (2.1053e-3, 4.6014e-4, -1.4831e-9)}
 CASES = {1: {"centre": (75e-6, 25e-6), "omega": 62800.0},
          2: {"centre": (75e-6, 12.5e-6), "omega": 0.0}}
 

@@ -1,11 +1,12 @@
-"""The paper's Table 1 and Fig. 3 (section 3.1): reference values, case variants, analysis.
+"""The paper's Table 1 and Fig. 3 (section 3.1): case variants and the analysis of their runs.
 
 Used by ``benchmarks/validate_table1.py`` (the full-resolution report, docs/validation.md)
 and by the CI-size tests. Units: forces per unit depth, N/m; torques N m/m; SI otherwise.
 
-Reference: the converged body-fitted finite element solution of ../shared/PHYSICS.md,
-section 2 (periodic channel driven by the body force of eq. 15, cell centre fixed, case 1
-turning counter-clockwise, no buoyancy term in the cell force), which Fluent matches.
+The reference values, the paper's columns, the targets and their provenance are in
+:mod:`fsi_common.table1_reference` (docs/physics.md, section 2): the converged body-fitted
+finite element solution of the periodic channel driven by the body force of eq. 15, cell
+centre fixed, case 1 turning counter-clockwise, no buoyancy term in the cell force.
 """
 
 from __future__ import annotations
@@ -16,27 +17,19 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fsi_common.table1_reference import (  # noqa: F401 (this module's analysis vocabulary)
+    MEAN_VELOCITY,
+    PAPER,
+    QUANTITIES,
+    REFERENCE,
+    SCALE,
+    TARGET,
+)
+
 from .output import open_results
 
 ROOT = Path(__file__).resolve().parents[1]
 B = 50.0e-6  # m, channel width
-
-#: converged reference (PHYSICS.md section 2): (fx N/m, fy N/m, m N m/m)
-REFERENCE = {1: (2.6068e-3, -7.6378e-4, -12.950e-9), 2: (2.1053e-3, 4.6014e-4, -1.4831e-9)}
-#: the paper's Table 1 (Schoergenhumer et al. 2013), same units
-PAPER = {
-    "Fluent": {1: (2.60e-3, -7.62e-4, -12.92e-9), 2: (2.11e-3, 4.60e-4, -1.48e-9)},
-    "IB-LB (paper)": {1: (2.64e-3, -7.96e-4, -13.57e-9), 2: (2.13e-3, 4.68e-4, -1.54e-9)},
-    "MBD-SPH (paper)": {1: (2.70e-3, -5.40e-4, -12.55e-9), 2: (2.22e-3, 4.32e-4, -1.43e-9)},
-}
-#: the mean fluid velocity (m/s) of the converged reference (PHYSICS.md section 2): the
-#: cell slows the body-force-driven flow below vbar = 0.2 m/s
-MEAN_VELOCITY = {1: 0.1344, 2: 0.1590}
-QUANTITIES = ("fx", "fy", "m")
-#: display scale of each quantity in Table 1 (fx in 1e-3 N, fy in 1e-4 N, m in 1e-9 N m)
-SCALE = {"fx": 1e-3, "fy": 1e-4, "m": 1e-9}
-#: targets of PHYSICS.md section 3 at ~100 per width (|relative error|)
-TARGET = {"fx": 0.03, "fy": 0.05, "m": 0.03}
 
 CASE_FILES = {1: "paper_case1_rotating_cell.yaml", 2: "paper_case2_fixed_cell.yaml",
               3: "paper_case3_free_cell.yaml", 4: "paper_case4_deformable_cell.yaml"}
