@@ -183,8 +183,8 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
                 "± the standard error of the time average; in bold where a run at ~100 per "
                 "width meets its target.\n\n")
     text.append(table1_markdown(summary, variants, ppws))
-    text.append("\n\nTargets at ~100 per width (PHYSICS.md section 3): |error| <= 3 % for fx "
-                "and m, <= 5 % for fy.\n")
+    text.append("\n\nTargets at ~100 per width (docs/physics.md, section 3): |error| <= 3 % "
+                "for fx and m, <= 5 % for fy.\n")
     if conv:
         text.append(f"\n![convergence]({rel(conv)})\n")
     text.append("\n### Steady state\n\nDrift of each average: the mean of the last quarter "
@@ -214,9 +214,10 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     else:
         text.append("\nNot run yet.\n")
     text.append(MD_ANALYSIS)
-    text.append("\nMean fluid velocity at the end of each run (reference: 0.1344 m/s in case 1, "
-                "0.1590 m/s in case 2; PHYSICS.md section 2):\n\n" + flow_markdown(summary)
-                + "\n")
+    mv = table1.MEAN_VELOCITY
+    text.append(f"\nMean fluid velocity at the end of each run (reference: {mv[1]:.4f} m/s in "
+                f"case 1, {mv[2]:.4f} m/s in case 2; docs/physics.md, section 2):\n\n"
+                + flow_markdown(summary) + "\n")
     text.append("\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
                 "within 0.9 dx, outside the cell and 1 dx from the walls; "
                 "`mbs_server.table1.void_area`):\n\n" + void_markdown(summary) + "\n")

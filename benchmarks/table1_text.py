@@ -39,10 +39,10 @@ to 2.5 ms).
 Every number below comes from a coupled run (`mbs-server run` with its local worker) of
 `cases/paper_case{{1,2,3,4}}_*.yaml` (or `cases/lbm_case*.yaml`) at the resolution given
 (particles or cells per channel width, `fluid.dx = 50e-6 / ppw`); the reference is the
-converged finite element solution of ../shared/PHYSICS.md section 2 (Fluent matches it).
-Case set-up as PHYSICS.md reads the paper: periodic channel driven by the body force of
-eq. 15 (g = 12 nu vbar / b^2), no buoyancy term in the cell force, case 1 turning
-counter-clockwise at +62800 rad/s, forces per unit depth.
+converged finite element solution of docs/physics.md, section 2 (Fluent matches it; the
+values: `fsi_common/table1_reference.py`). Case set-up as docs/physics.md reads the paper:
+periodic channel driven by the body force of eq. 15 (g = 12 nu vbar / b^2), no buoyancy term
+in the cell force, case 1 turning counter-clockwise at +62800 rad/s, forces per unit depth.
 
 Fluid variants (docs/sph.md for each model). Two of them are the fluid's schemes
 (docs/sph.md, "Schemes"): `sph-dwrc-tv` is `scheme: accurate`, the default, and `sph-ff` is
