@@ -3,7 +3,8 @@
 # Schörgenhumer et al., PARTICLES 2013, section 3.1 and Fig. 3, case 3: a free, neutrally
 # buoyant rigid cell (rho_s = rho0) starting at (42.5e-6, 6e-6) m with the local Poiseuille
 # velocity in x, in the channel driven by eq. 15 with vbar = 2/3 m/s. The paper calls this
-# "Re = 50"; on vbar and b it is Re = 33 (50 on the peak speed 1 m/s): PHYSICS.md section 2.
+# "Re = 50"; on vbar and b it is Re = 33 (50 on the peak speed 1 m/s): docs/physics.md,
+# section 2.
 # The body force acts on the cell too (gravity below). Measured: y(t) for t in [0, 1.5e-3] s,
 # migrating to a lateral equilibrium between wall and centre line (Segre-Silberberg).
 name: lbm_case3

@@ -6,7 +6,8 @@
 # thickness 1 m (per unit depth, like every 2D force here), Saint Venant-Kirchhoff, Q9
 # elements on an O-grid (docs/flexible.md). It starts undeformed at (42.5e-6, 6e-6) m with
 # the local Poiseuille velocity in x, in the channel driven by eq. 15 with vbar = 2/3 m/s
-# (the paper's "Re = 50" is on the peak speed; Re = 33 on vbar and b: PHYSICS.md section 2).
+# (the paper's "Re = 50" is on the peak speed; Re = 33 on vbar and b: docs/physics.md,
+# section 2).
 # The body force acts on the cell too (gravity below). Measured: y(t) of the centroid,
 # rotation and shear deformation for t in [0, 1.5e-3] s:
 #   python -m mbs_server.measures results/paper_case4.h5

@@ -1,9 +1,9 @@
 # Schörgenhumer et al., PARTICLES 2013, section 3.1 and Table 1, case 1 (see
-# ../shared PHYSICS.md section 2): a rigid cell of diameter 8e-6 m, centre held at
+# docs/physics.md, section 2): a rigid cell of diameter 8e-6 m, centre held at
 # (75e-6, 25e-6) m, turning counter-clockwise at 62800 rad/s in a periodic channel
 # 250e-6 x 50e-6 m driven by the body force of eq. 15 (vbar = 0.2 m/s, Re = 10). Measured:
-# the steady drag fx, lift fy and torque m (per unit depth). Converged reference (PHYSICS.md):
-# fx = 2.6068e-3 N/m, fy = -7.6378e-4 N/m, m = -1.2950e-8 N m/m.
+# the steady drag fx, lift fy and torque m (per unit depth), against the converged reference
+# in the `reference:` section below (fsi_common/table1_reference.py; docs/physics.md, section 2).
 name: paper_case1
 description: Table 1 case 1, rotating fixed cell, Re = 10
 time:

@@ -1,6 +1,6 @@
 # Schörgenhumer et al., PARTICLES 2013, section 3.1 and Table 1, case 2: the cell's centre
-# held at (75e-6, 12.5e-6) m, rotation locked, vbar = 0.2 m/s (Re = 10). Converged reference
-# (PHYSICS.md section 2): fx = 2.1053e-3 N/m, fy = 4.6014e-4 N/m, m = -1.4831e-9 N m/m.
+# held at (75e-6, 12.5e-6) m, rotation locked, vbar = 0.2 m/s (Re = 10). Converged reference:
+# the `reference:` section below (fsi_common/table1_reference.py; docs/physics.md, section 2).
 name: paper_case2
 description: Table 1 case 2, fixed cell off the centre line, Re = 10
 time:

@@ -9,13 +9,45 @@ fails them.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import yaml
 
+from fsi_common.table1_reference import CASE_KEYS, QUANTITIES, REFERENCE
 from mbs_server import table1
+
+CASES = Path(__file__).resolve().parents[1] / "cases"
+#: shipped case files that must carry the converged reference of a Table 1 case
+WITH_REFERENCE = {"paper_case1_rotating_cell.yaml": 1, "paper_case2_fixed_cell.yaml": 2,
+                  "demo_cell_channel.yaml": 2}
+
+
+def _table1_case(path: Path, ref: dict) -> int | None:
+    """The Table 1 case a case file's ``reference`` section names ("Table 1 case k" in its
+    source), or the one the file is known to be."""
+    m = re.search(r"Table 1 case (\d)", str(ref.get("source", "")))
+    return int(m.group(1)) if m else WITH_REFERENCE.get(path.name)
+
+
+def test_shipped_case_references_equal_the_module():
+    """The ``reference:`` section of every shipped case file that has one (a copy, so that a
+    case carries its own reference) equals fsi_common.table1_reference.REFERENCE."""
+    seen = {}
+    for path in sorted(CASES.glob("*.yaml")):
+        ref = (yaml.safe_load(path.read_text()) or {}).get("reference")
+        if not ref:
+            assert path.name not in WITH_REFERENCE, f"{path.name}: no reference section"
+            continue
+        case = _table1_case(path, ref)
+        assert case in REFERENCE, f"{path.name}: which Table 1 case is its reference?"
+        for k, q in enumerate(QUANTITIES):
+            assert float(ref[CASE_KEYS[q]]) == REFERENCE[case][k], (path.name, q)
+        seen[path.name] = case
+    assert set(WITH_REFERENCE) <= set(seen), seen
 
 
 def _run(tmp_path, case, ppw, fluid):
