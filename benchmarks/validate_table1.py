@@ -25,6 +25,11 @@ an existing complete run of the same case text is reused unless ``--rerun``. The
 (docs/validation.md) and its figures (docs/figures/validation_*.png) are made from the runs.
 Steady values (cases 1 and 2) are averages over the second half of the run, with the standard
 error of 8 block means and the drift between the window's halves.
+
+This file holds the variants (each a ``scheme`` preset of the fluid map plus explicit
+overrides) and the command line; beside it, table1_runs.py makes and records the runs,
+table1_report.py writes the report from them, with the figures of table1_figures.py and the
+prose of table1_text.py. The reference values are in fsi_common/table1_reference.py.
 """
 
 from __future__ import annotations
