@@ -59,7 +59,7 @@ def _run(tmp_path, case, ppw, fluid):
                         "-q"], capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stderr
     vals = table1.table_values(out)
-    return {q: vals[q].rel(table1.REFERENCE[case][k]) for k, q in enumerate(table1.QUANTITIES)}
+    return {q: vals[q].rel(REFERENCE[case][k]) for k, q in enumerate(QUANTITIES)}
 
 
 DUMMY = {"solid_model": "dummy", "traction_correction": True}
