@@ -30,7 +30,8 @@ from mbs_server import integrator as integ_mod
 from mbs_server.ancf import ANCFBeam2D
 from mbs_server.case import build_system, load_case
 from mbs_server.integrator import GeneralizedAlpha
-from mbs_server.model import FluidLoad, System
+from mbs_server.surfaces import FluidLoad
+from mbs_server.system import System
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE4 = ROOT / "cases" / "paper_case4_deformable_cell.yaml"

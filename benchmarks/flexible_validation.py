@@ -21,9 +21,9 @@ import test_ancf as ta  # noqa: E402
 from mbs_server import mesh  # noqa: E402
 from mbs_server.fem import GeneralizedLoad  # noqa: E402
 from mbs_server.integrator import GeneralizedAlpha  # noqa: E402
-from mbs_server.model import System  # noqa: E402
 from mbs_server.plane_stress import PlaneStress2D  # noqa: E402
 from mbs_server.static import linear_modes, solve_static  # noqa: E402
+from mbs_server.system import System  # noqa: E402
 
 
 def ancf() -> None:

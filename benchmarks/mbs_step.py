@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from mbs_server.case import build_system, load_case  # noqa: E402
 from mbs_server.integrator import GeneralizedAlpha  # noqa: E402
-from mbs_server.model import FluidLoad  # noqa: E402
+from mbs_server.surfaces import FluidLoad  # noqa: E402
 
 CASES = {
     "fixed cell (demo_cell_channel: x, y, theta locked)": "cases/demo_cell_channel.yaml",

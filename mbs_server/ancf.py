@@ -44,8 +44,8 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from .bodies import Body
 from .fem import Assembly, LinearConstraint, gauss_01
-from .model import Body
 
 INTEGRATION = {"full": (5, 3), "reduced": (3, 2)}  # (axial points, bending points)
 

@@ -1,5 +1,5 @@
 """Case files: the YAML schema (every field, unit and default), loading, and building the
-multibody :class:`~mbs_server.model.System` from a validated case.
+multibody :class:`~mbs_server.system.System` from a validated case.
 
 The fluid section is checked by the installed fluid model that the case's ``fluid.model``
 names (entry-point group ``fsi_cosim.fluid_models``: a module with ``SCHEMA`` and ``parse``),
@@ -24,22 +24,15 @@ import yaml
 
 from . import mesh
 from .ancf import ANCFBeam2D
+from .bodies import Marker, RigidBody2D
+from .constraints import CoordinateConstraint, PointConstraint, PrismaticJoint
 from .fem import GeneralizedLoad
-from .model import (
-    CoordinateConstraint,
-    Load,
-    Marker,
-    PointConstraint,
-    PrismaticJoint,
-    RigidBody2D,
-    SpringDamper,
-    Surface,
-    System,
-    TimeFunction,
-    circle_points,
-)
+from .loads import Load, SpringDamper
 from .plane_stress import PlaneStress2D
 from .schema import CaseError, Key, ListOf, Map, OneOf, to_markdown, validate
+from .surfaces import Surface, circle_points
+from .system import System
+from .timefunction import TimeFunction
 
 COORDS = ("x", "y", "theta")
 

@@ -27,11 +27,13 @@ from protocol.errors import CosimError, Interrupted
 from protocol.roles import ServerSession
 from protocol.schema import ErrorCode
 
+from .assembly import blocks_matrix
 from .case import MAX_STEPS, case_scales, check_steps
 from .integrator import ConvergenceError, GeneralizedAlpha, runaway_bounds
-from .model import FluidLoad, System, _blocks_matrix
 from .output import ResultsWriter
 from .schema import CaseError
+from .surfaces import FluidLoad
+from .system import System
 
 
 class Progress:
@@ -128,7 +130,7 @@ STEP_S_INITIAL = 1024
 
 def linearization_matrix(msg, n_nodes: int) -> sp.csr_matrix:
     """The FORCES blocks d f_i / d v_j as a (2N x 2N) sparse matrix (duplicates summed)."""
-    return _blocks_matrix(msg["dfdv_rows"], msg["dfdv_cols"], msg["dfdv"], n_nodes)
+    return blocks_matrix(msg["dfdv_rows"], msg["dfdv_cols"], msg["dfdv"], n_nodes)
 
 
 def fluid_load(system: System, f, msg, v_ref) -> FluidLoad:
@@ -145,7 +147,7 @@ def fluid_load(system: System, f, msg, v_ref) -> FluidLoad:
 
 def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
     """Fluid force (N/m) and torque about the current centre of mass (N m/m) on each body
-    (rigid or flexible: :meth:`~mbs_server.model.Body.centre_of_mass`)."""
+    (rigid or flexible: :meth:`~mbs_server.bodies.Body.centre_of_mass`)."""
     out = {}
     x = system.surface_nodes(q) if system.n_nodes else np.zeros((0, 2))
     for s in system.surfaces:

@@ -14,7 +14,10 @@ from collections.abc import Sequence
 import numpy as np
 import scipy.sparse as sp
 
-from .model import Body, Constraint, ForceElement, TimeFunction
+from .bodies import Body
+from .constraints import Constraint
+from .loads import ForceElement
+from .timefunction import TimeFunction
 
 
 def gauss_01(n: int) -> tuple[np.ndarray, np.ndarray]:

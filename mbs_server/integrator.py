@@ -53,7 +53,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .model import System
+from .system import System
 
 
 class ConvergenceError(RuntimeError):
@@ -142,7 +142,7 @@ class State:
 
 
 class GeneralizedAlpha:
-    """Integrator of a :class:`~mbs_server.model.System`.
+    """Integrator of a :class:`~mbs_server.system.System`.
 
     Parameters
     ----------

@@ -35,9 +35,9 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from .bodies import Body
 from .fem import Assembly, LinearConstraint, gauss_square, select_rows
 from .mesh import Mesh
-from .model import Body
 
 Q4_XI = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
 RULES = {1: (2, 3), 2: (3, 4)}  # order -> (stiffness points, mass points) per direction

@@ -1,7 +1,7 @@
 """Static equilibrium by load stepping with Newton's method (for validation of the flexible
 bodies, and for pre-stressed initial states).
 
-Equilibrium of a :class:`~mbs_server.model.System` at rest (v = 0):
+Equilibrium of a :class:`~mbs_server.system.System` at rest (v = 0):
 
     R(q, lambda) = C_q^T lambda - Q_int(q) - f Q_ext(q, t) = 0,      C(q, t) = 0,
 
@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .assembly import add_block
 from .integrator import ConvergenceError, _solve
-from .model import System, _add_block
+from .system import System
 
 
 @dataclass
@@ -50,7 +51,7 @@ def _internal(system: System, q: np.ndarray):
             Q[sl] += f
         tg = b.internal_tangents(q[sl], v[sl])
         if tg is not None:
-            _add_block(rows, cols, vals, b.offset, b.offset, tg[0])
+            add_block(rows, cols, vals, b.offset, b.offset, tg[0])
     return Q, system._mat(rows, cols, vals, (system.n_q, system.n_q))
 
 

@@ -10,12 +10,13 @@ import scipy.sparse as sp
 from scipy.integrate import solve_bvp, solve_ivp
 from scipy.optimize import brentq
 
-from mbs_server import model
+from mbs_server import system as model
 from mbs_server.ancf import ANCFBeam2D
 from mbs_server.fem import GeneralizedLoad
 from mbs_server.integrator import GeneralizedAlpha
-from mbs_server.model import FluidLoad, Surface, System
 from mbs_server.static import linear_modes, solve_static
+from mbs_server.surfaces import FluidLoad, Surface
+from mbs_server.system import System
 
 L, E, RHO = 2.0, 2.1e11, 7850.0
 H = 0.02  # square cross-section h x h: L/h = 100

@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from mbs_server import case as case_mod
+from mbs_server.bodies import Marker, RigidBody2D
 from mbs_server.case import (
     MAX_ELEMENTS,
     MAX_NODES,
@@ -23,8 +24,10 @@ from mbs_server.case import (
 )
 from mbs_server.driver import STEP_S_INITIAL, RunSummary
 from mbs_server.integrator import DivergenceError, GeneralizedAlpha, runaway_bounds
-from mbs_server.model import Load, Marker, RigidBody2D, SpringDamper, System, TimeFunction
+from mbs_server.loads import Load, SpringDamper
 from mbs_server.schema import CaseError, Key, ListOf, Map, validate
+from mbs_server.system import System
+from mbs_server.timefunction import TimeFunction
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "cases" / "demo_spring_disc.yaml"

@@ -6,22 +6,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from mbs_server.assembly import blocks_matrix as _blocks_matrix
+from mbs_server.bodies import Marker, RigidBody2D
+from mbs_server.constraints import CoordinateConstraint, PointConstraint, PrismaticJoint
 from mbs_server.integrator import AlphaParameters, ConvergenceError, GeneralizedAlpha
-from mbs_server.model import (
-    CoordinateConstraint,
-    FluidLoad,
-    Load,
-    Marker,
-    PointConstraint,
-    PrismaticJoint,
-    RigidBody2D,
-    SpringDamper,
-    Surface,
-    System,
-    TimeFunction,
-    _blocks_matrix,
-    circle_points,
-)
+from mbs_server.loads import Load, SpringDamper
+from mbs_server.surfaces import FluidLoad, Surface, circle_points
+from mbs_server.system import System
+from mbs_server.timefunction import TimeFunction
 
 G, L, M = 9.81, 1.0, 1.0
 J = M * L**2 / 12  # slender bar about its centre

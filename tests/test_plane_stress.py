@@ -10,9 +10,9 @@ from scipy.optimize import brentq
 
 from mbs_server import mesh
 from mbs_server.fem import GeneralizedLoad, LinearConstraint, select_rows
-from mbs_server.model import System
 from mbs_server.plane_stress import PlaneStress2D
 from mbs_server.static import solve_static
+from mbs_server.system import System
 
 E, NU = 1.0e5, 0.3
 
