@@ -190,91 +190,45 @@ class CoupledRun:
         return fields, arrays
 
     def run(self) -> RunSummary:
-        s, case, sess = self.sys, self.case, self.session
-        if case["time"]["substeps"] > 1 and "subcycling" not in sess.capabilities:
-            raise CosimError(f"case asks for time.substeps = {case['time']['substeps']} but "
-                             f"worker '{sess.hello['name']}' does not sub-cycle",
-                             ErrorCode.UNSUPPORTED)
-        fields, arrays = self.setup_message()
-        ready = sess.setup(fields, arrays)
-        dt = float(ready["dt"]) if case["time"]["dt"] == "auto" else float(case["time"]["dt"])
-        try:
-            n_steps = check_steps(case["time"]["end"], dt, "time.end / READY.dt"
-                                  if case["time"]["dt"] == "auto" else "time.end / time.dt")
-        except CaseError as exc:
-            raise CosimError(str(exc), ErrorCode.BAD_SETUP) from None
-        # a state beyond the case's scales is a divergence: named at the step it happens
-        self.integ.bounds = runaway_bounds(s, *case_scales(case))
-        lin = self.linearized and "linearization" in sess.capabilities and s.n_nodes > 0
-        out = case["output"]
-        meta = {"worker": sess.hello["name"], "dt": dt, "dt_stable": float(ready["dt_stable"]),
-                "n_particles": int(ready.get("n_particles", 0)),
-                "coupling": "linearized" if lin else "explicit",
-                "protocol_version": ".".join(map(str, sess.welcome["version"]))}
-        summary = RunSummary(dt=dt, worker=sess.hello["name"], output=str(self.output))
-        writer = ResultsWriter(self.output, case, s, flush_every=out["flush_every"], meta=meta)
+        """The coupled loop: each step MBS step -> send STEP -> receive FORCES -> apply them
+        -> record; snapshots, checkpoints, timing and progress around it."""
+        s, sess = self.sys, self.session
+        dt, n_steps, lin, ready, v0 = self._start()
+        summary = self.summary = RunSummary(dt=dt, worker=sess.hello["name"],
+                                            output=str(self.output))
+        writer = self.writer = ResultsWriter(self.output, self.case, s,
+                                             flush_every=self.case["output"]["flush_every"],
+                                             meta=self._meta(dt, ready, lin))
+        sched = _Schedule(self.case["output"], sess.capabilities, dt)
         complete = False
         # forces in the initial state, when the worker sends them with READY
         f = np.array(ready.arrays["f"]) if "f" in ready.arrays else np.zeros((s.n_nodes, 2))
-        load = fluid_load(s, f, ready if lin else None, arrays["v"])
+        load = fluid_load(s, f, ready if lin else None, v0)
         s.fluid = load if s.n_nodes else None
         st = self.integ.initialize(0.0)  # consistent q''(0) includes the initial fluid force
-        snap_dt, ck_dt = out["snapshot_interval"], out["checkpoint_interval"]
-        next_snap, next_ck = (0.0 if snap_dt else math.inf), (ck_dt or math.inf)
-        n_snap = n_ck = 0
         summary.step_s = np.zeros(min(n_steps, STEP_S_INITIAL))
-        recorded = 0  # the last step written to the results file
+        self.recorded = 0  # the last step written to the results file
         t_start = time.monotonic()
         try:
             writer.record(0, 0.0, st.q, st.v, st.lam, body_resultants(s, st.q, f), {})
-            t_step = time.perf_counter()
+            self._t_step = time.perf_counter()
             for n in range(1, n_steps + 1):
-                t_prev = st.t
-                # (a millionth of a step: the sum of the steps carries round-off)
-                if next_snap <= t_prev + 1e-6 * dt and "snapshot" in sess.capabilities:
-                    rep = sess.snapshot(n_snap, n - 1, t_prev)
-                    writer.snapshot(n_snap, n - 1, t_prev, list(rep["files"]))
-                    n_snap += 1
-                    next_snap += snap_dt
-                c0 = time.perf_counter()
-                s.fluid = load if s.n_nodes else None
-                st = self.integ.step(dt)
-                x = s.surface_nodes(st.q) if s.n_nodes else np.zeros((0, 2))
-                v = s.surface_velocities(st.q, st.v) if s.n_nodes else np.zeros((0, 2))
-                mbs_s = time.perf_counter() - c0
+                self._snapshot_if_due(sched, n - 1, st.t)
+                st, x, v, mbs_s = self._mbs_step(load, dt)
                 sess.send_step(n, st.t, dt, x, v, linearization=lin)
-                w0 = time.perf_counter()
-                msg = sess.recv_forces()
-                wait_s = time.perf_counter() - w0
+                msg, wait_s = self._receive()
                 f = np.array(msg["f"])
                 load = fluid_load(s, f, msg if lin else None, v)
-                summary.mbs_s += mbs_s
-                summary.wait_s += wait_s
-                if n % out["every"] == 0 or n == n_steps:
-                    recorded = n
-                    writer.record(n, st.t, st.q, st.v, st.lam, body_resultants(s, st.q, f), {
-                        "mbs_s": mbs_s, "wait_s": wait_s,
-                        "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
-                        "worker_fsi_s": msg.get("wall_fsi_s", np.nan)})
-                if st.t >= next_ck - 1e-12 * dt and "checkpoint" in sess.capabilities:
-                    sess.checkpoint(n_ck, n, st.t)
-                    n_ck += 1
-                    next_ck += ck_dt
-                summary.steps, summary.t = n, st.t
-                self.progress.update(st.t, n)
-                t_end = time.perf_counter()
-                summary.add_step(n, t_end - t_step)
-                t_step = t_end
-            if next_snap <= st.t + 1e-6 * dt and "snapshot" in sess.capabilities:
-                # the end state too, when it falls on the snapshot interval
-                rep = sess.snapshot(n_snap, summary.steps, st.t)
-                writer.snapshot(n_snap, summary.steps, st.t, list(rep["files"]))
-                n_snap += 1
+                self._record(n, n_steps, st, f, msg, mbs_s, wait_s)
+                self._checkpoint_if_due(sched, n, st.t)
+                self._bookkeep(n, st.t)
+            # the end state too, when it falls on the snapshot interval
+            self._snapshot_if_due(sched, summary.steps, st.t)
             complete = True
         except KeyboardInterrupt:
             raise Interrupted("keyboard interrupt") from None
         except ConvergenceError:
-            if summary.steps > recorded:  # the last good state, not yet in the file
+            if summary.steps > self.recorded:  # the last good state, not yet in the file
                 with np.errstate(all="ignore"):
                     writer.record(summary.steps, st.t, st.q, st.v, st.lam,
                                   body_resultants(s, st.q, f), {})
@@ -287,6 +241,114 @@ class CoupledRun:
             summary.final_q = {b.name: st.q[b.offset:b.offset + b.ndof].tolist()
                                for b in s.bodies}
         return summary
+
+    # -- the steps of the loop -----------------------------------------------------------------
+    def _start(self):
+        """SETUP/READY: (coupling step, number of steps, linearized?, READY, node velocities
+        sent with SETUP); the runaway bounds set from the case's scales."""
+        s, case, sess = self.sys, self.case, self.session
+        if case["time"]["substeps"] > 1 and "subcycling" not in sess.capabilities:
+            raise CosimError(f"case asks for time.substeps = {case['time']['substeps']} but "
+                             f"worker '{sess.hello['name']}' does not sub-cycle",
+                             ErrorCode.UNSUPPORTED)
+        fields, arrays = self.setup_message()
+        ready = sess.setup(fields, arrays)
+        auto = case["time"]["dt"] == "auto"
+        dt = float(ready["dt"]) if auto else float(case["time"]["dt"])
+        try:
+            n_steps = check_steps(case["time"]["end"], dt, "time.end / READY.dt"
+                                  if auto else "time.end / time.dt")
+        except CaseError as exc:
+            raise CosimError(str(exc), ErrorCode.BAD_SETUP) from None
+        # a state beyond the case's scales is a divergence: named at the step it happens
+        self.integ.bounds = runaway_bounds(s, *case_scales(case))
+        lin = self.linearized and "linearization" in sess.capabilities and s.n_nodes > 0
+        return dt, n_steps, lin, ready, arrays["v"]
+
+    def _meta(self, dt: float, ready, lin: bool) -> dict:
+        sess = self.session
+        return {"worker": sess.hello["name"], "dt": dt, "dt_stable": float(ready["dt_stable"]),
+                "n_particles": int(ready.get("n_particles", 0)),
+                "coupling": "linearized" if lin else "explicit",
+                "protocol_version": ".".join(map(str, sess.welcome["version"]))}
+
+    def _mbs_step(self, load: FluidLoad, dt: float):
+        """One implicit MBS step with the fluid load of the last step: (state, surface node
+        positions and velocities at t_{n+1}, its wall time)."""
+        s = self.sys
+        c0 = time.perf_counter()
+        s.fluid = load if s.n_nodes else None
+        st = self.integ.step(dt)
+        x = s.surface_nodes(st.q) if s.n_nodes else np.zeros((0, 2))
+        v = s.surface_velocities(st.q, st.v) if s.n_nodes else np.zeros((0, 2))
+        return st, x, v, time.perf_counter() - c0
+
+    def _receive(self):
+        """FORCES, and the time spent waiting for it."""
+        w0 = time.perf_counter()
+        msg = self.session.recv_forces()
+        return msg, time.perf_counter() - w0
+
+    def _record(self, n: int, n_steps: int, st, f, msg, mbs_s: float, wait_s: float) -> None:
+        """The step's times into the summary; its state into the results file every
+        ``output.every`` steps and at the last."""
+        self.summary.mbs_s += mbs_s
+        self.summary.wait_s += wait_s
+        if n % self.case["output"]["every"] == 0 or n == n_steps:
+            self.recorded = n
+            self.writer.record(n, st.t, st.q, st.v, st.lam, body_resultants(self.sys, st.q, f), {
+                "mbs_s": mbs_s, "wait_s": wait_s,
+                "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
+                "worker_fsi_s": msg.get("wall_fsi_s", np.nan)})
+
+    def _snapshot_if_due(self, sched: _Schedule, step: int, t: float) -> None:
+        """A fluid snapshot of the state at ``t`` (after ``step`` steps), when due."""
+        if sched.snapshot_due(t):
+            rep = self.session.snapshot(sched.n_snap, step, t)
+            self.writer.snapshot(sched.n_snap, step, t, list(rep["files"]))
+            sched.snapshot_taken()
+
+    def _checkpoint_if_due(self, sched: _Schedule, step: int, t: float) -> None:
+        if sched.checkpoint_due(t):
+            self.session.checkpoint(sched.n_ck, step, t)
+            sched.checkpoint_taken()
+
+    def _bookkeep(self, n: int, t: float) -> None:
+        """Steps done, progress line and the wall time of the step (everything included)."""
+        summary = self.summary
+        summary.steps, summary.t = n, t
+        self.progress.update(t, n)
+        t_end = time.perf_counter()
+        summary.add_step(n, t_end - self._t_step)
+        self._t_step = t_end
+
+
+class _Schedule:
+    """When fluid snapshots (every ``output.snapshot_interval``, from t = 0) and checkpoints
+    (every ``output.checkpoint_interval``) are due, for a worker that can take them."""
+
+    def __init__(self, out: dict, capabilities, dt: float):
+        self.snap_dt, self.ck_dt, self.dt = out["snapshot_interval"], out["checkpoint_interval"], dt
+        self.next_snap = 0.0 if self.snap_dt else math.inf
+        self.next_ck = self.ck_dt or math.inf
+        self.n_snap = self.n_ck = 0
+        self.can_snap = "snapshot" in capabilities
+        self.can_ck = "checkpoint" in capabilities
+
+    def snapshot_due(self, t: float) -> bool:
+        # (a millionth of a step: the sum of the steps carries round-off)
+        return self.next_snap <= t + 1e-6 * self.dt and self.can_snap
+
+    def snapshot_taken(self) -> None:
+        self.n_snap += 1
+        self.next_snap += self.snap_dt
+
+    def checkpoint_due(self, t: float) -> bool:
+        return t >= self.next_ck - 1e-12 * self.dt and self.can_ck
+
+    def checkpoint_taken(self) -> None:
+        self.n_ck += 1
+        self.next_ck += self.ck_dt
 
 
 __all__ = ["CoupledRun", "Progress", "RunSummary", "CosimError"]
