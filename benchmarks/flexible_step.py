@@ -28,7 +28,8 @@ import scipy.sparse.linalg as spla
 
 from mbs_server import integrator as integ_mod
 from mbs_server.ancf import ANCFBeam2D
-from mbs_server.case import build_system, load_case
+from mbs_server.case import load_case
+from mbs_server.case_build import build_system
 from mbs_server.integrator import GeneralizedAlpha
 from mbs_server.surfaces import FluidLoad
 from mbs_server.system import System

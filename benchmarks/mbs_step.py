@@ -23,7 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mbs_server.case import build_system, load_case  # noqa: E402
+from mbs_server.case import load_case  # noqa: E402
+from mbs_server.case_build import build_system  # noqa: E402
 from mbs_server.integrator import GeneralizedAlpha  # noqa: E402
 from mbs_server.surfaces import FluidLoad  # noqa: E402
 

@@ -1,9 +1,9 @@
-"""Case files: the YAML schema (every field, unit and default), loading, and building the
-multibody :class:`~mbs_server.system.System` from a validated case.
+"""Case files: the YAML schema (every field, unit and default), loading and validating a
+case (:func:`load_case`), its limits and scales, and docs/case-schema.md.
 
-The fluid section is checked by the installed fluid model that the case's ``fluid.model``
-names (entry-point group ``fsi_cosim.fluid_models``: a module with ``SCHEMA`` and ``parse``),
-before any worker starts: :func:`check_fluid`.
+Beside it: :mod:`mbs_server.case_yaml` reads the YAML (with its guards),
+:mod:`mbs_server.case_fluid` checks the fluid section with the installed fluid model, and
+:mod:`mbs_server.case_build` builds the :class:`~mbs_server.system.System` of a case.
 
 ``python -m mbs_server.case`` writes docs/case-schema.md from :data:`CASE` and the installed
 fluid models' ``SCHEMA`` (:func:`schema_markdown`).
@@ -11,28 +11,22 @@ fluid models' ``SCHEMA`` (:func:`schema_markdown`).
 
 from __future__ import annotations
 
-import difflib
 import math
-import re
 import sys
-from collections.abc import Mapping
-from importlib.metadata import entry_points
 from pathlib import Path
 
-import numpy as np
-import yaml
-
-from . import mesh
-from .ancf import ANCFBeam2D
-from .bodies import Marker, RigidBody2D
-from .constraints import CoordinateConstraint, PointConstraint, PrismaticJoint
-from .fem import GeneralizedLoad
-from .loads import Load, SpringDamper
-from .plane_stress import PlaneStress2D
+from .case_fluid import check_fluid, fluid_markdown
+from .case_yaml import (
+    ALIAS_FLOOR_NODES,
+    MAX_ALIAS_EXPANSION,
+    MAX_ALIASES,
+    MAX_FILE_BYTES,
+    MAX_YAML_NODES,
+    g3,
+    parse_yaml,
+    read_text,
+)
 from .schema import CaseError, Key, ListOf, Map, OneOf, to_markdown, validate
-from .surfaces import Surface, circle_points
-from .system import System
-from .timefunction import TimeFunction
 
 COORDS = ("x", "y", "theta")
 
@@ -51,19 +45,6 @@ MAX_SUBSTEPS = 10_000
 #: entries of the bodies, and of the constraints and forces, lists
 MAX_BODIES = 10_000
 MAX_ITEMS = 100_000
-#: the case file (bytes), and the YAML document: aliases, and the nodes it expands to
-MAX_FILE_BYTES = 64 << 20
-MAX_ALIASES = 10_000
-MAX_YAML_NODES = 10_000_000
-#: aliases may expand a document beyond this many nodes only up to this factor of the nodes
-#: written (a billion-laughs document is thousands of times larger expanded than written)
-ALIAS_FLOOR_NODES, MAX_ALIAS_EXPANSION = 100_000, 10
-
-
-def _g(x: float) -> str:
-    """``x`` in 3 digits, exponents without '+' or leading zeros (5e17, 1e-6)."""
-    return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", f"{x:.3g}")
-
 _surface = OneOf({
     "circle": Map({
         "radius": Key("float", "radius of the circle", "m", minimum=0, exclusive=True),
@@ -254,7 +235,7 @@ CASE = Map({
                   default="auto", minimum=0, exclusive=True),
         "substeps": Key("int", "worker steps per coupling step (needs worker sub-cycling)",
                         default=1, minimum=1, maximum=MAX_SUBSTEPS),
-    }, f"Time span and coupling step: time.end / time.dt at most {_g(MAX_STEPS)} steps.")),
+    }, f"Time span and coupling step: time.end / time.dt at most {g3(MAX_STEPS)} steps.")),
     "gravity": Key("vector", "gravitational acceleration acting on the bodies", "m/s^2",
                    default=[0.0, 0.0]),
     "bodies": Key(ListOf(_body, min_items=1, max_items=MAX_BODIES), "the bodies"),
@@ -309,7 +290,7 @@ CASE.doc = (
     "PyYAML's safe_load, reads a float without a dot or without an exponent sign as text); a "
     "number beyond the largest double (`1e400`) is an error, not infinity.\n\n"
     f"Limits (each a named error): {MAX_NODES} surface nodes in all; {MAX_ELEMENTS} elements "
-    f"per flexible body; {_g(MAX_STEPS)} coupling steps (time.end / time.dt, checked again "
+    f"per flexible body; {g3(MAX_STEPS)} coupling steps (time.end / time.dt, checked again "
     f"when time.dt is 'auto'); {MAX_BODIES} bodies, {MAX_ITEMS} constraints and as many "
     f"forces; a case file of {MAX_FILE_BYTES >> 20} MiB (UTF-8) with {MAX_ALIASES} YAML "
     f"aliases, expanding to at most {MAX_YAML_NODES} YAML nodes, and by aliases to more than "
@@ -345,136 +326,6 @@ def load_case(path: str | Path, check_fluid_section: bool = True,
     return case
 
 
-# --------------------------------------------------------------------------------------------
-# reading the YAML: 1.2-style floats, bounded documents
-# --------------------------------------------------------------------------------------------
-
-#: YAML 1.2 floats that YAML 1.1 (PyYAML) reads as text: an exponent without a dot in the
-#: mantissa (5e-2, 1e3) or without a sign (1.0e5, .5e3)
-_FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
-
-
-class NonFinite(float):
-    """A number literal beyond the largest double (``1e400``): infinite, shown as written."""
-
-    text = ""
-
-    def __repr__(self) -> str:
-        return self.text
-
-
-class CaseLoader(yaml.SafeLoader):
-    """PyYAML's safe loader with YAML 1.2 floats (:data:`_FLOAT_12`), a literal that overflows
-    kept as a :class:`NonFinite` (an error in any number key), and a count of aliases
-    (:data:`MAX_ALIASES`)."""
-
-    aliases = 0
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            self.aliases += 1
-            if self.aliases > MAX_ALIASES:
-                mark = self.peek_event().start_mark
-                raise CaseError(f"line {mark.line + 1}: more than {MAX_ALIASES} YAML aliases "
-                                "(the limit; write the values out)")
-        return super().compose_node(parent, index)
-
-    def construct_yaml_float(self, node):
-        value = super().construct_yaml_float(node)
-        text = str(node.value).strip()
-        if math.isinf(value) and "inf" not in text.lower():
-            value = NonFinite(value)
-            value.text = text
-        return value
-
-
-CaseLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
-CaseLoader.add_constructor("tag:yaml.org,2002:float", CaseLoader.construct_yaml_float)
-
-
-def read_text(path: Path) -> str:
-    """The text of a case file: at most :data:`MAX_FILE_BYTES`, UTF-8; CaseError naming the
-    file otherwise."""
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise CaseError(f"{path}: cannot read ({exc.strerror})") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise CaseError(f"{path}: larger than the limit of {MAX_FILE_BYTES >> 20} MiB for a "
-                        "case file")
-    try:
-        return raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise CaseError(f"{path}: not a text file: byte 0x{raw[exc.start]:02x} at offset "
-                        f"{exc.start} is not UTF-8") from None
-
-
-def parse_yaml(text: str, name: str = "<case>"):
-    """The YAML document ``text`` (the file ``name``) read with :class:`CaseLoader`: YAML 1.2
-    floats; CaseError, naming ``name``, for invalid YAML, a document nested too deeply,
-    recursive aliases, or aliases that expand it past the limits (:data:`MAX_YAML_NODES`,
-    :data:`MAX_ALIAS_EXPANSION`)."""
-    try:
-        loader = CaseLoader(text)
-    except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, exc.position) + 1
-        raise CaseError(f"{name}: line {line}: not valid YAML (character #x{exc.character:04x} "
-                        "is not allowed)") from None
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None
-        _check_expansion(node)
-        return loader.construct_document(node)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f": line {mark.line + 1}" if mark else ""
-        raise CaseError(f"{name}{where}: not valid YAML ({getattr(exc, 'problem', None) or exc})") \
-            from None
-    except CaseError as exc:
-        raise CaseError(f"{name}: {exc}") from None
-    except RecursionError:
-        raise CaseError(f"{name}: not valid YAML (nested too deeply)") from None
-    finally:
-        loader.dispose()
-
-
-def _check_expansion(root) -> None:
-    """Refuse a document whose aliases make it recursive or expand it past the limits."""
-    memo: dict[int, int] = {}
-    open_: set[int] = set()
-
-    def size(n) -> int:
-        k = id(n)
-        if k in memo:
-            return memo[k]
-        if k in open_:
-            mark = n.start_mark
-            raise CaseError(f"line {mark.line + 1}: a YAML alias refers to a node that "
-                            "contains it (a recursive document)")
-        open_.add(k)
-        if isinstance(n, yaml.SequenceNode):
-            total = 1 + sum(size(c) for c in n.value)
-        elif isinstance(n, yaml.MappingNode):
-            total = 1 + sum(size(a) + size(b) for a, b in n.value)
-        else:
-            total = 1
-        open_.discard(k)
-        memo[k] = total
-        return total
-
-    expanded = size(root)
-    written = len(memo)
-    if expanded > MAX_YAML_NODES:
-        raise CaseError(f"the YAML document expands to {_g(expanded)} nodes (the limit "
-                        f"is {MAX_YAML_NODES}; {written} written, the rest by aliases)")
-    if expanded > max(ALIAS_FLOOR_NODES, MAX_ALIAS_EXPANSION * written):
-        raise CaseError(f"YAML aliases expand the document to {expanded} nodes from "
-                        f"{written} written (the limit: {MAX_ALIAS_EXPANSION} times the nodes "
-                        f"written, beyond {ALIAS_FLOOR_NODES}); write the values out")
-
-
 def step_count(end: float, dt: float) -> float:
     """Coupling steps of a run over ``end`` with step ``dt`` (a float: it may be huge)."""
     return max(1.0, math.ceil(end / dt - 1e-9)) if end / dt < 1e300 else math.inf
@@ -484,8 +335,8 @@ def check_steps(end: float, dt: float, what: str = "time.end / time.dt") -> int:
     """The step count, or CaseError when it exceeds :data:`MAX_STEPS`."""
     n = step_count(end, dt)
     if n > MAX_STEPS:
-        raise CaseError(f"{what} = {_g(end)} s / {_g(dt)} s = {_g(n)} steps exceeds the limit of "
-                        f"{_g(MAX_STEPS)}; use a larger time.dt or a shorter time.end")
+        raise CaseError(f"{what} = {g3(end)} s / {g3(dt)} s = {g3(n)} steps exceeds the limit of "
+                        f"{g3(MAX_STEPS)}; use a larger time.dt or a shorter time.end")
     return int(n)
 
 
@@ -649,251 +500,6 @@ def _cross_check(case: dict) -> None:
 
 REFERENCE_VALUES = ("fx", "fy", "torque")
 
-# --------------------------------------------------------------------------------------------
-# the fluid section, checked by the installed fluid model
-# --------------------------------------------------------------------------------------------
-
-FLUID_MODELS = "fsi_cosim.fluid_models"
-
-
-def fluid_models() -> dict:
-    """The installed fluid models: name (a case's ``fluid.model``) -> entry point, by name."""
-    found: dict = {}
-    for ep in entry_points(group=FLUID_MODELS):
-        found.setdefault(ep.name, ep)
-    return dict(sorted(found.items()))
-
-
-def _fluid_module(name: str, ep):
-    """The module of an entry point, with its ``SCHEMA`` and ``parse``; CaseError if broken."""
-    try:
-        mod = ep.load()
-    except Exception as exc:  # a broken plug-in: say which, not a traceback
-        raise CaseError(f"fluid.model: the installed fluid model {name!r} ({ep.value}) cannot "
-                        f"be loaded ({type(exc).__name__}: {exc})") from None
-    if not (isinstance(getattr(mod, "SCHEMA", None), Mapping)
-            and callable(getattr(mod, "parse", None))):
-        raise CaseError(f"fluid.model: the installed fluid model {name!r} ({ep.value}) has no "
-                        "SCHEMA and parse (entry points " + FLUID_MODELS + ")")
-    return mod
-
-
-def check_fluid(fluid: Mapping) -> str | None:
-    """Check the fluid section with the installed model named by ``fluid["model"]``.
-
-    Raises CaseError naming the path, the value and what is allowed (``fluid.dx: -2e-06 is not
-    allowed: a number > 0 (m)``). Returns a warning line when no such model is installed here
-    (the worker checks the section at SETUP), else None."""
-    from protocol.errors import SetupError
-
-    name = fluid.get("model")
-    models = fluid_models()
-    if name not in models:
-        close = difflib.get_close_matches(str(name), list(models), n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        return (f"fluid.model: {name!r} is not installed here{hint}, so the fluid section is "
-                f"checked only by the worker (installed: {', '.join(models) or 'none'})")
-    mod = _fluid_module(name, models[name])
-    try:
-        mod.parse(fluid)
-    except SetupError as exc:
-        raise CaseError(fluid_error(fluid, exc.message, exc.field)) from None
-    except Exception as exc:  # the model's check itself failed: name it, no traceback
-        raise CaseError(f"fluid: the {name} model's check failed on this section "
-                        f"({type(exc).__name__}: {exc})") from None
-    return None
-
-
-_EXPECTED = re.compile(r"SETUP fluid '(?P<key>[^']+)' is (?P<value>.*), expected (?P<what>.*)",
-                       re.S)
-_MISSING = re.compile(r"SETUP fluid '(?P<key>[^']+)' is missing ?(?P<rest>.*)", re.S)
-_UNKNOWN = re.compile(r"SETUP fluid (?:(?P<where>\S+) )?key (?P<key>'[^']*'|\S+) (?P<why>.*?)"
-                      r" ?\(known: (?P<known>[^)]*)\)", re.S)
-_IS = re.compile(r"SETUP fluid '(?P<key>[^']+)' is (?P<value>[^:{}\[\]]+): (?P<why>.*)", re.S)
-_ANY_KEY = re.compile(r"SETUP fluid '(?P<key>[^']+)'")
-
-
-def fluid_error(fluid: Mapping, message: str, field: str | None = None) -> str:
-    """A fluid model's SetupError (``message``, ``field``) as a case error: the path in the
-    case (``fluid.walls[1].points[0]``), the value and what is allowed."""
-    m = _UNKNOWN.fullmatch(message)
-    if m:
-        key = m["key"].strip("'")
-        where = (m["where"] or "").strip(".")
-        path = _locate(fluid, f"{where}.{key}" if where else key, None)
-        known = [k.strip() for k in m["known"].split(",") if k.strip()]
-        close = difflib.get_close_matches(key, known, n=1)
-        hint = f" (did you mean '{close[0]}'?)" if close else ""
-        why = m["why"].strip()
-        if why and not why.startswith("is not known"):
-            hint += f" ({why.removeprefix('and ')})"
-        return f"{path}: unknown key{hint}; allowed: {', '.join(known)}"
-    m = _EXPECTED.fullmatch(message)
-    if m:
-        value = m["value"]
-        path = _locate(fluid, field or m["key"], value)
-        if value == "None" and not _exists(fluid, path):
-            return f"{path}: missing (required: {m['what']})"
-        shown = value if len(value) <= 60 else value[:57] + "..."
-        return f"{path}: {shown} is not allowed: {m['what']}"
-    m = _MISSING.fullmatch(message)
-    if m:
-        return f"{_locate(fluid, field or m['key'], None)}: missing {m['rest']}".rstrip()
-    m = _IS.fullmatch(message)
-    if m:
-        return f"{_locate(fluid, field or m['key'], None)}: {m['value']} is not allowed: {m['why']}"
-    m = _ANY_KEY.match(message)
-    key = field or (m["key"] if m else None)
-    rest = message.removeprefix("SETUP fluid ").removeprefix("SETUP ")
-    if key in (None, "fluid"):
-        return f"fluid: {rest}"
-    return f"{_locate(fluid, key, None)}: {rest}"
-
-
-def _nodes(node, path: str):
-    """Every (path, node) of a fluid map, depth first."""
-    yield path, node
-    if isinstance(node, Mapping):
-        for k, v in node.items():
-            yield from _nodes(v, f"{path}.{k}")
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            yield from _nodes(v, f"{path}[{i}]")
-
-
-def _locate(fluid: Mapping, dotted: str, value: str | None) -> str:
-    """The path in the case of a model's ``field`` (``walls.points``, or a bare ``k`` for
-    ``force_field.k``): the nodes whose path, list indices left out, is ``fluid.<dotted>`` or
-    ends with it; of several, the one whose repr is ``value``. A value found in one place
-    only is taken when no path fits; else ``fluid.<dotted>``."""
-    want = f"fluid.{dotted}"
-    nodes = list(_nodes(fluid, "fluid"))
-    plain = [(p, n, re.sub(r"\[\d+\]", "", p)) for p, n in nodes]
-    for found in ([(p, n) for p, n, q in plain if q == want],
-                  [(p, n) for p, n, q in plain if q.endswith("." + dotted)]):
-        if found:
-            same = [p for p, n in found if value is not None and repr(n) == value]
-            return same[0] if same else found[0][0]
-    same = [p for p, n in nodes if value is not None and repr(n) == value]
-    return same[0] if len(same) == 1 else want
-
-
-def _exists(fluid: Mapping, path: str) -> bool:
-    return any(p == path for p, _ in _nodes(fluid, "fluid"))
-
-
-def build_system(case: dict) -> System:
-    """The multibody system described by a validated case."""
-    s = System(gravity=case["gravity"])
-    bodies = {}
-    for b in case["bodies"]:
-        if b["type"] in FLEXIBLE:
-            bodies[b["name"]] = _flexible_body(s, b)
-            continue
-        surf = b["surface"]
-        mass, inertia = b["mass"], b["inertia"]
-        if surf and surf["type"] == "circle" and b["density"]:
-            r = surf["radius"]
-            mass = mass if mass is not None else b["density"] * np.pi * r**2
-            inertia = inertia if inertia is not None else 0.5 * mass * r**2
-        body = s.add(RigidBody2D(b["name"], mass, inertia,
-                                 q0=(*b["position"], b["angle"]), v0=(*b["velocity"], b["omega"])))
-        bodies[b["name"]] = body
-        if surf:
-            pts = circle_points(surf["radius"], surf["nodes"]) if surf["type"] == "circle" \
-                else np.array(surf["points"])
-            s.add(Surface(b["name"], body, pts, closed=surf.get("closed", True)))
-
-    def world_to_local(body, p):
-        c, sn = np.cos(body.q0[2]), np.sin(body.q0[2])
-        d = np.asarray(p) - body.q0[:2]
-        return np.array([c * d[0] + sn * d[1], -sn * d[0] + c * d[1]])
-
-    for i, c in enumerate(case["constraints"]):
-        body = bodies[c["body"]]
-        name = f"constraints[{i}]:{c['type']}"
-        t = c["type"]
-        if t == "fixed":
-            loc = np.array(c["point"])
-            s.add(PointConstraint(Marker(body, loc), Marker(None, body.point(body.q0, loc)),
-                                  name=name))
-        elif t == "revolute":
-            other = None if c["other"] == "ground" else bodies[c["other"]]
-            mb = Marker(None, np.array(c["point"])) if other is None else \
-                Marker(other, world_to_local(other, c["point"]))
-            s.add(PointConstraint(Marker(body, world_to_local(body, c["point"])), mb,
-                                  name=name))
-        elif t == "prismatic":
-            other = None if c["other"] == "ground" else bodies[c["other"]]
-            ma = Marker(None, body.q0[:2].copy()) if other is None else \
-                Marker(other, world_to_local(other, body.q0[:2]))
-            s.add(PrismaticJoint(ma, Marker(body, np.zeros(2)), c["axis"], name=name))
-        elif t in ("lock", "prescribed"):
-            k = COORDS.index(c["coordinate"])
-            if t == "lock":
-                f = None
-            else:
-                m = c["motion"]
-                v0 = body.q0[k] if m["value"] is None else m["value"]
-                f = TimeFunction(v0, m["rate"], m["amplitude"], m["omega"], m["phase"])
-            s.add(CoordinateConstraint(body, k, f, name=name))
-    for i, f in enumerate(case["forces"]):
-        body = bodies[f["body"]]
-        name = f"forces[{i}]:{f['type']}"
-        if f["type"] == "spring":
-            other = None if f["other"] == "ground" else bodies[f["other"]]
-            s.add(SpringDamper(Marker(body, np.array(f["point"])),
-                               Marker(other, np.array(f["other_point"])), f["stiffness"],
-                               f["damping"], f["rest_length"], name=name))
-        else:
-            fx, fy = f["force"]
-            s.add(Load(Marker(body, np.zeros(2)), (TimeFunction(fx), TimeFunction(fy)),
-                       TimeFunction(f["torque"]), name=name))
-    s.assemble()
-    return s
-
-
-def _flexible_body(s: System, b: dict):
-    """Add an ANCF beam or a plane-stress body, with its end conditions, loads and surface."""
-    name = b["name"]
-    if b["type"] == "ancf_beam":
-        body = s.add(ANCFBeam2D(name, b["start"], b["end"], b["elements"], b["E"], b["A"],
-                                b["I"], b["density"], integration=b["integration"],
-                                velocity=b["velocity"]))
-        for end in ("start", "end"):
-            cond = b["boundary"][end]
-            if cond == "clamped":
-                s.add(body.clamp(end, name=f"{name}:clamped_{end}"))
-            elif cond == "pinned":
-                s.add(body.pin(end, name=f"{name}:pinned_{end}"))
-        if any(b["tip_load"]):
-            s.add(GeneralizedLoad(body, body.tip_load(b["tip_load"]), name=f"{name}:tip_load"))
-        if any(b["distributed_load"]):
-            s.add(GeneralizedLoad(body, body.distributed_load(b["distributed_load"]),
-                                  name=f"{name}:distributed_load"))
-        surf = b["surface"]
-        if surf:
-            if surf["type"] == "centreline":
-                s.add(Surface(name, body, body.centreline_points(surf["per_element"]),
-                              closed=False))
-            else:
-                s.add(Surface(name, body, body.outline_points(surf["thickness"],
-                                                              surf["per_element"])))
-        return body
-    m = b["mesh"]
-    if m["type"] == "disc":
-        mh = mesh.disc(m["centre"], m["radius"], m["divisions"], m["layers"], b["element"])
-    else:
-        mh = mesh.rectangle(m["origin"], m["size"], m["nx"], m["ny"], b["element"])
-    body = s.add(PlaneStress2D(name, mh, b["E"], b["nu"], b["density"], b["thickness"],
-                               velocity=b["velocity"], omega=b["omega"],
-                               damping=b["damping"]))
-    for e in b["clamped"]:
-        s.add(body.fix_nodes(mh.sets[e], name=f"{name}:clamped_{e}"))
-    if b["surface"]:
-        s.add(Surface(name, body, body.boundary_points()))
-    return body
-
 
 def output_path(case: dict, override: str | None = None) -> Path:
     if override:
@@ -904,31 +510,6 @@ def output_path(case: dict, override: str | None = None) -> Path:
         return Path("results") / f"{case['name']}.h5"
     p = Path(f)
     return p if p.is_absolute() else base / p
-
-
-def _cell(text) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
-
-
-def fluid_markdown() -> str:
-    """One table per installed fluid model, from its ``SCHEMA``."""
-    models = fluid_models()
-    out = ["## `fluid`", "",
-           "The fluid section goes to the worker as SETUP.fluid. `mbs-server validate` and "
-           "`mbs-server run` check it with the installed fluid model that `fluid.model` names "
-           f"(entry points `{FLUID_MODELS}`: a module with `SCHEMA` and `parse`) before "
-           "anything starts; unknown keys are errors. A model not installed here is checked by "
-           "its worker only (validate warns). Installed: "
-           + ", ".join(f"`{n}`" for n in models) + ".", ""]
-    for name, ep in models.items():
-        mod = _fluid_module(name, ep)
-        out += [f"## `fluid (model: {name})`", "", f"From `{ep.value}`.", "",
-                "| key | unit | default | description |", "|---|---|---|---|"]
-        for key, (unit, default, doc) in mod.SCHEMA.items():
-            d = "required" if default == "required" else f"`{_cell(default)}`"
-            out.append(f"| `{key}` | {_cell(unit)} | {d} | {_cell(doc)} |")
-        out.append("")
-    return "\n".join(out)
 
 
 def schema_markdown() -> str:

@@ -32,7 +32,8 @@ from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from protocol.transport import ServerSocket, allowed_cpus, format_cpus
 
 from . import __version__
-from .case import build_system, load_case, output_path
+from .case import load_case, output_path
+from .case_build import build_system
 from .driver import CoupledRun, Progress
 from .integrator import ConvergenceError
 from .schema import CaseError

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from mbs_server.case import build_system, load_case
+from mbs_server.case import load_case
+from mbs_server.case_build import build_system
 from mbs_server.fem import GeneralizedLoad
 from mbs_server.measures import plane_stress_history
 from mbs_server.schema import CaseError

@@ -14,14 +14,15 @@ import pytest
 import yaml
 
 from mbs_server import case as case_mod
+from mbs_server import case_yaml
 from mbs_server.bodies import Marker, RigidBody2D
 from mbs_server.case import (
     MAX_ELEMENTS,
     MAX_NODES,
     MAX_STEPS,
     load_case,
-    parse_yaml,
 )
+from mbs_server.case_yaml import parse_yaml
 from mbs_server.driver import STEP_S_INITIAL, RunSummary
 from mbs_server.integrator import DivergenceError, GeneralizedAlpha, runaway_bounds
 from mbs_server.loads import Load, SpringDamper
@@ -137,7 +138,7 @@ def test_binary_garbage_names_the_file(tmp_path):
 
 
 def test_an_oversize_file_is_refused(tmp_path, monkeypatch):
-    monkeypatch.setattr(case_mod, "MAX_FILE_BYTES", 1000)
+    monkeypatch.setattr(case_yaml, "MAX_FILE_BYTES", 1000)
     p = _write(tmp_path, DEMO.read_text() + "#" * 1000 + "\n")
     _refused(p, "larger than the limit")
 
@@ -176,7 +177,7 @@ def test_recursive_aliases_and_deep_nesting_are_refused(tmp_path):
 
 
 def test_too_many_aliases(tmp_path, monkeypatch):
-    monkeypatch.setattr(case_mod, "MAX_ALIASES", 3)
+    monkeypatch.setattr(case_yaml, "MAX_ALIASES", 3)
     raw = "name: x\na: &a 1\nb: [*a, *a, *a, *a]\n"
     with pytest.raises(CaseError, match=r"case.yaml: line 3: more than 3 YAML aliases"):
         load_case(_write(tmp_path, raw))
