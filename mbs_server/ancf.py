@@ -21,9 +21,12 @@ Strain energy and forces
     This is Reissner's extensible elastica without shear strain: tests/test_ancf.py checks
     the element against that boundary value problem solved with scipy.
 Integration (Gauss-Legendre per element)
-    ``integration="full"``: 5 points for the axial term (exact to degree 9), 3 for bending
-    (degree 5); ``"reduced"``: 3 and 2 (degree 5 and 3), Exudyn's
-    ``useReducedOrderIntegration``. Mass: 4 points (exact: S^T S is of degree 6).
+    named by their points, axial / bending (:data:`INTEGRATION`): ``"full"`` (the default):
+    5 for the axial term (exact to degree 9), 3 for bending (degree 5), as Exudyn's default;
+    ``"reduced-4-2"``: 4 and 2 (degree 7 and 3), Exudyn's ``useReducedOrderIntegration``;
+    ``"reduced-3-2"``: 3 and 2 (degree 5 and 3), what this code called ``"reduced"`` before.
+    ``"reduced"`` alone is refused as ambiguous (:data:`AMBIGUOUS`). Mass: 4 points (exact:
+    S^T S is of degree 6).
 Mass
     constant and consistent, M = rho A int S^T S dx (no rotary inertia, as Euler-Bernoulli).
 Units
@@ -47,7 +50,12 @@ from numba import njit
 from .bodies import Body
 from .fem import Assembly, LinearConstraint, gauss_01
 
-INTEGRATION = {"full": (5, 3), "reduced": (3, 2)}  # (axial points, bending points)
+#: Gauss points per element (axial, bending) of each integration rule
+INTEGRATION = {"full": (5, 3), "reduced-4-2": (4, 2), "reduced-3-2": (3, 2)}
+#: names that no longer say which rule they mean, and why
+AMBIGUOUS = {"reduced": "'reduced' is ambiguous: 'reduced-3-2' (3 axial / 2 bending Gauss "
+                        "points, this code's former 'reduced') or 'reduced-4-2' (4 / 2, Exudyn's "
+                        "useReducedOrderIntegration)"}
 
 
 @njit(cache=True)
@@ -183,7 +191,7 @@ class ANCFBeam2D(Body):
     elements : number of elements
     E : Young's modulus, Pa;  A : cross-section area, m^2;  I : second moment of area, m^4
     density : kg/m^3 (mass per length rho A)
-    integration : "full" or "reduced" (module docstring)
+    integration : "full", "reduced-4-2" or "reduced-3-2" (module docstring)
     velocity : initial uniform velocity (vx, vy), m/s
     """
 
@@ -198,6 +206,8 @@ class ANCFBeam2D(Body):
         for key, val in (("E", E), ("A", A), ("I", I), ("density", density)):
             if not val > 0:
                 raise ValueError(f"beam '{name}': {key} must be > 0, got {val}")
+        if integration in AMBIGUOUS:
+            raise ValueError(f"beam '{name}': integration {AMBIGUOUS[integration]}")
         if integration not in INTEGRATION:
             raise ValueError(f"beam '{name}': integration must be one of "
                              f"{', '.join(INTEGRATION)}, got {integration!r}")

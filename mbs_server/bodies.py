@@ -53,6 +53,10 @@ class Body:
             self._com_weights = w
         return w @ np.asarray(q, float)
 
+    def strain_energy(self, q: np.ndarray) -> float:
+        """Elastic energy stored in the body at ``q`` (J, per depth J/m; 0 for a rigid body)."""
+        return 0.0
+
     def internal_forces(self, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
         """Elastic and damping forces on the right-hand side (None for a rigid body)."""
         return None

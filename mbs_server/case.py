@@ -15,6 +15,7 @@ import math
 import sys
 from pathlib import Path
 
+from .ancf import INTEGRATION
 from .case_fluid import check_fluid, fluid_markdown
 from .case_yaml import (
     ALIAS_FLOOR_NODES,
@@ -125,8 +126,10 @@ _body = OneOf({
                  minimum=0, exclusive=True),
         "density": Key("float", "density (mass per length rho A)", "kg/m^3", minimum=0,
                        exclusive=True),
-        "integration": Key("str", "Gauss points: full = 5 axial / 3 bending, reduced = 3 / 2",
-                           default="full", choices=("full", "reduced")),
+        "integration": Key("str", "Gauss points per element, axial / bending: full = 5 / 3 "
+                           "(Exudyn's default), reduced-4-2 = 4 / 2 (Exudyn's reduced order), "
+                           "reduced-3-2 = 3 / 2 (this code's former 'reduced', a name now refused "
+                           "as ambiguous)", default="full", choices=tuple(INTEGRATION)),
         "velocity": Key("vector", "initial uniform velocity", "m/s", default=[0.0, 0.0]),
         "boundary": Key(Map({
             "start": Key("str", "condition at the first end", default="free",

@@ -18,9 +18,24 @@ from .timefunction import TimeFunction
 
 
 class ForceElement:
-    """Generalized forces Q on a few bodies; tangents by central differences unless given."""
+    """Generalized forces Q on a few bodies; tangents by central differences unless given.
+
+    ``active`` False switches the element off: the system then leaves out its forces, its
+    tangents and its stored energy, until it is switched on again (nothing is rebuilt)."""
 
     name: str = ""
+    active: bool = True
+
+    def switch_off(self) -> None:
+        self.active = False
+
+    def switch_on(self) -> None:
+        self.active = True
+
+    def potential(self, qs) -> float:
+        """Elastic energy stored in the element (J, per depth J/m); 0 for one that stores
+        none (a load: its work is not a stored energy)."""
+        return 0.0
 
     def bodies(self) -> list[Body]:
         raise NotImplementedError
@@ -69,6 +84,13 @@ class SpringDamper(ForceElement):
 
     def bodies(self):
         return [m.body for m in (self.a, self.b) if m.body is not None]
+
+    def potential(self, qs):
+        """1/2 k (L - L0)^2 (J, per depth J/m)."""
+        it = iter(qs)
+        pa, pb = (m.body.point(next(it), m.local) if m.body is not None else m.local
+                  for m in (self.a, self.b))
+        return 0.5 * self.k * (float(np.linalg.norm(pb - pa)) - self.L0) ** 2
 
     def _state(self, m: Marker, it):
         if m.body is None:

@@ -10,6 +10,8 @@ ones. Units: SI; in 2D every mass, force and inertia is per unit depth.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,7 +22,26 @@ from .constraints import Constraint
 from .loads import ForceElement
 from .surfaces import FluidLoad, Surface, SurfaceCoupling
 
+if TYPE_CHECKING:
+    from .sensors import Recording
+
 DENSE_LIMIT = 64  # unknowns (coordinates + constraint equations) below which matrices are dense
+
+
+@dataclass(frozen=True)
+class Energy:
+    """Mechanical energy of a state, J (per depth J/m): ``kinetic`` 1/2 v^T M v, ``strain``
+    (elastic energy of the flexible bodies and of the springs), ``gravity`` (the potential of
+    gravity, zero at the coordinates' origin). Loads and the fluid are not in it: their work
+    is not a stored energy."""
+
+    kinetic: float
+    strain: float
+    gravity: float
+
+    @property
+    def total(self) -> float:
+        return self.kinetic + self.strain + self.gravity
 
 
 class System(SurfaceCoupling):
@@ -56,6 +77,44 @@ class System(SurfaceCoupling):
             if b.name == name:
                 return b
         raise KeyError(name)
+
+    def force_element(self, name: str) -> ForceElement:
+        for fe in self.force_elements:
+            if fe.name == name:
+                return fe
+        raise KeyError(name)
+
+    def switch(self, load: str | ForceElement, on: bool) -> ForceElement:
+        """Switch a load (any force element, by name or itself) off or on again, without
+        rebuilding the system; a run in progress sees the change from its next step."""
+        fe = self.force_element(load) if isinstance(load, str) else load
+        if fe not in self.force_elements:
+            raise ValueError(f"force element '{fe.name}' is not part of this system")
+        fe.active = bool(on)
+        return fe
+
+    # -- energy and runs ----------------------------------------------------------------------
+    def energy(self, q: np.ndarray, v: np.ndarray) -> Energy:
+        """The mechanical energy at (q, v): kinetic 1/2 v^T M v, strain (the bodies' elastic
+        energy and that of active springs) and gravity's potential -Q_g . q (zero at the
+        coordinates' origin: m g y for a rigid body in g = (0, -g)). J; per depth J/m."""
+        if not self.assembled:
+            self.assemble()
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        kinetic = 0.5 * float(v @ (self.M @ v))
+        strain = sum(b.strain_energy(q[self._sl(b)]) for b in self.bodies)
+        strain += sum(fe.potential([q[self._sl(b)] for b in fe.bodies()])
+                      for fe in self.force_elements if fe.active)
+        return Energy(kinetic, float(strain), -float(self.Q_gravity @ q))
+
+    def run(self, t_end: float, h: float, sensors=(), integrator=None, every: int = 1,
+            **options) -> Recording:
+        """Integrate to time ``t_end`` (s) in steps of ``h`` (s), recording ``sensors`` at
+        the start and every ``every`` steps (and at the end): :func:`mbs_server.sensors.run`;
+        ``options`` (rho_inf, rtol, ...) go to the generalized-alpha integrator."""
+        from .sensors import run
+
+        return run(self, t_end, h, sensors, integrator=integrator, every=every, **options)
 
     # -- assembly -----------------------------------------------------------------------------
     def assemble(self) -> None:
@@ -162,6 +221,8 @@ class System(SurfaceCoupling):
             if f is not None:
                 Q[self._sl(b)] += f
         for fe in self.force_elements:
+            if not fe.active:
+                continue
             bodies = fe.bodies()
             fs = fe.forces([q[self._sl(b)] for b in bodies], [v[self._sl(b)] for b in bodies], t)
             for b, f in zip(bodies, fs, strict=True):
@@ -179,6 +240,8 @@ class System(SurfaceCoupling):
                 add_block(rk, ck, vk, b.offset, b.offset, tg[0])
                 add_block(rd, cd, vd, b.offset, b.offset, tg[1])
         for fe in self.force_elements:
+            if not fe.active:
+                continue
             bodies = fe.bodies()
             for i, j, K, D in fe.tangents([q[self._sl(b)] for b in bodies],
                                           [v[self._sl(b)] for b in bodies], t):

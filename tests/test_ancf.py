@@ -67,7 +67,7 @@ def elastica_tip(F, L=L, EI=EI, EA=EA):
     return tip
 
 
-@pytest.mark.parametrize("integration", ["full", "reduced"])
+@pytest.mark.parametrize("integration", ["full", "reduced-4-2", "reduced-3-2"])
 def test_tangent_is_the_derivative_of_the_forces_and_forces_of_the_energy(integration):
     b = ANCFBeam2D("b", (0.3, -0.1), (1.5, 0.8), 3, 1e7, 1e-2, 2e-6, 100.0,
                    integration=integration)
@@ -131,7 +131,7 @@ def test_elastica_reference_reproduces_the_classical_inextensible_value():
     assert (L - tip[0]) / L == pytest.approx(0.05643, abs=2e-5)
 
 
-@pytest.mark.parametrize("integration", ["full", "reduced"])
+@pytest.mark.parametrize("integration", ["full", "reduced-4-2", "reduced-3-2"])
 def test_large_tip_load_converges_to_the_extensible_elastica(integration):
     F = (0.0, -5.0 * EI / L**2)  # P L^2 / EI = 5: tip rotates by about 70 degrees
     ref = elastica_tip(F)
@@ -142,7 +142,7 @@ def test_large_tip_load_converges_to_the_extensible_elastica(integration):
         errors.append(np.linalg.norm(b.point(res.q, (L, 0.0)) - ref) / L)
     errors = np.array(errors)
     assert np.all(np.diff(errors) < 0), errors
-    # measured (docs/flexible.md): 32 elements 4.4e-7 L (full), 6.7e-7 L (reduced)
+    # measured (docs/flexible.md): 32 elements 4.4e-7 L (full), 6.7e-7 L (reduced-3-2)
     assert errors[-1] < 1.5e-6, errors
     rates = np.log2(errors[:-1] / errors[1:])
     assert np.all(rates > 1.8), rates  # at least second order in the element length
