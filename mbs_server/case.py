@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 import sys
+from importlib.resources import files
+from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from .ancf import INTEGRATION
@@ -502,6 +504,14 @@ def _cross_check(case: dict) -> None:
 
 
 REFERENCE_VALUES = ("fx", "fy", "torque")
+
+
+def packaged_case(name: str) -> Traversable:
+    """A case file shipped inside the package (``mbs_server/cases/<name>``, e.g.
+    ``conformance.yaml``), found with importlib.resources wherever the package is installed;
+    :func:`load_case` wants a file: ``with importlib.resources.as_file(packaged_case(n)) as
+    p: load_case(p)``."""
+    return files("mbs_server").joinpath("cases", name)
 
 
 def output_path(case: dict, override: str | None = None) -> Path:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from importlib.resources import as_file
 from pathlib import Path
 
 import pytest
 import yaml
 
-from mbs_server.case import CASE, load_case, schema_markdown
+from mbs_server.case import CASE, load_case, packaged_case, schema_markdown
 from mbs_server.case_build import build_system
 from mbs_server.case_fluid import check_fluid, fluid_models
 from mbs_server.schema import CaseError, to_markdown
@@ -29,9 +30,11 @@ def _demo() -> dict:
 
 
 def test_every_shipped_case_is_valid():
-    for p in sorted((ROOT / "cases").glob("*.yaml")) + [ROOT / "mbs_server/cases/conformance.yaml"]:
+    for p in sorted((ROOT / "cases").glob("*.yaml")):
         case = load_case(p)
         assert build_system(case).n_q > 0
+    with as_file(packaged_case("conformance.yaml")) as p:  # the one inside the package
+        assert build_system(load_case(p)).n_q > 0
 
 
 def test_defaults_are_filled():

@@ -270,3 +270,16 @@ def test_case_integration_names(tmp_path):
     with pytest.raises(CaseError, match="integration: 'reduced' is not allowed: one of full, "
                                         "reduced-4-2, reduced-3-2"):
         load_case(p, check_fluid_section=False)
+
+
+def test_the_example_in_docs_mbs_runs(capsys):
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "mbs.md").read_text()
+    code = text.split("## Python API", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    ns: dict = {}
+    exec(compile(code, "docs/mbs.md", "exec"), ns)  # noqa: S102
+    out = capsys.readouterr().out
+    assert "energy error 4.3e-05 J/m" in out, out
+    np.testing.assert_array_equal(ns["still"]["tip"][-1], [1.0, 0.0])
+    assert ns["bent"]["tip"][-1, 1] < -0.1 and ns["bent"]["energy"][-1, 1] > 0
