@@ -214,12 +214,12 @@ class CoupledRun:
             self._t_step = time.perf_counter()
             for n in range(1, n_steps + 1):
                 self._snapshot_if_due(sched, n - 1, st.t)
-                st, x, v, mbs_s = self._mbs_step(load, dt)
-                sess.send_step(n, st.t, dt, x, v, linearization=lin)
-                msg, wait_s = self._receive()
-                f = np.array(msg["f"])
+                st, x, v, mbs_s = self._mbs_step(load, dt)  # step, with the last forces
+                sess.send_step(n, st.t, dt, x, v, linearization=lin)  # send
+                msg, wait_s = self._receive()  # receive
+                f = np.array(msg["f"])  # apply: the new forces act in the next step
                 load = fluid_load(s, f, msg if lin else None, v)
-                self._record(n, n_steps, st, f, msg, mbs_s, wait_s)
+                self._record(n, n_steps, st, f, msg, mbs_s, wait_s)  # record
                 self._checkpoint_if_due(sched, n, st.t)
                 self._bookkeep(n, st.t)
             # the end state too, when it falls on the snapshot interval
