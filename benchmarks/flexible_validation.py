@@ -47,12 +47,12 @@ def ancf() -> None:
     F = (0.0, -5.0 * EI / L**2)
     ref = ta.elastica_tip(F)
     print(f"reference tip (x, y) = ({ref[0]:.10f}, {ref[1]:.10f}) m\n")
-    print("| elements | full: tip error / L | rate | reduced: tip error / L | rate |")
+    print("| elements | full: tip error / L | rate | reduced-3-2: tip error / L | rate |")
     print("|---|---|---|---|---|")
     prev = {}
     for n in (2, 4, 8, 16, 32, 64):
         row = [str(n)]
-        for integ in ("full", "reduced"):
+        for integ in ("full", "reduced-3-2"):
             s, b = ta.cantilever(n, load=F, integration=integ)
             e = np.linalg.norm(b.point(solve_static(s, steps=5).q, (L, 0.0)) - ref) / L
             rate = f"{np.log2(prev[integ] / e):.2f}" if integ in prev else "-"

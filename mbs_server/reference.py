@@ -23,7 +23,8 @@ def case_reference(path: str | Path) -> dict | None:
     """The ``reference`` section of the case stored in a results file, or None."""
     with open_results(path) as f:
         text = str(f.attrs.get("case", ""))
-    from .case import CaseError, parse_yaml
+    from .case_yaml import parse_yaml
+    from .schema import CaseError
 
     try:
         data = parse_yaml(text, str(path)) if text else None
