@@ -44,12 +44,13 @@ PIECES = [
     ("handler step (SPHWorker.step)", "sph_client.worker", "SPHWorker.step"),
     ("  traction correction forces", "sph_client.solids", "TractionCorrection.forces"),
     ("  dfdv (SPHWorker._linearization)", "sph_client.worker", "SPHWorker._linearization"),
-    ("receive STEP (Channel.recv_frames)", "protocol.transport", "Channel.recv_frames"),
-    ("decode (codec.decode)", "protocol.transport", "decode"),
-    ("check STEP (WorkerSession._check_step)", "protocol.roles", "WorkerSession._check_step"),
-    ("send FORCES (WorkerSession._send)", "protocol.roles", "WorkerSession._send"),
-    ("  encode (codec.encode)", "protocol.transport", "encode"),
-    ("  zmq sends (Channel._send_parts)", "protocol.transport", "Channel._send_parts"),
+    ("receive STEP (Channel.recv_frames)", "protocol.channel", "Channel.recv_frames"),
+    ("decode (codec.decode)", "protocol.channel", "decode"),
+    ("check STEP (WorkerSession._check_step)", "protocol.worker_session",
+     "WorkerSession._check_step"),
+    ("send FORCES (WorkerSession._send)", "protocol.worker_session", "WorkerSession._send"),
+    ("  encode (codec.encode)", "protocol.channel", "encode"),
+    ("  zmq sends (Channel._send_parts)", "protocol.channel", "Channel._send_parts"),
 ]
 
 
@@ -98,7 +99,7 @@ def _instrument(out: str) -> None:
         for o in outer:
             owner = getattr(owner, o)
         wrap(label, owner, name)
-    from protocol import roles
+    from protocol import worker_session as roles
 
     send = roles.WorkerSession._send
     last = [None]

@@ -47,8 +47,8 @@ if str(REPO) not in sys.path:
 from protocol.codec import decode, encode  # noqa: E402
 from protocol.mock_server import Script, accept_with_child  # noqa: E402
 from protocol.mock_worker import MockDragWorker, drag_forces  # noqa: E402
-from protocol.roles import ServerSession  # noqa: E402
 from protocol.schema import DEFAULT_MAX_MESSAGE_BYTES, VERSION  # noqa: E402
+from protocol.server_session import ServerSession  # noqa: E402
 from protocol.transport import ServerSocket  # noqa: E402
 
 DIM = 2
@@ -173,7 +173,7 @@ class NullFluidWorker(MockDragWorker):
 
 
 def null_worker_main(endpoint: str) -> int:
-    from protocol.roles import run_worker
+    from protocol.process import run_worker
 
     return run_worker(NullFluidWorker(), endpoint, prog="null-fluid-worker")
 

@@ -1,22 +1,18 @@
 """``lbm-worker``: the lattice Boltzmann fluid worker process.
 
 ``lbm-worker --connect HOST[:PORT]`` joins a server and serves one session with the ``lbm``
-fluid model (SETUP ``fluid.model: lbm``). The same model is also served by ``sph-worker``
-(and so by ``mbs-server run`` with its local worker), which dispatches on ``fluid.model``.
+fluid model (SETUP ``fluid.model: lbm``); ``mbs-server run`` starts it as its local worker for
+a case with that model. The LB step has no fluid-only part to overlap with the server's
+step (every LB step needs the new surface state), so this worker has no ``--overlap``.
 """
 
 from __future__ import annotations
 
-import logging
-
-import click
-
 from protocol.codec import Msg
 from protocol.errors import SetupError
-from protocol.mock_worker import HEARTBEAT_MS, TIMEOUT_MS, address_callback
-from protocol.placement import bind_process, placement_options
-from protocol.roles import WorkerHandler, run_worker
-from protocol.schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+from protocol.schema import ErrorCode
+from protocol.worker_cli import worker_command
+from protocol.worker_session import WorkerHandler
 
 from . import __version__
 from .config import MODEL
@@ -63,43 +59,16 @@ class LBMOnlyWorker(WorkerHandler):
             self.impl.close()
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="lbm-worker")
-@click.option("--connect", default=None, metavar="HOST[:PORT]", callback=address_callback(),
-              help=f"server to join (host, host:port or tcp://host:port; port default "
-                   f"{DEFAULT_ENDPOINT.rsplit(':', 1)[1]})")
-@click.option("--outdir", type=click.Path(file_okay=False), default="results",
-              show_default=True, help="folder for snapshots and checkpoints")
-@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
-              type=HEARTBEAT_MS, help="proposed heartbeat interval")
-@click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True,
-              type=TIMEOUT_MS, help="proposed peer time-out")
-@click.option("--connect-timeout", default=60.0, show_default=True,
-              type=click.FloatRange(0, min_open=True), help="seconds to wait for the server")
-@click.option("--overlap/--no-overlap", default=True, show_default=True,
-              help="run the fluid-only part while the server integrates (the LB worker has "
-                   "none: every LB step needs the new surface state)")
-@placement_options
-@click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)")
-@click.pass_context
-def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, overlap, cpus,
-         io_cpus, verbose):
-    """Lattice Boltzmann fluid worker of fsi-cosim (fluid model 'lbm').
-
-    Join a server with --connect.
-    """
-    logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
-                        format="lbm-worker: %(name)s: %(message)s")
-    bind_process(cpus)  # before numba starts its threads: they inherit the binding
-    if connect is None:
-        click.echo(ctx.get_help())
-        ctx.exit(2)
-    import os
-
+def _warm_up() -> None:
+    """The numba kernels loaded before HELLO: SETUP then answers at once."""
     from .worker import warm_up
 
-    os.makedirs(outdir, exist_ok=True)
-    warm_up()  # numba kernels loaded before HELLO: SETUP then answers at once
-    ctx.exit(run_worker(LBMOnlyWorker(outdir), connect, prog="lbm-worker",
-                        connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                        timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus))
+    warm_up()
+
+
+main = worker_command(
+    "lbm-worker", __version__, LBMOnlyWorker, before_connect=_warm_up,
+    doc="""Lattice Boltzmann fluid worker of fsi-cosim (fluid model 'lbm').
+
+    Join a server with --connect.
+    """)

@@ -18,9 +18,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from fsi_common.checks import FieldChecks
 from protocol.errors import SetupError
 
 MODEL = "lbm"
+#: the worker that serves this model (protocol.worker_cli): ``python -m lbm_worker``
+WORKER_MODULE = "lbm_worker"
 CS = 1.0 / math.sqrt(3.0)
 
 #: key -> (unit, default, description); "required" marks keys without a default
@@ -108,42 +111,17 @@ class LBMConfig:
         return (0.0, 0.0)
 
 
-def _fail(key: str, value, expected: str):
-    raise SetupError(f"SETUP fluid '{key}' is {value!r}, expected {expected}", field=key)
-
-
-def _num(d: Mapping, key: str, default=None, *, positive=False, nonneg=False, unit=""):
-    v = d.get(key, default)
-    if v is None:
-        return None
-    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-    if not ok or (positive and v <= 0) or (nonneg and v < 0):
-        cond = "> 0" if positive else (">= 0" if nonneg else "finite")
-        _fail(key, v, f"a number {cond}" + (f" ({unit})" if unit else ""))
-    return float(v)
-
-
-def _vec(d: Mapping, key: str, default=None, unit=""):
-    v = d.get(key, default)
-    if v is None:
-        return None
-    if not (isinstance(v, list | tuple) and len(v) == 2 and all(
-            isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
-            for c in v)):
-        _fail(key, v, "[x, y]" + (f" ({unit})" if unit else ""))
-    return (float(v[0]), float(v[1]))
+_checks = FieldChecks(SetupError)
+_fail, _num, _vec = _checks.fail, _checks.number, _checks.vector
 
 
 def _check_keys(d: Mapping, allowed, where: str):
     unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        k = unknown[0]
-        if not where and k in SPH_ONLY:
-            raise SetupError(f"SETUP fluid key {k!r} belongs to the sph model and has no "
-                             f"meaning for the lbm model (known: {', '.join(sorted(allowed))})",
-                             field=k)
-        raise SetupError(f"SETUP fluid {where}key {k!r} is not known to the lbm model "
-                         f"(known: {', '.join(sorted(allowed))})", field=k)
+    if not where and unknown and unknown[0] in SPH_ONLY:
+        raise SetupError(f"SETUP fluid key {unknown[0]!r} belongs to the sph model and has no "
+                         f"meaning for the lbm model (known: {', '.join(sorted(allowed))})",
+                         field=unknown[0])
+    _checks.known_keys(d, allowed, where, MODEL)
 
 
 def _cells(length: float, dx: float, axis: str, dom) -> int:

@@ -47,8 +47,8 @@ import numpy as np
 
 from protocol.codec import Msg
 from protocol.errors import SetupError, SolverFailure
-from protocol.roles import WorkerHandler
 from protocol.schema import ErrorCode
+from protocol.worker_session import WorkerHandler
 
 from . import __version__, config
 

@@ -17,22 +17,16 @@ from pathlib import Path
 import click
 
 from protocol import schema
+from protocol.cli_options import HEARTBEAT_MS, TIMEOUT_MS, address_callback
 from protocol.errors import CosimError, Interrupted
-from protocol.mock_worker import HEARTBEAT_MS, TIMEOUT_MS, address_callback
 from protocol.placement import bind_threads
-from protocol.roles import (
-    EXIT_OK,
-    ServerSession,
-    accept_with_child,
-    die,
-    interrupts_raise,
-    reap_worker,
-)
+from protocol.process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
 from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+from protocol.server_session import ServerSession
 from protocol.transport import ServerSocket, allowed_cpus, format_cpus
 
 from . import __version__
-from .case import build_system, load_case, output_path
+from .case import build_system, fluid_models, load_case, output_path
 from .driver import CoupledRun, Progress
 from .integrator import ConvergenceError
 from .schema import CaseError
@@ -114,12 +108,29 @@ def local_worker_env(plan: dict | None = None) -> dict:
     return env
 
 
-def default_worker_cmd(outdir: Path, plan: dict | None = None) -> str:
-    """The local worker's command for the layout ``plan`` (:func:`plan_layout`)."""
+def default_worker_cmd(outdir: Path, plan: dict | None = None, model: str = "sph") -> str:
+    """The local worker's command for the layout ``plan`` (:func:`plan_layout`): the worker
+    that the installed fluid model ``model`` (the case's ``fluid.model``) names in its
+    ``WORKER_MODULE`` (protocol.worker_cli), run with ``python -m``. A model that is not
+    installed, or names no worker, is an error (exit status 2) saying to start one."""
     plan = plan or plan_layout("shared")
-    cmd = (f"{shlex.quote(sys.executable)} -m sph_client --connect {{endpoint}} "
-           f"--outdir {shlex.quote(str(outdir))} "
-           + ("--overlap" if plan["overlap"] else "--no-overlap"))
+    ep = fluid_models().get(model)
+    try:
+        mod = ep.load() if ep is not None else None
+    except Exception:  # a broken plug-in: the case check has named it already
+        mod = None
+    module = getattr(mod, "WORKER_MODULE", None)
+    if not module:
+        why = ("is not installed here" if ep is None
+               else f"({ep.value}) names no worker (WORKER_MODULE)")
+        sys.stderr.write(f"{PROG}: error: fluid.model {model!r} {why}, so no local worker "
+                         "can be started for it; start its worker yourself and give --bind, "
+                         "or give --worker-cmd\n")
+        raise SystemExit(2)
+    cmd = (f"{shlex.quote(sys.executable)} -m {module} --connect {{endpoint}} "
+           f"--outdir {shlex.quote(str(outdir))}")
+    if getattr(mod, "WORKER_OVERLAP", False):
+        cmd += " --overlap" if plan["overlap"] else " --no-overlap"
     if plan["worker_cpus"]:
         cmd += " --cpus {cpus} --io-cpus {io_cpus}"
     return cmd
@@ -186,7 +197,8 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
     child = None
     if embedded:
-        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid", plan)
+        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid", plan,
+                                                     case["fluid"]["model"])
         child = subprocess.Popen(worker_command(template, sock.endpoint, plan),
                                  env=local_worker_env(plan))
     status = EXIT_OK

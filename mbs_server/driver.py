@@ -24,8 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from protocol.errors import CosimError, Interrupted
-from protocol.roles import ServerSession
 from protocol.schema import ErrorCode
+from protocol.server_session import ServerSession
 
 from .case import MAX_STEPS, case_scales, check_steps
 from .integrator import ConvergenceError, GeneralizedAlpha, runaway_bounds

@@ -29,15 +29,9 @@ import yaml
 
 from .errors import CosimError, Interrupted
 from .mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
-from .roles import (
-    EXIT_OK,
-    ServerSession,
-    accept_with_child,
-    die,
-    interrupts_raise,
-    reap_worker,
-)
+from .process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
+from .server_session import ServerSession
 from .transport import ServerSocket
 
 log = logging.getLogger("fsic.mock_server")

@@ -22,23 +22,19 @@ import os
 import tempfile
 import time
 
-import click
 import numpy as np
 
 from .codec import Msg
 from .errors import SetupError, SolverFailure
-from .roles import WorkerHandler, run_worker
-from .schema import (
-    DEFAULT_ENDPOINT,
-    DEFAULT_HEARTBEAT_MS,
-    DEFAULT_TIMEOUT_MS,
-    MAX_HEARTBEAT_MS,
-    MIN_HEARTBEAT_MS,
-    ErrorCode,
-)
-from .transport import normalize_endpoint
+from .schema import DEFAULT_ENDPOINT, ErrorCode
+from .worker_cli import worker_command
+from .worker_session import WorkerHandler
 
 MOCK_MODEL = "mock-drag"
+#: the worker that serves this model (protocol.worker_cli): ``python -m protocol.mock_worker``,
+#: whose fluid-only part (``work_s``) may overlap the server's step
+WORKER_MODULE = "protocol.mock_worker"
+WORKER_OVERLAP = True
 
 
 def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
@@ -277,63 +273,10 @@ class MockDragWorker(WorkerHandler):
             raise SetupError(f"SETUP 'restart' {ref!r} cannot be read: {exc}") from None
 
 
-# --------------------------------------------------------------------------------------------
-# command-line options shared by the programs (mbs-server, sph-worker, lbm-worker, this one):
-# the liveness settings within the protocol's limits, addresses checked before any socket
-# --------------------------------------------------------------------------------------------
-
-#: the longest peer time-out an option takes: a C int of milliseconds (24.8 days), what
-#: ZeroMQ's heartbeat options hold
-MAX_TIMEOUT_MS = 2**31 - 1
-#: --heartbeat-ms and --timeout-ms: HELLO's and WELCOME's limits (protocol.schema), so that a
-#: bad value is a usage error (status 2), not a session that fails in HELLO
-HEARTBEAT_MS = click.IntRange(MIN_HEARTBEAT_MS, MAX_HEARTBEAT_MS)
-TIMEOUT_MS = click.IntRange(MIN_HEARTBEAT_MS, MAX_TIMEOUT_MS)
-
-
-def address_callback(bind: bool = False):
-    """A click callback for ``--connect`` (``bind=False``) or ``--bind``: the address as the
-    transport reads it (:func:`~protocol.transport.normalize_endpoint`), or a usage error
-    naming the option. A bare port (``5555``) would read as a host named 5555: it is refused
-    with the endpoints it may have meant."""
-
-    def check(ctx, param, value):
-        if value is None:
-            return None
-        v = str(value).strip()
-        if v.isdigit():
-            hint = (f"tcp://127.0.0.1:{v} (this host only) or tcp://*:{v} (every interface)"
-                    if bind else f"127.0.0.1:{v} (this host) or HOST:{v}")
-            raise click.BadParameter(f"{value!r} is a bare port; give an endpoint, such as "
-                                     f"{hint}")
-        try:
-            normalize_endpoint(v, bind=bind)
-        except ValueError as exc:
-            raise click.BadParameter(str(exc)) from None
-        return value
-
-    return check
-
-
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--connect", "connect", default=DEFAULT_ENDPOINT, show_default=True,
-              callback=address_callback(), help="server address: host, host:port or "
-              "tcp://host:port")
-@click.option("--outdir", type=click.Path(file_okay=False), default=None,
-              help="where snapshots and checkpoints go")
-@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
-              type=HEARTBEAT_MS)
-@click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=TIMEOUT_MS)
-@click.option("--connect-timeout", default=60.0, show_default=True,
-              type=click.FloatRange(0, min_open=True),
-              help="seconds to wait for the server's WELCOME")
-def main(connect, outdir, heartbeat_ms, timeout_ms, connect_timeout):
-    """Mock SPH worker: linear drag towards a uniform stream (protocol testing)."""
-    if outdir:
-        os.makedirs(outdir, exist_ok=True)
-    raise SystemExit(run_worker(MockDragWorker(outdir), connect, prog="mock-worker",
-                                connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                                timeout_ms=timeout_ms))
+main = worker_command(
+    "mock-worker", MockDragWorker.impl_version, MockDragWorker, overlap=True,
+    connect_default=DEFAULT_ENDPOINT, outdir_default=None,
+    doc="Mock SPH worker: linear drag towards a uniform stream (protocol testing).")
 
 
 if __name__ == "__main__":

@@ -1,19 +1,20 @@
 """The machine-readable message schema of the fsi-cosim protocol.
 
 This module is the single source of truth for protocol version 1: the message types, their
-fields and arrays (with units), the error codes, and the two roles' state machines. The codec
-(:mod:`protocol.codec`) validates against it, the role classes (:mod:`protocol.roles`) enforce
-its state tables, and the tables in ``protocol/SPEC.md`` and ``protocol/schema.json`` are
-generated from it (``python -m protocol.schema --markdown`` / ``--json``); a test checks that
-the committed copies are up to date.
+fields and arrays (with units), the limits and the error codes; the two roles' state
+machines are in :mod:`protocol.states`. The codec (:mod:`protocol.codec`) validates against
+it, and the tables in ``protocol/SPEC.md`` and ``protocol/schema.json`` are generated from it
+(:mod:`protocol.specgen`: ``python -m protocol.specgen --markdown`` / ``--json``); a test
+checks that the committed copies are up to date.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import asdict, dataclass
 from enum import IntEnum
+
+from .states import ANY_STATE_TYPES, SERVER_RECV, SERVER_SEND, WORKER_RECV, WORKER_SEND
 
 PROTOCOL_NAME = "FSIC"
 VERSION_MAJOR = 1
@@ -504,80 +505,21 @@ def message_spec(mtype: str) -> Message | None:
     return MESSAGES.get(mtype)
 
 
-# --------------------------------------------------------------------------------------------
-# State machines
-# --------------------------------------------------------------------------------------------
-# For each role: state -> {message type: next state}, separately for messages the role
-# receives and messages it sends. HEARTBEAT and ERROR (non-fatal) are legal in every state
-# after the handshake started and do not change the state; a fatal ERROR, BYE and connection
-# loss end the session (state CLOSED). They are therefore not listed per state.
-
-SERVER_STATES = ("LISTENING", "HANDSHAKE", "SETUP", "STARTING", "IDLE", "STEPPING",
-                 "SNAPSHOTTING", "CHECKPOINTING", "CLOSING", "CLOSED")
-WORKER_STATES = ("CONNECTING", "HANDSHAKE", "SETUP", "BUILDING", "IDLE", "WORKING", "CLOSING",
-                 "CLOSED")
-
-# server: what it may receive in each state
-SERVER_RECV = {
-    "LISTENING": {"HELLO": "HANDSHAKE"},
-    "HANDSHAKE": {},
-    "SETUP": {},
-    "STARTING": {"READY": "IDLE"},
-    "IDLE": {},
-    "STEPPING": {"FORCES": "IDLE"},
-    "SNAPSHOTTING": {"SNAPSHOT_DATA": "IDLE"},
-    "CHECKPOINTING": {"CHECKPOINT_DONE": "IDLE"},
-    "CLOSING": {},
-    "CLOSED": {},
-}
-# server: what it may send in each state
-SERVER_SEND = {
-    "LISTENING": {},
-    "HANDSHAKE": {"WELCOME": "SETUP", "REJECT": "LISTENING"},
-    "SETUP": {"SETUP": "STARTING"},
-    "STARTING": {},
-    "IDLE": {"STEP": "STEPPING", "SNAPSHOT": "SNAPSHOTTING", "CHECKPOINT": "CHECKPOINTING"},
-    "STEPPING": {},
-    "SNAPSHOTTING": {},
-    "CHECKPOINTING": {},
-    "CLOSING": {},
-    "CLOSED": {},
-}
-WORKER_RECV = {
-    "CONNECTING": {},
-    "HANDSHAKE": {"WELCOME": "SETUP", "REJECT": "CLOSED"},
-    "SETUP": {"SETUP": "BUILDING"},
-    "BUILDING": {},
-    "IDLE": {"STEP": "WORKING", "SNAPSHOT": "WORKING", "CHECKPOINT": "WORKING"},
-    "WORKING": {},
-    "CLOSING": {},
-    "CLOSED": {},
-}
-WORKER_SEND = {
-    "CONNECTING": {"HELLO": "HANDSHAKE"},
-    "HANDSHAKE": {},
-    "SETUP": {},
-    "BUILDING": {"READY": "IDLE"},
-    "IDLE": {},
-    "WORKING": {"FORCES": "IDLE", "SNAPSHOT_DATA": "IDLE", "CHECKPOINT_DONE": "IDLE"},
-    "CLOSING": {},
-    "CLOSED": {},
-}
 # Message types whose header and fields are frozen across major versions, so that peers of
 # different majors can still tell each other so (HELLO -> REJECT VERSION_MISMATCH).
 FROZEN_TYPES = ("HELLO", "REJECT")
-ANY_STATE_TYPES = ("HEARTBEAT", "ERROR", "BYE")
 
 # which request each reply answers (for the header key "re")
 REPLIES = {m.type: m.reply_to for m in MESSAGES.values() if m.reply_to}
 
 
 # --------------------------------------------------------------------------------------------
-# Exports: JSON and the Markdown tables of SPEC.md
+# The machine-readable schema (protocol/schema.json, ``mbs-server protocol --json``)
 # --------------------------------------------------------------------------------------------
 
 
 def as_dict() -> dict:
+    """The whole schema as plain data: the messages, the error codes and the state tables."""
     return {
         "protocol": PROTOCOL_NAME,
         "version": list(VERSION),
@@ -612,99 +554,3 @@ def to_json() -> str:
     return json.dumps(as_dict(), indent=1, sort_keys=False) + "\n"
 
 
-def _shape_str(shape: tuple) -> str:
-    return "[" + ", ".join(str(s) for s in shape) + "]"
-
-
-def to_markdown() -> str:
-    """The generated part of SPEC.md: one table per message, the error codes, the states."""
-    out: list[str] = []
-    for m in MESSAGES.values():
-        out.append(f"#### {m.type} (sent by {m.sender})\n")
-        out.append(m.doc + ("" if not m.reply_to else f" Answers {', '.join(m.reply_to)}.") + "\n")
-        if m.fields:
-            out.append("| field | type | unit | required | description |")
-            out.append("|---|---|---|---|---|")
-            for f in m.fields:
-                extra = []
-                if f.minimum is not None:
-                    extra.append(f"{'>' if f.exclusive else '>='} {f.minimum}")
-                if f.items is not None:
-                    extra.append(f"items: {f.items}")
-                if f.choices is not None:
-                    extra.append("one of " + ", ".join(map(str, f.choices)))
-                desc = f.doc + (f" ({'; '.join(extra)})" if extra else "")
-                out.append(
-                    f"| `{f.name}` | {f.type} | {f.unit} | {'yes' if f.required else 'no'} "
-                    f"| {desc} |"
-                )
-            out.append("")
-        else:
-            out.append("No fields.\n")
-        if m.arrays:
-            out.append("| array | dtype | shape | unit | required | description |")
-            out.append("|---|---|---|---|---|---|")
-            for a in m.arrays:
-                out.append(
-                    f"| `{a.name}` | {' or '.join(f'`{d}`' for d in a.dtypes)} "
-                    f"| {_shape_str(a.shape)} | {a.unit} | {'yes' if a.required else 'no'} "
-                    f"| {a.doc} |"
-                )
-            out.append("")
-    out.append("#### Error codes\n")
-    out.append("| code | name | fatal | meaning |")
-    out.append("|---|---|---|---|")
-    for c in ErrorCode:
-        out.append(
-            f"| {int(c)} | `{c.name}` | {'no' if c in NON_FATAL_CODES else 'yes'} "
-            f"| {ERROR_DOCS[c]} |"
-        )
-    out.append("")
-    for role, recv, send in (
-        ("server", SERVER_RECV, SERVER_SEND),
-        ("worker", WORKER_RECV, WORKER_SEND),
-    ):
-        out.append(f"#### State table: {role}\n")
-        out.append("| state | may receive -> next state | may send -> next state |")
-        out.append("|---|---|---|")
-        for st in recv:
-            r = ", ".join(f"{k} -> {v}" for k, v in recv[st].items()) or "-"
-            s = ", ".join(f"{k} -> {v}" for k, v in send[st].items()) or "-"
-            out.append(f"| {st} | {r} | {s} |")
-        out.append("")
-    return "\n".join(out)
-
-
-SPEC_BEGIN = "<!-- BEGIN GENERATED: python -m protocol.schema --markdown -->"
-SPEC_END = "<!-- END GENERATED -->"
-
-
-def write_generated(folder: str | None = None) -> None:
-    """Rewrite ``schema.json`` and the generated block of ``SPEC.md`` in ``folder``."""
-    from pathlib import Path
-
-    d = Path(folder) if folder else Path(__file__).parent
-    (d / "schema.json").write_text(to_json())
-    spec = d / "SPEC.md"
-    s = spec.read_text()
-    a = s.index("\n" + SPEC_BEGIN + "\n") + len(SPEC_BEGIN) + 2
-    b = s.index("\n" + SPEC_END + "\n") + 1
-    spec.write_text(s[:a] + to_markdown().strip("\n") + "\n" + s[b:])
-
-
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv == ["--json"]:
-        sys.stdout.write(to_json())
-    elif argv == ["--markdown"]:
-        sys.stdout.write(to_markdown())
-    elif argv == ["--write"]:
-        write_generated()
-    else:
-        sys.stderr.write("usage: python -m protocol.schema --json | --markdown | --write\n")
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,16 +1,11 @@
-"""ZeroMQ transport: sockets, sequence numbers, heartbeats and dead-peer detection.
+"""ZeroMQ transport: the two sockets, their endpoints and the CPUs of their I/O thread.
 
-The server binds a ROUTER socket, the worker connects a DEALER (SPEC.md, "Transport").
-A :class:`Channel` is one session's view of the wire: it numbers outgoing messages, checks the
-numbers of incoming ones, sends HEARTBEAT when the local side has been silent for one interval
-(also while the local side computes, from a background thread), and raises
-:class:`~protocol.errors.PeerTimeout` or :class:`~protocol.errors.PeerGone` when the peer is
-silent past the time-out or its connection drops.
-
-Threading: a Channel is used by one thread (the session's). The heartbeat thread sends only
-when it can take the channel's lock without waiting, i.e. while that thread is busy computing;
-so a compute kernel that holds the GIL for longer than the time-out (numba without
-``nogil=True``) starves the heartbeats. Long kernels release the GIL.
+The server binds a ROUTER socket (:class:`ServerSocket`), the worker connects a DEALER
+(:class:`WorkerSocket`) (SPEC.md, "Transport"). Each hands out the
+:class:`~protocol.channel.Channel` of a session: the numbered message stream with its
+heartbeats and dead-peer detection. This module also reads endpoints
+(:func:`normalize_endpoint`) and CPU lists (:func:`parse_cpus`, for ``--cpus`` and
+``--io-cpus``).
 """
 
 from __future__ import annotations
@@ -18,46 +13,24 @@ from __future__ import annotations
 import logging
 import os
 import socket as _socket
-import threading
 import time
-from collections.abc import Mapping
-from contextlib import contextmanager
 from urllib.parse import urlsplit
 
 import zmq
-from zmq.utils.monitor import parse_monitor_message
 
-from .codec import Msg, decode, encode
-from .errors import CosimError, PeerGone, PeerTimeout, ProtocolError
+from .channel import Channel, poll_ms
 from .schema import (
     DEFAULT_HEARTBEAT_MS,
     DEFAULT_MAX_MESSAGE_BYTES,
     DEFAULT_PORT,
     DEFAULT_TIMEOUT_MS,
-    VERSION,
-    ErrorCode,
 )
 
 log = logging.getLogger("fsic.transport")
 
 _LINGER_MS = 2000
 ZMTP_MIN_TIMEOUT_MS = 60000
-_PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
-_PROBE_EVERY_S = 0.02
-_ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
-# the frames of a small message go straight to pyzmq's compiled send (the Python layer of
-# zmq.Socket.send only routes a copying send of a buffer there), flags as plain ints
-_SEND = zmq.backend.Socket.send
-_NB = int(zmq.NOBLOCK)
-_MORE = int(zmq.SNDMORE)
-_MAX_POLL_MS = 2**31 - 1  # zmq_poll takes a C long: a longer negotiated time-out waits this
 _MAX_MSGSIZE = 2**63 - 1  # ZMQ_MAXMSGSIZE is an int64
-
-
-def _poll_ms(seconds: float) -> int:
-    """A wait in seconds as zmq_poll's milliseconds, rounded up and clamped to what it takes
-    (a peer may negotiate a time-out of 2**64 - 1 ms)."""
-    return min(int(seconds * 1000) + 1, _MAX_POLL_MS)
 
 
 def allowed_cpus() -> tuple[int, ...]:
@@ -191,335 +164,6 @@ def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes:
     sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
 
 
-# --------------------------------------------------------------------------------------------
-# signal safety: a SIGINT/SIGTERM handler must not raise between sending a message's frames
-# and counting its sequence number (the next message would reuse the number, or a
-# half-sent multipart message would swallow the next one). Sections that must not be torn
-# apart run inside ``signal_safe()``; a handler calls ``defer_or_raise``.
-# --------------------------------------------------------------------------------------------
-
-_tls = threading.local()
-
-
-@contextmanager
-def signal_safe():
-    _tls.depth = getattr(_tls, "depth", 0) + 1
-    try:
-        yield
-    finally:
-        _tls.depth -= 1
-        pending = getattr(_tls, "pending", None)
-        if _tls.depth == 0 and pending is not None:
-            _tls.pending = None
-            raise pending
-
-
-def defer_or_raise(exc: BaseException) -> None:
-    """From a signal handler: raise ``exc`` now, or when the current section ends."""
-    if getattr(_tls, "depth", 0) > 0:
-        _tls.pending = exc
-        return
-    raise exc
-
-
-class Channel:
-    """One session's message stream with a single peer.
-
-    Parameters
-    ----------
-    sock
-        A ROUTER (server) or DEALER (worker) socket, already bound or connected.
-    identity
-        For a ROUTER: the peer's routing identity; None for a DEALER.
-    heartbeat_ms, timeout_ms, max_message_bytes
-        Initial values; :meth:`negotiated` sets the values agreed in the handshake.
-    """
-
-    def __init__(self, sock: zmq.Socket, monitor: zmq.Socket, identity: bytes | None = None, *,
-                 heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES):
-        self.sock = sock
-        self.monitor = monitor
-        self.identity = identity
-        self.version = VERSION
-        self.heartbeat_s = heartbeat_ms / 1000.0
-        self.timeout_s = timeout_ms / 1000.0
-        self.max_message_bytes = max_message_bytes
-        self.send_seq = 0
-        self.recv_seq = 0
-        self.heartbeats_enabled = False
-        self.last_send = time.monotonic()
-        self.last_recv = time.monotonic()
-        self.heartbeats_sent = 0
-        self.heartbeats_received = 0
-        self.bytes_sent = 0
-        self.bytes_received = 0
-        self.closed = False
-        self._lock = threading.Lock()
-        self._poller = zmq.Poller()
-        self._poller.register(sock, zmq.POLLIN)
-        if monitor is not None:
-            self._poller.register(monitor, zmq.POLLIN)
-        self._connected = identity is not None  # a ROUTER channel starts on a live connection
-        self._lost: str | None = None  # reason, once the connection is known to be gone
-        self._probe_until = 0.0
-        self._hb_thread: threading.Thread | None = None
-        self._hb_stop = threading.Event()
-
-    # -- configuration ------------------------------------------------------------------------
-    def negotiated(self, version, heartbeat_ms: int, timeout_ms: int, max_message_bytes: int):
-        self.version = tuple(version)
-        self.heartbeat_s = heartbeat_ms / 1000.0
-        self.timeout_s = timeout_ms / 1000.0
-        self.max_message_bytes = max_message_bytes
-        self.last_recv = time.monotonic()
-        self.heartbeats_enabled = True
-        if self._hb_thread is None:
-            self._hb_thread = threading.Thread(target=self._heartbeat_loop, daemon=True,
-                                               name="fsic-heartbeat")
-            self._hb_thread.start()
-
-    # -- sending ------------------------------------------------------------------------------
-    def send(self, mtype: str, fields: Mapping | None = None, arrays: Mapping | None = None,
-             *, re: int | None = None) -> int:
-        """Send one message; returns its sequence number."""
-        with self._lock:
-            return self._send_locked(mtype, fields, arrays, re)
-
-    def send_frames(self, frames: list) -> None:
-        """Send pre-built frames as they are (tests and conformance tools). Consumes no seq."""
-        with self._lock:
-            self._send_raw(frames)
-
-    def _send_locked(self, mtype, fields, arrays, re, block: bool = True) -> int:
-        # signal_safe(), inlined: this is the hot path of every message
-        _tls.depth = getattr(_tls, "depth", 0) + 1
-        try:
-            return self._send_numbered(mtype, fields, arrays, re, block)
-        finally:
-            _tls.depth -= 1
-            pending = getattr(_tls, "pending", None)
-            if _tls.depth == 0 and pending is not None:
-                _tls.pending = None
-                raise pending
-
-    def _send_numbered(self, mtype, fields, arrays, re, block: bool) -> int:
-        seq = self.send_seq
-        frames = encode(mtype, seq, fields, arrays, re=re, version=self.version)
-        nbytes = sum(map(len, frames))  # bytes and 1-D byte views: len is the size
-        if nbytes > self.max_message_bytes:
-            raise CosimError(
-                f"outgoing {mtype} of {nbytes} bytes exceeds the negotiated limit of "
-                f"{self.max_message_bytes} bytes", ErrorCode.TOO_LARGE)
-        if not self._send_raw(frames, block, nbytes):
-            return -1
-        self.send_seq += 1
-        return seq
-
-    def _send_raw(self, frames: list, block: bool = True, nbytes: int | None = None) -> bool:
-        """Send; False when ``block`` is off and the peer's queue is full (nothing sent)."""
-        if self.closed:
-            raise PeerGone("channel already closed")
-        parts = [self.identity, *frames] if self.identity is not None else frames
-        if nbytes is None:
-            nbytes = sum(memoryview(f).nbytes for f in frames)
-        try:
-            self._send_parts(parts, nbytes, _NB)
-        except zmq.Again:
-            if not block:
-                return False
-            # high-water mark reached: the peer is not reading. Wait up to the time-out.
-            if not self.sock.poll(_poll_ms(self.timeout_s), zmq.POLLOUT):
-                raise PeerTimeout(
-                    f"peer has not read its messages for {self.timeout_s:g} s"
-                ) from None
-            self._send_parts(parts, nbytes, 0)
-        except zmq.ZMQError as exc:
-            if exc.errno == zmq.EHOSTUNREACH:
-                self._lost = "connection to the worker was lost"
-                raise PeerGone(self._lost) from None
-            raise PeerGone(f"send failed: {exc}") from None
-        self.bytes_sent += nbytes
-        self.last_send = time.monotonic()
-        return True
-
-    def _send_parts(self, parts: list, nbytes: int, flags: int) -> None:
-        """Small messages: frame by frame, copied (pyzmq's zero-copy machinery costs more
-        than the copy below ~64 KiB). Large ones: zero-copy. Either way the multipart
-        message is atomic: only the first frame can meet a full queue (EAGAIN)."""
-        sock = self.sock
-        if nbytes < _ZERO_COPY_BYTES:
-            more = flags | _MORE
-            for p in parts[:-1]:
-                _SEND(sock, p, more)
-            _SEND(sock, parts[-1], flags)
-        else:
-            sock.send_multipart(parts, copy=False, flags=flags)
-
-    def _heartbeat_loop(self) -> None:
-        while not self._hb_stop.wait(max(self.heartbeat_s / 4, 0.002)):
-            if self.closed:
-                return
-            if time.monotonic() - self.last_send < self.heartbeat_s:
-                continue
-            if not self._lock.acquire(blocking=False):
-                continue  # the session thread is in the transport; it sends its own
-            try:
-                if not self.closed and time.monotonic() - self.last_send >= self.heartbeat_s:
-                    if self._send_locked("HEARTBEAT", None, None, None, block=False) >= 0:
-                        self.heartbeats_sent += 1
-            except Exception as exc:  # the session thread will see the same failure
-                log.debug("heartbeat send failed: %s", exc)
-            finally:
-                self._lock.release()
-
-    # -- receiving ----------------------------------------------------------------------------
-    def recv_frames(self, timeout_s: float | None) -> list | None:
-        """Wait for the next message from the peer; return its frames, or None on timeout.
-
-        Sends heartbeats while waiting, watches the connection, and raises PeerTimeout when
-        the peer is silent past the negotiated time-out (once heartbeats are enabled).
-        """
-        start = time.monotonic()
-        deadline = None if timeout_s is None else start + timeout_s
-        with self._lock:
-            if not self.closed:  # a message that is already here: no poll
-                try:
-                    frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=False)
-                except zmq.Again:
-                    pass
-                else:
-                    frames = self._arrived(frames)
-                    if frames is not None:
-                        return frames
-            while True:
-                now = time.monotonic()
-                waits = []
-                if deadline is not None:
-                    waits.append(deadline - now)
-                if self.heartbeats_enabled:
-                    waits.append(self.last_send + self.heartbeat_s - now)
-                    waits.append(self.last_recv + self.timeout_s - now)
-                if now < self._probe_until:
-                    self._probe()
-                    waits.append(_PROBE_EVERY_S)
-                wait = max(0.0, min(waits)) if waits else None
-                events = dict(self._poller.poll(None if wait is None else _poll_ms(wait)))
-                if self.monitor is not None and self.monitor in events:
-                    self._drain_monitor()
-                if self._lost is not None and self.sock not in events:
-                    # deliver what the peer sent before it went (its ERROR, say) first
-                    raise PeerGone(self._lost)
-                if self.sock in events:
-                    frames = self._arrived(self.sock.recv_multipart(copy=False))
-                    if frames is None:
-                        continue
-                    return frames
-                now = time.monotonic()
-                if self.heartbeats_enabled:
-                    if now - self.last_recv >= self.timeout_s:
-                        raise PeerTimeout(
-                            f"peer silent for {now - self.last_recv:.1f} s "
-                            f"(time-out {self.timeout_s * 1000:.0f} ms)"
-                        )
-                    if now - self.last_send >= self.heartbeat_s:
-                        self._send_locked("HEARTBEAT", None, None, None)
-                        self.heartbeats_sent += 1
-                if deadline is not None and now >= deadline:
-                    return None
-
-    def _arrived(self, frames: list) -> list | None:
-        """The frames of a message from the peer (the routing identity stripped), or None
-        for a message from a stranger (answered and dropped)."""
-        if self.identity is not None:
-            ident = frames[0].bytes
-            if ident != self.identity:
-                self.stranger(ident, frames[1:])
-                return None
-            frames = frames[1:]
-        self.last_recv = time.monotonic()
-        self.bytes_received += sum(map(len, frames))
-        return frames
-
-    def recv(self, timeout_s: float | None) -> Msg | None:
-        """Receive, decode and sequence-check the next non-heartbeat message (None: timeout).
-
-        Raises ProtocolError for a message that violates the protocol (its ``seq`` set when
-        the header could be read).
-        """
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        while True:
-            left = None if deadline is None else max(0.0, deadline - time.monotonic())
-            frames = self.recv_frames(left)
-            if frames is None:
-                return None
-            try:
-                msg = decode(frames, self.max_message_bytes, self.version[0])
-            except ProtocolError as exc:
-                if exc.code == ErrorCode.UNKNOWN_TYPE:
-                    if exc.seq != self.recv_seq:
-                        raise ProtocolError(
-                            f"message of unknown type has seq {exc.seq}, expected "
-                            f"{self.recv_seq}", ErrorCode.BAD_SEQUENCE, field="seq",
-                            seq=exc.seq) from None
-                    self.recv_seq += 1  # a well-formed unknown message still takes its number
-                raise
-            if msg.seq != self.recv_seq:
-                raise ProtocolError(
-                    f"{msg.type} has seq {msg.seq}, expected {self.recv_seq}",
-                    ErrorCode.BAD_SEQUENCE,
-                    field="seq",
-                    seq=msg.seq,
-                )
-            self.recv_seq += 1
-            if msg.type == "HEARTBEAT":
-                self.heartbeats_received += 1
-                continue
-            return msg
-
-    def stranger(self, identity: bytes, frames: list) -> None:
-        """A message from a peer other than this channel's (ROUTER only): hook for roles."""
-        log.info("ignoring a message from a second peer")
-
-    def _drain_monitor(self) -> None:
-        while True:
-            try:
-                parts = self.monitor.recv_multipart(zmq.NOBLOCK)
-            except zmq.Again:
-                return
-            ev = parse_monitor_message(parts)["event"]
-            if ev in (zmq.EVENT_CONNECTED, zmq.EVENT_ACCEPTED):
-                self._connected = True
-            elif ev == zmq.EVENT_DISCONNECTED:
-                self._on_disconnect()
-
-    def _on_disconnect(self) -> None:
-        """Record a lost connection; :meth:`recv_frames` raises once the inbox is empty."""
-        if self.identity is None:
-            if self._connected:
-                self._lost = "connection to the server was lost"
-            return
-        # ROUTER: some connection dropped, perhaps ours. ROUTER_MANDATORY makes a send to a
-        # vanished identity fail with EHOSTUNREACH, but the socket may learn of the loss a
-        # little after the event: probe now and then every _PROBE_EVERY_S for a while.
-        self._probe_until = time.monotonic() + _PROBE_WINDOW_S
-        self._probe()
-
-    def _probe(self) -> None:
-        try:
-            if self._send_locked("HEARTBEAT", None, None, None, block=False) >= 0:
-                self.heartbeats_sent += 1
-        except PeerGone:
-            self._lost = "connection to the worker was lost"
-            self._probe_until = 0.0
-
-    # -- teardown -----------------------------------------------------------------------------
-    def close(self) -> None:
-        self.closed = True
-        self._hb_stop.set()
-        if self._hb_thread is not None and self._hb_thread is not threading.current_thread():
-            self._hb_thread.join(timeout=1.0)
-
 
 # --------------------------------------------------------------------------------------------
 # socket factories
@@ -602,7 +246,7 @@ class ServerSocket(_Socket):
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         while True:
             left = None if deadline is None else max(0, deadline - time.monotonic())
-            events = dict(poller.poll(None if left is None else _poll_ms(left)))
+            events = dict(poller.poll(None if left is None else poll_ms(left)))
             self._drain_monitor_quietly()
             if self.sock in events:
                 parts = self.sock.recv_multipart(copy=False)

@@ -11,9 +11,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from fsi_common.checks import FieldChecks
 from protocol.errors import SetupError
 
 MODEL = "sph"
+#: the worker that serves this model (protocol.worker_cli): ``python -m sph_client``, which
+#: takes --overlap/--no-overlap
+WORKER_MODULE = "sph_client"
+WORKER_OVERLAP = True
 
 #: The boundary-model presets (``scheme``): each a named set of the keys below, documented in
 #: docs/sph.md ("Schemes"). A key given in the case overrides its preset. ``TRANSPORT`` stands
@@ -145,44 +150,9 @@ class FluidConfig:
         return self.h_over_dx * self.dx
 
 
-def _fail(key: str, value, expected: str):
-    raise SetupError(f"SETUP fluid '{key}' is {value!r}, expected {expected}", field=key)
-
-
-def _choice(d: Mapping, key: str, choices: tuple[str, ...]) -> str:
-    """One of ``choices`` (the first is the default)."""
-    value = d.get(key, choices[0])
-    if value not in choices:
-        _fail(key, value, " or ".join(f"'{c}'" for c in choices))
-    return value
-
-
-def _num(d: Mapping, key: str, default=None, *, positive=False, nonneg=False, unit=""):
-    v = d.get(key, default)
-    if v is None:
-        return None
-    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-    if not ok or (positive and v <= 0) or (nonneg and v < 0):
-        cond = "> 0" if positive else (">= 0" if nonneg else "finite")
-        _fail(key, v, f"a number {cond}" + (f" ({unit})" if unit else ""))
-    return float(v)
-
-
-def _vec(d: Mapping, key: str, default=None, unit=""):
-    v = d.get(key, default)
-    if v is None:
-        return None
-    if not (isinstance(v, list | tuple) and len(v) == 2 and all(
-            isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
-            for c in v)):
-        _fail(key, v, "[x, y]" + (f" ({unit})" if unit else ""))
-    return (float(v[0]), float(v[1]))
-
-
-def _points(key: str, v, closed_min=2) -> list:
-    if not (isinstance(v, list) and len(v) >= closed_min):
-        _fail(key, v, f"a list of at least {closed_min} [x, y] points (m)")
-    return [_vec({key: p}, key, unit="m") for p in v]
+_checks = FieldChecks(SetupError)
+_fail, _choice, _num, _vec, _points = (_checks.fail, _checks.choice, _checks.number,
+                                       _checks.vector, _checks.points)
 
 
 #: keys pruned from the fluid map (docs/sph.md, "Schemes"; their last numbers in
@@ -199,10 +169,7 @@ def _check_keys(d: Mapping, allowed, where: str):
     if gone:
         raise SetupError(f"SETUP fluid key {gone[0]!r} was removed: {PRUNED[gone[0]]} "
                          "(docs/sph.md, 'Schemes')", field=gone[0])
-    unknown = sorted(set(d) - set(allowed))
-    if unknown:
-        raise SetupError(f"SETUP fluid {where}key {unknown[0]!r} is not known to the sph model "
-                         f"(known: {', '.join(sorted(allowed))})", field=unknown[0])
+    _checks.known_keys(d, allowed, where, MODEL)
 
 
 def parse(fluid: Mapping) -> FluidConfig:

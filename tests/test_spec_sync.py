@@ -1,6 +1,6 @@
 """protocol/SPEC.md and protocol/schema.json must agree with protocol/schema.py.
 
-The message, error and state tables of SPEC.md are generated (``python -m protocol.schema
+The message, error and state tables of SPEC.md are generated (``python -m protocol.specgen
 --markdown``), as is schema.json (``--json``); the prose must mention every message type and
 error code; and the example headers in SPEC.md must be accepted by the codec, so that the
 document cannot drift from the implementation.
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol import codec, schema
+from protocol import codec, schema, specgen
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "protocol" / "SPEC.md"
@@ -24,8 +24,8 @@ SCHEMA_JSON = ROOT / "protocol" / "schema.json"
 
 REGENERATE = (
     "regenerate with the commands of SPEC.md section 18 "
-    "('Maintaining this document'): python -m protocol.schema --markdown (between the "
-    "marker lines of SPEC.md) and python -m protocol.schema --json > protocol/schema.json"
+    "('Maintaining this document'): python -m protocol.specgen --markdown (between the "
+    "marker lines of SPEC.md) and python -m protocol.specgen --json > protocol/schema.json"
 )
 
 FENCE = re.compile(r"^```json[ \t]*\n(.*?)^```[ \t]*$", re.M | re.S)
@@ -39,11 +39,11 @@ def spec_text() -> str:
 def split_generated(text: str) -> tuple[str, str, str]:
     """(prose before, generated block, prose after); the markers each on a line of their own."""
     lines = text.split("\n")
-    begins = [i for i, ln in enumerate(lines) if ln == schema.SPEC_BEGIN]
-    ends = [i for i, ln in enumerate(lines) if ln == schema.SPEC_END]
+    begins = [i for i, ln in enumerate(lines) if ln == specgen.SPEC_BEGIN]
+    ends = [i for i, ln in enumerate(lines) if ln == specgen.SPEC_END]
     assert len(begins) == 1 and len(ends) == 1, (
         f"SPEC.md must hold each marker line exactly once, alone on its line "
-        f"({schema.SPEC_BEGIN!r}: {len(begins)}, {schema.SPEC_END!r}: {len(ends)})"
+        f"({specgen.SPEC_BEGIN!r}: {len(begins)}, {specgen.SPEC_END!r}: {len(ends)})"
     )
     b, e = begins[0], ends[0]
     assert b < e, "the BEGIN marker must come before the END marker"
@@ -98,9 +98,9 @@ def section(text: str, number: int) -> tuple[int, int]:
 
 def test_generated_block_matches_schema():
     _, block, _ = split_generated(spec_text())
-    expected = schema.to_markdown().strip("\n")
+    expected = specgen.to_markdown().strip("\n")
     assert block.strip("\n") == expected, (
-        "the generated block of protocol/SPEC.md differs from protocol.schema.to_markdown(); "
+        "the generated block of protocol/SPEC.md differs from protocol.specgen.to_markdown(); "
         + REGENERATE
     )
 
@@ -113,8 +113,8 @@ def test_schema_json_matches_schema():
 
 def test_spec_documents_regeneration():
     text = spec_text()
-    assert "python -m protocol.schema --markdown" in prose()
-    assert "python -m protocol.schema --json" in text
+    assert "python -m protocol.specgen --markdown" in prose()
+    assert "python -m protocol.specgen --json" in text
 
 
 # --------------------------------------------------------------------------------------------

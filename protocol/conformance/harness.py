@@ -21,8 +21,8 @@ import numpy as np
 
 from ..codec import Msg, decode, encode, peek_header
 from ..mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
-from ..roles import ServerSession
 from ..schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, PROTOCOL_NAME, VERSION
+from ..server_session import ServerSession
 from ..transport import ServerSocket, WorkerSocket
 
 PY = shlex.quote(sys.executable)

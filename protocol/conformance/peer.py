@@ -16,7 +16,8 @@ import click
 import numpy as np
 
 from ..codec import Msg
-from ..roles import WorkerHandler, run_worker
+from ..process import run_worker
+from ..worker_session import WorkerHandler
 from .harness import reference_forces
 
 

@@ -1,0 +1,110 @@
+"""A protocol peer as a command-line process: exit statuses, signals, the local worker.
+
+:func:`run_worker` is the whole life of a worker program (connect, one session, exit
+status); :func:`die` prints the one-line reason of a failure; :func:`interrupts_raise` turns
+SIGTERM and SIGINT into :class:`~protocol.errors.Interrupted`; :func:`accept_with_child` and
+:func:`reap_worker` serve a server that starts its worker itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+
+from .channel import defer_or_raise
+from .errors import CosimError, Interrupted, PeerGone, PeerTimeout
+from .schema import DEFAULT_HEARTBEAT_MS, DEFAULT_MAX_MESSAGE_BYTES, DEFAULT_TIMEOUT_MS
+from .server_session import ServerSession
+from .transport import WorkerSocket
+from .worker_session import WorkerHandler, WorkerSession
+
+log = logging.getLogger("fsic.session")
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_INTERRUPTED = 130
+
+
+@contextmanager
+def interrupts_raise():
+    """Turn SIGTERM (and SIGINT) into :class:`Interrupted` for the duration of the block."""
+
+    def handler(signum, frame):
+        defer_or_raise(Interrupted(f"received {signal.Signals(signum).name}"))
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def die(prog: str, exc: BaseException) -> int:
+    """Print the one-line reason and return the process exit status for ``exc``."""
+    if isinstance(exc, Interrupted | KeyboardInterrupt):
+        sys.stderr.write(f"{prog}: interrupted\n")
+        return EXIT_INTERRUPTED
+    sys.stderr.write(f"{prog}: error: {exc}\n")
+    return EXIT_FAILURE
+
+
+def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
+               connect_timeout_s: float | None = 60.0, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+               timeout_ms: int = DEFAULT_TIMEOUT_MS,
+               max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True,
+               io_cpus=None) -> int:
+    """Connect, run one session with ``handler``, return the process exit status.
+    ``io_cpus``: the CPUs of the socket's I/O thread (:class:`WorkerSocket`)."""
+    try:
+        sock = WorkerSocket(connect, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
+                            max_message_bytes=max_message_bytes, io_cpus=io_cpus)
+    except (OSError, ValueError) as exc:
+        return die(prog, exc)
+    session = WorkerSession(sock, handler, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
+                            max_message_bytes=max_message_bytes, overlap=overlap)
+    try:
+        with interrupts_raise():
+            session.run(connect_timeout_s)
+    except (CosimError, KeyboardInterrupt) as exc:
+        return die(prog, exc)
+    finally:
+        sock.close()
+    log.info("session ended after %d steps", session.steps_done)
+    return EXIT_OK
+
+
+def accept_with_child(session: ServerSession, child: subprocess.Popen | None,
+                      timeout_s: float | None):
+    """accept(), but give up early if the locally started worker process exits."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        if child is not None and child.poll() is not None:
+            raise PeerGone(f"worker process exited with status {child.returncode} "
+                           "before saying HELLO")
+        left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+        if left <= 0:
+            raise PeerTimeout(f"no worker said HELLO within {timeout_s:g} s")
+        try:
+            return session.accept(timeout_s=left)
+        except PeerTimeout:
+            continue
+
+
+def reap_worker(child, status: int, prog: str, timeout_s: float = 15.0) -> int:
+    """Wait for a worker this process started; its failure turns a clean exit into one."""
+    if child is None:
+        return status
+    try:
+        rc = child.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        rc = child.wait()
+    if rc != 0 and status == EXIT_OK:
+        sys.stderr.write(f"{prog}: error: worker exited with status {rc}\n")
+        return EXIT_FAILURE
+    return status
