@@ -52,8 +52,13 @@ from protocol.conformance.harness import (  # noqa: E402
     PeerProcess,
     free_port,
 )
-from protocol.conformance.plugin import DEFAULT_SERVERS, DEFAULT_WORKERS  # noqa: E402
+from protocol.conformance.plugin import MOCK_SERVERS, MOCK_WORKERS  # noqa: E402
 from protocol.errors import CosimError  # noqa: E402
+from tests.conftest import SERVERS, WORKERS  # noqa: E402
+
+#: the conformance suite's default targets (protocol.conformance.plugin, tests/conftest.py)
+DEFAULT_SERVERS = {**MOCK_SERVERS, **SERVERS}
+DEFAULT_WORKERS = {**MOCK_WORKERS, **WORKERS}
 
 LIMIT = 1 << 31  # what the fuzzer's own decoder accepts from the peers under test
 

@@ -8,6 +8,7 @@ answers (shapes declared by SETUP, finite forces, the linearisation when asked f
 
 from __future__ import annotations
 
+import logging
 import time
 import uuid
 from collections.abc import Iterable, Mapping
@@ -24,8 +25,10 @@ from .schema import (
     VERSION,
     ErrorCode,
 )
-from .session import KNOWN_CAPABILITIES, Session, all_finite, log, negotiate
+from .session import KNOWN_CAPABILITIES, Session, all_finite, negotiate
 from .transport import ServerSocket
+
+log = logging.getLogger("fsic.session")
 
 
 class ServerSession(Session):

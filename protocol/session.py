@@ -30,7 +30,6 @@ log = logging.getLogger("fsic.session")
 KNOWN_CAPABILITIES = ("linearization", "snapshot", "checkpoint", "subcycling")
 
 
-
 def negotiate(server: Mapping, worker: Mapping) -> dict:
     """Negotiation rules of SPEC.md, section "Handshake": returns the WELCOME values.
 
@@ -52,6 +51,9 @@ def negotiate(server: Mapping, worker: Mapping) -> dict:
 
 
 class Session:
+    """One session of either role: subclasses set ``role`` and the state tables they
+    receive and send under (:mod:`protocol.states`)."""
+
     role = ""
     recv_table: dict = {}
     send_table: dict = {}
@@ -200,6 +202,7 @@ class Session:
 
 
 def error_code(c) -> ErrorCode:
+    """The ErrorCode of a received code number (INTERNAL for one this side does not know)."""
     try:
         return ErrorCode(int(c))
     except (ValueError, TypeError):

@@ -66,6 +66,22 @@ def test_unknown_fluid_model_is_refused_by_name(tmp_path):
     _one_line_error(r.stderr, "mock-server", "UNSUPPORTED", "lattice-gas", "mock-drag")
 
 
+def test_sph_worker_refuses_the_lbm_model_naming_its_worker(tmp_path):
+    """sph-worker serves sph and mock-drag only: SETUP with fluid.model lbm is UNSUPPORTED,
+    and the reason names the worker that serves lbm."""
+    fluid = tmp_path / "fluid.yaml"
+    fluid.write_text("model: lbm\n")
+    r = run("-m", "protocol.mock_server", "--embedded", "--fluid", str(fluid), "--worker-cmd",
+            f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}")
+    assert r.returncode == 1
+    _one_line_error(r.stderr, "mock-server", "UNSUPPORTED", "'lbm'", "lbm-worker")
+
+
+def test_lbm_worker_has_no_overlap_option():
+    r = run("-m", "lbm_worker", "--no-overlap", "--connect", "127.0.0.1:1", timeout=60)
+    assert r.returncode == 2 and "No such option '--no-overlap'" in r.stderr, r.stderr
+
+
 def test_bad_fluid_parameter_is_named(tmp_path):
     fluid = tmp_path / "fluid.yaml"
     fluid.write_text("model: mock-drag\nc: -1\n")
@@ -114,6 +130,7 @@ def test_layout_plans(monkeypatch):
                      "io_cpus": (3,), "threads": 3, "overlap": True}
     assert cli.plan_layout("auto", custom_worker=True)["layout"] == "shared"
     cmd = cli.worker_command(cli.default_worker_cmd("out", split), "tcp://h:1", split)
+    assert cmd[1:3] == ["-m", "sph_client"]
     assert cmd[-5:] == ["--overlap", "--cpus", "0-2", "--io-cpus", "3"]
     assert "tcp://h:1" in cmd
     assert cli.local_worker_env(split)["NUMBA_NUM_THREADS"] in ("3", cli.os.environ.get(
@@ -128,6 +145,24 @@ def test_layout_plans(monkeypatch):
     monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {5})
     with pytest.raises(Exception, match="needs two CPUs or more"):
         cli.plan_layout("split")
+
+
+def test_the_local_worker_is_the_one_of_the_fluid_model(capsys):
+    """fluid.model picks the local worker through its fluid-model module's WORKER_MODULE; only
+    a worker that has a fluid-only part is told whether to overlap it."""
+    from mbs_server import cli
+
+    plan = cli.plan_layout("shared")
+    lbm = cli.worker_command(cli.default_worker_cmd("out", plan, "lbm"), "e", plan)
+    assert lbm[1:3] == ["-m", "lbm_worker"] and not any("overlap" in a for a in lbm)
+    mock = cli.worker_command(cli.default_worker_cmd("out", plan, "mock-drag"), "e", plan)
+    assert mock[1:3] == ["-m", "protocol.mock_worker"]
+    assert mock[-1] == ("--overlap" if plan["overlap"] else "--no-overlap")
+    with pytest.raises(SystemExit) as exc:
+        cli.default_worker_cmd("out", plan, "lattice-gas")
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "'lattice-gas' is not installed here" in err and "--worker-cmd" in err
 
 
 def test_mbs_server_prints_the_schema():

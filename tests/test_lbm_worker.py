@@ -156,7 +156,7 @@ def test_snapshot_fields(tmp_path):
 
 
 def test_mbs_server_runs_the_lbm_case(tmp_path):
-    """``mbs-server run`` with ``fluid.model: lbm`` (the local worker dispatches on it): case
+    """``mbs-server run`` with ``fluid.model: lbm`` (the local worker is lbm-worker): case
     2 at 25 cells per width for 100 steps; the recorded force equals the worker's own."""
     import yaml
 
@@ -178,7 +178,7 @@ def test_mbs_server_runs_the_lbm_case(tmp_path):
     assert r.returncode == 0, r.stderr
     ref = table1(2, 25, t_end=100 * dt)["history"][-1]
     with open_results(out) as h:
-        assert h.attrs["worker"].startswith("fsi-cosim sph-worker")
+        assert h.attrs["worker"].startswith("fsi-cosim lbm-worker")
         fx, fy = h["bodies/cell/fsi_force"][-1]
         m = h["bodies/cell/fsi_torque"][-1]
     assert np.allclose([fx, fy, m], ref[1:], rtol=1e-9)

@@ -1,4 +1,4 @@
-"""Transport and roles: endpoints, negotiation, heartbeats from a busy thread, liveness."""
+"""Transport and sessions: endpoints, negotiation, heartbeats from a busy thread, liveness."""
 
 from __future__ import annotations
 
@@ -18,10 +18,9 @@ from protocol.conformance.harness import (
     header,
     raw,
 )
-from protocol.conformance.plugin import DEFAULT_SERVERS, DEFAULT_WORKERS
 from protocol.errors import CosimError, PeerGone, PeerTimeout, ProtocolError
-from protocol.roles import all_finite, negotiate
 from protocol.schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR, ErrorCode
+from protocol.session import all_finite, negotiate
 from protocol.transport import (
     ServerSocket,
     WorkerSocket,
@@ -205,7 +204,7 @@ def test_server_death_is_seen_by_worker(pair):
 
 
 def test_a_signal_inside_a_send_is_deferred_until_the_message_is_numbered():
-    from protocol.transport import defer_or_raise, signal_safe
+    from protocol.channel import defer_or_raise, signal_safe
 
     seen = []
     with pytest.raises(KeyboardInterrupt):
@@ -267,9 +266,9 @@ def _with_empty_array(h: dict, shape) -> dict:
 
 
 @pytest.mark.parametrize("server", ["mbs-server", "mock-server"])
-def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server):
+def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server, fsic_targets):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    proc = PeerProcess(DEFAULT_SERVERS[server], endpoint, heartbeat_ms=200, timeout_ms=5000)
+    proc = PeerProcess(fsic_targets["servers"][server], endpoint, heartbeat_ms=200, timeout_ms=5000)
     workers = []
     try:
         for shape in HUGE_EMPTY_SHAPES:
@@ -292,9 +291,10 @@ def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server
 
 @pytest.mark.parametrize("worker", ["mock-worker", "sph-worker"])
 @pytest.mark.parametrize("shape", HUGE_EMPTY_SHAPES, ids=["0,2^63", "2^62,0,2^62"])
-def test_a_worker_answers_a_huge_empty_shape_in_place_of_welcome_with_error(worker, shape):
+def test_a_worker_answers_a_huge_empty_shape_in_place_of_welcome_with_error(worker, shape,
+                                                                          fsic_targets):
     srv = FakeServer()
-    proc = PeerProcess(DEFAULT_WORKERS[worker], srv.endpoint, heartbeat_ms=200,
+    proc = PeerProcess(fsic_targets["workers"][worker], srv.endpoint, heartbeat_ms=200,
                        timeout_ms=5000)
     try:
         ident, frames = srv.first_message(PEER_TIMEOUT)
@@ -320,7 +320,7 @@ def test_a_decoder_defect_does_not_end_a_listening_server(monkeypatch):
     """Whatever escapes the decoder (it should raise only ProtocolError) is answered with
     ERROR INTERNAL, and the server goes on listening."""
     from protocol import codec
-    from protocol.roles import ServerSession
+    from protocol.server_session import ServerSession
 
     real = codec.decode
 
@@ -359,7 +359,7 @@ def test_a_decoder_defect_does_not_end_a_listening_server(monkeypatch):
 
 def test_an_unexpected_failure_in_a_worker_session_is_an_internal_error_to_the_server(
         monkeypatch):
-    from protocol.roles import WorkerHandler, WorkerSession
+    from protocol.worker_session import WorkerHandler, WorkerSession
 
     srv = ServerSocket("tcp://127.0.0.1:*")
     wrk = WorkerSocket(srv.endpoint)
@@ -427,9 +427,9 @@ def test_a_huge_negotiated_time_out_does_not_overflow_the_poll(pair):
     srv, sch, wrk, wch = pair
     sch.negotiated((1, 0), 50, 2**64 - 1, 1 << 20)
     assert sch.recv(0.2) is None  # heartbeats only
-    from protocol.transport import _poll_ms
+    from protocol.channel import poll_ms
 
-    assert _poll_ms(1.8e16) == 2**31 - 1 and _poll_ms(0.0101) == 11
+    assert poll_ms(1.8e16) == 2**31 - 1 and poll_ms(0.0101) == 11
 
 
 def test_protocol_errors_are_the_only_decode_failures_in_a_channel(pair):

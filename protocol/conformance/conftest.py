@@ -7,7 +7,7 @@ import yaml
 
 from ..mock_server import Script
 from .harness import FakeServer, FakeWorker, PeerProcess, free_port
-from .plugin import DEFAULT_FLUIDS
+from .plugin import default_targets
 
 #: seconds allowed for a peer to start, answer or exit (a cold numba cache is slow)
 TIMEOUT = 60.0
@@ -15,7 +15,8 @@ TIMEOUT = 60.0
 
 @pytest.fixture
 def worker_fluid(request, worker_cmd) -> dict:
-    path = request.config.getoption("--worker-fluid") or DEFAULT_FLUIDS.get(worker_cmd)
+    path = (request.config.getoption("--worker-fluid")
+            or default_targets(request.config)["fluids"].get(worker_cmd))
     if path is None:
         return Script().fluid
     with open(path) as fh:

@@ -1,0 +1,43 @@
+"""This repository's programs as default targets of the conformance suite.
+
+:func:`pytest_fsic_targets` (the hook of :mod:`protocol.conformance.plugin`) adds
+``sph-worker`` (with the mock drag fluid, and with its own SPH fluid), ``lbm-worker`` (with
+its LB fluid) and ``mbs-server`` (with its conformance case) to the protocol's mock peers.
+The suite takes them when it runs with this file loaded and without ``--worker-cmd`` or
+``--server-cmd``: ``pytest`` from the repository root (both test paths), or
+``pytest tests/conftest.py protocol/conformance`` for the suite alone. The case files are
+package data, found with importlib.resources.
+"""
+
+from __future__ import annotations
+
+import shlex
+from importlib.resources import files
+
+
+def _case(package: str) -> str:
+    """The conformance case shipped with ``package`` (``<package>/cases/conformance.yaml``)."""
+    return str(files(package) / "cases" / "conformance.yaml")
+
+
+_LIVENESS = " --heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
+#: worker name -> command template (placeholders: protocol.conformance.plugin)
+WORKERS = {
+    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}" + _LIVENESS,
+    "sph-worker-sph-fluid": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}/sph"
+    + _LIVENESS,
+    "lbm-worker-lbm-fluid": "{python} -m lbm_worker --connect {endpoint} --outdir {tmpdir}/lbm"
+    + _LIVENESS,
+}
+#: worker name -> the SETUP fluid it is tested with (the others: the mock drag fluid)
+FLUIDS = {"sph-worker-sph-fluid": _case("sph_client"),
+          "lbm-worker-lbm-fluid": _case("lbm_worker")}
+#: server name -> command template
+SERVERS = {
+    "mbs-server": "{python} -m mbs_server run " + shlex.quote(_case("mbs_server"))
+    + " --bind {endpoint} --wait 30 -q -o {tmpdir}/out.h5" + _LIVENESS,
+}
+
+
+def pytest_fsic_targets(config):
+    return {"workers": WORKERS, "servers": SERVERS, "fluids": FLUIDS}
