@@ -10,9 +10,9 @@ import re
 from collections.abc import Mapping
 from importlib.metadata import entry_points
 
-from .schema import CaseError
+from protocol.worker_cli import FLUID_MODELS_GROUP as FLUID_MODELS
 
-FLUID_MODELS = "fsi_cosim.fluid_models"
+from .schema import CaseError
 
 
 def fluid_models() -> dict:
