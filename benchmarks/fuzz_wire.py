@@ -44,6 +44,7 @@ import zmq
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from conftest import SERVERS, WORKERS  # noqa: E402
 from protocol import schema  # noqa: E402
 from protocol.codec import decode, encode  # noqa: E402
 from protocol.conformance.harness import (  # noqa: E402
@@ -54,9 +55,8 @@ from protocol.conformance.harness import (  # noqa: E402
 )
 from protocol.conformance.plugin import MOCK_SERVERS, MOCK_WORKERS  # noqa: E402
 from protocol.errors import CosimError  # noqa: E402
-from tests.conftest import SERVERS, WORKERS  # noqa: E402
 
-#: the conformance suite's default targets (protocol.conformance.plugin, tests/conftest.py)
+#: the conformance suite's default targets (protocol.conformance.plugin, conftest.py)
 DEFAULT_SERVERS = {**MOCK_SERVERS, **SERVERS}
 DEFAULT_WORKERS = {**MOCK_WORKERS, **WORKERS}
 

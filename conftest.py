@@ -3,10 +3,12 @@
 :func:`pytest_fsic_targets` (the hook of :mod:`protocol.conformance.plugin`) adds
 ``sph-worker`` (with the mock drag fluid, and with its own SPH fluid), ``lbm-worker`` (with
 its LB fluid) and ``mbs-server`` (with its conformance case) to the protocol's mock peers.
-The suite takes them when it runs with this file loaded and without ``--worker-cmd`` or
-``--server-cmd``: ``pytest`` from the repository root (both test paths), or
-``pytest tests/conftest.py protocol/conformance`` for the suite alone. The case files are
-package data, found with importlib.resources.
+The suite takes them whenever pytest runs in this repository (this file sits at its root, so
+``pytest`` and ``pytest protocol/conformance`` both load it) and neither ``--worker-cmd`` nor
+``--server-cmd`` is given. An installed copy of the suite (``pytest --pyargs
+protocol.conformance``) knows only the protocol's mock peers and what the command line names.
+The case files are package data, found with importlib.resources. Shared fixtures of the tests
+live in ``tests/conftest.py``.
 """
 
 from __future__ import annotations
