@@ -19,16 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "cases" / "demo_spring_disc.yaml"
 
 
-def _write(tmp_path, data) -> Path:
-    p = tmp_path / "case.yaml"
-    p.write_text(yaml.safe_dump(data) if not isinstance(data, str) else data)
-    return p
-
-
-def _demo() -> dict:
-    return yaml.safe_load(DEMO.read_text())
-
-
 def test_every_shipped_case_is_valid():
     for p in sorted((ROOT / "cases").glob("*.yaml")):
         case = load_case(p)
@@ -59,28 +49,28 @@ def test_defaults_are_filled():
     (lambda c: c["fluid"].pop("model"), ["fluid.model", "missing"]),
     (lambda c: c.update(bodies=[]), ["bodies", "at least 1"]),
 ])
-def test_bad_values_name_field_value_and_allowed(tmp_path, edit, needles):
-    c = _demo()
+def test_bad_values_name_field_value_and_allowed(tmp_path, edit, needles, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     edit(c)
     with pytest.raises(CaseError) as ei:
-        load_case(_write(tmp_path, c))
+        load_case(write_case(c))
     msg = str(ei.value)
     for n in needles:
         assert n in msg, f"{n!r} not in: {msg}"
 
 
-def test_several_problems_are_all_reported(tmp_path):
-    c = _demo()
+def test_several_problems_are_all_reported(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["bodies"][0]["mass"] = 0
     c["time"]["end"] = -1
     with pytest.raises(CaseError, match="2 problems") as ei:
-        load_case(_write(tmp_path, c))
+        load_case(write_case(c))
     assert "bodies[0].mass" in str(ei.value) and "time.end" in str(ei.value)
 
 
-def test_bad_yaml_names_the_line(tmp_path):
+def test_bad_yaml_names_the_line(tmp_path, write_case):
     with pytest.raises(CaseError, match="line 2: not valid YAML"):
-        load_case(_write(tmp_path, "name: x\ntime: : :\nbodies: []\n"))
+        load_case(write_case("name: x\ntime: : :\nbodies: []\n"))
 
 
 def test_missing_file(tmp_path):
@@ -88,12 +78,12 @@ def test_missing_file(tmp_path):
         load_case(tmp_path / "nope.yaml")
 
 
-def test_mass_from_density_of_a_circle(tmp_path):
-    c = _demo()
+def test_mass_from_density_of_a_circle(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     b = c["bodies"][0]
     del b["mass"], b["inertia"]
     b["density"] = 1000.0
-    s = build_system(load_case(_write(tmp_path, c)))
+    s = build_system(load_case(write_case(c)))
     r = b["surface"]["radius"]
     import numpy as np
 
@@ -101,11 +91,11 @@ def test_mass_from_density_of_a_circle(tmp_path):
     assert s.bodies[0].inertia == pytest.approx(0.5 * s.bodies[0].mass * r**2)
 
 
-def test_cli_validate_gives_one_line_and_status_2(tmp_path):
-    c = _demo()
+def test_cli_validate_gives_one_line_and_status_2(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["bodies"][0]["mass"] = "heavy"
     r = subprocess.run([sys.executable, "-m", "mbs_server", "validate",
-                        str(_write(tmp_path, c))], capture_output=True, text=True)
+                        str(write_case(c))], capture_output=True, text=True)
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert r.stderr.count("\n") == 1 and "bodies[0].mass: 'heavy'" in r.stderr
@@ -166,23 +156,24 @@ def _fluid_case(path, edit) -> dict:
     (DEMO, lambda f: f.update(c=-1), "fluid.c: -1 is not allowed: a number >= 0 (N s/m^3)"),
     (DEMO, lambda f: f.update(cc=1), "fluid.cc: unknown key (did you mean 'c'?)"),
 ])
-def test_fluid_section_is_checked_by_the_installed_model(tmp_path, case, edit, expected):
+def test_fluid_section_is_checked_by_the_installed_model(tmp_path, case, edit,
+                                                         expected, write_case):
     with pytest.raises(CaseError) as ei:
-        load_case(_write(tmp_path, _fluid_case(case, edit)))
+        load_case(write_case(_fluid_case(case, edit)))
     msg = str(ei.value)
     assert msg.startswith(f"{tmp_path / 'case.yaml'}: {expected}"), msg
     assert "SETUP" not in msg and "\n" not in msg
 
 
-def test_fluid_check_can_be_left_to_the_worker(tmp_path):
+def test_fluid_check_can_be_left_to_the_worker(tmp_path, write_case):
     c = _fluid_case(SPH, lambda f: f.update(dx=-2e-6))
-    assert load_case(_write(tmp_path, c), check_fluid_section=False)["fluid"]["dx"] == -2e-6
+    assert load_case(write_case(c), check_fluid_section=False)["fluid"]["dx"] == -2e-6
 
 
-def test_a_fluid_model_not_installed_here_is_a_warning(tmp_path):
-    c = _demo()
+def test_a_fluid_model_not_installed_here_is_a_warning(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["fluid"] = {"model": "lattice-gas", "anything": 1}
-    case = load_case(_write(tmp_path, c))
+    case = load_case(write_case(c))
     [w] = case["_warnings"]
     assert "fluid.model: 'lattice-gas' is not installed here" in w
     assert "checked only by the worker" in w and "lbm, mock-drag, sph" in w
@@ -205,10 +196,10 @@ REF = {"source": "Schoergenhumer et al. 2013, Table 1", "body": "disc", "fx": 1.
        "torque": -2e-9}
 
 
-def test_reference_is_validated_and_stored(tmp_path):
-    c = _demo()
+def test_reference_is_validated_and_stored(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["reference"] = dict(REF)
-    case = load_case(_write(tmp_path, c))
+    case = load_case(write_case(c))
     assert case["reference"] == {**REF, "fy": None}
     assert "reference:" in case["_text"]
     assert load_case(DEMO)["reference"] is None
@@ -223,10 +214,10 @@ def test_reference_is_validated_and_stored(tmp_path):
     ({**REF, "fx": "big"}, ["reference.fx", "'big'", "a finite number", "N/m"]),
     ("Table 1", ["reference", "expected a map"]),
 ])
-def test_bad_reference_is_named(tmp_path, ref, needles):
-    c = _demo()
+def test_bad_reference_is_named(tmp_path, ref, needles, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["reference"] = ref
     with pytest.raises(CaseError) as ei:
-        load_case(_write(tmp_path, c))
+        load_case(write_case(c))
     for n in needles:
         assert n in str(ei.value), f"{n!r} not in: {ei.value}"

@@ -3,8 +3,6 @@ worker (f_i = c l_i (U - v_i) on each surface node, l_i its tributary length).""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import h5py
@@ -51,17 +49,6 @@ DISC = {
 }
 
 
-def _write(tmp_path: Path, data: dict, name="case.yaml") -> Path:
-    p = tmp_path / name
-    p.write_text(yaml.safe_dump(data))
-    return p
-
-
-def _run(case: Path, out: Path):
-    return subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(out),
-                           "-q"], capture_output=True, text=True, timeout=300)
-
-
 def test_case4_builds_a_plane_stress_cell_like_the_rigid_one_of_case3():
     case = load_case(CASE4)
     s = build_system(case)
@@ -86,11 +73,11 @@ def test_case4_builds_a_plane_stress_cell_like_the_rigid_one_of_case3():
     (lambda b: b.update(element="q8"), ["bodies[0].element", "q4, q9"]),
     (lambda b: b.update(clamped=["left"]), ["bodies[0].clamped", "rectangle"]),
 ])
-def test_plane_stress_errors_name_the_field(tmp_path, edit, needles):
+def test_plane_stress_errors_name_the_field(tmp_path, edit, needles, write_case):
     c = yaml.safe_load(yaml.safe_dump(DISC))
     edit(c["bodies"][0])
     with pytest.raises(CaseError) as ei:
-        load_case(_write(tmp_path, c))
+        load_case(write_case(c))
     for n in needles:
         assert n in str(ei.value), (n, str(ei.value))
 
@@ -105,33 +92,34 @@ def test_plane_stress_errors_name_the_field(tmp_path, edit, needles):
     (lambda c: c.update(constraints=[{"type": "lock", "body": "beam", "coordinate": "x"}]),
      ["constraints[0].type", "'lock'", "flexible", "fixed"]),
 ])
-def test_beam_errors_name_the_field(tmp_path, edit, needles):
+def test_beam_errors_name_the_field(tmp_path, edit, needles, write_case):
     c = yaml.safe_load(yaml.safe_dump(BEAM))
     edit(c)
     with pytest.raises(CaseError) as ei:
-        load_case(_write(tmp_path, c))
+        load_case(write_case(c))
     for n in needles:
         assert n in str(ei.value), (n, str(ei.value))
 
 
-def test_case_loads_of_a_beam_match_euler_bernoulli(tmp_path):
+def test_case_loads_of_a_beam_match_euler_bernoulli(tmp_path, write_case):
     c = yaml.safe_load(yaml.safe_dump(BEAM))
     b = c["bodies"][0]
     b.update(surface=None, tip_load=[1e-4, 0.0], distributed_load=[2e-4, 0.0])
-    s = build_system(load_case(_write(tmp_path, c)))
+    s = build_system(load_case(write_case(c)))
     res = solve_static(s, steps=1)
     EI, L = 1.0e4 * 1.0e-4, 1.0
     ref = 1e-4 * L**3 / (3 * EI) + 2e-4 * L**4 / (8 * EI)
     assert s.bodies[0].point(res.q, (L, 0.0))[0] == pytest.approx(ref, rel=1e-6)
 
 
-def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path):
+def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path,
+                                                                        run_case, write_case):
     """A clamped vertical beam in the mock stream: the run (dense path, 23 unknowns) must
     settle on the static solution under the same nodal drag forces (c U l_i), and that on
     Euler-Bernoulli's q L^4 / (8 EI) with q = c U."""
-    case = _write(tmp_path, BEAM)
+    case = write_case(BEAM)
     out = tmp_path / "beam.h5"
-    r = _run(case, out)
+    r = run_case(case, out)
     assert r.returncode == 0, r.stderr
     with h5py.File(out, "r") as f:
         assert f.attrs["complete"] and f.attrs["coupling"] == "linearized"
@@ -159,14 +147,14 @@ def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path
     assert F[-1, 0] == pytest.approx(5.0 * 0.016 * 1.0, rel=1e-3)  # c U L once at rest
 
 
-def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path):
+def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path, run_case, write_case):
     """A stiffish plane-stress disc (sparse path, 130 coordinates) released at rest in the mock
     stream: m x'' = c P (U - x'), x = U (t - tau (1 - exp(-t/tau))), tau = m / (c P), with P
     the perimeter of the surface polygon and m the mesh's mass. The results file gives back
     the centre and shape through mbs_server.measures."""
-    case = _write(tmp_path, DISC)
+    case = write_case(DISC)
     out = tmp_path / "disc.h5"
-    r = _run(case, out)
+    r = run_case(case, out)
     assert r.returncode == 0, r.stderr
     h = plane_stress_history(out)
     s = build_system(load_case(case))
@@ -193,13 +181,13 @@ def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path):
     assert {p.name for p in plot_results(out)} >= {"disc_forces.png", "disc_trajectory.png"}
 
 
-def test_centre_of_mass_and_fluid_torque_of_flexible_bodies(tmp_path):
+def test_centre_of_mass_and_fluid_torque_of_flexible_bodies(tmp_path, write_case):
     """Body.centre_of_mass from the consistent mass matrix: the disc's area centroid and the
     beam's mid-point, also after a rigid motion; the fluid torque of a flexible body about it
     equals sum r x f computed by hand (it was NaN before)."""
     from mbs_server.driver import body_resultants
 
-    s = build_system(load_case(_write(tmp_path, DISC)))
+    s = build_system(load_case(write_case(DISC)))
     (b,) = s.bodies
     q = s.q0()
     np.testing.assert_allclose(b.centre_of_mass(q), b.cvec @ q.reshape(-1, 2), atol=1e-18)
@@ -219,5 +207,5 @@ def test_centre_of_mass_and_fluid_torque_of_flexible_bodies(tmp_path):
     assert T == pytest.approx(3.0 * np.sum(r[:, 0] ** 2 + r[:, 1] ** 2), rel=1e-12)
     np.testing.assert_allclose(F, f.sum(axis=0), atol=1e-15)
 
-    beam = build_system(load_case(_write(tmp_path, BEAM, "beam.yaml"))).bodies[0]
+    beam = build_system(load_case(write_case(BEAM, "beam.yaml"))).bodies[0]
     np.testing.assert_allclose(beam.centre_of_mass(beam.q0), [0.0, 0.5], atol=1e-14)

@@ -11,7 +11,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-import yaml
 
 from mbs_server import case as case_mod
 from mbs_server import case_yaml
@@ -35,19 +34,6 @@ DEMO = ROOT / "cases" / "demo_spring_disc.yaml"
 PY = sys.executable
 
 
-def _demo() -> dict:
-    return yaml.safe_load(DEMO.read_text())
-
-
-def _write(tmp_path, data, name="case.yaml") -> Path:
-    p = tmp_path / name
-    if isinstance(data, bytes):
-        p.write_bytes(data)
-    else:
-        p.write_text(data if isinstance(data, str) else yaml.safe_dump(data))
-    return p
-
-
 def _refused(path, *needles) -> str:
     with pytest.raises(CaseError) as ei:
         load_case(path)
@@ -64,10 +50,11 @@ def _refused(path, *needles) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def test_an_absurd_node_count_is_a_named_error_not_a_memory_error(tmp_path):
-    c = _demo()
+def test_an_absurd_node_count_is_a_named_error_not_a_memory_error(tmp_path,
+                                                                  shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["bodies"][0]["surface"]["nodes"] = 100_000_000_000
-    _refused(_write(tmp_path, c), "bodies[0].surface.nodes", "100000000000",
+    _refused(write_case(c), "bodies[0].surface.nodes", "100000000000",
              f"<= {MAX_NODES}")
 
 
@@ -86,10 +73,10 @@ def test_an_absurd_node_count_is_a_named_error_not_a_memory_error(tmp_path):
       "surface": {"type": "circle", "radius": 0.1, "nodes": MAX_NODES}},
      ["bodies:", f"{MAX_NODES + 64} surface nodes in all", f"limit of {MAX_NODES}"]),
 ])
-def test_element_and_node_counts_are_bounded(tmp_path, body, needles):
-    c = _demo()
+def test_element_and_node_counts_are_bounded(tmp_path, body, needles, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["bodies"].append(body)
-    _refused(_write(tmp_path, c), *needles)
+    _refused(write_case(c), *needles)
 
 
 def test_list_and_points_sizes_are_bounded():
@@ -102,44 +89,44 @@ def test_list_and_points_sizes_are_bounded():
     assert case_mod._surface.variants["polyline"].keys["points"].max_items == MAX_NODES
 
 
-def test_too_many_steps_is_a_named_error_at_validate(tmp_path):
-    c = _demo()
+def test_too_many_steps_is_a_named_error_at_validate(tmp_path, shipped_case, write_case):
+    c = shipped_case("demo_spring_disc")
     c["time"].update(end=1e12, dt=2e-6)
-    _refused(_write(tmp_path, c), "time.end / time.dt = 1e12 s / 2e-6 s = 5e17 steps",
+    _refused(write_case(c), "time.end / time.dt = 1e12 s / 2e-6 s = 5e17 steps",
              "exceeds the limit of 1e9", "time.dt")
     c["time"].update(end=MAX_STEPS * 1e-3, dt=1e-3)  # at the limit: valid
-    assert load_case(_write(tmp_path, c))["time"]["end"] == MAX_STEPS * 1e-3
+    assert load_case(write_case(c))["time"]["end"] == MAX_STEPS * 1e-3
 
 
 @pytest.mark.parametrize("text, value", [("5e-2", 0.05), ("1e-3", 1e-3), ("1.0e-3", 1e-3),
                                          ("1.0e5", 1e5), (".5e1", 5.0), ("2E-3", 2e-3),
                                          ("1.5e+1", 15.0)])
-def test_yaml_12_floats_are_numbers(tmp_path, text, value):
+def test_yaml_12_floats_are_numbers(tmp_path, text, value, write_case):
     raw = DEMO.read_text().replace("end: 0.5 ", f"end: {text} ")
-    case = load_case(_write(tmp_path, raw))
+    case = load_case(write_case(raw))
     assert case["time"]["end"] == value and isinstance(case["time"]["end"], float)
     assert parse_yaml(f"a: {text}\nb: '{text}'\nc: 12\nd: 1_000\n") == {
         "a": value, "b": text, "c": 12, "d": 1000}
 
 
 @pytest.mark.parametrize("text", ["1e400", "-1.0e+999"])
-def test_a_number_beyond_the_largest_double_is_not_finite(tmp_path, text):
+def test_a_number_beyond_the_largest_double_is_not_finite(tmp_path, text, write_case):
     raw = DEMO.read_text().replace("end: 0.5 ", f"end: {text} ")
-    _refused(_write(tmp_path, raw), f"time.end: {text} is not allowed: not finite", "1.8e308")
+    _refused(write_case(raw), f"time.end: {text} is not allowed: not finite", "1.8e308")
     raw = DEMO.read_text().replace("position: [0.0, 0.0]", f"position: [{text}, 0.0]")
-    _refused(_write(tmp_path, raw), "bodies[0].position", text, "not finite")
+    _refused(write_case(raw), "bodies[0].position", text, "not finite")
 
 
-def test_binary_garbage_names_the_file(tmp_path):
-    p = _write(tmp_path, b"name: x\n\xff\xfe\x00garbage\x89PNG")
+def test_binary_garbage_names_the_file(tmp_path, write_case):
+    p = write_case(b"name: x\n\xff\xfe\x00garbage\x89PNG")
     _refused(p, "not a text file", "byte 0xff at offset 8", "not UTF-8")
-    p = _write(tmp_path, "name: x\nb: \x00\n", "nul.yaml")
+    p = write_case("name: x\nb: \x00\n", "nul.yaml")
     _refused(p, "line 2: not valid YAML", "#x0000")
 
 
-def test_an_oversize_file_is_refused(tmp_path, monkeypatch):
+def test_an_oversize_file_is_refused(tmp_path, monkeypatch, write_case):
     monkeypatch.setattr(case_yaml, "MAX_FILE_BYTES", 1000)
-    p = _write(tmp_path, DEMO.read_text() + "#" * 1000 + "\n")
+    p = write_case(DEMO.read_text() + "#" * 1000 + "\n")
     _refused(p, "larger than the limit")
 
 
@@ -156,31 +143,31 @@ def _bomb(levels: int, width: int = 10) -> str:
          "write the values out"]),
     (7, ["the YAML document expands to 1.23e7 nodes", "the limit is 10000000"]),
 ])
-def test_a_yaml_alias_bomb_is_refused(tmp_path, levels, needles):
-    _refused(_write(tmp_path, _bomb(levels)), *needles)
+def test_a_yaml_alias_bomb_is_refused(tmp_path, levels, needles, write_case):
+    _refused(write_case(_bomb(levels)), *needles)
 
 
-def test_modest_aliases_are_fine(tmp_path):
+def test_modest_aliases_are_fine(tmp_path, write_case):
     raw = DEMO.read_text().replace("surface: {type: circle, radius: 0.01, nodes: 64}",
                                    "surface: &s {type: circle, radius: 0.01, nodes: 64}")
     raw = raw.replace("constraints:", "  - {type: rigid, name: twin, mass: 0.05, inertia: 2.5e-6,"
                       " position: [1.0, 0.0], surface: *s}\nconstraints:")
-    case = load_case(_write(tmp_path, raw))
+    case = load_case(write_case(raw))
     assert case["bodies"][1]["surface"]["radius"] == 0.01
 
 
-def test_recursive_aliases_and_deep_nesting_are_refused(tmp_path):
-    _refused(_write(tmp_path, "name: x\nfluid: &f {model: mock-drag, self: *f}\n"),
+def test_recursive_aliases_and_deep_nesting_are_refused(tmp_path, write_case):
+    _refused(write_case("name: x\nfluid: &f {model: mock-drag, self: *f}\n"),
              "line 2: a YAML alias refers to a node that contains it")
-    _refused(_write(tmp_path, "name: " + "[" * 20000 + "]" * 20000 + "\n"),
+    _refused(write_case("name: " + "[" * 20000 + "]" * 20000 + "\n"),
              "not valid YAML (nested too deeply)")
 
 
-def test_too_many_aliases(tmp_path, monkeypatch):
+def test_too_many_aliases(tmp_path, monkeypatch, write_case):
     monkeypatch.setattr(case_yaml, "MAX_ALIASES", 3)
     raw = "name: x\na: &a 1\nb: [*a, *a, *a, *a]\n"
     with pytest.raises(CaseError, match=r"case.yaml: line 3: more than 3 YAML aliases"):
-        load_case(_write(tmp_path, raw))
+        load_case(write_case(raw))
 
 
 # --------------------------------------------------------------------------------------------
@@ -265,22 +252,24 @@ def test_non_finite_forces_are_named():
         it.initialize()
 
 
-def _light_disc(tmp_path, **output) -> Path:
+def _light_disc(shipped_case, write_case, **output) -> Path:
     """The demo disc made 500 times lighter with the explicit (lagged) drag: c P dt / m = 6.3
     > 2, the added-damping instability of weak coupling, growing ~5x per step."""
-    c = _demo()
+    c = shipped_case("demo_spring_disc")
     c["bodies"][0].update(mass=1e-4, inertia=5e-9)
     c["time"]["end"] = 0.5
     c["solver"]["coupling"] = "explicit"
     c["fluid"]["c"] = 10.0
     c["output"] = {"snapshot_interval": 0.0, **output}
-    return _write(tmp_path, c, "light.yaml")
+    return write_case(c, "light.yaml")
 
 
 @pytest.mark.parametrize("every", [1, 7])
-def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(tmp_path, every):
+def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(tmp_path, every,
+                                                                          shipped_case, write_case):
     out = tmp_path / "light.h5"
-    r = subprocess.run([PY, "-m", "mbs_server", "run", str(_light_disc(tmp_path, every=every)),
+    case = _light_disc(shipped_case, write_case, every=every)
+    r = subprocess.run([PY, "-m", "mbs_server", "run", str(case),
                         "-o", str(out), "-q"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mbs-server")]
@@ -297,13 +286,13 @@ def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(t
     assert failed < 100  # named as it runs away, not hundreds of steps later
 
 
-def test_a_worker_step_giving_too_many_steps_is_named(tmp_path):
+def test_a_worker_step_giving_too_many_steps_is_named(tmp_path, shipped_case, write_case):
     """time.dt auto: the step count is known after READY; checked there, before any array."""
-    c = _demo()
+    c = shipped_case("demo_spring_disc")
     c["time"]["dt"] = "auto"
     c["fluid"]["dt"] = 1e-12
     c["output"] = {"snapshot_interval": 0.0}
-    r = subprocess.run([PY, "-m", "mbs_server", "run", str(_write(tmp_path, c)), "-o",
+    r = subprocess.run([PY, "-m", "mbs_server", "run", str(write_case(c)), "-o",
                         str(tmp_path / "x.h5"), "-q"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 1, r.stderr

@@ -37,11 +37,6 @@ def _case(tmp_path: Path, name="case.yaml", **edits) -> Path:
     return p
 
 
-def _run(case: Path, out: Path, *extra, timeout=300):
-    return subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(out),
-                           "-q", *extra], capture_output=True, text=True, timeout=timeout)
-
-
 def oscillator_reference(t, m, k=20.0, c=5.0, U=0.5, r=0.01, n=64):
     """m x'' + c P x' + k x = c P U: the demo's exact solution (P: polygon perimeter)."""
     P = 2 * n * r * np.sin(np.pi / n)
@@ -76,14 +71,14 @@ def test_demo_case_matches_the_damped_oscillator(tmp_path):
     assert x[-1] == pytest.approx(x_eq, rel=0.25)  # still ringing down around x_eq
 
 
-def test_explicit_coupling_of_a_light_disc_diverges_linearized_is_accurate(tmp_path):
+def test_explicit_coupling_of_a_light_disc_diverges_linearized_is_accurate(tmp_path, run_case):
     """Added damping: with c P dt / m = 3.1 > 2 the explicit (lagged) drag is unstable."""
     light = {"bodies__0__mass": 1e-4, "bodies__0__inertia": 5e-9, "time__end": 0.1}
     results = {}
     for scheme in ("explicit", "linearized"):
         case = _case(tmp_path, f"{scheme}.yaml", solver__coupling=scheme, **light)
         out = tmp_path / f"{scheme}.h5"
-        r = _run(case, out)
+        r = run_case(case, out)
         if scheme == "explicit":  # the server's guard stops the run where it runs away
             assert r.returncode == 1 and "runs away" in r.stderr, r.stderr
             # one line from the server (the worker adds its own), no numpy warnings
@@ -173,10 +168,10 @@ def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
         worker.kill()
 
 
-def test_plot_writes_the_standard_figures(tmp_path):
+def test_plot_writes_the_standard_figures(tmp_path, run_case):
     out = tmp_path / "demo.h5"
     case = _case(tmp_path, time__end=0.05, output__snapshot_interval=0.02)
-    assert _run(case, out).returncode == 0
+    assert run_case(case, out).returncode == 0
     r = subprocess.run([sys.executable, "-m", "mbs_server", "plot", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -185,7 +180,7 @@ def test_plot_writes_the_standard_figures(tmp_path):
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
 
 
-def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path):
+def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path, run_case):
     """substeps = 4: the worker moves the surface linearly over 4 sub-steps and returns the
     mean force. For the linear drag that mean is the drag of the mid-step velocity
     (5/8 of the new one plus 3/8 of the old), a first-order lag: the run stays close to the
@@ -194,7 +189,7 @@ def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path):
     for dt in (2e-3, 1e-3):
         case = _case(tmp_path, f"sub{dt}.yaml", time__substeps=4, time__dt=dt)
         out = tmp_path / f"sub{dt}.h5"
-        r = _run(case, out)
+        r = run_case(case, out)
         assert r.returncode == 0, r.stderr
         with h5py.File(out, "r") as f:
             t, x = f["time"][:], f["bodies/disc/q"][:, 0]
@@ -204,22 +199,22 @@ def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path):
     assert 1.6 < errs[0] / errs[1] < 2.6, errs  # first order in dt
 
 
-def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path):
+def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path, run_case):
     case = _case(tmp_path, time__substeps=2)
     out = tmp_path / "x.h5"
-    r = _run(case, out, "--worker-cmd",
+    r = run_case(case, out, "--worker-cmd",
              f"{sys.executable} -m protocol.conformance.peer --connect {{endpoint}}")
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     assert "UNSUPPORTED" in r.stderr and "substeps = 2" in r.stderr
 
 
-def test_worker_without_overlap_gives_the_same_results(tmp_path):
+def test_worker_without_overlap_gives_the_same_results(tmp_path, run_case):
     """--no-overlap only moves the fluid-only part after STEP: the physics is unchanged."""
     q = []
     for flag in ("--overlap", "--no-overlap"):
         out = tmp_path / f"{flag}.h5"
-        r = _run(DEMO, out, "--worker-cmd",
+        r = run_case(DEMO, out, "--worker-cmd",
                  f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp_path} "
                  f"{flag}")
         assert r.returncode == 0, r.stderr
