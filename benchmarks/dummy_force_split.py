@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from fsi_common.messages import setup_message, step_message  # noqa: E402
 from mbs_server import table1  # noqa: E402
-from sph_client.validation import step_message, surface_messages  # noqa: E402
 from sph_client.worker import SPHWorker  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -44,7 +44,7 @@ def split(ppw: int, variant: str, h_over_dx: float | None = None) -> dict:
     V = np.zeros_like(X)
     ring = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
     w = SPHWorker(None)
-    dt = w.setup(surface_messages(fm, X, V, ring, closed=True))["dt"]
+    dt = w.setup(setup_message(fm, X, V, ring, closed=True))["dt"]
     steps = int(round(d["time"]["end"] / dt))
     sol = w.model.solids
     rows = []

@@ -32,10 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numba  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
+from fsi_common.messages import circle, setup_message, step_message  # noqa: E402
+from fsi_common.numba_setup import THREADING_LAYER, set_threads  # noqa: E402
 from lbm_worker import config  # noqa: E402
-from lbm_worker.validation import circle, setup_message, step_message  # noqa: E402
 from lbm_worker.worker import LBMWorker  # noqa: E402
-from sph_client._numba import THREADING_LAYER, set_threads  # noqa: E402
 
 
 def fluid_map(nx, ny, threads):

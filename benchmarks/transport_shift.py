@@ -30,8 +30,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from validate_table1 import VARIANTS  # noqa: E402
 
+from fsi_common.messages import setup_message, step_message  # noqa: E402
 from mbs_server import table1  # noqa: E402
-from sph_client.validation import step_message, surface_messages  # noqa: E402
 from sph_client.worker import SPHWorker  # noqa: E402
 
 
@@ -45,7 +45,7 @@ def _worker(fluid: dict):
     V = np.zeros_like(X)
     seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1)
     w = SPHWorker(None)
-    dt = w.setup(surface_messages(fluid, X, V, seg, closed=True))["dt"]
+    dt = w.setup(setup_message(fluid, X, V, seg, closed=True))["dt"]
     return w, dt, X, V
 
 
@@ -60,7 +60,7 @@ sys.path.insert(0, root + "/benchmarks")
 import numpy as np
 from validate_table1 import VARIANTS
 from mbs_server import table1
-from sph_client.validation import step_message, surface_messages
+from fsi_common.messages import setup_message, step_message
 from sph_client.worker import SPHWorker
 fluid = dict(VARIANTS[variant]["fluid"], p_transport=pt)
 d = table1.case_variant(2, ppw, fluid, 2e-3)
@@ -70,7 +70,7 @@ X = np.stack([75.0e-6 + 4.0e-6 * np.cos(ang), 12.5e-6 + 4.0e-6 * np.sin(ang)], 1
 V = np.zeros_like(X)
 seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1)
 w = SPHWorker(None)
-dt = w.setup(surface_messages(d["fluid"], X, V, seg, closed=True))["dt"]
+dt = w.setup(setup_message(d["fluid"], X, V, seg, closed=True))["dt"]
 k = 0
 def steps(nb):
     global k

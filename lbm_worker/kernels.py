@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from sph_client._numba import FASTMATH  # noqa: F401  (also pins the threading layer)
+from fsi_common.numba_setup import FASTMATH  # noqa: F401  (also pins the threading layer)
 
 CX = np.array([0, 1, 0, -1, 0, 1, -1, -1, 1], np.int64)
 CY = np.array([0, 0, 1, 0, -1, 1, 1, -1, -1], np.int64)

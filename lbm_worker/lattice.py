@@ -23,7 +23,7 @@ class Lattice:
     """
 
     def __init__(self, cfg: LBMConfig, dt: float, state: np.ndarray | None = None):
-        from sph_client._numba import set_threads
+        from fsi_common.numba_setup import set_threads
 
         self.cfg = cfg
         self.threads = set_threads(cfg.threads or DEFAULT_THREADS)

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from protocol.codec import Msg
+from fsi_common.messages import circle, setup_message, step_message
 
 B_CHANNEL = 50e-6  # m
 L_CHANNEL = 250e-6  # m
@@ -31,34 +31,6 @@ def channel_fluid(cells: int, vbar: float = 0.2, tau: float = 1.0, length: float
           "domain": {"lo": [0.0, 0.0], "hi": [length, B_CHANNEL], "periodic": [True, False]}}
     fm.update(extra)
     return fm
-
-
-def setup_message(fluid: dict, x0, v0, dt: float = 0.0, substeps: int = 1) -> Msg:
-    x0 = np.asarray(x0, float)
-    n = len(x0)
-    seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1).astype(np.int32)
-    return Msg("SETUP", 1, (1, 0), fields={
-        "dim": 2, "t0": 0.0, "dt": dt, "substeps": substeps, "fluid": fluid,
-        "surfaces": [{"name": "cell", "body": "cell", "closed": True}]},
-        arrays={"x": x0, "v": np.asarray(v0, float),
-                "node_offsets": np.array([0, n], np.int64), "segments": seg})
-
-
-def step_message(step: int, t: float, dt: float, x, v, linearization: bool = False) -> Msg:
-    f = {"step": step, "t": t, "dt": dt}
-    if linearization:
-        f["linearization"] = True
-    return Msg("STEP", step + 1, (1, 0), fields=f,
-               arrays={"x": np.asarray(x, float), "v": np.asarray(v, float)})
-
-
-def circle(centre, radius: float, omega: float, t: float, nodes: int = 64, vel=(0.0, 0.0)):
-    """Nodes of a rigid circle turned by omega t, and their velocities."""
-    phi = 2 * np.pi * np.arange(nodes) / nodes + omega * t
-    r = radius * np.stack([np.cos(phi), np.sin(phi)], 1)
-    x = np.asarray(centre, float) + r
-    v = np.asarray(vel, float) + omega * np.stack([-r[:, 1], r[:, 0]], 1)
-    return x, v
 
 
 def resultant(x, f, c) -> tuple[float, float, float]:

@@ -98,7 +98,7 @@ class LBMWorker(WorkerHandler):
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
-        from sph_client._numba import THREADING_LAYER
+        from fsi_common.numba_setup import THREADING_LAYER
 
         from .lattice import Body, Lattice
 
@@ -349,7 +349,7 @@ def warm_up() -> None:
     """Load (or compile) every compiled kernel on a tiny case, so that a later SETUP is quick
     (``lbm-worker`` does this before it connects: a SETUP slower than the heartbeat interval
     makes the worker's first reply a HEARTBEAT instead of READY)."""
-    from .validation import circle, setup_message, step_message
+    from fsi_common.messages import circle, setup_message, step_message
 
     w = LBMWorker(None)
     fm = {"model": "lbm", "dx": 1e-6, "gravity": [1.0, 0.0], "threads": 1,

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
 
 #: subdivision: pieces shorter than FRAC * rc; GAUSS points per piece
 FRAC = 0.25

@@ -48,7 +48,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange, uint64
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
+
 from .kernels import GRAD_2D, SUPPORT
 from .neighbours import x_runs, y_row
 

@@ -38,7 +38,8 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
+
 from .boundary import Surfaces
 from .fluid import FluidParams, fluid_rates, tait_pressure, viscous_coefficient
 from .neighbours import CellList

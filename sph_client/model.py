@@ -14,7 +14,8 @@ import math
 
 import numpy as np
 
-from . import _numba
+from fsi_common import numba_setup
+
 from .boundary import ForceField, Surfaces, default_force_field, wall_time_step
 from .config import FluidConfig, on_box_side
 from .fluid import FluidParams, time_step
@@ -109,7 +110,7 @@ class FluidModel:
     def __init__(self, cfg: FluidConfig, surf_x=None, surf_v=None, segments=None,
                  closed_segments=None, state: dict | None = None):
         self.cfg = cfg
-        self.threads = _numba.set_threads(cfg.threads)
+        self.threads = numba_setup.set_threads(cfg.threads)
         dx = cfg.dx
         self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
                                   gravity=cfg.gravity, viscosity=cfg.viscosity,
@@ -238,4 +239,4 @@ class FluidModel:
                                              if math.isfinite(v)},
                 "force_field": {"k": ff.k, "t": float(ff.t), "rc": ff.rc, "rc_visc": ff.rcv,
                                 "frac": ff.frac, "gauss": ff.gauss},
-                "threads": self.threads, "threading_layer": _numba.THREADING_LAYER}
+                "threads": self.threads, "threading_layer": numba_setup.THREADING_LAYER}

@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
 
 
 @njit(cache=True, inline="always")

@@ -42,7 +42,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
+
 from .fluid import GAMMA, FluidParams, viscous_coefficient
 from .kernels import GRAD_2D, SIGMA_2D
 from .neighbours import x_runs, y_row

@@ -18,6 +18,8 @@ import math
 
 import numpy as np
 
+from fsi_common.messages import setup_message, step_message
+
 from . import config
 from .model import FluidModel
 
@@ -124,31 +126,6 @@ def run_hydrostatic(nres: int = 20, depth: float = 0.02, g: float = 9.81, mu: fl
             "x_max": float(o["x"][:, 0].max()), "width": width, "dx": dx, "model": model}
 
 
-def surface_messages(fluid: dict, x0, v0, segments, closed=False, dt: float = 0.0,
-                     substeps: int = 1):
-    """A SETUP message for :class:`~sph_client.worker.SPHWorker` with one surface."""
-    from protocol.codec import Msg
-
-    x0 = np.asarray(x0, float)
-    return Msg("SETUP", 1, (1, 0), fields={
-        "dim": 2, "t0": 0.0, "dt": dt, "substeps": substeps, "fluid": fluid,
-        "surfaces": [{"name": "s", "body": "b", "closed": bool(closed)}]},
-        arrays={"x": x0, "v": np.asarray(v0, float),
-                "node_offsets": np.array([0, len(x0)], np.int64),
-                "segments": np.asarray(segments, np.int32)})
-
-
-def step_message(step: int, t: float, dt: float, x, v, linearization: bool = False):
-    """A STEP message (surface state at t)."""
-    from protocol.codec import Msg
-
-    f = {"step": step, "t": t, "dt": dt}
-    if linearization:
-        f["linearization"] = True
-    return Msg("STEP", step + 1, (1, 0), fields=f,
-               arrays={"x": np.asarray(x, float), "v": np.asarray(v, float)})
-
-
 def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.0, 5.0),
                 length_dx: int = 12) -> dict:
     """Couette start-up through the worker: the wall y = b is a moving surface (from SETUP
@@ -165,7 +142,7 @@ def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.
     xs = np.array([[0.0, b], [length, b]])
     vs = np.array([[U, 0.0], [U, 0.0]])
     w = SPHWorker(None)
-    ready = w.setup(surface_messages(fm, xs, vs, [[0, 1]]))
+    ready = w.setup(setup_message(fm, xs, vs, [[0, 1]]))
     dt = ready["dt"]
     nu = fm["mu"] / fm["rho0"]
     tv = b * b / (math.pi ** 2 * nu)
@@ -220,7 +197,7 @@ def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = 
     seg = np.stack([np.arange(nn), (np.arange(nn) + 1) % nn], 1)
     wk = SPHWorker(None)
     x0, v0 = state(0.0)
-    dt = wk.setup(surface_messages(fm, x0, v0, seg, closed=True))["dt"]
+    dt = wk.setup(setup_message(fm, x0, v0, seg, closed=True))["dt"]
     T = []
     for k in range(1, int(t_end / dt) + 1):
         wk.prepare_step()

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from fsi_common.messages import circle
 from lbm_worker import config
 from lbm_worker.geometry import AffineMap, polygon_area_centroid, polygon_cells
 from lbm_worker.lattice import Lattice
-from lbm_worker.validation import channel_fluid, circle
+from lbm_worker.validation import channel_fluid
 
 
 @pytest.mark.parametrize("centre", [(75.3e-6, 21.7e-6), (0.4e-6, 25e-6)])

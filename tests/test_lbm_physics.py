@@ -78,7 +78,7 @@ def test_archimedes_and_no_body_force_share(weighting, tol):
     the force, as with the body force applied everywhere, it would cancel the buoyancy.
     Exact with B = eps; with the NT weighting (B < eps in partial cells) 2.6 % low at 25
     cells per width (0.36 % at 50, 0.09 % at 100)."""
-    from lbm_worker.validation import circle, setup_message, step_message
+    from fsi_common.messages import circle, setup_message, step_message
     from lbm_worker.worker import LBMWorker
 
     g = 100.0  # m/s^2: hydrostatic density change g b / c_s^2 of 2e-4 in lattice units

@@ -1,5 +1,5 @@
-"""The LB worker's kernels run on the pinned numba threading layer (sph_client._numba) and a
-process making ten thousand short parallel LB steps exits promptly (PEERS.md: with
+"""The LB worker's kernels run on the pinned numba threading layer (fsi_common.numba_setup)
+and a process making ten thousand short parallel LB steps exits promptly (docs/peers.md: with
 numba's default TBB layer such a process hung 16-55 s at exit). Each parallel call waits for
 both cores: on a loaded 2-core machine this child takes a minute or more (4 ms a call), on a
 quiet one expected about a second; the assertion is on the exit alone."""
@@ -14,14 +14,14 @@ CHILD = """
 import numba
 from lbm_worker import config
 from lbm_worker.lattice import Lattice
-from sph_client import _numba
+from fsi_common import numba_setup
 cfg = config.parse({"model": "lbm", "dx": 1e-6, "threads": 2, "gravity": [1.0, 0.0],
                     "domain": {"lo": [0, 0], "hi": [8e-6, 4e-6], "periodic": [True, False]}})
 lat = Lattice(cfg, cfg.dt_max)
 for _ in range(10000):
     lat.step()
 import time
-print(numba.threading_layer(), _numba.THREADING_LAYER, lat.threads, time.time(), flush=True)
+print(numba.threading_layer(), numba_setup.THREADING_LAYER, lat.threads, time.time(), flush=True)
 """
 
 

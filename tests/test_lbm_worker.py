@@ -8,7 +8,8 @@ import sys
 import numpy as np
 import pytest
 
-from lbm_worker.validation import channel_fluid, circle, setup_message, step_message
+from fsi_common.messages import circle, setup_message, step_message
+from lbm_worker.validation import channel_fluid
 from lbm_worker.worker import LBMWorker
 from protocol.errors import SetupError
 

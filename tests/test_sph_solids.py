@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from fsi_common.messages import setup_message, step_message
 from sph_client.model import closed_polygons
 from sph_client.solids import dummy_points, mean_value_coordinates
-from sph_client.validation import step_message, surface_messages
 from sph_client.worker import SPHWorker
 
 R = 4.0e-6
@@ -74,7 +74,7 @@ def _fluid(dx, **kw):
 
 def _worker(fm, X, V):
     w = SPHWorker(None)
-    ready = w.setup(surface_messages(fm, X, V, ring(len(X)), closed=True))
+    ready = w.setup(setup_message(fm, X, V, ring(len(X)), closed=True))
     return w, ready["dt"]
 
 

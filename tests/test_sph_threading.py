@@ -1,4 +1,4 @@
-"""The numba threading layer is pinned (sph_client._numba): OpenMP, else workqueue.
+"""The numba threading layer is pinned (fsi_common.numba_setup): OpenMP, else workqueue.
 
 With numba's default TBB layer a process making tens of thousands of short parallel calls
 was seen to hang for 16-55 s at exit (../shared/PEERS.md); this runs such a process.
@@ -12,12 +12,12 @@ import time
 
 CHILD = """
 import numpy as np, numba
-from sph_client import _numba
+from fsi_common import numba_setup
 from sph_client.fluid import pressures
 rho = np.full(64, 1000.0); p = np.empty(64)
 for _ in range(20000):
     pressures(rho, 1000.0, 1.0, p)
-print(numba.threading_layer(), _numba.THREADING_LAYER)
+print(numba.threading_layer(), numba_setup.THREADING_LAYER)
 """
 
 

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import pytest
 
+from fsi_common.messages import setup_message, step_message
 from sph_client import config
 from sph_client.model import FluidModel
 from sph_client.validation import (
@@ -18,8 +19,6 @@ from sph_client.validation import (
     run_couette,
     run_hydrostatic,
     run_poiseuille,
-    step_message,
-    surface_messages,
 )
 from sph_client.worker import SPHWorker
 
@@ -97,7 +96,7 @@ def test_momentum_of_particles_and_nodes_is_conserved():
     seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1)
     w = SPHWorker(None)
     x0, v0 = state(0.0)
-    ready = w.setup(surface_messages(fm, x0, v0, seg, closed=True))
+    ready = w.setup(setup_message(fm, x0, v0, seg, closed=True))
     dt = ready["dt"]
     it = w.model.integrator
     f_prev = w.model.surfaces.f.T.copy()  # nodal forces of the initial evaluation
@@ -129,7 +128,7 @@ def test_sliding_static_wall_equals_the_moving_server_surface():
     xs = np.array([[0.0, b], [length, b]])
     vs = np.array([[U, 0.0], [U, 0.0]])
     w = SPHWorker(None)
-    dt = w.setup(surface_messages(fm_b, xs, vs, [[0, 1]]))["dt"]
+    dt = w.setup(setup_message(fm_b, xs, vs, [[0, 1]]))["dt"]
     assert dt == it_a.dt
     for k in range(1, 301):
         it_a.step()

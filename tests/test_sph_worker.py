@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import yaml
 
+from fsi_common.messages import setup_message, step_message
 from protocol.errors import SetupError
 from sph_client.cli import FLUID_MODELS, fluid_model
-from sph_client.validation import step_message, surface_messages
 from sph_client.worker import SPHWorker
 
 PY = sys.executable
@@ -38,7 +38,7 @@ def _worker(tmp_path, dt=1e-3, n=16, **fluid):
     seg = np.stack([np.arange(n), (np.arange(n) + 1) % n], 1)
     fm = _fluid()
     fm.update(fluid)
-    ready = w.setup(surface_messages(fm, x, v, seg, closed=True, dt=dt))
+    ready = w.setup(setup_message(fm, x, v, seg, closed=True, dt=dt))
     return w, ready
 
 
@@ -63,7 +63,7 @@ def test_substeps_are_a_multiple_of_setups(tmp_path, dt, k):
     w = SPHWorker(str(tmp_path))
     x, v = _disc(0.0)
     seg = np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1)
-    ready = w.setup(surface_messages(_fluid(), x, v, seg, closed=True, dt=dt, substeps=k))
+    ready = w.setup(setup_message(_fluid(), x, v, seg, closed=True, dt=dt, substeps=k))
     n, st = ready["info"]["substeps"], ready["dt_stable"]
     assert n % k == 0 and ready["dt"] / n <= st * (1 + 1e-12)
     if dt == 0.0:
@@ -128,7 +128,7 @@ def test_one_sub_step_path_is_the_general_one_bit_for_bit(tmp_path, traction):
         w = SPHWorker(str(tmp_path / str(fused)))
         x, v = _disc(0.0)
         seg = np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1)
-        w.setup(surface_messages(_fluid() | {"scheme": "paper",
+        w.setup(setup_message(_fluid() | {"scheme": "paper",
                                             "traction_correction": traction}, x, v, seg,
                                  closed=True, dt=0.0))
         assert w.n_sub == 1 and w.model.solids is None
@@ -198,7 +198,7 @@ def test_checkpoint_and_restart_continue_the_run(tmp_path, extra):
     # a new worker restarting from the checkpoint gives the same step 3
     w2 = SPHWorker(str(tmp_path))
     x, v = _disc(2 * dt)
-    msg = surface_messages(dict(_fluid(), **extra), x, v,
+    msg = setup_message(dict(_fluid(), **extra), x, v,
                            np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1), closed=True,
                            dt=dt)
     msg.fields["restart"] = ref
@@ -220,7 +220,7 @@ def test_bad_fluid_map_names_the_key(tmp_path, bad, needle):
     w = SPHWorker(str(tmp_path))
     x, v = _disc(0.0)
     with pytest.raises(SetupError, match=needle.replace("[", r"\[")):
-        w.setup(surface_messages(fluid, x, v, [[0, 1]]))
+        w.setup(setup_message(fluid, x, v, [[0, 1]]))
 
 
 def test_embedded_run_with_the_mock_server(tmp_path):

@@ -1,8 +1,8 @@
-"""numba settings shared by every compiled kernel of the SPH worker.
+"""numba settings shared by every compiled kernel of the workers (SPH and lattice Boltzmann).
 
 The threading layer is pinned here, before the first parallel kernel runs: with numba's
 default TBB layer a process that makes tens of thousands of short parallel calls was seen to
-hang for 16-55 s at exit (``../shared/PEERS.md``); the OpenMP layer does not. Where numba has
+hang for 16-55 s at exit (docs/peers.md); the OpenMP layer does not. Where numba has
 no OpenMP layer the portable ``workqueue`` layer is used. An explicit ``NUMBA_THREADING_LAYER``
 of ``omp`` or ``workqueue`` in the environment is respected.
 
