@@ -58,7 +58,7 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                     "momentum equation (0: off; scheme 'accurate': 4/9 rho0 c0^2 where the "
                     "fluid is confined, else 0; 'paper': 0)"),
     "viscosity": ("-", "morris", "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read "
-                  "in PHYSICS.md)"),
+                  "in docs/physics.md, section 1)"),
     "eta_over_h": ("-", 0.01, "eta / h of the viscous term"),
     "fill": ("-", None, "fluid regions: list of {box: [[x0, y0], [x1, y1]]} or "
              "{polygon: [[x, y], ...]}; default: the whole domain"),
@@ -89,7 +89,8 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
                 "2011)"),
     "traction_correction": ("-", "from scheme", "add to the server's closed surfaces the viscous "
                             "traction mu (grad v)^T n that the Morris term does not pass on "
-                            "(sph_client.solids.TractionCorrection); only with 'morris'"),
+                            "(sph_client.boundaries.traction.TractionCorrection); only with "
+                            "'morris'"),
     "midpoint_torque": ("-", "from scheme", "with solid_model 'dummy' and the Morris term: the "
                         "viscous reaction of each dummy-fluid pair acts on the body at the "
                         "pair's midpoint, near the surface, instead of at the dummy (the pair "

@@ -40,9 +40,10 @@ from numba import njit, prange
 
 from fsi_common.numba_setup import FASTMATH
 
-from .boundary import Surfaces
-from .fluid import FluidParams, fluid_rates, tait_pressure, viscous_coefficient
+from .boundaries.force_fields import Surfaces
+from .fluid import FluidParams, tait_pressure, viscous_coefficient
 from .neighbours import CellList
+from .rates import fluid_rates
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
@@ -197,7 +198,7 @@ class Integrator:
                  walls: Surfaces | None = None, surfaces: Surfaces | None = None,
                  solids=None, guard: Surfaces | None = None, wall_dummies=None):
         self.fluid = fluid
-        self.solids = solids  # DummySolids (sph_client.solids) or None
+        self.solids = solids  # DummySolids (sph_client.boundaries.dummy_solids) or None
         self.guard = guard  # the dummy solids' surfaces: repulsion only (no penetration)
         self.wall_dummies = wall_dummies  # DummyWalls (static walls as dummies) or None
         n = len(x)
@@ -225,7 +226,7 @@ class Integrator:
         self.irhop = np.empty_like(self.rho)
         self.pr2 = np.empty_like(self.rho)
         self.fw = np.zeros((2, n))
-        #: transport-velocity shift sums S (fluid.fluid_rates) of the last evaluation, and
+        #: transport-velocity shift sums S (rates.fluid_rates) of the last evaluation, and
         #: those of the one before, in the current order (for completed_state)
         self.gs = np.zeros((2, n))
         self.gsp = np.zeros((2, n))
@@ -262,7 +263,7 @@ class Integrator:
         f = self.fluid
         if f.p_transport > 0.0:
             # the shift of the drift just made, then S at the new positions, fused into the
-            # rates pass (fluid.fluid_rates with vt and gs)
+            # rates pass (rates.fluid_rates with vt and gs)
             _shift_velocity(self.gsp, self.vp, 0.5 * self.dt * f.k_shift, self.dvs, self.vt)
             fluid_rates(self.x, self.vp, self.rhop, self.irhop, self.pr2, self.m, f.h, self._cv,
                         self._eta2, self._morris, f.gravity[0], f.gravity[1], self.a, self.drho,

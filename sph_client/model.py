@@ -2,7 +2,7 @@
 
 This is the driver's one place that knows every piece: the fluid constants
 (:mod:`~sph_client.fluid`), the initial particles (:mod:`~sph_client.setup`), the static walls
-and moving surfaces with their force fields (:mod:`~sph_client.boundary`), the time step and
+and moving surfaces with their force fields (:mod:`sph_client.boundaries`), the time step and
 the integrator (:mod:`~sph_client.integrator`).
 """
 
@@ -16,12 +16,15 @@ import numpy as np
 
 from fsi_common import numba_setup
 
-from .boundary import ForceField, Surfaces, default_force_field, wall_time_step
+from .boundaries.dummy_solids import DummySolids
+from .boundaries.dummy_walls import DummyWalls
+from .boundaries.force_fields import ForceField, Surfaces, default_force_field, wall_time_step
+from .boundaries.group import SurfaceGroup
+from .boundaries.traction import TractionCorrection
 from .config import FluidConfig, on_box_side
 from .fluid import FluidParams, time_step
 from .integrator import Integrator
 from .setup import fill, hydrostatic_density, poiseuille
-from .solids import DummySolids, DummyWalls, TractionCorrection
 
 log = logging.getLogger("sph_client.model")
 
@@ -74,19 +77,6 @@ def closed_polygons(seg: np.ndarray) -> list[np.ndarray]:
             raise ValueError(f"closed surface is not a simple loop at node {a}")
         polys.append(np.array(chain, np.int64))
     return polys
-
-
-class SurfaceGroup:
-    """Several :class:`Surfaces` with their own force fields, applied as one (the static walls
-    of ``wall_model: auto``: repulsion only beside the dummy layers, the full force field
-    elsewhere)."""
-
-    def __init__(self, members):
-        self.members = list(members)
-
-    def apply(self, x, v, cells, fw) -> None:
-        for s in self.members:
-            s.apply(x, v, cells, fw)
 
 
 class FluidModel:

@@ -30,6 +30,22 @@ the number of cells is capped and indices are clamped, which keeps the search co
 clamped pair is still in adjacent cells) for particles far from the rest.
 
 The arrays are allocated once and grown only when the grid needs more cells than ever before.
+
+**The traversal.** Every pair loop of the solver (the fluid's rates and shift sums, the dummy
+particles' passes, the neighbour lists below) visits the candidates of a point the same way,
+written once here: :func:`x_runs` cuts the columns around the point's cell into runs,
+:func:`n_runs` is their number and :func:`run` the k-th, as a slot range with the shift its
+particles are seen with. A pair loop reads
+
+    xr = x_runs(cx, nx, px, kc)
+    for k in range(n_runs(kc)):
+        j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
+        for j in range(j0, j1):
+            ... the pair (xi - sx - x[0, j], yi - sy - x[1, j]) ...
+
+(:func:`cell_of_point` gives ``cx, cy`` of a point that is not a fluid particle). The helpers
+are inlined by numba (``inline="always"``) into the kernel, which is compiled as if the loops
+were written out in it.
 """
 
 from __future__ import annotations
@@ -71,6 +87,50 @@ def y_row(cy: int, dy: int, ny: int, periodic_y: bool) -> tuple[int, float]:
             return jy - ny, 1.0
         return -1, 0.0
     return jy, 0.0
+
+
+@njit(cache=True, inline="always")
+def n_runs(kc: int) -> int:
+    """Number of candidate runs of a point: two per row of the 2 kc + 1 rows (the second
+    holds the columns beyond a periodic seam in x, and is mostly empty)."""
+    return 4 * kc + 2
+
+
+@njit(cache=True, inline="always")
+def run(k: int, cy: int, xr, start, nx: int, ny: int, py: bool, lx: float, ly: float,
+        kc: int) -> tuple[int, int, float, float]:
+    """The k-th candidate run (0 <= k < :func:`n_runs`) of a point in cell row ``cy`` whose
+    column runs are ``xr`` (:func:`x_runs`).
+
+    Returns ``(j0, j1, sx, sy)``: the candidates are the (cell-ordered) slots j0..j1-1 (none
+    when j1 <= j0), seen shifted by (sx, sy) m, i.e. a point at (x, y) meets them at
+    (x - sx, y - sy).
+    """
+    a0, a1, b0, b1, sb = xr
+    jy, syc = y_row(cy, k // 2 - kc, ny, py)
+    if jy < 0:
+        return 0, 0, 0.0, 0.0
+    row = jy * nx
+    if k % 2 == 0:
+        return start[row + a0], start[row + a1 + 1], 0.0, syc * ly
+    if b1 < b0:
+        return 0, 0, 0.0, 0.0
+    return start[row + b0], start[row + b1 + 1], sb * lx, syc * ly
+
+
+@njit(cache=True, inline="always")
+def cell_of_point(xd, yd, ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx, ly):
+    """The point (xd, yd) (m) wrapped into the periodic box, and its cell (cx, cy) of the grid
+    with origin (ox, oy) and cell size (csx, csy), clamped to the grid."""
+    if px:
+        xd = lox + (xd - lox) % lx
+    if py:
+        yd = loy + (yd - loy) % ly
+    cx = int(math.floor((xd - ox) / csx))
+    cy = int(math.floor((yd - oy) / csy))
+    cx = min(max(cx, 0), nx - 1)
+    cy = min(max(cy, 0), ny - 1)
+    return xd, yd, cx, cy
 
 
 @njit(cache=True)
@@ -237,26 +297,17 @@ def count_neighbours(x, radius, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
         cy = c // nx
         xi = x[0, i]
         yi = x[1, i]
-        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        xr = x_runs(cx, nx, px, kc)
         k = 0
-        for dy in range(-kc, kc + 1):
-            jy, sy = y_row(cy, dy, ny, py)
-            if jy < 0:
-                continue
-            row = jy * nx
-            oy = yi - sy * ly
-            for j in range(start[row + a0], start[row + a1 + 1]):
-                ddx = xi - x[0, j]
+        for r in range(n_runs(kc)):
+            j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
+            ox = xi - sx
+            oy = yi - sy
+            for j in range(j0, j1):
+                ddx = ox - x[0, j]
                 ddy = oy - x[1, j]
                 if ddx * ddx + ddy * ddy < r2max:
                     k += 1
-            if b1 >= b0:
-                ox = xi - sb * lx
-                for j in range(start[row + b0], start[row + b1 + 1]):
-                    ddx = ox - x[0, j]
-                    ddy = oy - x[1, j]
-                    if ddx * ddx + ddy * ddy < r2max:
-                        k += 1
         out[i] = k
     return out
 
@@ -272,28 +323,18 @@ def fill_neighbours(x, radius, offsets, nbr, cell_sorted, start, nx, ny, px, py,
         cy = c // nx
         xi = x[0, i]
         yi = x[1, i]
-        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        xr = x_runs(cx, nx, px, kc)
         k = offsets[i]
-        for dy in range(-kc, kc + 1):
-            jy, sy = y_row(cy, dy, ny, py)
-            if jy < 0:
-                continue
-            row = jy * nx
-            oy = yi - sy * ly
-            for j in range(start[row + a0], start[row + a1 + 1]):
-                ddx = xi - x[0, j]
+        for r in range(n_runs(kc)):
+            j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
+            ox = xi - sx
+            oy = yi - sy
+            for j in range(j0, j1):
+                ddx = ox - x[0, j]
                 ddy = oy - x[1, j]
                 if ddx * ddx + ddy * ddy < r2max:
                     nbr[k] = j
                     k += 1
-            if b1 >= b0:
-                ox = xi - sb * lx
-                for j in range(start[row + b0], start[row + b1 + 1]):
-                    ddx = ox - x[0, j]
-                    ddy = oy - x[1, j]
-                    if ddx * ddx + ddy * ddy < r2max:
-                        nbr[k] = j
-                        k += 1
 
 
 def neighbour_lists(x: np.ndarray, cells: CellList, radius: float) -> tuple[np.ndarray, np.ndarray]:

@@ -64,12 +64,12 @@ class SPHWorker(WorkerHandler):
         self._lin = None  # the fixed dfdv pattern (see _fixed_pattern), per model
         #: one sub-step without dummy solids takes the compiled path (off: the general one)
         self.fused = True
-        self._kernel = None  # solids.forces_and_dfdv, loaded with the model
+        self._kernel = None  # boundaries.traction.forces_and_dfdv, loaded with the model
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
+        from .boundaries.traction import forces_and_dfdv
         from .model import FluidModel
-        from .solids import forces_and_dfdv
 
         self._kernel = forces_and_dfdv
 

@@ -1,4 +1,5 @@
-"""Surface force fields (sph_client.boundary): quadrature, counterforces, torque, dfdv."""
+"""Surface force fields (sph_client.boundaries.force_fields): quadrature, counterforces,
+torque, dfdv."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from sph_client.boundary import (
+from sph_client.boundaries.force_fields import (
     ForceField,
     Surfaces,
     default_force_field,

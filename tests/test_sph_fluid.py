@@ -185,8 +185,8 @@ def test_fused_shift_sums_equal_the_separate_pass_with_dummy_walls(viscosity):
     lattice jittered by up to 0.2 dx, a few steps in (so that the shift velocity of the last
     drift is not zero): the integrator's own evaluation against the two passes by hand."""
     from sph_client import config
-    from sph_client.fluid import fluid_rates, shift_sums
     from sph_client.model import FluidModel
+    from sph_client.rates import fluid_rates, shift_sums
     from sph_client.validation import channel_map
 
     fm = channel_map(16, wall_model="dummy", p_transport=4000.0, viscosity=viscosity,

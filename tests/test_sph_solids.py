@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from fsi_common.messages import setup_message, step_message
+from sph_client.boundaries.dummy_solids import dummy_points, mean_value_coordinates
 from sph_client.model import closed_polygons
-from sph_client.solids import dummy_points, mean_value_coordinates
 from sph_client.worker import SPHWorker
 
 R = 4.0e-6
@@ -198,7 +198,7 @@ def test_bad_solid_model_is_refused():
 
 
 def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque():
-    from sph_client.solids import TractionCorrection
+    from sph_client.boundaries.traction import TractionCorrection
 
     mu = 1e-3
     X = circle(64, phase=0.3)
@@ -237,7 +237,7 @@ def test_taylor_couette_torque(model, dx, bound):
 
 
 def test_wall_dummy_layers_lie_beyond_the_channel_walls_on_the_fluid_lattice():
-    from sph_client.solids import wall_dummy_points
+    from sph_client.boundaries.dummy_walls import wall_dummy_points
 
     dx, b, L = 1.0, 10.0, 6.0
     wx = np.array([[0.0, 0.0], [L, 0.0], [0.0, b], [L, b]])
@@ -276,7 +276,8 @@ def test_auto_walls_are_dummies_on_the_box_and_force_fields_inside():
     """wall_model 'auto' (the accurate scheme's): the channel's two walls on the box sides get
     dummy layers, a plate inside the channel keeps its force field with friction."""
     from sph_client import config
-    from sph_client.model import FluidModel, SurfaceGroup
+    from sph_client.boundaries.group import SurfaceGroup
+    from sph_client.model import FluidModel
     from sph_client.validation import channel_map
 
     fm = channel_map(10)

@@ -506,7 +506,7 @@ def ghost_shear_forces(h_over_dx: float, gap_over_dx: float = 0.5, viscosity: st
     would see it (Morris or eq.-6 form). On a full lattice the sum over all rows equals the
     discrete viscosity of the lattice times the wall shear stress.
     """
-    from .kernels import grad_factor
+    from ..kernels import grad_factor
 
     h = float(h_over_dx)
     eta2 = (eta_over_h * h) ** 2

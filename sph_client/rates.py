@@ -1,0 +1,571 @@
+"""The SPH continuity and momentum equations: the pair sums of the fluid (gather form).
+
+:func:`fluid_rates` evaluates, in one pass over the neighbours (the traversal of
+:mod:`sph_client.neighbours`), the density rate and acceleration of every particle, eq. 5-6
+with the viscous term of :class:`~sph_client.fluid.FluidParams` (the equations and their
+references are in :mod:`sph_client.fluid`), and with the transport velocity its shift sums;
+:func:`shift_sums` is the shift sums' separate pass (the tests' reference).
+
+The candidates of a run are summed by small inlined kernels (``_run_*``): one per viscous
+term, for one particle or for two particles of a cell at once (they share the candidates'
+loads), with (``_tv``) and without the transport velocity's shift sums.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange, uint64
+
+from fsi_common.numba_setup import FASTMATH
+
+from .kernels import GRAD_2D
+from .neighbours import n_runs, run, x_runs
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_monaghan(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
+                  fac, cv, eta2):
+    """Pair sums of particle i over candidates j0..j1-1 (eq. 5-6, Monaghan viscous term)."""
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)  # unsigned: no negative-index wrap-around, so the loads vectorise
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        f = fac * t * t * t  # grad_i W = f r_ij
+        dvx = vxi - v[0, j]
+        dvy = vyi - v[1, j]
+        vr = dvx * dx + dvy * dy
+        pi_visc = -cv * vr / ((rhoi + rho[j]) * (r2 + eta2))
+        mf = m[j] * f
+        c = mf * (pri + pr2[j] + pi_visc)
+        ax -= c * dx
+        ay -= c * dy
+        dr += mf * (vr)
+    return ax, ay, dr
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_morris(j0, j1, ox, oy, vxi, vyi, rhoi, irhoi, pri, x, v, rho, irho, pr2, m, hinv,
+                fac, cv, eta2):
+    """Pair sums of particle i over candidates j0..j1-1 (Morris et al. 1997 viscous term).
+
+    With grad W = F r_ij, the term's r_ij . grad W / (r^2 + eta^2) is F r^2 / (r^2 + eta^2):
+    F is finite at r = 0, so the regularisation is not needed and is dropped (it changes the
+    term by eta^2 / r^2 < 1e-4 (h / r)^2, i.e. < 4e-4 for r > h / 2), which saves a
+    division per candidate; 1 / rho comes precomputed.
+    """
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    ci = cv * irhoi
+    for jj in range(j0, j1):
+        j = uint64(jj)  # unsigned: no negative-index wrap-around, so the loads vectorise
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        f = fac * t * t * t
+        dvx = vxi - v[0, j]
+        dvy = vyi - v[1, j]
+        vr = dvx * dx + dvy * dy
+        mf = m[j] * f
+        c = mf * (pri + pr2[j])
+        kv = ci * mf * irho[j]
+        ax += kv * dvx - c * dx
+        ay += kv * dvy - c * dy
+        dr += mf * (vr)
+    return ax, ay, dr
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_morris(j0, j1, oxa, oya, vxa, vya, ia_, pa, oxb, oyb, vxb, vyb, ib_, pb, x, v, irho,
+                 pr2, m, hinv, fac, cv):
+    """:func:`_run_morris` for two particles a, b at once (they share the candidates: half
+    the loads and loop overhead per pair)."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    ca = cv * ia_
+    cb = cv * ib_
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        ij = irho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        dvx = vxa - vxj
+        dvy = vya - vyj
+        c = mf * (pa + pj)
+        kv = ca * mf * ij
+        axa += kv * dvx - c * dx
+        aya += kv * dvy - c * dy
+        dra += mf * (dvx * dx + dvy * dy)
+        dx = oxb - xj
+        dy = oyb - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        dvx = vxb - vxj
+        dvy = vyb - vyj
+        c = mf * (pb + pj)
+        kv = cb * mf * ij
+        axb += kv * dvx - c * dx
+        ayb += kv * dvy - c * dy
+        drb += mf * (dvx * dx + dvy * dy)
+    return axa, aya, dra, axb, ayb, drb
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_monaghan(j0, j1, oxa, oya, vxa, vya, ra, pa, oxb, oyb, vxb, vyb, rb, pb, x, v, rho,
+                   pr2, m, hinv, fac, cv, eta2):
+    """:func:`_run_monaghan` for two particles a, b at once."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        rj = rho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxa - vxj) * dx + (vya - vyj) * dy
+        c = mf * (pa + pj - cv * vr / ((ra + rj) * (r2 + eta2)))
+        axa -= c * dx
+        aya -= c * dy
+        dra += mf * (vr)
+        dx = oxb - xj
+        dy = oyb - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxb - vxj) * dx + (vyb - vyj) * dy
+        c = mf * (pb + pj - cv * vr / ((rb + rj) * (r2 + eta2)))
+        axb -= c * dx
+        ayb -= c * dy
+        drb += mf * (vr)
+    return axa, aya, dra, axb, ayb, drb
+
+
+# the same pair sums with the transport velocity's shift sums fused in (see fluid_rates): they
+# also return S = sum_j m_j grad_i W_ij, their continuity sum is that of the transport velocity
+# vt = v~, and their pressure sums leave out the particle's own p_i / rho_i^2, which the caller
+# adds as a multiple of S (sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W = p_i/rho_i^2 S + ...)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_monaghan_tv(j0, j1, ox, oy, vxi, vyi, rhoi, txi, tyi, x, v, vt, rho, pr2, m, hinv,
+                     fac, cv, eta2):
+    """:func:`_run_monaghan` with the shift sums: returns ax (without p_i / rho_i^2), ay,
+    drho (of v~), S_x, S_y."""
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    gx = 0.0
+    gy = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = m[j] * fac * t * t * t
+        vr = (vxi - v[0, j]) * dx + (vyi - v[1, j]) * dy
+        c = mf * (pr2[j] - cv * vr / ((rhoi + rho[j]) * (r2 + eta2)))
+        ax -= c * dx
+        ay -= c * dy
+        dr += mf * ((txi - vt[0, j]) * dx + (tyi - vt[1, j]) * dy)
+        gx += mf * dx
+        gy += mf * dy
+    return ax, ay, dr, gx, gy
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run_morris_tv(j0, j1, ox, oy, vxi, vyi, irhoi, txi, tyi, x, v, vt, irho, pr2, m, hinv,
+                   fac, cv):
+    """:func:`_run_morris` with the shift sums: returns ax (without p_i / rho_i^2), ay,
+    drho (of v~), S_x, S_y."""
+    ax = 0.0
+    ay = 0.0
+    dr = 0.0
+    gx = 0.0
+    gy = 0.0
+    ci = cv * irhoi
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        dx = ox - x[0, j]
+        dy = oy - x[1, j]
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = m[j] * fac * t * t * t
+        ij = irho[j]
+        c = mf * pr2[j]
+        kv = ci * mf * ij
+        ax += kv * (vxi - v[0, j]) - c * dx
+        ay += kv * (vyi - v[1, j]) - c * dy
+        dr += mf * ((txi - vt[0, j]) * dx + (tyi - vt[1, j]) * dy)
+        gx += mf * dx
+        gy += mf * dy
+    return ax, ay, dr, gx, gy
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_morris_tv(j0, j1, oxa, oya, vxa, vya, ia_, txa, tya, oxb, oyb, vxb, vyb, ib_, txb,
+                    tyb, x, v, vt, irho, pr2, m, hinv, fac, cv):
+    """:func:`_run_morris_tv` for two particles a, b at once."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    gxa = 0.0
+    gya = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    gxb = 0.0
+    gyb = 0.0
+    ca = cv * ia_
+    cb = cv * ib_
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        txj = vt[0, j]
+        tyj = vt[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        ij = irho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        c = mf * pj
+        kv = ca * mf * ij
+        axa += kv * (vxa - vxj) - c * dx
+        aya += kv * (vya - vyj) - c * dy
+        dra += mf * ((txa - txj) * dx + (tya - tyj) * dy)
+        gxa += mf * dx
+        gya += mf * dy
+        dx = oxb - xj
+        dy = oyb - yj
+        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        c = mf * pj
+        kv = cb * mf * ij
+        axb += kv * (vxb - vxj) - c * dx
+        ayb += kv * (vyb - vyj) - c * dy
+        drb += mf * ((txb - txj) * dx + (tyb - tyj) * dy)
+        gxb += mf * dx
+        gyb += mf * dy
+    return axa, aya, dra, axb, ayb, drb, gxa, gya, gxb, gyb
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _run2_monaghan_tv(j0, j1, oxa, oya, vxa, vya, ra, txa, tya, oxb, oyb, vxb, vyb, rb, txb,
+                      tyb, x, v, vt, rho, pr2, m, hinv, fac, cv, eta2):
+    """:func:`_run_monaghan_tv` for two particles a, b at once."""
+    axa = 0.0
+    aya = 0.0
+    dra = 0.0
+    gxa = 0.0
+    gya = 0.0
+    axb = 0.0
+    ayb = 0.0
+    drb = 0.0
+    gxb = 0.0
+    gyb = 0.0
+    for jj in range(j0, j1):
+        j = uint64(jj)
+        xj = x[0, j]
+        yj = x[1, j]
+        vxj = v[0, j]
+        vyj = v[1, j]
+        txj = vt[0, j]
+        tyj = vt[1, j]
+        mj = m[j]
+        pj = pr2[j]
+        rj = rho[j]
+        dx = oxa - xj
+        dy = oya - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxa - vxj) * dx + (vya - vyj) * dy
+        c = mf * (pj - cv * vr / ((ra + rj) * (r2 + eta2)))
+        axa -= c * dx
+        aya -= c * dy
+        dra += mf * ((txa - txj) * dx + (tya - tyj) * dy)
+        gxa += mf * dx
+        gya += mf * dy
+        dx = oxb - xj
+        dy = oyb - yj
+        r2 = dx * dx + dy * dy
+        t = max(1.0 - 0.5 * math.sqrt(r2) * hinv, 0.0)
+        mf = mj * fac * t * t * t
+        vr = (vxb - vxj) * dx + (vyb - vyj) * dy
+        c = mf * (pj - cv * vr / ((rb + rj) * (r2 + eta2)))
+        axb -= c * dx
+        ayb -= c * dy
+        drb += mf * ((txb - txj) * dx + (tyb - tyj) * dy)
+        gxb += mf * dx
+        gyb += mf * dy
+    return axa, aya, dra, axb, ayb, drb, gxa, gya, gxb, gyb
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
+                cell_sorted, start, nx, ny, px, py, lx, ly, kc, vt=None, gs=None):
+    """Density rate and acceleration of every particle (gather form, one pass), and with
+    ``vt`` and ``gs`` the transport velocity's shift sums in the same pass.
+
+    Parallel over the cells; the particles of a cell share their candidate runs and are
+    taken two at a time (an odd one alone). Each particle writes only its own entries.
+
+    Parameters
+    ----------
+    x, v : (2, N) float64
+        Positions (m) and velocities (m/s), in cell order.
+    rho, irho, pr2 : (N,) float64
+        Densities (kg/m^3), their inverses and p / rho^2 (Pa m^6 / kg^2).
+    m : (N,) float64
+        Masses (kg per unit depth).
+    h : float
+        Smoothing length (m).
+    cv : float
+        Viscous coefficient: 16 mu / rho0 (Monaghan) or 2 mu (Morris), SI.
+    eta2 : float
+        eta^2 (m^2).
+    morris : bool
+        Use the Morris et al. (1997) viscous term instead of eq. 6.
+    gx, gy : float
+        Body-force acceleration (m/s^2).
+    a, drho : outputs
+        Acceleration (2, N) in m/s^2 and density rate (N,) in kg/(m^3 s).
+    cell_sorted, start, nx, ny, px, py, lx, ly, kc
+        The cell list (:meth:`CellList.args`).
+    vt, gs : (2, N) float64 or None
+        The transport velocity (``p_transport``; both or neither). ``vt`` = v + dvs, the
+        velocity the particles carry their mass with, dvs = v~ - v the shift of the last
+        drift (m/s): the continuity sum takes ``vt`` for ``v``, i.e. it adds
+        ``sum_j m_j (dvs_i - dvs_j) . grad_i W_ij`` (what :func:`shift_sums` adds in a pass
+        of its own). ``gs`` is an output, ``S_i = sum_j m_j grad_i W_ij`` over the fluid
+        neighbours (kg/m^4); the pressure sum then comes as ``p_i / rho_i^2 S_i + sum_j m_j
+        p_j / rho_j^2 grad_i W_ij`` (equal to round-off, and one operation per pair fewer).
+        With None (the default) numba compiles a specialisation without any of it: the
+        plain scheme pays nothing.
+    """
+    hinv = 1.0 / h
+    h2 = h * h
+    fac = GRAD_2D / (h2 * h2)
+    for c in prange(nx * ny):
+        s0 = start[c]
+        s1 = start[c + 1]
+        if s1 == s0:
+            continue
+        cx = c % nx
+        cy = c // nx
+        xr = x_runs(cx, nx, px, kc)
+        for ia in range(s0, s1 - 1, 2):
+            ib = ia + 1
+            xa = x[0, ia]
+            ya = x[1, ia]
+            xb = x[0, ib]
+            yb = x[1, ib]
+            vxa = v[0, ia]
+            vya = v[1, ia]
+            vxb = v[0, ib]
+            vyb = v[1, ib]
+            pa = pr2[ia]
+            pb = pr2[ib]
+            qa = irho[ia] if morris else rho[ia]
+            qb = irho[ib] if morris else rho[ib]
+            axa = 0.0
+            aya = 0.0
+            dra = 0.0
+            axb = 0.0
+            ayb = 0.0
+            drb = 0.0
+            gxa = 0.0
+            gya = 0.0
+            gxb = 0.0
+            gyb = 0.0
+            if gs is not None:
+                txa = vt[0, ia]
+                tya = vt[1, ia]
+                txb = vt[0, ib]
+                tyb = vt[1, ib]
+            for k in range(n_runs(kc)):
+                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
+                if j1 <= j0:
+                    continue
+                oya = ya - sy
+                oyb = yb - sy
+                if gs is None:
+                    if morris:
+                        q = _run2_morris(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
+                                         oyb, vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv,
+                                         fac, cv)
+                    else:
+                        q = _run2_monaghan(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
+                                           oyb, vxb, vyb, qb, pb, x, v, rho, pr2, m, hinv,
+                                           fac, cv, eta2)
+                else:
+                    if morris:
+                        qt = _run2_morris_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa, tya,
+                                             xb - sx, oyb, vxb, vyb, qb, txb, tyb, x, v, vt,
+                                             irho, pr2, m, hinv, fac, cv)
+                    else:
+                        qt = _run2_monaghan_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa,
+                                               tya, xb - sx, oyb, vxb, vyb, qb, txb, tyb, x,
+                                               v, vt, rho, pr2, m, hinv, fac, cv, eta2)
+                    q = qt[:6]
+                    gxa += qt[6]
+                    gya += qt[7]
+                    gxb += qt[8]
+                    gyb += qt[9]
+                axa += q[0]
+                aya += q[1]
+                dra += q[2]
+                axb += q[3]
+                ayb += q[4]
+                drb += q[5]
+            if gs is not None:  # the pressure sums' p_i / rho_i^2 S_i
+                axa -= pa * gxa
+                aya -= pa * gya
+                axb -= pb * gxb
+                ayb -= pb * gyb
+            a[0, ia] = axa + gx
+            a[1, ia] = aya + gy
+            drho[ia] = dra
+            a[0, ib] = axb + gx
+            a[1, ib] = ayb + gy
+            drho[ib] = drb
+            if gs is not None:
+                gs[0, ia] = gxa
+                gs[1, ia] = gya
+                gs[0, ib] = gxb
+                gs[1, ib] = gyb
+        if (s1 - s0) % 2 == 1:
+            i = s1 - 1
+            xi = x[0, i]
+            yi = x[1, i]
+            ax = 0.0
+            ay = 0.0
+            dr = 0.0
+            sgx = 0.0
+            sgy = 0.0
+            if gs is not None:
+                txi = vt[0, i]
+                tyi = vt[1, i]
+            for k in range(n_runs(kc)):
+                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
+                if j1 <= j0:
+                    continue
+                oy = yi - sy
+                if gs is None:
+                    if morris:
+                        q1 = _run_morris(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
+                                         irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
+                                         fac, cv, eta2)
+                    else:
+                        q1 = _run_monaghan(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
+                                           irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
+                                           fac, cv, eta2)
+                else:
+                    if morris:
+                        qt1 = _run_morris_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
+                                             irho[i], txi, tyi, x, v, vt, irho, pr2, m,
+                                             hinv, fac, cv)
+                    else:
+                        qt1 = _run_monaghan_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
+                                               rho[i], txi, tyi, x, v, vt, rho, pr2, m,
+                                               hinv, fac, cv, eta2)
+                    q1 = qt1[:3]
+                    sgx += qt1[3]
+                    sgy += qt1[4]
+                ax += q1[0]
+                ay += q1[1]
+                dr += q1[2]
+            if gs is not None:
+                ax -= pr2[i] * sgx
+                ay -= pr2[i] * sgy
+            a[0, i] = ax + gx
+            a[1, i] = ay + gy
+            drho[i] = dr
+            if gs is not None:
+                gs[0, i] = sgx
+                gs[1, i] = sgy
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def shift_sums(x, m, h, dvs, gs, drho, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
+    """``gs[:, i] = sum_j m_j grad_i W_ij`` over the fluid neighbours (kg/m^3 / m; gather
+    form, each particle writes its own entry), and the continuity equation's share of the
+    shift: ``drho[i] += sum_j m_j (dvs_i - dvs_j) . grad_i W_ij``, with ``dvs`` (2, N) the shift
+    velocity v~ - v the particles move with (m/s). The particles carry their mass with
+    v~, so their density follows v~ (that of the summation density, which the transport
+    velocity keeps even). The dummy particles add their shares (:mod:`sph_client.boundaries.dummy`).
+    With ``grad_i W = F r_ij`` the particle itself adds nothing.
+
+    The solver no longer calls it: :func:`fluid_rates` with ``vt`` and ``gs`` computes the
+    same sums in the rates pass (equal to round-off; ``tests/test_sph_fluid.py``). Kept as
+    the reference of the fused sums and for the benchmark of the separate pass."""
+    hinv = 1.0 / h
+    h2 = h * h
+    fac = GRAD_2D / (h2 * h2)
+    for c in prange(nx * ny):
+        s0 = start[c]
+        s1 = start[c + 1]
+        if s1 == s0:
+            continue
+        cx = c % nx
+        cy = c // nx
+        xr = x_runs(cx, nx, px, kc)
+        for i in range(s0, s1):
+            xi = x[0, i]
+            yi = x[1, i]
+            ui = dvs[0, i]
+            wi = dvs[1, i]
+            gx = 0.0
+            gy = 0.0
+            dr = 0.0
+            for k in range(n_runs(kc)):
+                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
+                ox = xi - sx
+                oy = yi - sy
+                for jj in range(j0, j1):
+                    j = uint64(jj)
+                    dx = ox - x[0, j]
+                    dy = oy - x[1, j]
+                    t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+                    mf = m[j] * fac * t * t * t
+                    gx += mf * dx
+                    gy += mf * dy
+                    dr += mf * ((ui - dvs[0, j]) * dx + (wi - dvs[1, j]) * dy)
+            gs[0, i] = gx
+            gs[1, i] = gy
+            drho[i] += dr
