@@ -8,7 +8,7 @@ process with the cell's surface held at rest (as the server holds it), for the c
 Over the second half it averages the nodal forces (what the server gets) and splits the
 dummies' reaction into its pressure and viscous pair terms. What the two do not carry is the
 repulsion guard's share (its torque about the centre is zero). Each part is given as a
-fraction of the converged reference (PHYSICS.md section 2). In the continuum, the pressure
+fraction of the converged reference (docs/physics.md, section 2). In the continuum, the pressure
 exerts no torque on a circle.
 """
 

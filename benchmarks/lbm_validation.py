@@ -17,7 +17,7 @@ cell move on chords within a coupling step: radius error 1 - cos(omega dt / 2) <
   largest error against u = g y (b - y) / (2 nu), in % of the peak;
 * Table 1 cases 1-2 at each resolution: the steady fx, fy, m (the recorded body force and
   torque about the centre at t = 2e-3 s = 0.8 b^2/nu) against the converged reference of
-  PHYSICS.md section 2, and the drift, the relative change over the last 2.5e-4 s;
+  docs/physics.md, section 2, and the drift, the relative change over the last 2.5e-4 s;
 * case 3 (free cell, vbar = 2/3) at --case3 cells per width, the server's Newton tolerance
   set to --case3-rtol (see its help): y(t) to
   results/lbm_validation/case3_<cells>.csv, the final y and vy.

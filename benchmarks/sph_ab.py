@@ -1,7 +1,8 @@
 """Same-run A/B timing of the SPH step in two checkouts (before and after a change).
 
-    .venv/bin/python benchmarks/sph_ab.py --a /tmp/before --b . [--repeats 5] [--nres 100]
-                                          [--threads 1,2] [--schemes accurate,plain]
+    .venv/bin/python benchmarks/sph_ab.py --a /tmp/before [--b .[,/tmp/other]] [--repeats 5]
+                                          [--nres 100] [--threads 1,2]
+                                          [--schemes accurate,plain]
 
 Each measurement is a fresh child process importing ``sph_client`` from one checkout
 (``PYTHONPATH``), building the channel of :mod:`benchmarks.sph_channel` (250 um x 50 um,
@@ -9,10 +10,10 @@ periodic in x, ``nres`` particles per width, h = 1.5 dx), warming up (the first 
 compiles the kernels) and timing blocks of steps; it reports the median block's fluid
 particle-steps per second. Schemes: ``accurate`` (the default: dummy-particle walls, the
 transport velocity) and ``plain`` (the plain fluid: scheme ``paper``, force-field walls, no
-transport velocity). The two checkouts are taken in turn, A B then B A, for every repeat,
-scheme and thread count, so that both see the same load; the table gives per case the median
-over the repeats of each, B / A of the medians, and the spread (min-max) of the per-repeat
-ratios B / A of neighbouring runs. ``uptime``'s load is printed before and after.
+transport velocity). The checkouts are taken in turn, A B then B A (A B1 B2, then B2 B1 A
+with several), for every repeat, scheme and thread count, so that all see the same load; the
+table gives per case the median over the repeats of each, B / A of the medians, and the
+spread (min-max) of the per-repeat ratios B / A of neighbouring runs. ``uptime``'s load is printed before and after.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def uptime() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--a", required=True, help="checkout A (before)")
-    ap.add_argument("--b", default=str(ROOT), help="checkout B (after)")
+    ap.add_argument("--b", default=str(ROOT), help="checkout B (after); several: comma-separated")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--nres", type=int, default=100)
     ap.add_argument("--threads", default="1,2")
@@ -87,30 +88,40 @@ def main() -> None:
     args = ap.parse_args()
     threads = [int(t) for t in args.threads.split(",")]
     schemes = args.schemes.split(",")
+    trees = [args.a] + args.b.split(",")
+    names = ["A"] + [f"B{k + 1}" if len(trees) > 2 else "B" for k in range(len(trees) - 1)]
+    for n, t in zip(names, trees, strict=True):
+        print(f"{n}: {t}")
     print("load before:", uptime(), flush=True)
-    res = {(s, t): {"a": [], "b": []} for s in schemes for t in threads}
+    res = {(s, t): [[] for _ in trees] for s in schemes for t in threads}
     for rep in range(args.repeats):
         for s in schemes:
             for t in threads:
                 fm = channel_map(args.nres, s, t)
-                order = ("a", "b") if rep % 2 == 0 else ("b", "a")
+                order = list(range(len(trees)))
+                if rep % 2:
+                    order.reverse()
                 for k in order:
-                    tree = args.a if k == "a" else args.b
-                    res[s, t][k].append(measure(tree, fm, t, args.warm, args.block,
+                    res[s, t][k].append(measure(trees[k], fm, t, args.warm, args.block,
                                                 args.blocks))
-                ra, rb = res[s, t]["a"][-1], res[s, t]["b"][-1]
-                print(f"repeat {rep}: {s:8s} {t} thr  A {ra:.4g}  B {rb:.4g}  B/A {rb / ra:.4f}",
-                      flush=True)
+                r = res[s, t]
+                line = "  ".join(f"{n} {r[k][-1]:.4g}" for k, n in enumerate(names))
+                ratios = "  ".join(f"{names[k]}/A {r[k][-1] / r[0][-1]:.4f}"
+                                   for k in range(1, len(trees)))
+                print(f"repeat {rep}: {s:8s} {t} thr  {line}  {ratios}", flush=True)
     print("load after:", uptime())
     print()
-    print("| scheme | threads | A: particle-steps/s (median) | B: particle-steps/s (median) | "
-          "B / A (medians) | B / A per repeat (min-max) |")
+    print("| scheme | threads | tree | particle-steps/s (median) | / A (medians) | "
+          "/ A per repeat (min-max) |")
     print("|---|---|---|---|---|---|")
     for (s, t), r in res.items():
-        ma, mb = statistics.median(r["a"]), statistics.median(r["b"])
-        q = [b / a for a, b in zip(r["a"], r["b"], strict=True)]
-        print(f"| {s} | {t} | {ma:.3e} | {mb:.3e} | {mb / ma:.3f} | "
-              f"{min(q):.3f}-{max(q):.3f} |")
+        ma = statistics.median(r[0])
+        print(f"| {s} | {t} | A | {ma:.3e} | | |")
+        for k in range(1, len(trees)):
+            mb = statistics.median(r[k])
+            q = [b / a for a, b in zip(r[0], r[k], strict=True)]
+            print(f"| {s} | {t} | {names[k]} | {mb:.3e} | {mb / ma:.3f} | "
+                  f"{min(q):.3f}-{max(q):.3f} |")
 
 
 if __name__ == "__main__":

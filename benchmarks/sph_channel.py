@@ -4,7 +4,7 @@
                                                [--out FILE]
     .venv/bin/python benchmarks/sph_channel.py --cells [--rounds 20] [--nres 100]
 
-The case is the peers' deck (../shared/peers): channel 250 um x 50 um, periodic in x, 100
+The case is the peers' deck (docs/peers.md): channel 250 um x 50 um, periodic in x, 100
 particles per width (500 x 100 = 50,000 fluid particles, dx = 0.5 um), rho0 = 1000, c0 = 3 m/s,
 Tait gamma = 7, continuity density, mu = 1e-3 Pa s, body force 400 m/s^2, dt = 5e-8 s. Our walls
 are the force fields of eq. 7-8 (included in our time); the peers use 3 layers of wall

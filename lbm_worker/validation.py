@@ -1,7 +1,7 @@
 """Validation drivers that run the worker class directly (no server, no sockets).
 
 * :func:`poiseuille`: body-force plane Poiseuille flow between half-way bounce-back walls.
-* :func:`table1`: the paper's Table 1 cases 1-2 (PHYSICS.md section 2), the cell's motion
+* :func:`table1`: the paper's Table 1 cases 1-2 (docs/physics.md, section 2), the cell's motion
   prescribed as the server would send it (centre fixed, 64-node circle turning at omega).
 """
 

@@ -1,4 +1,4 @@
-"""LB physics against analytic solutions and the Table 1 reference (PHYSICS.md section 2)."""
+"""LB physics against analytic solutions and the Table 1 reference (docs/physics.md, section 2)."""
 
 import math
 

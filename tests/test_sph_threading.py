@@ -1,7 +1,7 @@
 """The numba threading layer is pinned (fsi_common.numba_setup): OpenMP, else workqueue.
 
 With numba's default TBB layer a process making tens of thousands of short parallel calls
-was seen to hang for 16-55 s at exit (../shared/PEERS.md); this runs such a process.
+was seen to hang for 16-55 s at exit (docs/peers.md); this runs such a process.
 """
 
 from __future__ import annotations
