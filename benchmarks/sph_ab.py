@@ -1,47 +1,42 @@
-"""Same-run A/B timing of the SPH step in two checkouts (before and after a change).
+"""Same-run A/B timing of the SPH step in two or more checkouts (before and after a change).
 
-    .venv/bin/python benchmarks/sph_ab.py --a /tmp/before [--b .[,/tmp/other]] [--repeats 5]
+    .venv/bin/python benchmarks/sph_ab.py --a /tmp/before [--b .[,/tmp/other]] [--rounds 15]
                                           [--nres 100] [--threads 1,2]
                                           [--schemes accurate,plain]
 
-Each measurement is a fresh child process importing ``sph_client`` from one checkout
-(``PYTHONPATH``), building the channel of :mod:`benchmarks.sph_channel` (250 um x 50 um,
-periodic in x, ``nres`` particles per width, h = 1.5 dx), warming up (the first step loads or
-compiles the kernels) and timing blocks of steps; it reports the median block's fluid
-particle-steps per second. Schemes: ``accurate`` (the default: dummy-particle walls, the
+All checkouts run in this one process: each checkout's ``sph_client`` is copied to a scratch
+folder under its own package name (``sph_client_a``, ``sph_client_b1``, ...; its imports
+inside the package are relative), so that the models share the process, the machine's load
+and numba. For each scheme a model per checkout is built on the channel of
+:mod:`benchmarks.sph_channel` (250 um x 50 um, periodic in x, ``nres`` particles per width,
+h = 1.5 dx), warmed up (the first step compiles), and then, round after round, one block of
+steps of each model is timed in turn, for each thread count (the order of the models
+reversed every other round). Schemes: ``accurate`` (the default: dummy-particle walls, the
 transport velocity) and ``plain`` (the plain fluid: scheme ``paper``, force-field walls, no
-transport velocity). The checkouts are taken in turn, A B then B A (A B1 B2, then B2 B1 A
-with several), for every repeat, scheme and thread count, so that all see the same load; the
-table gives per case the median over the repeats of each, B / A of the medians, and the
-spread (min-max) of the per-repeat ratios B / A of neighbouring runs. ``uptime``'s load is printed before and after.
+transport velocity). The tables give per case fluid particle-steps per second (median over
+the rounds), B / A of the medians, and the median and spread of the per-round ratios B / A of
+neighbouring blocks (min-max and the middle half): once by the wall clock, once by the CPU
+time of the process per thread (what the step costs, nearly free of the time other
+processes take from the cores; with 2 threads it includes the threads' spin at the
+barriers). ``uptime``'s load is printed before and after. Other packages (``protocol``,
+``fsi_common``) come from this checkout.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
+import importlib
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+import numba
 
-CHILD = r"""
-import json, sys, time
-from sph_client import config
-from sph_client.model import FluidModel
-fm = json.loads(sys.argv[1]); warm, block, blocks = map(int, sys.argv[2:5])
-m = FluidModel(config.parse(fm)); it = m.integrator
-for _ in range(warm + 1): it.step()
-ts = []
-for _ in range(blocks):
-    t1 = time.perf_counter()
-    for _ in range(block): it.step()
-    ts.append((time.perf_counter() - t1) / block)
-print(json.dumps({"n": it.n, "threads": m.threads, "step_s": sorted(ts)[len(ts) // 2]}))
-"""
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def channel_map(nres: int, scheme: str, threads: int) -> dict:
@@ -57,14 +52,11 @@ def channel_map(nres: int, scheme: str, threads: int) -> dict:
     return fm
 
 
-def measure(tree: str, fm: dict, threads: int, warm: int, block: int, blocks: int) -> float:
-    env = dict(os.environ, PYTHONPATH=str(Path(tree).resolve()),
-               NUMBA_NUM_THREADS=str(max(threads, 1)))
-    out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(fm), str(warm), str(block),
-                          str(blocks)], env=env, capture_output=True, text=True, check=True)
-    r = json.loads(out.stdout.strip().splitlines()[-1])
-    assert r["threads"] == threads, r
-    return r["n"] / r["step_s"]
+def load(tree: str, name: str, scratch: Path):
+    """The ``sph_client`` of checkout ``tree`` as package ``name`` (config, model)."""
+    shutil.copytree(Path(tree) / "sph_client", scratch / name,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    return (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.model"))
 
 
 def uptime() -> str:
@@ -74,54 +66,86 @@ def uptime() -> str:
         return "?"
 
 
+def quartiles(q: list[float]) -> tuple[float, float]:
+    s = sorted(q)
+    return s[len(s) // 4], s[(3 * len(s)) // 4]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--a", required=True, help="checkout A (before)")
     ap.add_argument("--b", default=str(ROOT), help="checkout B (after); several: comma-separated")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--nres", type=int, default=100)
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--schemes", default="accurate,plain")
     ap.add_argument("--warm", type=int, default=10)
     ap.add_argument("--block", type=int, default=20)
-    ap.add_argument("--blocks", type=int, default=5)
     args = ap.parse_args()
     threads = [int(t) for t in args.threads.split(",")]
     schemes = args.schemes.split(",")
     trees = [args.a] + args.b.split(",")
     names = ["A"] + [f"B{k + 1}" if len(trees) > 2 else "B" for k in range(len(trees) - 1)]
+    sys.path.insert(0, str(ROOT))
+    scratch = Path(tempfile.mkdtemp(prefix="sph_ab_"))
+    sys.path.insert(0, str(scratch))
+    pkgs = [load(t, f"sph_client_{n.lower()}", scratch) for n, t in zip(names, trees, strict=True)]
     for n, t in zip(names, trees, strict=True):
         print(f"{n}: {t}")
+    print(f"numba {numba.__version__}, layer {numba.config.THREADING_LAYER}, "
+          f"NUMBA_NUM_THREADS {numba.config.NUMBA_NUM_THREADS}")
     print("load before:", uptime(), flush=True)
-    res = {(s, t): [[] for _ in trees] for s in schemes for t in threads}
-    for rep in range(args.repeats):
-        for s in schemes:
+    res, cpu = {}, {}
+    for s in schemes:
+        fm = channel_map(args.nres, s, max(threads))
+        its = []
+        for cfg_mod, model_mod in pkgs:
+            it = model_mod.FluidModel(cfg_mod.parse(fm)).integrator
+            for _ in range(args.warm + 1):
+                it.step()
+            its.append(it)
+        n = its[0].n
+        assert all(it.n == n for it in its)
+        for t in threads:
+            res[s, t] = [[] for _ in trees]
+            cpu[s, t] = [[] for _ in trees]
+        for r in range(args.rounds):
             for t in threads:
-                fm = channel_map(args.nres, s, t)
+                numba.set_num_threads(t)
                 order = list(range(len(trees)))
-                if rep % 2:
+                if r % 2:
                     order.reverse()
                 for k in order:
-                    res[s, t][k].append(measure(trees[k], fm, t, args.warm, args.block,
-                                                args.blocks))
-                r = res[s, t]
-                line = "  ".join(f"{n} {r[k][-1]:.4g}" for k, n in enumerate(names))
-                ratios = "  ".join(f"{names[k]}/A {r[k][-1] / r[0][-1]:.4f}"
-                                   for k in range(1, len(trees)))
-                print(f"repeat {rep}: {s:8s} {t} thr  {line}  {ratios}", flush=True)
+                    t1 = time.perf_counter()
+                    c1 = time.process_time()
+                    for _ in range(args.block):
+                        its[k].step()
+                    res[s, t][k].append(n * args.block / (time.perf_counter() - t1))
+                    cpu[s, t][k].append(n * args.block * t / (time.process_time() - c1))
+            print(f"round {r}: {s} " + "  ".join(
+                f"{t} thr " + " ".join(f"{names[k]}/A {res[s, t][k][-1] / res[s, t][0][-1]:.3f}"
+                                       for k in range(1, len(trees))) for t in threads),
+                  flush=True)
+        print(f"{s}: {n} particles")
     print("load after:", uptime())
-    print()
-    print("| scheme | threads | tree | particle-steps/s (median) | / A (medians) | "
-          "/ A per repeat (min-max) |")
-    print("|---|---|---|---|---|---|")
-    for (s, t), r in res.items():
-        ma = statistics.median(r[0])
-        print(f"| {s} | {t} | A | {ma:.3e} | | |")
-        for k in range(1, len(trees)):
-            mb = statistics.median(r[k])
-            q = [b / a for a, b in zip(r[0], r[k], strict=True)]
-            print(f"| {s} | {t} | {names[k]} | {mb:.3e} | {mb / ma:.3f} | "
-                  f"{min(q):.3f}-{max(q):.3f} |")
+    for title, data in (("wall clock", res), ("CPU time of the process, per thread", cpu)):
+        print()
+        print(f"particle-steps/s by {title}:")
+        print()
+        print("| scheme | threads | tree | particle-steps/s (median) | / A (medians) | "
+              "/ A per round: median | min-max | middle half |")
+        print("|---|---|---|---|---|---|---|---|")
+        for (s, t), r in data.items():
+            ma = statistics.median(r[0])
+            print(f"| {s} | {t} | A | {ma:.3e} | | | | |")
+            for k in range(1, len(trees)):
+                mb = statistics.median(r[k])
+                q = [b / a for a, b in zip(r[0], r[k], strict=True)]
+                q1, q3 = quartiles(q)
+                print(f"| {s} | {t} | {names[k]} | {mb:.3e} | {mb / ma:.3f} | "
+                      f"{statistics.median(q):.3f} | {min(q):.3f}-{max(q):.3f} | "
+                      f"{q1:.3f}-{q3:.3f} |")
+    shutil.rmtree(scratch, ignore_errors=True)
 
 
 if __name__ == "__main__":
