@@ -38,7 +38,7 @@ written once here: :func:`x_runs` cuts the columns around the point's cell into 
 particles are seen with. A pair loop reads
 
     xr = x_runs(cx, nx, px, kc)
-    for k in range(n_runs(xr, kc)):
+    for k in range(n_runs(kc)):
         j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
         for j in range(j0, j1):
             ... the pair (xi - sx - x[0, j], yi - sy - x[1, j]) ...
@@ -90,10 +90,10 @@ def y_row(cy: int, dy: int, ny: int, periodic_y: bool) -> tuple[int, float]:
 
 
 @njit(cache=True, inline="always")
-def n_runs(xr, kc: int) -> int:
-    """Number of candidate runs of a point whose column runs are ``xr`` (:func:`x_runs`): one
-    per row of the 2 kc + 1 rows, two where a periodic seam in x splits the rows."""
-    return (2 * kc + 1) << (1 if xr[3] >= xr[2] else 0)
+def n_runs(kc: int) -> int:
+    """Number of candidate runs of a point: two per row of the 2 kc + 1 rows (the second
+    holds the columns beyond a periodic seam in x, and is mostly empty)."""
+    return 4 * kc + 2
 
 
 @njit(cache=True, inline="always")
@@ -107,13 +107,14 @@ def run(k: int, cy: int, xr, start, nx: int, ny: int, py: bool, lx: float, ly: f
     (x - sx, y - sy).
     """
     a0, a1, b0, b1, sb = xr
-    split = 1 if b1 >= b0 else 0  # two runs per row (k = 2 row + part) or one (k = row)
-    jy, syc = y_row(cy, (k >> split) - kc, ny, py)
+    jy, syc = y_row(cy, k // 2 - kc, ny, py)
     if jy < 0:
         return 0, 0, 0.0, 0.0
     row = jy * nx
-    if k & split == 0:
+    if k % 2 == 0:
         return start[row + a0], start[row + a1 + 1], 0.0, syc * ly
+    if b1 < b0:
+        return 0, 0, 0.0, 0.0
     return start[row + b0], start[row + b1 + 1], sb * lx, syc * ly
 
 
@@ -298,7 +299,7 @@ def count_neighbours(x, radius, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
         yi = x[1, i]
         xr = x_runs(cx, nx, px, kc)
         k = 0
-        for r in range(n_runs(xr, kc)):
+        for r in range(n_runs(kc)):
             j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
             ox = xi - sx
             oy = yi - sy
@@ -324,7 +325,7 @@ def fill_neighbours(x, radius, offsets, nbr, cell_sorted, start, nx, ny, px, py,
         yi = x[1, i]
         xr = x_runs(cx, nx, px, kc)
         k = offsets[i]
-        for r in range(n_runs(xr, kc)):
+        for r in range(n_runs(kc)):
             j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
             ox = xi - sx
             oy = yi - sy

@@ -1,6 +1,6 @@
 """The SPH continuity and momentum equations: the pair sums of the fluid (gather form).
 
-:func:`fluid_rates` evaluates, in one pass over the neighbours (the traversal of
+:func:`fluid_rates` evaluates, in one pass over the neighbours (the candidate runs of
 :mod:`sph_client.neighbours`), the density rate and acceleration of every particle, eq. 5-6
 with the viscous term of :class:`~sph_client.fluid.FluidParams` (the equations and their
 references are in :mod:`sph_client.fluid`), and with the transport velocity its shift sums;
@@ -20,7 +20,7 @@ from numba import njit, prange, uint64
 from fsi_common.numba_setup import FASTMATH
 
 from .kernels import GRAD_2D
-from .neighbours import n_runs, run, x_runs
+from .neighbours import n_runs, run, x_runs, y_row
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -345,6 +345,11 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
     Parallel over the cells; the particles of a cell share their candidate runs and are
     taken two at a time (an odd one alone). Each particle writes only its own entries.
 
+    The one pair loop that walks the candidate runs by hand (rows, then the one or two runs
+    of a row) instead of with :func:`sph_client.neighbours.run`: the same walk, but written
+    with :func:`~sph_client.neighbours.run` this hottest loop of the step ran 2-4 % slower
+    (docs/benchmarks.md, "One neighbour traversal").
+
     Parameters
     ----------
     x, v : (2, N) float64
@@ -388,7 +393,7 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
             continue
         cx = c % nx
         cy = c // nx
-        xr = x_runs(cx, nx, px, kc)
+        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
         for ia in range(s0, s1 - 1, 2):
             ib = ia + 1
             xa = x[0, ia]
@@ -418,41 +423,53 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
                 tya = vt[1, ia]
                 txb = vt[0, ib]
                 tyb = vt[1, ib]
-            for k in range(n_runs(xr, kc)):
-                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-                if j1 <= j0:
+            for dyc in range(-kc, kc + 1):
+                jy, sy = y_row(cy, dyc, ny, py)
+                if jy < 0:
                     continue
-                oya = ya - sy
-                oyb = yb - sy
-                if gs is None:
-                    if morris:
-                        q = _run2_morris(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
-                                         oyb, vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv,
-                                         fac, cv)
+                row = jy * nx
+                oya = ya - sy * ly
+                oyb = yb - sy * ly
+                for part in range(2):
+                    if part == 0:
+                        j0 = start[row + a0]
+                        j1 = start[row + a1 + 1]
+                        sx = 0.0
                     else:
-                        q = _run2_monaghan(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
-                                           oyb, vxb, vyb, qb, pb, x, v, rho, pr2, m, hinv,
-                                           fac, cv, eta2)
-                else:
-                    if morris:
-                        qt = _run2_morris_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa, tya,
-                                             xb - sx, oyb, vxb, vyb, qb, txb, tyb, x, v, vt,
-                                             irho, pr2, m, hinv, fac, cv)
+                        if b1 < b0:
+                            break
+                        j0 = start[row + b0]
+                        j1 = start[row + b1 + 1]
+                        sx = sb * lx
+                    if gs is None:
+                        if morris:
+                            q = _run2_morris(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
+                                             oyb, vxb, vyb, qb, pb, x, v, irho, pr2, m, hinv,
+                                             fac, cv)
+                        else:
+                            q = _run2_monaghan(j0, j1, xa - sx, oya, vxa, vya, qa, pa, xb - sx,
+                                               oyb, vxb, vyb, qb, pb, x, v, rho, pr2, m, hinv,
+                                               fac, cv, eta2)
                     else:
-                        qt = _run2_monaghan_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa,
-                                               tya, xb - sx, oyb, vxb, vyb, qb, txb, tyb, x,
-                                               v, vt, rho, pr2, m, hinv, fac, cv, eta2)
-                    q = qt[:6]
-                    gxa += qt[6]
-                    gya += qt[7]
-                    gxb += qt[8]
-                    gyb += qt[9]
-                axa += q[0]
-                aya += q[1]
-                dra += q[2]
-                axb += q[3]
-                ayb += q[4]
-                drb += q[5]
+                        if morris:
+                            qt = _run2_morris_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa, tya,
+                                                 xb - sx, oyb, vxb, vyb, qb, txb, tyb, x, v, vt,
+                                                 irho, pr2, m, hinv, fac, cv)
+                        else:
+                            qt = _run2_monaghan_tv(j0, j1, xa - sx, oya, vxa, vya, qa, txa,
+                                                   tya, xb - sx, oyb, vxb, vyb, qb, txb, tyb, x,
+                                                   v, vt, rho, pr2, m, hinv, fac, cv, eta2)
+                        q = qt[:6]
+                        gxa += qt[6]
+                        gya += qt[7]
+                        gxb += qt[8]
+                        gyb += qt[9]
+                    axa += q[0]
+                    aya += q[1]
+                    dra += q[2]
+                    axb += q[3]
+                    ayb += q[4]
+                    drb += q[5]
             if gs is not None:  # the pressure sums' p_i / rho_i^2 S_i
                 axa -= pa * gxa
                 aya -= pa * gya
@@ -481,35 +498,47 @@ def fluid_rates(x, v, rho, irho, pr2, m, h, cv, eta2, morris, gx, gy, a, drho,
             if gs is not None:
                 txi = vt[0, i]
                 tyi = vt[1, i]
-            for k in range(n_runs(xr, kc)):
-                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-                if j1 <= j0:
+            for dyc in range(-kc, kc + 1):
+                jy, sy = y_row(cy, dyc, ny, py)
+                if jy < 0:
                     continue
-                oy = yi - sy
-                if gs is None:
-                    if morris:
-                        q1 = _run_morris(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
-                                         irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
-                                         fac, cv, eta2)
+                row = jy * nx
+                oy = yi - sy * ly
+                for part in range(2):
+                    if part == 0:
+                        j0 = start[row + a0]
+                        j1 = start[row + a1 + 1]
+                        sx = 0.0
                     else:
-                        q1 = _run_monaghan(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
-                                           irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
-                                           fac, cv, eta2)
-                else:
-                    if morris:
-                        qt1 = _run_morris_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
-                                             irho[i], txi, tyi, x, v, vt, irho, pr2, m,
-                                             hinv, fac, cv)
+                        if b1 < b0:
+                            break
+                        j0 = start[row + b0]
+                        j1 = start[row + b1 + 1]
+                        sx = sb * lx
+                    if gs is None:
+                        if morris:
+                            q1 = _run_morris(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
+                                             irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
+                                             fac, cv, eta2)
+                        else:
+                            q1 = _run_monaghan(j0, j1, xi - sx, oy, v[0, i], v[1, i], rho[i],
+                                               irho[i], pr2[i], x, v, rho, irho, pr2, m, hinv,
+                                               fac, cv, eta2)
                     else:
-                        qt1 = _run_monaghan_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
-                                               rho[i], txi, tyi, x, v, vt, rho, pr2, m,
-                                               hinv, fac, cv, eta2)
-                    q1 = qt1[:3]
-                    sgx += qt1[3]
-                    sgy += qt1[4]
-                ax += q1[0]
-                ay += q1[1]
-                dr += q1[2]
+                        if morris:
+                            qt1 = _run_morris_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
+                                                 irho[i], txi, tyi, x, v, vt, irho, pr2, m,
+                                                 hinv, fac, cv)
+                        else:
+                            qt1 = _run_monaghan_tv(j0, j1, xi - sx, oy, v[0, i], v[1, i],
+                                                   rho[i], txi, tyi, x, v, vt, rho, pr2, m,
+                                                   hinv, fac, cv, eta2)
+                        q1 = qt1[:3]
+                        sgx += qt1[3]
+                        sgy += qt1[4]
+                    ax += q1[0]
+                    ay += q1[1]
+                    dr += q1[2]
             if gs is not None:
                 ax -= pr2[i] * sgx
                 ay -= pr2[i] * sgy
@@ -553,7 +582,7 @@ def shift_sums(x, m, h, dvs, gs, drho, cell_sorted, start, nx, ny, px, py, lx, l
             gx = 0.0
             gy = 0.0
             dr = 0.0
-            for k in range(n_runs(xr, kc)):
+            for k in range(n_runs(kc)):
                 j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
                 ox = xi - sx
                 oy = yi - sy

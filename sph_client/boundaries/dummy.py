@@ -55,7 +55,7 @@ def _extrapolate(xd, ud, ad, active, pd, rhod, vvd, x, v, rho, pr2, h, gx, gy, r
         sry = 0.0
         svx = 0.0
         svy = 0.0
-        for k in range(n_runs(xr, kc)):
+        for k in range(n_runs(kc)):
             j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
             oxw = xw - sx
             oyw = yw - sy
@@ -141,7 +141,7 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
         uwy = ud[1, d]
         vwx = vvd[0, d]
         vwy = vvd[1, d]
-        for k in range(n_runs(xr, kc)):
+        for k in range(n_runs(kc)):
             j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
             oxw = xw - sx
             oyw = yw - sy

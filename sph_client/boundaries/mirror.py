@@ -96,7 +96,7 @@ def mirror_velocity(xd, active, vvd, ws, x, v, rho, m, h, sx, sv, sa, sb, seg_st
         fv0 = 0.0
         fv1 = 0.0
         fv2 = 0.0
-        for k in range(n_runs(xr, kc)):
+        for k in range(n_runs(kc)):
             j0, j1, shx, shy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
             oxw = xw - shx
             oyw = yw - shy
