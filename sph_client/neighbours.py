@@ -31,8 +31,8 @@ clamped pair is still in adjacent cells) for particles far from the rest.
 
 The arrays are allocated once and grown only when the grid needs more cells than ever before.
 
-**The traversal.** Every pair loop of the solver (the fluid's rates and shift sums, the dummy
-particles' passes, the neighbour lists below) visits the candidates of a point the same way,
+**The traversal.** The pair loops of the solver (the shift sums, the dummy particles' passes,
+the mirror-point fit, the neighbour lists below) visit the candidates of a point the same way,
 written once here: :func:`x_runs` cuts the columns around the point's cell into runs,
 :func:`n_runs` is their number and :func:`run` the k-th, as a slot range with the shift its
 particles are seen with. A pair loop reads
@@ -45,7 +45,12 @@ particles are seen with. A pair loop reads
 
 (:func:`cell_of_point` gives ``cx, cy`` of a point that is not a fluid particle). The helpers
 are inlined by numba (``inline="always"``) into the kernel, which is compiled as if the loops
-were written out in it.
+were written out in it. The fluid's rates pass (:func:`sph_client.rates.fluid_rates`), the
+step's hottest loop, walks the same runs written out by hand (rows, then the one or two runs
+of a row): with :func:`run` it ran 2-4 % slower (docs/benchmarks.md, "One neighbour
+traversal"). numba's cache (``cache=True``) keys a kernel on its own file only: after a change
+of an inlined helper here, delete the callers' cache files (``__pycache__/*.nbi``, ``*.nbc``)
+or they keep the old helper.
 """
 
 from __future__ import annotations
