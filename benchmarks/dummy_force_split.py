@@ -8,7 +8,7 @@ process with the cell's surface held at rest (as the server holds it), for the c
 Over the second half it averages the nodal forces (what the server gets) and splits the
 dummies' reaction into its pressure and viscous pair terms. What the two do not carry is the
 repulsion guard's share (its torque about the centre is zero). Each part is given as a
-fraction of the converged reference (PHYSICS.md section 2). In the continuum, the pressure
+fraction of the converged reference (docs/physics.md, section 2). In the continuum, the pressure
 exerts no torque on a circle.
 """
 
@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from fsi_common.messages import setup_message, step_message  # noqa: E402
 from mbs_server import table1  # noqa: E402
-from sph_client.validation import step_message, surface_messages  # noqa: E402
 from sph_client.worker import SPHWorker  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -44,7 +44,7 @@ def split(ppw: int, variant: str, h_over_dx: float | None = None) -> dict:
     V = np.zeros_like(X)
     ring = np.stack([np.arange(n), (np.arange(n) + 1) % n], axis=1)
     w = SPHWorker(None)
-    dt = w.setup(surface_messages(fm, X, V, ring, closed=True))["dt"]
+    dt = w.setup(setup_message(fm, X, V, ring, closed=True))["dt"]
     steps = int(round(d["time"]["end"] / dt))
     sol = w.model.solids
     rows = []

@@ -2,7 +2,7 @@
 
 This is the driver's one place that knows every piece: the fluid constants
 (:mod:`~sph_client.fluid`), the initial particles (:mod:`~sph_client.setup`), the static walls
-and moving surfaces with their force fields (:mod:`~sph_client.boundary`), the time step and
+and moving surfaces with their force fields (:mod:`sph_client.boundaries`), the time step and
 the integrator (:mod:`~sph_client.integrator`).
 """
 
@@ -14,13 +14,17 @@ import math
 
 import numpy as np
 
-from . import _numba
-from .boundary import ForceField, Surfaces, default_force_field, wall_time_step
+from fsi_common import numba_setup
+
+from .boundaries.dummy_solids import DummySolids
+from .boundaries.dummy_walls import DummyWalls
+from .boundaries.force_fields import ForceField, Surfaces, default_force_field, wall_time_step
+from .boundaries.group import SurfaceGroup
+from .boundaries.traction import TractionCorrection
 from .config import FluidConfig, on_box_side
 from .fluid import FluidParams, time_step
 from .integrator import Integrator
 from .setup import fill, hydrostatic_density, poiseuille
-from .solids import DummySolids, DummyWalls, TractionCorrection
 
 log = logging.getLogger("sph_client.model")
 
@@ -75,19 +79,6 @@ def closed_polygons(seg: np.ndarray) -> list[np.ndarray]:
     return polys
 
 
-class SurfaceGroup:
-    """Several :class:`Surfaces` with their own force fields, applied as one (the static walls
-    of ``wall_model: auto``: repulsion only beside the dummy layers, the full force field
-    elsewhere)."""
-
-    def __init__(self, members):
-        self.members = list(members)
-
-    def apply(self, x, v, cells, fw) -> None:
-        for s in self.members:
-            s.apply(x, v, cells, fw)
-
-
 class FluidModel:
     """The SPH fluid of one case.
 
@@ -109,7 +100,7 @@ class FluidModel:
     def __init__(self, cfg: FluidConfig, surf_x=None, surf_v=None, segments=None,
                  closed_segments=None, state: dict | None = None):
         self.cfg = cfg
-        self.threads = _numba.set_threads(cfg.threads)
+        self.threads = numba_setup.set_threads(cfg.threads)
         dx = cfg.dx
         self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
                                   gravity=cfg.gravity, viscosity=cfg.viscosity,
@@ -238,4 +229,4 @@ class FluidModel:
                                              if math.isfinite(v)},
                 "force_field": {"k": ff.k, "t": float(ff.t), "rc": ff.rc, "rc_visc": ff.rcv,
                                 "frac": ff.frac, "gauss": ff.gauss},
-                "threads": self.threads, "threading_layer": _numba.THREADING_LAYER}
+                "threads": self.threads, "threading_layer": numba_setup.THREADING_LAYER}

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from ._numba import FASTMATH
+from fsi_common.numba_setup import FASTMATH
 
 #: subdivision: pieces shorter than FRAC * rc; GAUSS points per piece
 FRAC = 0.25
@@ -506,7 +506,7 @@ def ghost_shear_forces(h_over_dx: float, gap_over_dx: float = 0.5, viscosity: st
     would see it (Morris or eq.-6 form). On a full lattice the sum over all rows equals the
     discrete viscosity of the lattice times the wall shear stress.
     """
-    from .kernels import grad_factor
+    from ..kernels import grad_factor
 
     h = float(h_over_dx)
     eta2 = (eta_over_h * h) ** 2
