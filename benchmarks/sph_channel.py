@@ -39,7 +39,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PEERS = ROOT.parent / "shared" / "peers"
+PEERS = ROOT / "benchmarks" / "peers"  # the peers' input decks (docs/peers.md)
 PY = sys.executable
 
 

@@ -17,8 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: package -> the project packages it may import (docs/architecture.md, "Layers")
 ALLOWED = {
-    "fsi_common": set(),
-    "protocol": {"fsi_common"},
+    "protocol": set(),
+    "fsi_common": {"protocol"},
     "sph_client": {"protocol", "fsi_common"},
     "lbm_worker": {"protocol", "fsi_common"},
     "mbs_server": {"protocol", "fsi_common"},

@@ -40,6 +40,8 @@ OUTSIDE = [
     # the notes by name (upper case), unless they are the repository's docs/ copies
     re.compile(r"(?<![\w/])(?:" + "|".join(NOTES) + r")\.md\b"),
     re.compile(r"(?<!docs/)(?<=/)(?:" + "|".join(NOTES) + r")\.md\b"),
+    # the folder joined as a path in code: ROOT.parent / "shared"
+    re.compile(r"/\s*[\"']shared[\"']"),
 ]
 
 
@@ -76,7 +78,8 @@ def test_patterns():
     """The patterns catch the citations seen before and pass the repository's own docs."""
     bad = ["see ../shared/PHYSICS.md section 2", "(../shared PHYSICS.md section 2)",
            "the peers' deck (../shared/peers)", "as PHYSICS.md reads it", "(PEERS.md: 160)",
-           "STYLE.md says", "see ARCHITECTURE.md", "shared/PEERS.md", "notes/PHYSICS.md"]
+           "STYLE.md says", "see ARCHITECTURE.md", "shared/PEERS.md", "notes/PHYSICS.md",
+           'PEERS = ROOT.parent / "shared" / "peers"']
     good = ["docs/physics.md, section 2", "docs/peers.md", "docs/PHYSICS.md", "physics.md",
             "a shared/ folder", "shared memory", "sph_client/physics.py"]
     assert [s for s in bad if not outside_references(s)] == []
