@@ -1,4 +1,4 @@
-"""The SPH fluid as a protocol worker (:class:`protocol.roles.WorkerHandler`).
+"""The SPH fluid as a protocol worker (:class:`protocol.worker_session.WorkerHandler`).
 
 SETUP builds the fluid from ``fluid`` (the map of :mod:`sph_client.config`, ``model: sph``) and
 the moving surfaces from the arrays ``x``, ``v``, ``segments``; closed surfaces are solids (no
