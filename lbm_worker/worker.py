@@ -1,4 +1,4 @@
-"""The lattice Boltzmann fluid as a protocol worker (:class:`protocol.worker_session.WorkerHandler`).
+"""The lattice Boltzmann fluid as a protocol worker (a ``WorkerHandler``, protocol.worker_session).
 
 SETUP builds the lattice from ``fluid`` (the ``lbm`` map of :mod:`lbm_worker.config`) and the
 immersed solids from the closed surfaces (``x``, ``segments``, ``node_offsets``,
