@@ -56,3 +56,4 @@ def run_server(case: Path, out: Path, *extra: str, timeout: float = 300):
 def run_case() -> Callable[..., subprocess.CompletedProcess]:
     """``run_case(case_path, out_h5, *extra, timeout=300)``: :func:`run_server`."""
     return run_server
+

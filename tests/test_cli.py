@@ -15,6 +15,8 @@ import yaml
 from protocol import schema
 from protocol.conformance.harness import PeerProcess, free_port
 
+pytestmark = [pytest.mark.e2e]
+
 PY = sys.executable
 
 

@@ -264,6 +264,7 @@ def _light_disc(shipped_case, write_case, **output) -> Path:
     return write_case(c, "light.yaml")
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("every", [1, 7])
 def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(tmp_path, every,
                                                                           shipped_case, write_case):
@@ -286,6 +287,7 @@ def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(t
     assert failed < 100  # named as it runs away, not hundreds of steps later
 
 
+@pytest.mark.e2e
 def test_a_worker_step_giving_too_many_steps_is_named(tmp_path, shipped_case, write_case):
     """time.dt auto: the step count is known after READY; checked there, before any array."""
     c = shipped_case("demo_spring_disc")
@@ -322,6 +324,7 @@ WORKERS = [("sph_client", "--connect"), ("lbm_worker", "--connect"),
            ("protocol.mock_worker", "--connect")]
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("prog, _", WORKERS)
 @pytest.mark.parametrize("opt, value, needle", [
     ("--heartbeat-ms", "1", "10<=x<=60000"), ("--heartbeat-ms", "100000", "10<=x<=60000"),
@@ -331,6 +334,7 @@ def test_worker_liveness_options_are_bounded_by_the_protocol(prog, _, opt, value
     _usage_error(r, opt, needle)
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("prog, opt", WORKERS)
 @pytest.mark.parametrize("value, needles", [
     ("5555", ["'5555' is a bare port", "127.0.0.1:5555"]),
@@ -340,6 +344,7 @@ def test_worker_addresses_are_usage_errors(prog, opt, value, needles):
     _usage_error(_cli("-m", prog, opt, value, "--connect-timeout", "0.2"), opt, *needles)
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("argv, needles", [
     (["--bind", "5555"], ["--bind", "'5555' is a bare port", "tcp://127.0.0.1:5555",
                           "tcp://*:5555"]),

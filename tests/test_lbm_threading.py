@@ -2,13 +2,14 @@
 and a process making ten thousand short parallel LB steps exits promptly (docs/peers.md: with
 numba's default TBB layer such a process hung 16-55 s at exit). Each parallel call waits for
 both cores: on a loaded 2-core machine this child takes a minute or more (4 ms a call), on a
-quiet one expected about a second; the assertion is on the exit alone."""
+quiet one expected about a second; the check is on the exit alone (tests/support.py)."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import time
+import pytest
+from support import last_words_then_exit
+
+pytestmark = [pytest.mark.e2e]
 
 CHILD = """
 import numba
@@ -20,17 +21,10 @@ cfg = config.parse({"model": "lbm", "dx": 1e-6, "threads": 2, "gravity": [1.0, 0
 lat = Lattice(cfg, cfg.dt_max)
 for _ in range(10000):
     lat.step()
-import time
-print(numba.threading_layer(), numba_setup.THREADING_LAYER, lat.threads, time.time(), flush=True)
+print(numba.threading_layer(), numba_setup.THREADING_LAYER, lat.threads, flush=True)
 """
 
 
 def test_pinned_layer_and_clean_exit_after_many_parallel_steps():
-    r = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
-                       timeout=300)
-    exited = time.time()
-    assert r.returncode == 0, r.stderr
-    used, pinned, threads, done = r.stdout.split()
+    used, pinned, threads = last_words_then_exit(CHILD, work_timeout=300).split()
     assert used == pinned and used in ("omp", "workqueue") and threads == "2"
-    # from the end of the loop to the end of the process: the exit itself
-    assert exited - float(done) < 10.0, f"exit took {exited - float(done):.1f} s (hang?)"

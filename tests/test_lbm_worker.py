@@ -156,6 +156,7 @@ def test_snapshot_fields(tmp_path):
     assert arrays["x"].shape == (25 * 125, 2) and np.all(np.isfinite(arrays["p"]))
 
 
+@pytest.mark.e2e
 def test_mbs_server_runs_the_lbm_case(tmp_path):
     """``mbs-server run`` with ``fluid.model: lbm`` (the local worker is lbm-worker): case
     2 at 25 cells per width for 100 steps; the recorded force equals the worker's own."""

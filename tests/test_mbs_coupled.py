@@ -20,6 +20,8 @@ from mbs_server.output import open_results
 from protocol.conformance.harness import PeerProcess, free_port
 from protocol.transport import format_cpus
 
+pytestmark = [pytest.mark.e2e]
+
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "cases" / "demo_spring_disc.yaml"
 

@@ -18,9 +18,12 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 
 from mbs_server.plot import _outlines, plot_results
 from mbs_server.reference import comparison, max_hole
+
+pytestmark = [pytest.mark.e2e]
 
 ROOT = Path(__file__).resolve().parents[1]
 FX, FY, M = 2.1053e-3, 4.6014e-4, -1.4831e-9  # N/m, N/m, N m/m (docs/validation.md)

@@ -6,9 +6,10 @@ was seen to hang for 16-55 s at exit (docs/peers.md); this runs such a process.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-import time
+import pytest
+from support import last_words_then_exit
+
+pytestmark = [pytest.mark.e2e]
 
 CHILD = """
 import numpy as np, numba
@@ -17,16 +18,10 @@ from sph_client.fluid import pressures
 rho = np.full(64, 1000.0); p = np.empty(64)
 for _ in range(20000):
     pressures(rho, 1000.0, 1.0, p)
-print(numba.threading_layer(), numba_setup.THREADING_LAYER)
+print(numba.threading_layer(), numba_setup.THREADING_LAYER, flush=True)
 """
 
 
 def test_pinned_layer_and_clean_exit_after_many_parallel_calls():
-    t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True,
-                       timeout=120)
-    wall = time.perf_counter() - t0
-    assert r.returncode == 0, r.stderr
-    used, pinned = r.stdout.split()
+    used, pinned = last_words_then_exit(CHILD, work_timeout=120).split()
     assert used == pinned and used in ("omp", "workqueue")
-    assert wall < 30.0, f"process took {wall:.1f} s (exit hang?)"

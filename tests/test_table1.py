@@ -20,6 +20,8 @@ import yaml
 from fsi_common.table1_reference import CASE_KEYS, QUANTITIES, REFERENCE
 from mbs_server import table1
 
+pytestmark = [pytest.mark.e2e]
+
 CASES = Path(__file__).resolve().parents[1] / "cases"
 #: shipped case files that must carry the converged reference of a Table 1 case
 WITH_REFERENCE = {"paper_case1_rotating_cell.yaml": 1, "paper_case2_fixed_cell.yaml": 2,

@@ -265,6 +265,7 @@ def _with_empty_array(h: dict, shape) -> dict:
                                                   "shape": shape}])
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("server", ["mbs-server", "mock-server"])
 def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server, fsic_targets):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
@@ -289,6 +290,7 @@ def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server
             fw.close()
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("worker", ["mock-worker", "sph-worker"])
 @pytest.mark.parametrize("shape", HUGE_EMPTY_SHAPES, ids=["0,2^63", "2^62,0,2^62"])
 def test_a_worker_answers_a_huge_empty_shape_in_place_of_welcome_with_error(worker, shape,

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = [pytest.mark.e2e]
+
 ROOT = Path(__file__).resolve().parents[1]
 SERVER_ADDR = "198.51.100.1"
 WORKER_ADDR = "198.51.100.2"
