@@ -17,7 +17,13 @@ from pathlib import Path
 import click
 
 from protocol import schema
-from protocol.cli_options import HEARTBEAT_MS, TIMEOUT_MS, address_callback
+from protocol.cli_options import (
+    HEARTBEAT_MS,
+    TIMEOUT_MS,
+    address_callback,
+    link_keys,
+    security_options,
+)
 from protocol.errors import CosimError, Interrupted
 from protocol.placement import bind_threads
 from protocol.process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
@@ -171,14 +177,20 @@ def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
 @click.option("--scheme", default=None, metavar="NAME",
               help="SPH boundary-model preset instead of the case's fluid.scheme: accurate "
                    "(the default) or paper (the paper's force fields); docs/sph.md, Schemes")
+@security_options(bind=True)
 @click.option("-q", "--quiet", is_flag=True, help="no progress line")
 def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, layout, scheme,
-        quiet):
+        keys_dir, insecure, quiet):
     """Run a coupled case."""
     logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(name)s: %(message)s")
+    embedded = bind is None
+    if embedded and (keys_dir is not None or insecure):
+        raise click.UsageError("--keys and --insecure are for --bind: the local worker's "
+                               "loopback link needs no keys")
     case, system = _load(case_file, {"scheme": scheme} if scheme else None)
     out = output_path(case, output)
-    embedded = bind is None
+    # before any socket: an address off this host without keys is refused here
+    keys = None if embedded else link_keys(PROG, bind, keys_dir, insecure, bind=True)
     if not embedded and layout == "split":
         raise click.UsageError("--layout places the local worker; with --bind, bind the "
                                "worker itself (sph-worker --cpus, --io-cpus)")
@@ -186,11 +198,13 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
     try:
         sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
                             heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            io_cpus=plan["io_cpus"])
+                            io_cpus=plan["io_cpus"], curve=keys)
     except (OSError, ValueError) as exc:
         raise SystemExit(die(PROG, exc)) from None
     if not quiet:
-        click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}", err=True)
+        click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}"
+                   + (f" (CURVE: {len(keys.workers)} worker key(s) from {keys.workers_dir})"
+                      if keys else ""), err=True)
         if embedded and plan["worker_cpus"]:
             click.echo(f"{PROG}: layout split: the fluid on CPUs {format_cpus(plan['worker_cpus'])}"
                        f", the server and the messages on {format_cpus(plan['server_cpus'])}",
@@ -248,6 +262,25 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
         sock.close()
         status = reap_worker(child, status, PROG)
     raise SystemExit(status)
+
+
+@main.command()
+@click.argument("folder", type=click.Path(file_okay=False))
+def keygen(folder):
+    """Make CURVE keys: FOLDER/server for mbs-server --keys, FOLDER/worker for the worker's."""
+    from protocol.security import keygen as make_keys
+
+    try:
+        server, worker = make_keys(folder)
+    except OSError as exc:
+        sys.stderr.write(f"{PROG}: error: {exc}\n")
+        raise SystemExit(1) from None
+    click.echo(f"{server}: the server's keys (secret: server.key_secret, mode 0600) and "
+               "workers/, the public keys of the workers it accepts; give it: mbs-server run "
+               f"CASE --bind tcp://*:5555 --keys {server}")
+    click.echo(f"{worker}: the worker's keys (secret: worker.key_secret, mode 0600) and "
+               f"server.key, the server it accepts; give it: sph-worker --connect HOST "
+               f"--keys {worker}")
 
 
 @main.command()

@@ -33,6 +33,7 @@ from .schema import (
     VERSION,
     ErrorCode,
 )
+from .security import HANDSHAKE_FAILED, handshake_failure
 
 log = logging.getLogger("fsic.transport")
 
@@ -349,16 +350,31 @@ class Channel:
                 parts = self.monitor.recv_multipart(zmq.NOBLOCK)
             except zmq.Again:
                 return
-            ev = parse_monitor_message(parts)["event"]
+            event = parse_monitor_message(parts)
+            ev = event["event"]
             if ev in (zmq.EVENT_CONNECTED, zmq.EVENT_ACCEPTED):
                 self._connected = True
             elif ev == zmq.EVENT_DISCONNECTED:
                 self._on_disconnect()
+            elif ev & HANDSHAKE_FAILED:
+                self._on_handshake_failed(event)
+
+    def on_handshake_failed(self, event: dict) -> None:
+        """A ROUTER's hook for a stranger's failed handshake (the server socket's report)."""
+
+    def _on_handshake_failed(self, event: dict) -> None:
+        """A DEALER's failed security handshake ends the session at once, with its reason (a
+        worker would otherwise retry until its time-out); a ROUTER reports a stranger's."""
+        if self.identity is not None:
+            self.on_handshake_failed(event)
+            return
+        if self._lost is None:
+            self._lost = handshake_failure(event["event"], event["value"], server=False)
 
     def _on_disconnect(self) -> None:
         """Record a lost connection; :meth:`recv_frames` raises once the inbox is empty."""
         if self.identity is None:
-            if self._connected:
+            if self._connected and self._lost is None:
                 self._lost = "connection to the server was lost"
             return
         # ROUTER: some connection dropped, perhaps ours. ROUTER_MANDATORY makes a send to a

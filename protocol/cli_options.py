@@ -1,13 +1,24 @@
 """Command-line options every program of the protocol shares (mbs-server, the workers, the
-mock peers): the liveness settings within the protocol's limits, and addresses checked
-before any socket is opened.
+mock peers): the liveness settings within the protocol's limits, addresses checked before
+any socket is opened, and the CURVE keys (``--keys``, ``--insecure``:
+:func:`security_options`, :func:`link_keys`).
 """
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from .schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS
+from .security import (
+    SERVER_SECRET,
+    WORKER_SECRET,
+    WORKERS_DIR,
+    check_keys_needed,
+    load_server_keys,
+    load_worker_keys,
+)
 from .transport import normalize_endpoint
 
 #: the longest peer time-out an option takes: a C int of milliseconds (24.8 days), what
@@ -41,3 +52,40 @@ def address_callback(bind: bool = False):
         return value
 
     return check
+
+
+def security_options(bind: bool):
+    """``--keys DIR`` and ``--insecure`` for a server (``bind``) or a worker."""
+    keys_help = (f"CURVE key folder of the server ({SERVER_SECRET}, {WORKERS_DIR}/*.key: the "
+                 "workers accepted), made by 'mbs-server keygen DIR' (DIR/server)"
+                 if bind else
+                 f"CURVE key folder of the worker ({WORKER_SECRET}, server.key: the server "
+                 "accepted), made by 'mbs-server keygen DIR' (DIR/worker)")
+    verb = "bind" if bind else "connect to"
+
+    def deco(f):
+        f = click.option("--insecure", is_flag=True,
+                         help=f"{verb} an address off this host without keys (unauthenticated, "
+                              "unencrypted: anyone reaching the port can join)")(f)
+        return click.option("--keys", "keys_dir", default=None, metavar="DIR",
+                            type=click.Path(file_okay=False), help=keys_help)(f)
+
+    return deco
+
+
+def link_keys(prog: str, endpoint: str, keys_dir: str | None, insecure: bool, *, bind: bool):
+    """The keys of a link to ``endpoint`` (None: keyless): loaded from ``keys_dir``, or
+    refused (one line naming the option, exit status 2) where the endpoint is off this host
+    and neither keys nor ``insecure`` are given; the loud warning of ``insecure`` printed."""
+    try:
+        ep = normalize_endpoint(endpoint, bind=bind)
+        keys = None
+        if keys_dir is not None:
+            keys = (load_server_keys if bind else load_worker_keys)(keys_dir)
+        warning = check_keys_needed(ep, keys, insecure, bind=bind)
+    except ValueError as exc:
+        sys.stderr.write(f"{prog}: error: {exc}\n")
+        raise SystemExit(2) from None
+    if warning:
+        sys.stderr.write(f"{prog}: {warning}\n")
+    return keys

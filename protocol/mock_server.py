@@ -27,6 +27,7 @@ import click
 import numpy as np
 import yaml
 
+from .cli_options import link_keys, security_options
 from .errors import CosimError, Interrupted
 from .mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
 from .process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
@@ -200,9 +201,11 @@ def load_fluid(path: str | None) -> dict | None:
               help="seconds to wait for a worker")
 @click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True, type=int)
 @click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=int)
+@security_options(bind=True)
 @click.option("-q", "--quiet", is_flag=True)
 def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization,
-         snapshot_every, checkpoint_at, wait_s, heartbeat_ms, timeout_ms, quiet):
+         snapshot_every, checkpoint_at, wait_s, heartbeat_ms, timeout_ms, keys_dir, insecure,
+         quiet):
     """Mock MBS server: scripted prescribed surface motion, every reply checked."""
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     script = Script(nodes=nodes, steps=steps, dt=dt, linearization=linearization,
@@ -212,8 +215,9 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
         script.fluid = fluid
     if bind is None:
         bind = "tcp://127.0.0.1:*" if embedded else DEFAULT_ENDPOINT
+    keys = link_keys("mock-server", bind, keys_dir, insecure, bind=True)
     try:
-        sock = ServerSocket(bind, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
+        sock = ServerSocket(bind, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms, curve=keys)
     except (OSError, ValueError) as exc:
         raise SystemExit(die("mock-server", exc)) from None
     if not quiet:

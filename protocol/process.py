@@ -57,12 +57,13 @@ def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
                connect_timeout_s: float | None = 60.0, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                timeout_ms: int = DEFAULT_TIMEOUT_MS,
                max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True,
-               io_cpus=None) -> int:
+               io_cpus=None, curve=None) -> int:
     """Connect, run one session with ``handler``, return the process exit status.
-    ``io_cpus``: the CPUs of the socket's I/O thread (:class:`WorkerSocket`)."""
+    ``io_cpus``: the CPUs of the socket's I/O thread; ``curve``: the worker's CURVE keys
+    (:class:`WorkerSocket`)."""
     try:
         sock = WorkerSocket(connect, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            max_message_bytes=max_message_bytes, io_cpus=io_cpus)
+                            max_message_bytes=max_message_bytes, io_cpus=io_cpus, curve=curve)
     except (OSError, ValueError) as exc:
         return die(prog, exc)
     session = WorkerSession(sock, handler, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,

@@ -17,6 +17,7 @@ import time
 from urllib.parse import urlsplit
 
 import zmq
+from zmq.utils.monitor import parse_monitor_message
 
 from .channel import Channel, poll_ms
 from .schema import (
@@ -25,6 +26,7 @@ from .schema import (
     DEFAULT_PORT,
     DEFAULT_TIMEOUT_MS,
 )
+from .security import HANDSHAKE_FAILED, HANDSHAKE_S, ZAP_DOMAIN, handshake_failure
 
 log = logging.getLogger("fsic.transport")
 
@@ -85,16 +87,18 @@ def parse_cpus(spec, allowed=None) -> tuple[int, ...]:
     return tuple(sorted(cpus))
 
 
-def _context(context: zmq.Context | None, io_cpus) -> tuple[zmq.Context, bool]:
+def _context(context: zmq.Context | None, io_cpus, own: bool = False
+             ) -> tuple[zmq.Context, bool]:
     """The ZeroMQ context of a socket, and whether the socket owns it: with ``io_cpus`` a
     context of its own whose I/O thread runs on those CPUs (libzmq's
     ZMQ_THREAD_AFFINITY_CPU_ADD), so that receiving and sending does not preempt the
-    computation on the others; otherwise the process's shared one. ValueError for a CPU list
-    this process may not use (libzmq would abort the process when its thread cannot bind)."""
+    computation on the others; otherwise the process's shared one (``own``: a new one, for a
+    socket whose context holds its own authenticator). ValueError for a CPU list this process
+    may not use (libzmq would abort the process when its thread cannot bind)."""
     if context is not None:
         return context, False
     if not io_cpus:
-        return zmq.Context.instance(), False
+        return (zmq.Context(), True) if own else (zmq.Context.instance(), False)
     cpus = parse_cpus(io_cpus)
     ctx = zmq.Context()
     try:
@@ -172,8 +176,25 @@ def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes:
 
 def _monitor(sock: zmq.Socket) -> zmq.Socket:
     return sock.get_monitor_socket(
-        zmq.EVENT_CONNECTED | zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED
+        zmq.EVENT_CONNECTED | zmq.EVENT_ACCEPTED | zmq.EVENT_DISCONNECTED | HANDSHAKE_FAILED
     )
+
+
+class _RefusalLog:
+    """Warns of refused connections at most once every ``every_s`` seconds (a stranger
+    retrying every 100 ms must not flood the log), with the count of those in between."""
+
+    def __init__(self, every_s: float = 10.0):
+        self.every_s, self.last, self.quiet = every_s, -1e18, 0
+
+    def __call__(self, reason: str) -> None:
+        now = time.monotonic()
+        if now - self.last < self.every_s:
+            self.quiet += 1
+            return
+        more = f" ({self.quiet} more since the last report)" if self.quiet else ""
+        log.warning("%s; still listening%s", reason, more)
+        self.last, self.quiet = now, 0
 
 
 class _Socket:
@@ -184,6 +205,8 @@ class _Socket:
     monitor: zmq.Socket
     ctx: zmq.Context
     _own_ctx: bool
+    auth = None  # the server's ZAP authenticator (CURVE), stopped with the socket
+    secure = False  # CURVE on
 
     def close(self) -> None:
         try:
@@ -192,8 +215,14 @@ class _Socket:
             pass
         self.monitor.close(linger=0)
         self.sock.close()
+        self._stop_auth()
         if self._own_ctx:
             self.ctx.term()  # waits for queued messages up to the linger time
+
+    def _stop_auth(self) -> None:
+        if self.auth is not None:
+            self.auth.stop()
+            self.auth = None
 
     def _abandon(self) -> None:
         """Undo a half-made socket (set-up failed): close what exists, end an owned context."""
@@ -201,6 +230,7 @@ class _Socket:
             obj = getattr(self, name, None)
             if obj is not None:
                 obj.close(linger=0)
+        self._stop_auth()
         if self._own_ctx:
             self.ctx.term()
 
@@ -209,18 +239,24 @@ class ServerSocket(_Socket):
     """The server's bound ROUTER socket. Accepts one worker session at a time.
 
     ``io_cpus`` (a CPU list, see :func:`parse_cpus`): run this socket's ZeroMQ I/O thread on
-    those CPUs (the socket then has a ZeroMQ context of its own).
+    those CPUs (the socket then has a ZeroMQ context of its own). ``curve``
+    (:class:`~protocol.security.ServerKeys`): CURVE on, with its key pair; only the workers
+    whose public keys it lists complete the handshake (a ZAP authenticator in a context of
+    the socket's own).
     """
 
     def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                  timeout_ms: int = DEFAULT_TIMEOUT_MS,
                  max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None, io_cpus=None):
-        self.ctx, self._own_ctx = _context(context, io_cpus)
+                 context: zmq.Context | None = None, io_cpus=None, curve=None):
+        self.ctx, self._own_ctx = _context(context, io_cpus, own=curve is not None)
+        self.refused = _RefusalLog()
         try:
             self.sock = self.ctx.socket(zmq.ROUTER)
             self.sock.setsockopt(zmq.ROUTER_MANDATORY, 1)
             _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+            if curve is not None:
+                self._curve(curve)
             self.monitor = _monitor(self.sock)
         except zmq.ZMQError as exc:
             self._abandon()
@@ -234,6 +270,30 @@ class ServerSocket(_Socket):
             self.close()
             raise OSError(f"cannot bind {ep}: {exc}") from None
         self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+
+    def _curve(self, keys) -> None:
+        """CURVE server with ``keys``; a ZAP handler accepting the listed worker keys."""
+        from zmq.auth.thread import ThreadAuthenticator
+
+        listed = keys.workers
+
+        class _Listed:
+            def callback(self, domain, key):  # key: the worker's public key, z85
+                if key in listed:
+                    return True
+                log.info("refused worker key %s (not in %s)", key.decode("ascii", "replace"),
+                         keys.workers_dir)
+                return False
+
+        self.auth = ThreadAuthenticator(self.ctx, log=logging.getLogger("fsic.auth"))
+        self.auth.start()
+        self.auth.configure_curve_callback(ZAP_DOMAIN, credentials_provider=_Listed())
+        self.sock.curve_secretkey = keys.secret
+        self.sock.curve_publickey = keys.public
+        self.sock.curve_server = True
+        self.sock.zap_domain = ZAP_DOMAIN.encode()
+        self.sock.setsockopt(zmq.HANDSHAKE_IVL, HANDSHAKE_S * 1000)
+        self.secure = True
 
     @property
     def port(self) -> int:
@@ -255,15 +315,23 @@ class ServerSocket(_Socket):
                 return None
 
     def _drain_monitor_quietly(self) -> None:
+        """Read the monitor's events; a failed handshake is reported (:class:`_RefusalLog`)."""
         while True:
             try:
-                self.monitor.recv_multipart(zmq.NOBLOCK)
+                parts = self.monitor.recv_multipart(zmq.NOBLOCK)
             except zmq.Again:
                 return
+            self.monitor_event(parse_monitor_message(parts))
+
+    def monitor_event(self, ev: dict) -> None:
+        if ev["event"] & HANDSHAKE_FAILED:
+            self.refused(handshake_failure(ev["event"], ev["value"], server=True))
 
     def channel(self, identity: bytes) -> Channel:
-        return Channel(self.sock, self.monitor, identity, heartbeat_ms=self.heartbeat_ms,
+        chan = Channel(self.sock, self.monitor, identity, heartbeat_ms=self.heartbeat_ms,
                        timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+        chan.on_handshake_failed = self.monitor_event
+        return chan
 
     def send_to(self, identity: bytes, frames: list) -> None:
         """Send frames to a peer outside any channel (REJECT, ERROR to strangers)."""
@@ -275,17 +343,23 @@ class ServerSocket(_Socket):
 
 class WorkerSocket(_Socket):
     """The worker's DEALER socket, connected to the server's endpoint. ``io_cpus``: as for
-    :class:`ServerSocket`."""
+    :class:`ServerSocket`. ``curve`` (:class:`~protocol.security.WorkerKeys`): CURVE on; the
+    handshake completes only with the server whose public key it names."""
 
     def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
                  timeout_ms: int = DEFAULT_TIMEOUT_MS,
                  max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None, io_cpus=None):
+                 context: zmq.Context | None = None, io_cpus=None, curve=None):
         self.endpoint = normalize_endpoint(endpoint)
         self.ctx, self._own_ctx = _context(context, io_cpus)
         try:
             self.sock = self.ctx.socket(zmq.DEALER)
             _set_common(self.sock, heartbeat_ms, timeout_ms, max_message_bytes)
+            if curve is not None:
+                self.sock.curve_secretkey = curve.secret
+                self.sock.curve_publickey = curve.public
+                self.sock.curve_serverkey = curve.server
+                self.secure = True
             # libzmq retries the connection until the server is up (a worker may start
             # first); once a session has begun, a lost connection ends it
             # (Channel._on_disconnect).

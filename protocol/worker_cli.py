@@ -2,8 +2,9 @@
 
 :func:`worker_command` builds the click command of a worker (``sph-worker``, ``lbm-worker``,
 ``fsic-mock-worker``) from its name, version and handler factory: ``--connect``,
-``--outdir``, ``--heartbeat-ms``, ``--timeout-ms``, ``--connect-timeout``, ``--cpus`` and
-``--io-cpus`` (:mod:`protocol.placement`), ``-v`` and ``--version``; and
+``--outdir``, ``--heartbeat-ms``, ``--timeout-ms``, ``--connect-timeout``, ``--keys`` and
+``--insecure`` (:mod:`protocol.security`), ``--cpus`` and ``--io-cpus``
+(:mod:`protocol.placement`), ``-v`` and ``--version``; and
 ``--overlap/--no-overlap`` for a worker whose handler has a fluid-only part to run while the
 server integrates (:meth:`~protocol.worker_session.WorkerHandler.prepare_step`).
 
@@ -24,7 +25,13 @@ from importlib.metadata import entry_points
 
 import click
 
-from .cli_options import HEARTBEAT_MS, TIMEOUT_MS, address_callback
+from .cli_options import (
+    HEARTBEAT_MS,
+    TIMEOUT_MS,
+    address_callback,
+    link_keys,
+    security_options,
+)
 from .placement import bind_process, placement_options
 from .process import run_worker
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS
@@ -71,8 +78,8 @@ def worker_command(prog: str, version: str, handler_factory: Callable[[str | Non
     """
 
     @click.pass_context
-    def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, cpus, io_cpus,
-             verbose, overlap=True):
+    def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, keys_dir,
+             insecure, cpus, io_cpus, verbose, overlap=True):
         logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
                             format=f"{prog}: %(name)s: %(message)s")
         bind_process(cpus)  # before numba starts its threads: they inherit the binding
@@ -81,13 +88,15 @@ def worker_command(prog: str, version: str, handler_factory: Callable[[str | Non
         if connect is None:
             click.echo(ctx.get_help())
             ctx.exit(2)
+        keys = link_keys(prog, connect, keys_dir, insecure, bind=False)
         if outdir:
             os.makedirs(outdir, exist_ok=True)
         if before_connect is not None:
             before_connect()
         ctx.exit(run_worker(handler_factory(outdir), connect, prog=prog,
                             connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                            timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus))
+                            timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus,
+                            curve=keys))
 
     main.__doc__ = doc
     port = DEFAULT_ENDPOINT.rsplit(":", 1)[1]
@@ -107,6 +116,7 @@ def worker_command(prog: str, version: str, handler_factory: Callable[[str | Non
         click.option("--connect-timeout", default=60.0, show_default=True,
                      type=click.FloatRange(0, min_open=True),
                      help="seconds to wait for the server"),
+        security_options(bind=False),
     ]
     if overlap:
         options.append(click.option(
