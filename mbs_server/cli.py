@@ -26,7 +26,14 @@ from protocol.cli_options import (
 )
 from protocol.errors import CosimError, Interrupted
 from protocol.placement import bind_threads
-from protocol.process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
+from protocol.process import (
+    EXIT_OK,
+    accept_with_child,
+    die,
+    interrupts_raise,
+    reap_worker,
+    with_child_status,
+)
 from protocol.schema import DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from protocol.server_session import ServerSession
 from protocol.transport import ServerSocket, allowed_cpus, format_cpus
@@ -35,7 +42,7 @@ from . import __version__
 from .case import load_case, output_path
 from .case_build import build_system
 from .case_fluid import fluid_models
-from .driver import CoupledRun, Progress
+from .driver import CoupledRun, Progress, fit_dt
 from .integrator import ConvergenceError
 from .schema import CaseError
 
@@ -59,6 +66,17 @@ def _load(case_file: str, fluid_overrides: dict | None = None):
         raise SystemExit(2) from None
     for w in case["_warnings"]:
         sys.stderr.write(f"{PROG}: warning: {w}\n")
+    t = case["time"]
+    if t["dt"] != "auto":
+        try:
+            dt, n, fitted = fit_dt(t["end"], float(t["dt"]))
+        except CaseError as exc:
+            sys.stderr.write(f"{PROG}: error: {exc}\n")
+            raise SystemExit(2) from None
+        if fitted:
+            sys.stderr.write(f"{PROG}: warning: time.dt {t['dt']:g} s does not divide time.end "
+                             f"{t['end']:g} s: {n} steps of {dt:.6g} s instead, so that the "
+                             "run ends on time.end\n")
     return case, system
 
 
@@ -251,7 +269,7 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
             exc = Interrupted("keyboard interrupt")
         if session.chan is not None and not session.chan.closed:
             session.fail(exc)
-        status = die(PROG, exc)
+        status = die(PROG, with_child_status(exc, child))
     except Exception as exc:  # a bug: tell the worker, one line here, the trace with -v
         err = CosimError(f"{type(exc).__name__}: {exc}", ErrorCode.INTERNAL)
         if session.chan is not None and not session.chan.closed:

@@ -162,6 +162,25 @@ def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
     return out
 
 
+def fit_dt(end: float, dt: float) -> tuple[float, int, bool]:
+    """The coupling step of a case with ``time.dt = dt`` that lands on ``end``: (step, number
+    of steps, changed). A ``dt`` that divides ``end`` (to 1e-9 of a step) is kept; another is
+    shortened to ``end / ceil(end / dt)``, never longer than the case asks (so no less
+    stable), and the run ends on ``end`` instead of up to one step past it. The workers get
+    that step in SETUP. CaseError where the steps exceed the limit."""
+    n = check_steps(end, dt)
+    if abs(n * dt - end) <= 1e-9 * dt:
+        return dt, n, False
+    return end / n, n, True
+
+
+def step_length(n: int, n_steps: int, dt: float, t: float, end: float, fitted: bool) -> float:
+    """The length of step ``n`` from time ``t``: ``dt``; the last one of a fitted run
+    (:func:`fit_dt`) ``end - t``, so that it ends exactly on ``end`` (it differs from ``dt``
+    by the round-off of the sum of the steps)."""
+    return end - t if fitted and n == n_steps and end > t else dt
+
+
 class CoupledRun:
     """One coupled run of ``case`` over an accepted :class:`ServerSession`."""
 
@@ -180,6 +199,8 @@ class CoupledRun:
         s, case = self.sys, self.case
         q0, v0 = s.q0(), s.v0()
         dt = case["time"]["dt"]
+        if dt != "auto":
+            dt = fit_dt(case["time"]["end"], float(dt))[0]
         fields = {"dim": 2, "t0": 0.0, "dt": 0.0 if dt == "auto" else float(dt),
                   "substeps": case["time"]["substeps"], "fluid": case["fluid"],
                   "surfaces": [{"name": x.name, "body": x.body.name, "closed": x.closed}
@@ -212,10 +233,12 @@ class CoupledRun:
         try:
             writer.record(0, 0.0, st.q, st.v, st.lam, body_resultants(s, st.q, f), {})
             self._t_step = time.perf_counter()
+            end, fitted = self.case["time"]["end"], self.fitted
             for n in range(1, n_steps + 1):
                 self._snapshot_if_due(sched, n - 1, st.t)
-                st, x, v, mbs_s = self._mbs_step(load, dt)  # step, with the last forces
-                sess.send_step(n, st.t, dt, x, v, linearization=lin)  # send
+                h = step_length(n, n_steps, dt, st.t, end, fitted)
+                st, x, v, mbs_s = self._mbs_step(load, h)  # step, with the last forces
+                sess.send_step(n, st.t, h, x, v, linearization=lin)  # send
                 msg, wait_s = self._receive()  # receive
                 f = np.array(msg["f"])  # apply: the new forces act in the next step
                 load = fluid_load(s, f, msg if lin else None, v)
@@ -254,10 +277,14 @@ class CoupledRun:
         fields, arrays = self.setup_message()
         ready = sess.setup(fields, arrays)
         auto = case["time"]["dt"] == "auto"
-        dt = float(ready["dt"]) if auto else float(case["time"]["dt"])
+        end = case["time"]["end"]
         try:
-            n_steps = check_steps(case["time"]["end"], dt, "time.end / READY.dt"
-                                  if auto else "time.end / time.dt")
+            if auto:  # the worker's fixed step: the run ends at its first multiple >= end
+                dt = float(ready["dt"])
+                n_steps = check_steps(end, dt, "time.end / READY.dt")
+                self.fitted = False
+            else:
+                dt, n_steps, self.fitted = fit_dt(end, float(case["time"]["dt"]))
         except CaseError as exc:
             raise CosimError(str(exc), ErrorCode.BAD_SETUP) from None
         # a state beyond the case's scales is a divergence: named at the step it happens

@@ -30,7 +30,14 @@ import yaml
 from .cli_options import link_keys, security_options
 from .errors import CosimError, Interrupted
 from .mock_worker import MOCK_MODEL, drag_forces, parse_mock_fluid
-from .process import EXIT_OK, accept_with_child, die, interrupts_raise, reap_worker
+from .process import (
+    EXIT_OK,
+    accept_with_child,
+    die,
+    interrupts_raise,
+    reap_worker,
+    with_child_status,
+)
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from .server_session import ServerSession
 from .transport import ServerSocket
@@ -236,7 +243,8 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
     except (CosimError, KeyboardInterrupt) as exc:
         if session.chan is not None and not session.chan.closed:
             session.fail(exc if isinstance(exc, CosimError) else Interrupted("keyboard"))
-        status = die("mock-server", exc)
+        status = die("mock-server", with_child_status(exc, child)
+                     if isinstance(exc, CosimError) else exc)
     except Exception as exc:  # a bug here: tell the worker, then one line (and the trace)
         err = CosimError(f"{type(exc).__name__}: {exc}", ErrorCode.INTERNAL)
         if session.chan is not None and not session.chan.closed:

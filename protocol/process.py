@@ -2,8 +2,9 @@
 
 :func:`run_worker` is the whole life of a worker program (connect, one session, exit
 status); :func:`die` prints the one-line reason of a failure; :func:`interrupts_raise` turns
-SIGTERM and SIGINT into :class:`~protocol.errors.Interrupted`; :func:`accept_with_child` and
-:func:`reap_worker` serve a server that starts its worker itself.
+SIGTERM and SIGINT into :class:`~protocol.errors.Interrupted`; :func:`accept_with_child`,
+:func:`with_child_status` and :func:`reap_worker` serve a server that starts its worker
+itself (how that worker ended is part of the server's error line).
 """
 
 from __future__ import annotations
@@ -79,14 +80,55 @@ def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
     return EXIT_OK
 
 
+#: where a local worker's output goes: it inherits the server's stderr
+CHILD_OUTPUT = "its output, if any, is above on this stderr"
+
+
+def exit_status(rc: int) -> str:
+    """A child's return code in words: 'exited with status 1', 'was killed by SIGKILL'."""
+    if rc < 0:
+        try:
+            name = signal.Signals(-rc).name
+        except ValueError:
+            name = f"signal {-rc}"
+        return f"was killed by {name}"
+    return f"exited with status {rc}"
+
+
+def child_failure(child: subprocess.Popen | None, wait_s: float = 2.0) -> str | None:
+    """How the local worker ended, waiting up to ``wait_s`` for it ('the local worker (pid
+    N) was killed by SIGKILL; its output ...'); None while it runs or after a clean exit."""
+    if child is None:
+        return None
+    try:
+        rc = child.wait(timeout=wait_s)
+    except subprocess.TimeoutExpired:
+        return None
+    if rc == 0:
+        return None
+    return f"the local worker (pid {child.pid}) {exit_status(rc)}; {CHILD_OUTPUT}"
+
+
+def with_child_status(exc: CosimError, child: subprocess.Popen | None) -> CosimError:
+    """``exc`` (a lost or silent worker) with how the local worker ended appended, so that
+    one line says why the session ended."""
+    if not isinstance(exc, PeerGone | PeerTimeout):
+        return exc
+    why = child_failure(child)
+    if why is None:
+        return exc
+    return type(exc)(f"{exc.message}: {why}", exc.code, field=exc.field, seq=exc.seq)
+
+
 def accept_with_child(session: ServerSession, child: subprocess.Popen | None,
                       timeout_s: float | None):
     """accept(), but give up early if the locally started worker process exits."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     while True:
         if child is not None and child.poll() is not None:
-            raise PeerGone(f"worker process exited with status {child.returncode} "
-                           "before saying HELLO")
+            raise PeerGone(f"the local worker (pid {child.pid}) "
+                           f"{exit_status(child.returncode)} before saying HELLO; "
+                           f"{CHILD_OUTPUT}")
         left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
         if left <= 0:
             raise PeerTimeout(f"no worker said HELLO within {timeout_s:g} s")
@@ -106,6 +148,6 @@ def reap_worker(child, status: int, prog: str, timeout_s: float = 15.0) -> int:
         child.kill()
         rc = child.wait()
     if rc != 0 and status == EXIT_OK:
-        sys.stderr.write(f"{prog}: error: worker exited with status {rc}\n")
+        sys.stderr.write(f"{prog}: error: the local worker {exit_status(rc)}\n")
         return EXIT_FAILURE
     return status

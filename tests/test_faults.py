@@ -1,0 +1,93 @@
+"""Faults of a coupled run that the server must report plainly, and the end of its time span.
+
+- a local worker that dies (before HELLO, or killed at step 0): the server's one error line
+  says how the child ended (its exit status or signal) and where its output went;
+- a time.dt that does not divide time.end: the run lands on time.end (mock-drag fluid).
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+PY = sys.executable
+
+#: a worker that joins (HELLO) and then dies when SETUP arrives, as it says in argv[2]
+DYING_WORKER = """
+import os, signal, sys
+from protocol.mock_worker import MockDragWorker
+from protocol.process import run_worker
+
+class Dying(MockDragWorker):
+    def setup(self, msg):
+        if sys.argv[2] == "kill":
+            os.kill(os.getpid(), signal.SIGKILL)
+        os._exit(3)
+
+sys.exit(run_worker(Dying(), sys.argv[1], prog="dying-worker"))
+"""
+
+
+@pytest.fixture
+def case(tmp_path, shipped_case):
+    """The spring-disc demo (mock-drag fluid) over 0.02 s; ``case(**time)`` edits its time."""
+
+    def make(**time):
+        c = shipped_case("demo_spring_disc")
+        c["time"].update({"end": 0.02, **time})
+        c["output"] = {"file": str(tmp_path / "out.h5")}
+        p = tmp_path / "case.yaml"
+        p.write_text(yaml.safe_dump(c))
+        return p
+
+    return make
+
+
+def _one_error_line(stderr: str) -> str:
+    lines = [ln for ln in stderr.strip().splitlines() if "error" in ln]
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize("how, says", [("kill", "was killed by SIGKILL"),
+                                       ("exit", "exited with status 3")])
+def test_local_worker_dying_at_step_0_is_reported(how, says, case, tmp_path, run_case):
+    script = tmp_path / "dying.py"
+    script.write_text(DYING_WORKER)
+    cmd = f"{shlex.quote(PY)} {shlex.quote(str(script))} {{endpoint}} {how}"
+    r = run_case(case(), tmp_path / "out.h5", "--worker-cmd", cmd, "--wait", "30", timeout=120)
+    assert r.returncode == 1
+    line = _one_error_line(r.stderr)
+    assert "PEER_GONE" in line and says in line and "local worker (pid" in line, line
+    assert "stderr" in line, line  # where its output went
+
+
+def test_local_worker_dying_before_hello_is_reported(case, tmp_path, run_case):
+    cmd = f"{shlex.quote(PY)} -c 'import os; os._exit(4)'"
+    r = run_case(case(), tmp_path / "out.h5", "--worker-cmd", cmd, "--wait", "30", timeout=120)
+    assert r.returncode == 1
+    line = _one_error_line(r.stderr)
+    assert "exited with status 4 before saying HELLO" in line and "stderr" in line, line
+
+
+@pytest.mark.parametrize("dt, steps", [(3e-3, 7), (1.0e-3, 20), (0.03, 1), (2.000125e-4, 100)])
+def test_run_lands_on_time_end(dt, steps, case, tmp_path, run_case):
+    r = run_case(case(dt=dt), tmp_path / "out.h5", "--worker-cmd",
+                 f"{shlex.quote(PY)} -m protocol.mock_worker --connect {{endpoint}}", timeout=120)
+    assert r.returncode == 0, r.stderr
+    fitted = abs(steps * dt - 0.02) > 1e-12
+    assert ("does not divide time.end" in r.stderr) is fitted, r.stderr
+    with h5py.File(tmp_path / "out.h5", "r") as f:
+        t = f["time"][:]
+        assert f.attrs["complete"]
+    assert len(t) == steps + 1
+    if fitted:  # exactly; a step that divides time.end keeps the round-off of its sum
+        assert t[-1] == 0.02
+    else:
+        assert t[-1] == pytest.approx(0.02, rel=1e-14)
+    np.testing.assert_allclose(np.diff(t), 0.02 / steps, rtol=1e-9)
