@@ -30,6 +30,7 @@ from .schema import (
     DEFAULT_HEARTBEAT_MS,
     DEFAULT_MAX_MESSAGE_BYTES,
     DEFAULT_TIMEOUT_MS,
+    MAX_ARRAYS,
     VERSION,
     ErrorCode,
 )
@@ -52,6 +53,56 @@ def poll_ms(seconds: float) -> int:
     """A wait in seconds as zmq_poll's milliseconds, rounded up and clamped to what it takes
     (a peer may negotiate a time-out of 2**64 - 1 ms)."""
     return min(int(seconds * 1000) + 1, _MAX_POLL_MS)
+
+
+class CutFrames(list):
+    """The frames kept of a message cut short as it was taken off the socket
+    (:func:`recv_bounded`): ``count`` frames and ``total`` bytes in all, the ROUTER identity
+    excluded; :func:`~protocol.codec.decode` reports it with the code the whole would get."""
+
+    count: int = 0
+    total: int = 0
+
+    def without_identity(self) -> CutFrames:
+        out = CutFrames(self[1:])
+        out.count, out.total = self.count, self.total
+        return out
+
+
+def strip_identity(frames: list) -> list:
+    """A ROUTER's frames without the routing identity (a cut message stays cut)."""
+    return frames.without_identity() if isinstance(frames, CutFrames) else frames[1:]
+
+
+def recv_bounded(sock: zmq.Socket, limit: int, flags: int = 0, routed: bool = False) -> list:
+    """One multi-part message, taken off ``sock`` frame by frame: its frames; or, once they
+    exceed ``limit`` bytes in all or the frames a message can have (MAX_ARRAYS + 1), a
+    :class:`CutFrames` of the first ones (the header frame always), every later frame read
+    and released at once, never collected. (libzmq hands a message over only when all its
+    frames are in; ZMQ_MAXMSGSIZE bounds each of them.) ``routed``: frame 0 is a ROUTER's
+    routing identity, kept and not counted."""
+    frames: list = []
+    total = count = 0
+    cut = False
+    more = True
+    while more:
+        fr = sock.recv(flags, copy=False)
+        flags = 0
+        more = fr.more
+        if routed and not frames:
+            frames.append(fr)
+            continue
+        total += len(fr)
+        count += 1
+        if not cut and count > 1 and (total > limit or count > MAX_ARRAYS + 1):
+            cut = True
+        if not cut:
+            frames.append(fr)
+    if not cut:
+        return frames
+    out = CutFrames(frames)
+    out.count, out.total = count, total
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -248,7 +299,8 @@ class Channel:
         with self._lock:
             if not self.closed:  # a message that is already here: no poll
                 try:
-                    frames = self.sock.recv_multipart(zmq.NOBLOCK, copy=False)
+                    frames = recv_bounded(self.sock, self.max_message_bytes, zmq.NOBLOCK,
+                                          routed=self.identity is not None)
                 except zmq.Again:
                     pass
                 else:
@@ -274,7 +326,8 @@ class Channel:
                     # deliver what the peer sent before it went (its ERROR, say) first
                     raise PeerGone(self._lost)
                 if self.sock in events:
-                    frames = self._arrived(self.sock.recv_multipart(copy=False))
+                    frames = self._arrived(recv_bounded(
+                        self.sock, self.max_message_bytes, routed=self.identity is not None))
                     if frames is None:
                         continue
                     return frames
@@ -297,11 +350,12 @@ class Channel:
         if self.identity is not None:
             ident = frames[0].bytes
             if ident != self.identity:
-                self.stranger(ident, frames[1:])
+                self.stranger(ident, strip_identity(frames))
                 return None
-            frames = frames[1:]
+            frames = strip_identity(frames)
         self.last_recv = time.monotonic()
-        self.bytes_received += sum(map(len, frames))
+        self.bytes_received += (frames.total if isinstance(frames, CutFrames)
+                                else sum(map(len, frames)))
         return frames
 
     def recv(self, timeout_s: float | None) -> Msg | None:

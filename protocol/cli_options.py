@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from .schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS
+from .schema import MAX_HEARTBEAT_MS, MAX_TIMEOUT_MS, MIN_HEARTBEAT_MS
 from .security import (
     SERVER_SECRET,
     WORKER_SECRET,
@@ -21,9 +21,6 @@ from .security import (
 )
 from .transport import normalize_endpoint
 
-#: the longest peer time-out an option takes: a C int of milliseconds (24.8 days), what
-#: ZeroMQ's heartbeat options hold
-MAX_TIMEOUT_MS = 2**31 - 1
 #: --heartbeat-ms and --timeout-ms: HELLO's and WELCOME's limits (protocol.schema), so that a
 #: bad value is a usage error (status 2), not a session that fails in HELLO
 HEARTBEAT_MS = click.IntRange(MIN_HEARTBEAT_MS, MAX_HEARTBEAT_MS)

@@ -195,6 +195,8 @@ def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION
         if not frames:
             raise ProtocolError("empty message", ErrorCode.BAD_FRAME)
         bufs = [_buf(f) for f in frames]
+        if getattr(frames, "total", None) is not None:  # cut short on arrival (CutFrames)
+            bufs = _Cut(bufs, frames.count, frames.total)
         msg = _decode_known(bufs, max_message_bytes, expect_major)
         if msg is not None:
             return msg
@@ -220,7 +222,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     error messages). Accepts only what those checks accept: each test here is the same or
     stricter (``type(x) is int`` where they allow any int but bool)."""
     b0 = bufs[0]
-    if b0.nbytes > MAX_HEADER_BYTES or len(bufs) > MAX_ARRAYS + 1:
+    if b0.nbytes > MAX_HEADER_BYTES or len(bufs) > MAX_ARRAYS + 1 or cut(bufs):
         return None
     try:
         h = msgpack.unpackb(b0, raw=False, strict_map_key=True)
@@ -279,9 +281,24 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, h)
 
 
+class _Cut(list):
+    """The buffers of a message cut short on arrival: the first frames, with the ``count``
+    frames and ``total`` bytes the whole had (decode's checks up to the frame count, steps
+    1-16, see them all; a cut message fails one of them, steps 12, 15 or 16)."""
+
+    def __init__(self, bufs, count: int, total: int):
+        super().__init__(bufs)
+        self.count, self.total = count, total
+
+
+def cut(bufs) -> bool:
+    return isinstance(bufs, _Cut)
+
+
 def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
                     expect_major: int) -> Msg:
-    total = sum(b.nbytes for b in bufs)
+    total = bufs.total if cut(bufs) else sum(b.nbytes for b in bufs)
+    n_frames = bufs.count if cut(bufs) else len(frames)
     if bufs[0].nbytes > MAX_HEADER_BYTES:
         raise ProtocolError(
             f"header of {bufs[0].nbytes} bytes exceeds the limit of {MAX_HEADER_BYTES} bytes",
@@ -353,9 +370,9 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
     if len(descs) > MAX_ARRAYS:
         fail(f"{len(descs)} arrays exceed the limit of {MAX_ARRAYS}", ErrorCode.TOO_LARGE,
              "arrays")
-    if len(descs) != len(frames) - 1:
+    if len(descs) != n_frames - 1:
         fail(
-            f"header describes {len(descs)} arrays but {len(frames) - 1} array frames arrived",
+            f"header describes {len(descs)} arrays but {n_frames - 1} array frames arrived",
             ErrorCode.BAD_FRAME,
             "arrays",
         )
@@ -503,6 +520,12 @@ def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
             raise ProtocolError(
                 f"{spec.type} field '{f.name}' is {_short(v)}, must be "
                 f"{'>' if f.exclusive else '>='} {f.minimum}",
+                ErrorCode.BAD_FIELD,
+                field=f.name,
+            )
+        if f.maximum is not None and v > f.maximum:
+            raise ProtocolError(
+                f"{spec.type} field '{f.name}' is {_short(v)}, must be <= {f.maximum}",
                 ErrorCode.BAD_FIELD,
                 field=f.name,
             )

@@ -36,6 +36,9 @@ DEFAULT_HEARTBEAT_MS = 1000
 DEFAULT_TIMEOUT_MS = 30000
 MIN_HEARTBEAT_MS = 10
 MAX_HEARTBEAT_MS = 60000
+#: the longest peer time-out: a C int of milliseconds (24.8 days), what ZeroMQ's heartbeat
+#: options hold
+MAX_TIMEOUT_MS = 2**31 - 1
 MIN_TIMEOUT_FACTOR = 3  # the peer time-out is at least 3 heartbeat intervals
 
 # Little-endian dtypes allowed on the wire, numpy ``dtype.str`` spelling.
@@ -118,6 +121,7 @@ class Field:
     required: bool = True
     minimum: float | None = None
     choices: tuple | None = None
+    maximum: float | None = None  # inclusive
     exclusive: bool = False  # minimum is exclusive (value > minimum)
     items: str | None = None  # element type of a list field: "str", "map" or "version"
 
@@ -180,7 +184,8 @@ _msg(
             Field("capabilities", "list", doc=_caps_doc, items="str"),
             Field("heartbeat_ms", "int", "ms", "proposed heartbeat interval",
                   minimum=MIN_HEARTBEAT_MS),
-            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=MIN_HEARTBEAT_MS),
+            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=MIN_HEARTBEAT_MS,
+                  maximum=MAX_TIMEOUT_MS),
             Field(
                 "max_message_bytes",
                 "int",
@@ -210,7 +215,7 @@ _msg(
             Field("heartbeat_ms", "int", "ms", "negotiated heartbeat interval",
                   minimum=MIN_HEARTBEAT_MS),
             Field("timeout_ms", "int", "ms", "negotiated peer time-out",
-                  minimum=MIN_HEARTBEAT_MS),
+                  minimum=MIN_HEARTBEAT_MS, maximum=MAX_TIMEOUT_MS),
             Field(
                 "max_message_bytes",
                 "int",
@@ -536,6 +541,7 @@ def as_dict() -> dict:
             "default_timeout_ms": DEFAULT_TIMEOUT_MS,
             "min_heartbeat_ms": MIN_HEARTBEAT_MS,
             "max_heartbeat_ms": MAX_HEARTBEAT_MS,
+            "max_timeout_ms": MAX_TIMEOUT_MS,
             "min_timeout_factor": MIN_TIMEOUT_FACTOR,
         },
         "errors": {c.name: {"code": int(c), "doc": ERROR_DOCS[c],

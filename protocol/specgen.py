@@ -32,6 +32,8 @@ def to_markdown() -> str:
                 extra = []
                 if f.minimum is not None:
                     extra.append(f"{'>' if f.exclusive else '>='} {f.minimum}")
+                if f.maximum is not None:
+                    extra.append(f"<= {f.maximum}")
                 if f.items is not None:
                     extra.append(f"items: {f.items}")
                 if f.choices is not None:

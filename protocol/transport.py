@@ -19,7 +19,7 @@ from urllib.parse import urlsplit
 import zmq
 from zmq.utils.monitor import parse_monitor_message
 
-from .channel import Channel, poll_ms
+from .channel import Channel, poll_ms, recv_bounded, strip_identity
 from .schema import (
     DEFAULT_HEARTBEAT_MS,
     DEFAULT_MAX_MESSAGE_BYTES,
@@ -309,8 +309,8 @@ class ServerSocket(_Socket):
             events = dict(poller.poll(None if left is None else poll_ms(left)))
             self._drain_monitor_quietly()
             if self.sock in events:
-                parts = self.sock.recv_multipart(copy=False)
-                return parts[0].bytes, parts[1:]
+                parts = recv_bounded(self.sock, self.max_message_bytes, routed=True)
+                return parts[0].bytes, strip_identity(parts)
             if deadline is not None and time.monotonic() >= deadline:
                 return None
 

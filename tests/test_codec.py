@@ -225,3 +225,19 @@ def test_encode_checks_a_known_layout_again_after_an_unchecked_one():
     encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, bad, validate=False)
     with pytest.raises(ProtocolError, match="dtype <f4"):
         encode("STEP", 0, {"step": 1, "t": 1.0, "dt": 1.0}, bad)
+
+
+@pytest.mark.parametrize("mtype", ["HELLO", "WELCOME"])
+def test_timeout_ms_has_a_maximum(mtype):
+    """timeout_ms is at most MAX_TIMEOUT_MS (a C int of ms, what ZeroMQ's heartbeat options
+    hold): above it, BAD_FIELD naming the field; at it, accepted."""
+    spec = schema.message_spec(mtype)
+    fields = _example_fields(spec)
+    fields["timeout_ms"] = schema.MAX_TIMEOUT_MS
+    decode(encode(mtype, 0, fields, re=0 if mtype == "WELCOME" else None), BIG)
+    for bad in (schema.MAX_TIMEOUT_MS + 1, 2**64 - 1):
+        fields["timeout_ms"] = bad
+        frames = encode(mtype, 0, fields, validate=False)
+        err = _code(frames)
+        assert (err.code, err.field) == (ErrorCode.BAD_FIELD, "timeout_ms")
+        assert f"<= {schema.MAX_TIMEOUT_MS}" in err.message

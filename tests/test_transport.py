@@ -439,3 +439,86 @@ def test_protocol_errors_are_the_only_decode_failures_in_a_channel(pair):
     with pytest.raises(ProtocolError) as ei:
         sch.recv(5)
     assert (ei.value.code, ei.value.field, ei.value.seq) == (ErrorCode.BAD_SHAPE, "pad", 1)
+
+
+# -- a message over the limit is cut as its frames are taken off the socket -------------------
+
+
+def _pads(n: int, size: int) -> tuple[list, list[bytes]]:
+    return ([{"name": f"p{i}", "dtype": "|u1", "shape": [size]} for i in range(n)],
+            [bytes(size)] * n)
+
+
+def test_a_message_over_the_limit_is_cut_as_its_frames_arrive():
+    """Frames that are each below the limit but together above it: the receiver keeps the
+    header and the frames within the limit, releases the others as it reads them, and the
+    decoder answers TOO_LARGE with the whole's size and the header's seq, as for the whole."""
+    import zmq
+
+    from protocol.channel import CutFrames
+
+    limit = 1 << 20
+    srv = ServerSocket("tcp://127.0.0.1:*", max_message_bytes=limit)
+    d = zmq.Context.instance().socket(zmq.DEALER)
+    d.connect(srv.endpoint)
+    try:
+        descs, pads = _pads(3, 600_000)
+        frames = raw(header("HELLO", 0, HELLO, arrays=descs), *pads)
+        d.send_multipart(frames)
+        ident, got = srv.wait_first(10)
+        assert isinstance(got, CutFrames) and len(got) == 2  # header + the first pad
+        assert got.count == 4 and got.total == sum(map(len, frames))
+        with pytest.raises(ProtocolError) as exc:
+            decode(got, limit)
+        whole = pytest.raises(ProtocolError, decode, frames, limit).value
+        assert exc.value.code == whole.code == ErrorCode.TOO_LARGE and exc.value.seq == 0
+        assert str(exc.value) == str(whole)
+        # more frames than a message can have: cut after 33, the code and message of the whole
+        frames = raw(header("HELLO", 0, HELLO), *[b"x"] * 40)
+        d.send_multipart(frames)
+        ident, got = srv.wait_first(10)
+        assert isinstance(got, CutFrames) and len(got) == 33 and got.count == 41
+        whole = pytest.raises(ProtocolError, decode, frames, limit).value
+        assert str(pytest.raises(ProtocolError, decode, got, limit).value) == str(whole)
+        # in a channel: the same, and the next message is read as usual
+        chan = srv.channel(ident)
+        descs, pads = _pads(2, 700_000)
+        d.send_multipart(raw(header("HEARTBEAT", 0, arrays=descs), *pads))
+        with pytest.raises(ProtocolError, match="exceeds the limit") as exc:
+            chan.recv(10)
+        assert exc.value.code == ErrorCode.TOO_LARGE
+        d.send_multipart(encode("HEARTBEAT", 0))
+        d.send_multipart(encode("BYE", 1, {"code": 0, "reason": "done"}))
+        assert chan.recv(10).type == "BYE"
+        chan.close()
+    finally:
+        d.close(linger=0)
+        srv.close()
+
+
+def test_a_listening_server_answers_a_cut_message_and_goes_on():
+    import zmq
+
+    from protocol.server_session import ServerSession
+
+    limit = 1 << 20
+    srv = ServerSocket("tcp://127.0.0.1:*", max_message_bytes=limit)
+    session = ServerSession(srv, max_message_bytes=limit)
+    d = zmq.Context.instance().socket(zmq.DEALER)
+    d.connect(srv.endpoint)
+    good = WorkerSocket(srv.endpoint)
+    try:
+        descs, pads = _pads(3, 600_000)
+        d.send_multipart(raw(header("HELLO", 0, HELLO, arrays=descs), *pads))
+        gch = good.channel()
+        time.sleep(0.3)
+        gch.send("HELLO", HELLO)
+        assert session.accept(10).type == "HELLO"  # the good worker, after the cut one
+        assert d.poll(5000)
+        err = decode(d.recv_multipart(), limit)
+        assert (err.type, err["name"]) == ("ERROR", "TOO_LARGE")
+        gch.close()
+    finally:
+        d.close(linger=0)
+        good.close()
+        srv.close()
