@@ -179,6 +179,7 @@ class Channel:
         self._probe_until = 0.0
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
+        self.secure = False  # CURVE on (set by the socket that makes the channel)
 
     # -- configuration ------------------------------------------------------------------------
     def negotiated(self, version, heartbeat_ms: int, timeout_ms: int, max_message_bytes: int):
@@ -423,7 +424,8 @@ class Channel:
             self.on_handshake_failed(event)
             return
         if self._lost is None:
-            self._lost = handshake_failure(event["event"], event["value"], server=False)
+            self._lost = handshake_failure(event["event"], event["value"], server=False,
+                                           secure=self.secure)
 
     def _on_disconnect(self) -> None:
         """Record a lost connection; :meth:`recv_frames` raises once the inbox is empty."""

@@ -178,14 +178,26 @@ HANDSHAKE_FAILED = (zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_HANDSHAKE_F
                     | zmq.EVENT_HANDSHAKE_FAILED_AUTH)
 
 
-def handshake_failure(event: int, value: int, *, server: bool) -> str:
-    """The one-line reason of a failed ZMTP handshake (a monitor's HANDSHAKE_FAILED event)."""
+#: the ZMTP protocol errors (a HANDSHAKE_FAILED_PROTOCOL event's value) worth a name
+_ZMTP_ERRORS = {0x11000001: "cryptographic error: not the key pair the other side expects",
+                0x11000002: "mechanism mismatch: one side has keys, the other not"}
+
+
+def handshake_failure(event: int, value: int, *, server: bool, secure: bool = True) -> str:
+    """The one-line reason of a failed ZMTP handshake (a monitor's HANDSHAKE_FAILED event;
+    ``secure``: this side has keys)."""
     if event == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
         return ("the server refused this worker's key (it is not among the server's listed "
                 "worker keys)" if not server else
                 "refused a worker whose key is not listed")
+    detail = ""
+    if event == zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL:
+        detail = f"; {_ZMTP_ERRORS.get(value, f'ZMTP error 0x{value:x}')}"
     if server:
         return ("refused a connection that failed the security handshake (no keys, keys for "
-                f"another server, or another mechanism; ZMTP error 0x{value:x})")
-    return ("the security handshake with the server failed (no keys on one side, or the "
-            f"server's key is not the one in this worker's key folder; ZMTP error 0x{value:x})")
+                f"another server, or a peer that is no worker{detail})")
+    if not secure:
+        return ("the ZeroMQ handshake with the server failed: it may require CURVE keys "
+                f"(give {KEYS_OPTION}), or it is no server of this protocol{detail}")
+    return ("the security handshake with the server failed: the server has no keys, or its "
+            f"key is not the one in this worker's key folder (server.key){detail}")

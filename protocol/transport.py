@@ -377,8 +377,10 @@ class WorkerSocket(_Socket):
             raise OSError(f"cannot connect to {self.endpoint}: {exc}") from None
 
     def channel(self) -> Channel:
-        return Channel(self.sock, self.monitor, None, heartbeat_ms=self.heartbeat_ms,
+        chan = Channel(self.sock, self.monitor, None, heartbeat_ms=self.heartbeat_ms,
                        timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+        chan.secure = self.secure
+        return chan
 
 
 def host_info() -> dict:

@@ -177,3 +177,18 @@ def test_which_endpoints_need_keys(endpoint, local):
         with pytest.raises(ValueError, match="--keys"):
             check_keys_needed(endpoint, None, False, bind=True)
         assert "WITHOUT" in check_keys_needed(endpoint, None, True, bind=False)
+
+
+def test_worker_with_keys_against_a_keyless_server_stops_with_one_line(keys, tmp_path):
+    endpoint = f"tcp://127.0.0.1:{free_port()}"
+    server = subprocess.Popen([PY, "-m", "protocol.mock_server", "--bind", endpoint, "--wait",
+                               "4", "-q"], stderr=subprocess.PIPE, text=True)
+    try:
+        worker = _run("-m", "protocol.mock_worker", "--connect", endpoint, "--connect-timeout",
+                      "20", "--keys", str(keys / "a" / "worker"))
+        server.communicate(timeout=30)
+    finally:
+        server.kill()
+    lines = worker.stderr.strip().splitlines()
+    assert worker.returncode == 1 and len(lines) == 1, worker.stderr
+    assert "security handshake" in lines[0] and "server has no keys" in lines[0], lines
