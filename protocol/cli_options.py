@@ -58,12 +58,13 @@ def security_options(bind: bool):
                  if bind else
                  f"CURVE key folder of the worker ({WORKER_SECRET}, server.key: the server "
                  "accepted), made by 'mbs-server keygen DIR' (DIR/worker)")
-    verb = "bind" if bind else "connect to"
+    insecure_help = ("bind an address off this host without keys (unauthenticated, "
+                     "unencrypted: anyone reaching the port can join)" if bind else
+                     "connect to an address off this host without keys (unauthenticated, "
+                     "unencrypted: anyone on the path can pose as the server)")
 
     def deco(f):
-        f = click.option("--insecure", is_flag=True,
-                         help=f"{verb} an address off this host without keys (unauthenticated, "
-                              "unencrypted: anyone reaching the port can join)")(f)
+        f = click.option("--insecure", is_flag=True, help=insecure_help)(f)
         return click.option("--keys", "keys_dir", default=None, metavar="DIR",
                             type=click.Path(file_okay=False), help=keys_help)(f)
 
