@@ -3,15 +3,30 @@
 #   docker build -t fsi-cosim:latest .
 #   docker run --rm fsi-cosim:latest                 # self-contained mock run on loopback
 #   docker compose up --abort-on-container-exit      # server and worker as two containers
-FROM python:3.11-slim
+#
+# Build arguments (docs/containers.md):
+#   BASE_IMAGE     any image with python3.11 whose `pip` is on PATH; where no registry is
+#                  reachable, scripts/compose_run.sh builds fsi-cosim-base:bookworm from Debian
+#                  packages (debootstrap) and passes it here
+#   PIP_CERT_FILE  a CA bundle inside the build context (path relative to it) that pip must
+#                  trust, e.g. the host's when its index is reached through a TLS proxy
+#   PIP_INDEX_URL  the package index, where it is not PyPI
+ARG BASE_IMAGE=python:3.11-slim
+FROM ${BASE_IMAGE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
-    PIP_DISABLE_PIP_VERSION_CHECK=1
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    MPLCONFIGDIR=/tmp/matplotlib
 
 # Install the package (not editable) from a build copy of the repository.
+ARG PIP_CERT_FILE=
+ARG PIP_INDEX_URL=
 COPY . /src
-RUN pip install --no-cache-dir /src \
+RUN if [ -n "$PIP_CERT_FILE" ]; then export PIP_CERT="/src/$PIP_CERT_FILE"; fi \
+    && if [ -z "$PIP_INDEX_URL" ]; then unset PIP_INDEX_URL; fi \
+    && pip install --no-cache-dir /src \
     && rm -rf /src
 
 # The cases the containers run (the package itself is installed above).

@@ -9,17 +9,36 @@
 #   docker compose up --build --abort-on-container-exit --exit-code-from server
 #
 # `--abort-on-container-exit` stops both services when either exits; `--exit-code-from server`
-# makes the command's exit status the server's. Results land in ./results on the host
-# (created by the engine if missing; the image's user has uid 1000).
+# makes the command's exit status the server's. Results land in ./results on the host (or in
+# $FSIC_RESULTS), written by uid:gid $FSIC_UID:$FSIC_GID (default 1000:1000, the image's user):
+# the folder must be writable by that user, e.g. `mkdir -p results` and
+# `FSIC_UID=$(id -u) FSIC_GID=$(id -g) docker compose up ...` to own what is written.
+#
+# This file uses the engine's default (bridge) network, where the server binds all interfaces
+# of its container. On an engine without a bridge network (dockerd --bridge=none) add
+# `-f scripts/compose.host.yml`: host networking, loopback only; scripts/compose_run.sh runs
+# the demo that way (docs/containers.md).
 version: "3.8"
 
 x-cosim: &cosim
-  build: .
+  build:
+    context: .
+    args:
+      BASE_IMAGE: ${FSIC_BASE_IMAGE:-python:3.11-slim}
   image: fsi-cosim:latest
   init: true
   restart: "no"
+  user: "${FSIC_UID:-1000}:${FSIC_GID:-1000}"
   volumes:
-    - ./results:/work/results
+    - ${FSIC_RESULTS:-./results}:/work/results
+  # When one service exits, --abort-on-container-exit stops the other, which may still be
+  # finishing: the server writing its summary after BYE, the worker closing its snapshot file
+  # (a fraction of a second). SIGWINCH, which both programs ignore, as the stop signal lets
+  # each end on its own with its own exit status (one whose peer is gone reports PEER_GONE
+  # within its time-out); one that hangs is killed after the grace period. Ctrl-C twice kills
+  # at once.
+  stop_signal: SIGWINCH
+  stop_grace_period: 40s
 
 services:
   server:
