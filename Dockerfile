@@ -20,14 +20,22 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     NUMBA_CACHE_DIR=/tmp/numba-cache \
     MPLCONFIGDIR=/tmp/matplotlib
 
-# Install the package (not editable) from a build copy of the repository.
+# Install the dependencies first, from the project metadata alone (a layer that a change of the
+# code leaves cached), then the package (not editable) from a build copy of the repository.
 ARG PIP_CERT_FILE=
 ARG PIP_INDEX_URL=
-COPY . /src
-RUN if [ -n "$PIP_CERT_FILE" ]; then export PIP_CERT="/src/$PIP_CERT_FILE"; fi \
+COPY pyproject.toml README.md /deps/
+# pip's CA bundle when PIP_CERT_FILE is given (otherwise an unused copy of pyproject.toml).
+COPY ${PIP_CERT_FILE:-pyproject.toml} /deps/pip-ca
+RUN if [ -n "$PIP_CERT_FILE" ]; then export PIP_CERT=/deps/pip-ca; fi \
     && if [ -z "$PIP_INDEX_URL" ]; then unset PIP_INDEX_URL; fi \
-    && pip install --no-cache-dir /src \
-    && rm -rf /src
+    && pip install --no-cache-dir /deps \
+    && pip uninstall -y fsi-cosim
+COPY . /src
+RUN if [ -n "$PIP_CERT_FILE" ]; then export PIP_CERT=/deps/pip-ca; fi \
+    && if [ -z "$PIP_INDEX_URL" ]; then unset PIP_INDEX_URL; fi \
+    && pip install --no-cache-dir --no-deps /src \
+    && rm -rf /src /deps
 
 # The cases the containers run (the package itself is installed above).
 COPY cases /work/cases

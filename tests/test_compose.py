@@ -7,6 +7,8 @@ the binary is absent; the Dockerfile checks are plain text checks.
 from __future__ import annotations
 
 import functools
+import os
+import re
 import shlex
 import shutil
 import subprocess
@@ -22,6 +24,8 @@ COMPOSE_FILE = ROOT / "docker-compose.yml"
 DOCKERFILE = ROOT / "Dockerfile"
 DOCKERIGNORE = ROOT / ".dockerignore"
 SERVICES = {"server", "worker"}
+HOST_OVERRIDE = ROOT / "scripts" / "compose.host.yml"
+COMPOSE_RUN = ROOT / "scripts" / "compose_run.sh"
 
 
 def _compose_bin() -> str:
@@ -32,18 +36,22 @@ def _compose_bin() -> str:
     return exe
 
 
-def _compose(*args: str) -> subprocess.CompletedProcess[str]:
-    """Run ``docker-compose -f docker-compose.yml ARGS`` in the repository root."""
+def _compose(*args: str,
+             files: tuple[Path, ...] = (COMPOSE_FILE,)) -> subprocess.CompletedProcess[str]:
+    """Run ``docker-compose -f FILE... ARGS`` in the repository root, with none of the FSIC_
+    variables that the compose files read set."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FSIC_")}
     return subprocess.run(
-        [_compose_bin(), "--project-directory", str(ROOT), "-f", str(COMPOSE_FILE), *args],
-        cwd=ROOT, capture_output=True, text=True, timeout=60, check=False,
+        [_compose_bin(), "--project-directory", str(ROOT),
+         *(a for f in files for a in ("-f", str(f))), *args],
+        cwd=ROOT, capture_output=True, text=True, timeout=60, check=False, env=env,
     )
 
 
 @functools.cache
-def _resolved() -> dict[str, Any]:
-    """The compose file as resolved by ``docker-compose config`` (YAML); failures not cached."""
-    proc = _compose("config")
+def _resolved(files: tuple[Path, ...] = (COMPOSE_FILE,)) -> dict[str, Any]:
+    """The compose files as resolved by ``docker-compose config`` (YAML); failures not cached."""
+    proc = _compose("config", files=files)
     assert proc.returncode == 0, f"docker-compose config failed:\n{proc.stderr}"
     data = yaml.safe_load(proc.stdout)
     assert isinstance(data, dict), f"docker-compose config printed no map:\n{proc.stdout}"
@@ -146,14 +154,16 @@ def _dockerfile_instructions() -> list[tuple[str, str]]:
 
 
 def test_dockerfile_installs_package() -> None:
-    """The Dockerfile builds on python:3.11-slim, installs the copied repo, and drops root."""
+    """The Dockerfile builds on BASE_IMAGE (python:3.11-slim unless told), installs the copied
+    repo, and drops root."""
     instr = _dockerfile_instructions()
-    assert instr and instr[0] == ("FROM", "python:3.11-slim")
+    assert instr[:2] == [("ARG", "BASE_IMAGE=python:3.11-slim"), ("FROM", "${BASE_IMAGE}")]
     copies = [args.split() for word, args in instr if word == "COPY"]
     dests = {c[-1].rstrip("/") for c in copies if len(c) >= 2 and c[0] == "."}
     assert dests, "the repository is not copied in (COPY . DEST)"
     runs = " && ".join(args for word, args in instr if word == "RUN")
-    assert any(f"pip install --no-cache-dir {d}" in runs for d in dests | {"."}), \
+    assert any(re.search(rf"pip install --no-cache-dir (--no-deps )?{re.escape(d)}( |$)", runs)
+               for d in dests | {"."}), \
         f"the copied repository ({', '.join(sorted(dests))}) is not pip-installed"
     users = [args for word, args in instr if word == "USER"]
     assert users and users[-1].split(":")[0] not in {"root", "0"}, "the image runs as root"
@@ -178,3 +188,62 @@ def test_server_case_ships_in_the_image() -> None:
     assert case.startswith("/work/cases/"), case
     assert load_case(ROOT / "cases" / Path(case).name)
     assert "COPY cases /work/cases" in DOCKERFILE.read_text()
+
+
+def test_dockerfile_pip_trusts_a_given_ca_bundle() -> None:
+    """PIP_CERT_FILE, a path in the build context, becomes pip's CA bundle for every install
+    (the dependencies and the package)."""
+    instr = _dockerfile_instructions()
+    assert ("ARG", "PIP_CERT_FILE=") in instr
+    assert ("COPY", "${PIP_CERT_FILE:-pyproject.toml} /deps/pip-ca") in instr
+    installs = [args for word, args in instr if word == "RUN" and "pip install" in args]
+    assert len(installs) == 2
+    for install in installs:
+        assert 'if [ -n "$PIP_CERT_FILE" ]; then export PIP_CERT=/deps/pip-ca; fi' in install
+        assert install.index("PIP_CERT=") < install.index("pip install")
+
+
+def test_services_end_on_their_own() -> None:
+    """Stopped by --abort-on-container-exit, each service gets a signal it ignores (SIGWINCH)
+    and a grace period, so that it finishes and exits with its own status, and neither runs
+    as root."""
+    for name, service in _resolved()["services"].items():
+        assert service.get("stop_signal") == "SIGWINCH", name
+        assert service.get("stop_grace_period"), name
+        assert str(service.get("user", "")).split(":")[0] not in {"", "0", "root"}, name
+
+
+def test_host_network_override() -> None:
+    """scripts/compose.host.yml: both services on the host's network, the server bound to
+    loopback only and the worker connecting to it there, the case from a mounted folder."""
+    config = _resolved((COMPOSE_FILE, HOST_OVERRIDE))
+    services = config["services"]
+    assert set(services) == SERVICES
+    for name in SERVICES:
+        assert services[name].get("network_mode") == "host", name
+    server_argv = _argv(services["server"])
+    host, port = _host_port(_option(server_argv, "--bind"))
+    assert host == "127.0.0.1", f"server binds {host!r}, not loopback"
+    whost, wport = _host_port(_option(_argv(services["worker"]), "--connect"))
+    assert (whost, wport) == ("127.0.0.1", port)
+    case = next(a for a in server_argv if a.endswith(".yaml"))
+    assert case == "/work/cases-run/demo_cell_channel.yaml", case
+    mounts = {str(v).split(":")[1]: str(v).split(":")[0]
+              for v in services["server"].get("volumes", [])}
+    assert Path(mounts["/work/cases-run"]).resolve() == ROOT / "cases"
+    assert "/work/results" in mounts
+
+
+@pytest.mark.skipif(os.environ.get("FSIC_COMPOSE_RUN") != "1",
+                    reason="the two-container run needs root, apt and a few minutes: set "
+                           "FSIC_COMPOSE_RUN=1 (or run scripts/compose_run.sh; "
+                           "docs/containers.md)")
+def test_compose_run(tmp_path: Path) -> None:
+    """scripts/compose_run.sh brings up the server and worker containers on the shortened demo
+    and checks the results file they write to the mounted folder."""
+    env = {**os.environ, "FSIC_COMPOSE_DIR": str(tmp_path / "compose-run")}
+    proc = subprocess.run(["bash", str(COMPOSE_RUN)], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=1500, check=False)
+    tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-30:])
+    assert proc.returncode == 0, f"scripts/compose_run.sh failed:\n{tail}"
+    assert "demo_cell_channel.h5: complete, " in proc.stdout + proc.stderr, tail
