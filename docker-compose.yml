@@ -35,10 +35,11 @@ x-cosim: &cosim
   # finishing: the server writing its summary after BYE, the worker closing its snapshot file
   # (a fraction of a second). SIGWINCH, which both programs ignore, as the stop signal lets
   # each end on its own with its own exit status (one whose peer is gone reports PEER_GONE
-  # within its time-out); one that hangs is killed after the grace period. Ctrl-C twice kills
-  # at once.
+  # within its time-out); one that hangs is killed after the grace period: 10 s for the
+  # worker, which needs well under a second after BYE; 40 s for the server, which may be
+  # waiting out its 30 s peer time-out. Ctrl-C twice kills at once.
   stop_signal: SIGWINCH
-  stop_grace_period: 40s
+  stop_grace_period: 10s
 
 services:
   server:
@@ -48,6 +49,7 @@ services:
       --wait 120 -o /work/results/demo_cell_channel.h5
     expose:
       - "5555"
+    stop_grace_period: 40s
 
   worker:
     <<: *cosim
