@@ -46,13 +46,32 @@ services:
     <<: *cosim
     command: >-
       mbs-server run /work/cases/demo_cell_channel.yaml --bind tcp://0.0.0.0:5555
-      --wait 120 -o /work/results/demo_cell_channel.h5
+      --keys /run/secrets/fsic-keys --wait 120 -o /work/results/demo_cell_channel.h5
+    secrets:
+      - source: fsic_server_keys
+        target: fsic-keys
     expose:
       - "5555"
     stop_grace_period: 40s
 
   worker:
     <<: *cosim
-    command: sph-worker --connect tcp://server:5555 --outdir /work/results/fluid
+    command: >-
+      sph-worker --connect tcp://server:5555 --keys /run/secrets/fsic-keys
+      --outdir /work/results/fluid
+    secrets:
+      - source: fsic_worker_keys
+        target: fsic-keys
     depends_on:
       - server
+
+# The link between the containers crosses a network, so it is authenticated and encrypted
+# (CURVE, README "Security"): make the keys once, readable by the containers' user, e.g.
+#   docker run --rm --user "${FSIC_UID:-1000}" -v "$PWD/keys:/keys" fsi-cosim:latest \
+#       mbs-server keygen /keys
+# Each service sees only its own folder, at /run/secrets/fsic-keys.
+secrets:
+  fsic_server_keys:
+    file: ${FSIC_KEYS:-./keys}/server
+  fsic_worker_keys:
+    file: ${FSIC_KEYS:-./keys}/worker

@@ -44,7 +44,6 @@ import zmq
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from conftest import SERVERS, WORKERS  # noqa: E402
 from protocol import schema  # noqa: E402
 from protocol.codec import decode, encode  # noqa: E402
 from protocol.conformance.harness import (  # noqa: E402
@@ -56,6 +55,20 @@ from protocol.conformance.harness import (  # noqa: E402
 from protocol.conformance.plugin import MOCK_SERVERS, MOCK_WORKERS  # noqa: E402
 from protocol.errors import CosimError  # noqa: E402
 
+
+def _repo_targets() -> tuple[dict, dict]:
+    """This repository's conformance targets, from the root conftest.py (loaded by its path:
+    ``import conftest`` could find tests/conftest.py first)."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "conftest.py"
+    spec = importlib.util.spec_from_file_location("fsic_repo_targets", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.SERVERS, mod.WORKERS
+
+
+SERVERS, WORKERS = _repo_targets()
 #: the conformance suite's default targets (protocol.conformance.plugin, conftest.py)
 DEFAULT_SERVERS = {**MOCK_SERVERS, **SERVERS}
 DEFAULT_WORKERS = {**MOCK_WORKERS, **WORKERS}

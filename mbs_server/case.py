@@ -236,8 +236,10 @@ CASE = Map({
     "description": Key("str", "free text", default=""),
     "time": Key(Map({
         "end": Key("float", "end time", "s", minimum=0, exclusive=True),
-        "dt": Key("float_or_auto", "coupling step; 'auto': the worker's step (READY.dt)", "s",
-                  default="auto", minimum=0, exclusive=True),
+        "dt": Key("float_or_auto", "coupling step; 'auto': the worker's step (READY.dt). A dt "
+                  "that does not divide end is shortened to end/ceil(end/dt), so that the run "
+                  "ends on end; with 'auto' the run ends at the first multiple of the worker's "
+                  "step at or after end", "s", default="auto", minimum=0, exclusive=True),
         "substeps": Key("int", "worker steps per coupling step (needs worker sub-cycling)",
                         default=1, minimum=1, maximum=MAX_SUBSTEPS),
     }, f"Time span and coupling step: time.end / time.dt at most {g3(MAX_STEPS)} steps.")),

@@ -7,7 +7,9 @@
 #
 # FSIC_CASES (default ./cases) is mounted at /work/cases-run and FSIC_CASE names the case there
 # (default demo_cell_channel.yaml): scripts/compose_run.sh puts a shortened copy of the demo
-# case there. FSIC_PORT (default 5555) is the loopback port.
+# case there. FSIC_PORT (default 5555) is the loopback port. The link uses the CURVE keys of
+# docker-compose.yml's secrets (FSIC_KEYS, default ./keys) although it stays on loopback, so
+# that the run checks the keys as the two-network set-up uses them.
 version: "3.8"
 
 services:
@@ -17,11 +19,11 @@ services:
       - ${FSIC_CASES:-./cases}:/work/cases-run:ro
     command: >-
       mbs-server run /work/cases-run/${FSIC_CASE:-demo_cell_channel.yaml}
-      --bind tcp://127.0.0.1:${FSIC_PORT:-5555} --wait 120
+      --bind tcp://127.0.0.1:${FSIC_PORT:-5555} --keys /run/secrets/fsic-keys --wait 120
       -o /work/results/demo_cell_channel.h5
 
   worker:
     network_mode: host
     command: >-
-      sph-worker --connect tcp://127.0.0.1:${FSIC_PORT:-5555}
+      sph-worker --connect tcp://127.0.0.1:${FSIC_PORT:-5555} --keys /run/secrets/fsic-keys
       --outdir /work/results/fluid

@@ -175,8 +175,14 @@ if [ "$(id -u)" = 0 ]; then       # the containers run as the image's user, uid 
 else                              # ... or as the invoking user, who owns the folder
     uid=$(id -u) gid=$(id -g)
 fi
+# the CURVE keys of the link (docker-compose.yml's secrets), made by the image as its user
+rm -rf "$RUN_DIR/keys"
+mkdir -p "$RUN_DIR/keys"
+[ "$(id -u)" = 0 ] && chown "$uid:$gid" "$RUN_DIR/keys"
+docker run --rm --network none --user "$uid:$gid" -v "$RUN_DIR/keys:/keys" "$IMAGE" \
+    mbs-server keygen /keys >/dev/null || { log "mbs-server keygen failed"; exit 1; }
 export FSIC_UID=$uid FSIC_GID=$gid FSIC_RESULTS=$RUN_DIR/out FSIC_CASES=$RUN_DIR/case \
-    FSIC_CASE=$case_file FSIC_PORT=$PORT FSIC_BASE_IMAGE=$BASE_IMAGE
+    FSIC_CASE=$case_file FSIC_PORT=$PORT FSIC_BASE_IMAGE=$BASE_IMAGE FSIC_KEYS=$RUN_DIR/keys
 timeout 600 "${COMPOSE[@]}" up --no-build --abort-on-container-exit --exit-code-from server
 
 # --- check --------------------------------------------------------------------------------

@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 import yaml
 
+pytestmark = [pytest.mark.e2e]
+
 PY = sys.executable
 
 #: a worker that joins (HELLO) and then dies when SETUP arrives, as it says in argv[2]

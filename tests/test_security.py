@@ -27,6 +27,8 @@ from protocol.security import (
     load_worker_keys,
 )
 
+pytestmark = [pytest.mark.e2e]
+
 PY = sys.executable
 
 

@@ -107,7 +107,7 @@ def _stop(proc: subprocess.Popen[str]) -> None:
 
 
 @pytest.mark.netns
-def test_mock_run_across_veth(hosts: Hosts) -> None:
+def test_mock_run_across_veth(hosts: Hosts, tmp_path: Path) -> None:
     """A 50-step mock run between namespaces A and B succeeds, every reply valid."""
     # The server's address exists only in A: the root namespace neither lists nor can bind it.
     for addr in (SERVER_ADDR, WORKER_ADDR):
@@ -125,15 +125,22 @@ def test_mock_run_across_veth(hosts: Hosts) -> None:
                               capture_output=True, text=True, timeout=IP_TIMEOUT_S, check=False)
         assert ping.returncode == 0, f"A cannot ping B over the veth:\n{ping.stdout}"
 
+    # a link off the host needs keys (README, "Security"): CURVE across the veth
+    keys = tmp_path / "keys"
+    made = subprocess.run([sys.executable, "-m", "mbs_server", "keygen", str(keys)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert made.returncode == 0, made.stderr
     endpoint = f"tcp://{SERVER_ADDR}:{PORT}"
     server = subprocess.Popen(
         _netns_python(hosts.a, "protocol.mock_server", "--bind", endpoint,
+                      "--keys", str(keys / "server"),
                       "--steps", str(STEPS), "--wait", str(RUN_TIMEOUT_S / 2)),
         cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
         worker = subprocess.run(
             _netns_python(hosts.b, "protocol.mock_worker", "--connect", endpoint,
+                          "--keys", str(keys / "worker"),
                           "--connect-timeout", str(RUN_TIMEOUT_S / 2)),
             cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=RUN_TIMEOUT_S,
             check=False,

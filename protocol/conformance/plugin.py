@@ -61,6 +61,12 @@ def pytest_addhooks(pluginmanager):
     pluginmanager.add_hookspecs(TargetHooks)
 
 
+def pytest_configure(config):
+    # every test of the suite carries this marker (``-m conformance`` / ``-m "not conformance"``)
+    config.addinivalue_line("markers", "conformance: the protocol conformance suite against "
+                                       "a worker or server program")
+
+
 def pytest_addoption(parser):
     g = parser.getgroup("fsic-conformance", "fsi-cosim protocol conformance")
     g.addoption("--worker-cmd", action="append", default=[], metavar="CMD",

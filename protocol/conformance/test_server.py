@@ -17,6 +17,8 @@ from ..schema import MIN_TIMEOUT_FACTOR, VERSION, ErrorCode
 from .conftest import TIMEOUT
 from .harness import FakeWorker, PeerProcess, desc, header, raw
 
+pytestmark = pytest.mark.conformance
+
 MIN_STEPS = 5
 
 

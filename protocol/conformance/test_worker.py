@@ -18,6 +18,8 @@ from ..schema import DEFAULT_HEARTBEAT_MS, VERSION, ErrorCode
 from .conftest import TIMEOUT
 from .harness import PeerProcess, desc, free_port, header, raw, step_frames
 
+pytestmark = pytest.mark.conformance
+
 NODES = 16
 
 
