@@ -1,12 +1,13 @@
 # fsi-cosim: the two set-up commands of the README, and a few helpers.
 #   make demo   run the main job (creates .venv on first use)
-#   make test   run the test suite
+#   make test   run the test suite (all tiers; what CI runs)
+#   make test-fast   the fast tier: everything not marked slow
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +21,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/pytest
+
+test-fast: $(STAMP)
+	$(BIN)/pytest -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

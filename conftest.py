@@ -43,3 +43,20 @@ SERVERS = {
 
 def pytest_fsic_targets(config):
     return {"workers": WORKERS, "servers": SERVERS, "fluids": FLUIDS}
+
+
+
+def pytest_collection_modifyitems(config, items):
+    """The fast tier (``make test-fast``: ``-m "not slow"``) runs the conformance suite against
+    the protocol's mock peers only; against this repository's programs it is ``slow`` (each
+    case starts a worker or server process that imports numba: 1-3 s a case, 130 s in all), and
+    so are the suite's cases that wait out heartbeats or a killed peer (2-4 s each)."""
+    import pytest
+
+    waits = {"test_heartbeats_while_idle", "test_server_process_killed_mid_run"}
+    for item in items:
+        spec = getattr(item, "callspec", None)
+        if spec is None or item.get_closest_marker("conformance") is None:
+            continue
+        if not spec.id.startswith("mock-") or item.originalname in waits:
+            item.add_marker(pytest.mark.slow)

@@ -161,6 +161,7 @@ def test_first_bending_frequency_matches_euler_bernoulli():
     assert f[1] == pytest.approx(f2, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_first_bending_frequency_from_a_dynamic_run():
     n = 4
     s, b = cantilever(n)
@@ -219,6 +220,7 @@ def _swing(h, t_end=0.5):
     return b.point(st.q, (1.0, 0.0)), drift, b
 
 
+@pytest.mark.slow
 def test_flexible_pendulum_conserves_energy_and_converges_in_time():
     mgl = 1000.0 * 1e-3 * 1.0 * 9.81 * 0.5  # m g L/2: the energy the swing exchanges
     tips, drifts = [], []

@@ -68,6 +68,7 @@ def test_no_package_imports_another_packages_private_module():
     assert not bad, "private modules imported across packages:\n" + "\n".join(bad)
 
 
+@pytest.mark.slow
 def test_every_edge_between_packages_is_allowed():
     bad = [f"{f}:{line}: {src} imports {mod}" for f, line, src, dst, mod in _edges()
            if dst not in ALLOWED[src]]

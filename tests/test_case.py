@@ -91,6 +91,7 @@ def test_mass_from_density_of_a_circle(tmp_path, shipped_case, write_case):
     assert s.bodies[0].inertia == pytest.approx(0.5 * s.bodies[0].mass * r**2)
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_cli_validate_gives_one_line_and_status_2(tmp_path, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")

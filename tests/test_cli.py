@@ -24,6 +24,7 @@ def run(*argv, timeout=120):
     return subprocess.run([PY, *argv], capture_output=True, text=True, timeout=timeout)
 
 
+@pytest.mark.slow
 def test_embedded_run_with_sph_worker_matches_the_analytic_fluid(tmp_path):
     r = run("-m", "protocol.mock_server", "--embedded", "--steps", "40", "--linearization",
             "--snapshot-every", "10", "--checkpoint-at", "20", "--worker-cmd",
@@ -59,6 +60,7 @@ def test_worker_without_server_gives_up_cleanly():
     _one_line_error(r.stderr, "sph-worker", "TIMEOUT", "WELCOME")
 
 
+@pytest.mark.slow
 def test_unknown_fluid_model_is_refused_by_name(tmp_path):
     fluid = tmp_path / "fluid.yaml"
     fluid.write_text("model: lattice-gas\n")
@@ -68,6 +70,7 @@ def test_unknown_fluid_model_is_refused_by_name(tmp_path):
     _one_line_error(r.stderr, "mock-server", "UNSUPPORTED", "lattice-gas", "mock-drag")
 
 
+@pytest.mark.slow
 def test_sph_worker_refuses_the_lbm_model_naming_its_worker(tmp_path):
     """sph-worker serves sph and mock-drag only: SETUP with fluid.model lbm is UNSUPPORTED,
     and the reason names the worker that serves lbm."""
@@ -84,6 +87,7 @@ def test_lbm_worker_has_no_overlap_option():
     assert r.returncode == 2 and "No such option '--no-overlap'" in r.stderr, r.stderr
 
 
+@pytest.mark.slow
 def test_bad_fluid_parameter_is_named(tmp_path):
     fluid = tmp_path / "fluid.yaml"
     fluid.write_text("model: mock-drag\nc: -1\n")
@@ -92,6 +96,7 @@ def test_bad_fluid_parameter_is_named(tmp_path):
     _one_line_error(r.stderr, "mock-server", "BAD_SETUP", "'c'")
 
 
+@pytest.mark.slow
 def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     fluid = tmp_path / "slow.yaml"
@@ -167,6 +172,7 @@ def test_the_local_worker_is_the_one_of_the_fluid_model(capsys):
     assert "'lattice-gas' is not installed here" in err and "--worker-cmd" in err
 
 
+@pytest.mark.slow
 def test_mbs_server_prints_the_schema():
     r = run("-m", "mbs_server", "protocol", "--json")
     assert r.returncode == 0
@@ -196,6 +202,7 @@ BAD_FLUIDS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("edit, expected", BAD_FLUIDS)
 def test_validate_checks_the_fluid_section(tmp_path, edit, expected):
     path = _bad_fluid_case(tmp_path, edit)
@@ -210,6 +217,7 @@ def _marker_worker(marker) -> str:
     return f"{PY} -c \"open({str(marker)!r}, 'w').close()\""
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("edit, expected", BAD_FLUIDS[:2] + BAD_FLUIDS[3:4])
 def test_run_refuses_a_bad_fluid_before_starting_a_worker(tmp_path, edit, expected):
     path = _bad_fluid_case(tmp_path, edit)
@@ -222,6 +230,7 @@ def test_run_refuses_a_bad_fluid_before_starting_a_worker(tmp_path, edit, expect
     assert not marker.exists() and not (tmp_path / "x.h5").exists()
 
 
+@pytest.mark.slow
 def test_run_starts_the_worker_of_a_valid_case(tmp_path):
     """The control of the test above: with a valid fluid the marker worker does start."""
     marker = tmp_path / "worker_started"
@@ -231,6 +240,7 @@ def test_run_starts_the_worker_of_a_valid_case(tmp_path):
     assert marker.exists()
 
 
+@pytest.mark.slow
 def test_validate_warns_for_a_fluid_model_not_installed_here(tmp_path):
     path = _bad_fluid_case(tmp_path, lambda f: (f.clear(), f.update(model="lattice-gas",
                                                                        tau=0.7)))

@@ -236,6 +236,7 @@ def test_host_network_override() -> None:
     assert "/work/results" in mounts
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(os.environ.get("FSIC_COMPOSE_RUN") != "1",
                     reason="the two-container run needs root, apt and a few minutes: set "
                            "FSIC_COMPOSE_RUN=1 (or run scripts/compose_run.sh; "

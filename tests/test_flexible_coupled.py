@@ -112,6 +112,7 @@ def test_case_loads_of_a_beam_match_euler_bernoulli(tmp_path, write_case):
     assert s.bodies[0].point(res.q, (L, 0.0))[0] == pytest.approx(ref, rel=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path,
                                                                         run_case, write_case):
@@ -148,6 +149,7 @@ def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path
     assert F[-1, 0] == pytest.approx(5.0 * 0.016 * 1.0, rel=1e-3)  # c U L once at rest
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_coupled_stiff_disc_is_dragged_like_a_rigid_one(tmp_path, run_case, write_case):
     """A stiffish plane-stress disc (sparse path, 130 coordinates) released at rest in the mock

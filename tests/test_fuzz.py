@@ -174,12 +174,14 @@ def test_arbitrary_frames_raise_only_protocol_errors(frames):
     _check(frames)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(VALUES, st.lists(st.binary(max_size=64), max_size=4))
 def test_arbitrary_msgpack_headers_raise_only_protocol_errors(head, rest):
     _check([msgpack.packb(head, use_bin_type=True), *rest])
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(st.dictionaries(st.sampled_from(["proto", "version", "type", "seq", "re", "fields",
                                         "arrays", "x"]), VALUES, max_size=8),
@@ -190,6 +192,7 @@ def test_header_like_maps_raise_only_protocol_errors(head, rest):
     _check([msgpack.packb(h, use_bin_type=True), *rest])
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(mutated(), st.sampled_from([LIMIT, 1 << 20]))
 def test_mutated_valid_messages_raise_only_protocol_errors(frames, limit):
@@ -259,6 +262,7 @@ def test_a_decoder_defect_becomes_an_internal_protocol_error(monkeypatch):
 # -- the wire fuzzer, CI-sized (benchmarks/fuzz_wire.py; the long run is in docs/benchmarks.md) -
 
 
+@pytest.mark.slow
 def test_wire_fuzzer_finds_no_crash_or_hang_in_a_ci_budget(tmp_path):
     import importlib.util
     import json

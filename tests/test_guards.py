@@ -221,6 +221,7 @@ def test_a_runaway_state_is_named_at_its_step_and_the_last_good_state_kept():
     assert 50 < it.steps < 500  # at the bound (1e4 m from 0.01 m), far from an overflow
 
 
+@pytest.mark.slow
 def test_a_non_finite_state_is_named_without_bounds():
     s = _repelled_disc()
     it = GeneralizedAlpha(s)
@@ -264,6 +265,7 @@ def _light_disc(shipped_case, write_case, **output) -> Path:
     return write_case(c, "light.yaml")
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.parametrize("every", [1, 7])
 def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(tmp_path, every,
@@ -287,6 +289,7 @@ def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(t
     assert failed < 100  # named as it runs away, not hundreds of steps later
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_a_worker_step_giving_too_many_steps_is_named(tmp_path, shipped_case, write_case):
     """time.dt auto: the step count is known after READY; checked there, before any array."""
@@ -344,6 +347,7 @@ def test_worker_addresses_are_usage_errors(prog, opt, value, needles):
     _usage_error(_cli("-m", prog, opt, value, "--connect-timeout", "0.2"), opt, *needles)
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.parametrize("argv, needles", [
     (["--bind", "5555"], ["--bind", "'5555' is a bare port", "tcp://127.0.0.1:5555",

@@ -10,6 +10,7 @@ from lbm_worker.lattice import Lattice
 from lbm_worker.validation import B_CHANNEL, NU, channel_fluid, poiseuille, table1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("tau", [0.8, 1.0])
 def test_poiseuille_profile(tau):
     """Body-force plane Poiseuille between half-way bounce-back walls, 25 cells per width,
@@ -48,6 +49,7 @@ def _drift(r):
     return np.abs(h[-1, 1:] / h[k, 1:] - 1.0)
 
 
+@pytest.mark.slow
 def test_table1_case2_converges():
     """Case 2 (fixed cell off the centre line): at 25 and 50 cells per width. The errors
     against the converged reference shrink by more than 3x from 25 to 50 (second order: 4x)
@@ -60,6 +62,7 @@ def test_table1_case2_converges():
     assert np.all(_drift(r50) < 5e-4), _drift(r50)
 
 
+@pytest.mark.slow
 def test_table1_case1_rotating():
     """Case 1 (cell turning counter-clockwise at 62800 rad/s on the centre line) at 50 cells
     per width: within 1.5 % (fx) and 3 % (fy, m). A wrong sense of rotation, solid velocity or

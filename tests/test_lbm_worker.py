@@ -156,6 +156,7 @@ def test_snapshot_fields(tmp_path):
     assert arrays["x"].shape == (25 * 125, 2) and np.all(np.isfinite(arrays["p"]))
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_mbs_server_runs_the_lbm_case(tmp_path):
     """``mbs-server run`` with ``fluid.model: lbm`` (the local worker is lbm-worker): case
@@ -211,6 +212,7 @@ def _free_cell(tmp_path, name, **fluid):
     return r.returncode, q[:, 1], v[:, 1]
 
 
+@pytest.mark.slow
 def test_free_cell_is_stable(tmp_path):
     """The free neutrally buoyant cell of case 3, linearised coupling, two LB steps per
     coupling step: it lifts off the wall smoothly (y grows by 0.1-0.5 um in 3e-5 s, |vy| <

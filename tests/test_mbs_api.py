@@ -272,6 +272,7 @@ def test_case_integration_names(tmp_path):
         load_case(p, check_fluid_section=False)
 
 
+@pytest.mark.slow
 def test_the_example_in_docs_mbs_runs(capsys):
     from pathlib import Path
 

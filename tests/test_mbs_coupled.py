@@ -47,6 +47,7 @@ def oscillator_reference(t, m, k=20.0, c=5.0, U=0.5, r=0.01, n=64):
     return sol.sol(t)[0], c * P * U / k
 
 
+@pytest.mark.slow
 def test_demo_case_matches_the_damped_oscillator(tmp_path):
     out = tmp_path / "demo.h5"
     r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o", str(out)],
@@ -73,6 +74,7 @@ def test_demo_case_matches_the_damped_oscillator(tmp_path):
     assert x[-1] == pytest.approx(x_eq, rel=0.25)  # still ringing down around x_eq
 
 
+@pytest.mark.slow
 def test_explicit_coupling_of_a_light_disc_diverges_linearized_is_accurate(tmp_path, run_case):
     """Added damping: with c P dt / m = 3.1 > 2 the explicit (lagged) drag is unstable."""
     light = {"bodies__0__mass": 1e-4, "bodies__0__inertia": 5e-9, "time__end": 0.1}
@@ -118,6 +120,7 @@ def _wait_for_records(path: Path, n: int, timeout: float) -> int:
     raise AssertionError(f"{path} never reached {n} records")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("victim", ["server", "worker"])
 def test_results_survive_kill9(tmp_path, victim):
     case = _case(tmp_path, time__end=1000.0, output__flush_every=20)
@@ -149,6 +152,7 @@ def test_results_survive_kill9(tmp_path, victim):
         worker.kill()
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
     case = _case(tmp_path, time__end=1000.0)
     out = tmp_path / "int.h5"
@@ -170,6 +174,7 @@ def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
         worker.kill()
 
 
+@pytest.mark.slow
 def test_plot_writes_the_standard_figures(tmp_path, run_case):
     out = tmp_path / "demo.h5"
     case = _case(tmp_path, time__end=0.05, output__snapshot_interval=0.02)
@@ -182,6 +187,7 @@ def test_plot_writes_the_standard_figures(tmp_path, run_case):
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
 
 
+@pytest.mark.slow
 def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path, run_case):
     """substeps = 4: the worker moves the surface linearly over 4 sub-steps and returns the
     mean force. For the linear drag that mean is the drag of the mid-step velocity
@@ -201,6 +207,7 @@ def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path, ru
     assert 1.6 < errs[0] / errs[1] < 2.6, errs  # first order in dt
 
 
+@pytest.mark.slow
 def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path, run_case):
     case = _case(tmp_path, time__substeps=2)
     out = tmp_path / "x.h5"
@@ -211,6 +218,7 @@ def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path, 
     assert "UNSUPPORTED" in r.stderr and "substeps = 2" in r.stderr
 
 
+@pytest.mark.slow
 def test_worker_without_overlap_gives_the_same_results(tmp_path, run_case):
     """--no-overlap only moves the fluid-only part after STEP: the physics is unchanged."""
     q = []
@@ -225,6 +233,7 @@ def test_worker_without_overlap_gives_the_same_results(tmp_path, run_case):
     np.testing.assert_array_equal(q[0], q[1])
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")
 def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
     """--layout split: the fluid on all CPUs but the last, the server and the messages on

@@ -110,6 +110,7 @@ def turning_point_energies(it, h, n_steps):
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_energy_with_rho_one_does_not_drift_over_100_periods():
     """Issue 4's target: drift <= 1e-6 of m g L / 2 over 100 periods at rho_inf = 1."""
     th0 = np.pi / 2

@@ -243,6 +243,7 @@ def _damped_cantilever(steps_per_period):
     return np.array(t), np.array(y), np.array(bal), beta
 
 
+@pytest.mark.slow
 def test_kelvin_voigt_cantilever_decays_at_zeta_beta_omega_over_2_and_balances_energy():
     """The first mode decays with the damping ratio beta omega_1 / 2 (stiffness-proportional
     damping in the linear limit); strain plus kinetic energy plus the integrated dissipation

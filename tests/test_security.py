@@ -94,6 +94,7 @@ def test_worker_with_the_right_keys_runs_a_session(keys, short_case, tmp_path):
     assert rc == 0, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("who", ["no keys", "wrong server key", "unlisted worker key"])
 def test_unauthenticated_or_wrong_key_worker_is_refused(who, keys, short_case, tmp_path):
     if who == "no keys":
@@ -181,6 +182,7 @@ def test_which_endpoints_need_keys(endpoint, local):
         assert "WITHOUT" in check_keys_needed(endpoint, None, True, bind=False)
 
 
+@pytest.mark.slow
 def test_worker_with_keys_against_a_keyless_server_stops_with_one_line(keys, tmp_path):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     server = subprocess.Popen([PY, "-m", "protocol.mock_server", "--bind", endpoint, "--wait",

@@ -103,6 +103,7 @@ def test_repulsive_field_conserves_angular_momentum():
     assert abs(tq_p + tq_n) < 1e-13 * scale
 
 
+@pytest.mark.slow
 def test_segments_found_through_cells_equal_all_pairs():
     """The cell binning (with periodic images) loses no particle-segment pair."""
     surf, x, v, cells = _random_setup((True, True), seed=2)

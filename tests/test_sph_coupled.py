@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FX, FY, M = 2.1053e-3, 4.6014e-4, -1.4831e-9  # N/m, N/m, N m/m (docs/validation.md)
 
 
+@pytest.mark.slow
 def test_demo_cell_channel_coupled_with_sph(tmp_path):
     out = tmp_path / "demo.h5"
     r = subprocess.run([sys.executable, "-m", "mbs_server", "run",

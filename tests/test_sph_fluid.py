@@ -43,6 +43,7 @@ def test_tait_pressure():
     assert tait_pressure(1.01 * rho0, rho0, B) == pytest.approx(B * (1.01 ** 7 - 1))
 
 
+@pytest.mark.slow
 def test_morris_term_gives_the_viscosity_on_the_lattice():
     # lattice sum of the kernel's second moment at h = 1.5 dx: 0.9974, times the kernel's
     # smoothing of sin(k y) at 40 particles per wavelength (docs/sph.md): 0.993 measured
@@ -176,6 +177,7 @@ def test_step_end_state_is_recovered_after_the_first_part_with_the_transport_vel
     np.testing.assert_allclose(after["rho"][oa], before["rho"][ob], rtol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("viscosity", ["morris", "monaghan"])
 def test_fused_shift_sums_equal_the_separate_pass_with_dummy_walls(viscosity):
     """The rates pass computes the transport velocity's sums S_i = sum_j m_j grad_i W_ij and

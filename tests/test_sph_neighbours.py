@@ -20,6 +20,7 @@ def _pairs(x, lo, hi, periodic, radius, split=2):
     return got, cells
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("periodic", [(False, False), (True, False), (False, True), (True, True)])
 @pytest.mark.parametrize("radius", [0.9, 1.0 / 3.0])
 @pytest.mark.parametrize("split", [1, 2, 3])

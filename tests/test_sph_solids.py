@@ -223,6 +223,7 @@ def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque(
     np.testing.assert_allclose(g, tc.forces(V), atol=1e-18)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model, dx, bound", [("dummy", 5e-7, 0.10),
                                               ("force_field", 1e-6, 0.30)])
 def test_taylor_couette_torque(model, dx, bound):

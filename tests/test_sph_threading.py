@@ -22,6 +22,7 @@ print(numba.threading_layer(), numba_setup.THREADING_LAYER, flush=True)
 """
 
 
+@pytest.mark.slow
 def test_pinned_layer_and_clean_exit_after_many_parallel_calls():
     used, pinned = last_words_then_exit(CHILD, work_timeout=120).split()
     assert used == pinned and used in ("omp", "workqueue")

@@ -58,6 +58,7 @@ def test_hydrostatic_pressure_in_a_closed_box():
     assert r["y_min"] > 0 and r["x_min"] > 0 and r["x_max"] < w  # inside the box
 
 
+@pytest.mark.slow
 def test_no_particle_crosses_a_wall_in_a_long_channel_run():
     """10,000 steps of channel flow at Re = 50 (peak 1 m/s, b = 50 um, nu = 1e-6)."""
     b = 50e-6

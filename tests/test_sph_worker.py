@@ -223,6 +223,7 @@ def test_bad_fluid_map_names_the_key(tmp_path, bad, needle):
         w.setup(setup_message(fluid, x, v, [[0, 1]]))
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_embedded_run_with_the_mock_server(tmp_path):
     """The real two-process path: mock server, sph-worker, linearisation, snapshots and a
@@ -238,6 +239,7 @@ def test_embedded_run_with_the_mock_server(tmp_path):
     assert (tmp_path / "sph_fields.h5").exists() and (tmp_path / "sph_fields.xdmf").exists()
 
 
+@pytest.mark.slow
 @pytest.mark.e2e
 def test_standalone_run_subcommand(tmp_path):
     case = dict(_fluid())

@@ -77,6 +77,7 @@ def test_case1_turning_cell_at_50_per_width(tmp_path):
     assert -0.50 < e["fy"] < 0.0, e  # lift towards -y, as the reference (-7.64e-4 N/m)
 
 
+@pytest.mark.slow
 def test_case2_fixed_cell_at_25_per_width(tmp_path):
     """Seen (sph-dummy, 25 per width): fx -17 %, fy -7 %, m -40 %."""
     e = _run(tmp_path, 2, 25, DUMMY)
@@ -89,6 +90,7 @@ BEST = {"solid_model": "dummy", "wall_model": "dummy", "traction_correction": Tr
         "midpoint_torque": True, "p_transport": 4000.0}
 
 
+@pytest.mark.slow
 def test_case2_fixed_cell_at_25_per_width_best_variant(tmp_path):
     """The most accurate set (docs/validation.md, sph-dwc-tv). Seen at 25 per width: fx -8.7 %,
     fy -20 %, m -15 % (at 50: -2.3, -3.4, -3.5 %). With the viscous reactions at the dummies
