@@ -40,6 +40,7 @@ log = logging.getLogger("fsic.transport")
 
 _PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
 _PROBE_EVERY_S = 0.02
+_LAST_WORDS_MS = 200  # after a disconnect event, how long a last message may still arrive
 _ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
 # the frames of a small message go straight to pyzmq's compiled send (the Python layer of
 # zmq.Socket.send only routes a copying send of a buffer there), flags as plain ints
@@ -324,7 +325,11 @@ class Channel:
                 if self.monitor is not None and self.monitor in events:
                     self._drain_monitor()
                 if self._lost is not None and self.sock not in events:
-                    # deliver what the peer sent before it went (its ERROR, say) first
+                    # deliver what the peer sent before it went (its ERROR, say) first: the
+                    # monitor's disconnect event and the last message travel apart inside
+                    # libzmq, and on a loaded machine the event can come first
+                    if self.sock.poll(_LAST_WORDS_MS, zmq.POLLIN):
+                        continue
                     raise PeerGone(self._lost)
                 if self.sock in events:
                     frames = self._arrived(recv_bounded(
