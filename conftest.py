@@ -32,18 +32,18 @@ WORKERS = {
     + _LIVENESS,
 }
 #: worker name -> the SETUP fluid it is tested with (the others: the mock drag fluid)
-FLUIDS = {"sph-worker-sph-fluid": _case("sph_client"),
-          "lbm-worker-lbm-fluid": _case("lbm_worker")}
+FLUIDS = {"sph-worker-sph-fluid": _case("sph_client"), "lbm-worker-lbm-fluid": _case("lbm_worker")}
 #: server name -> command template
 SERVERS = {
-    "mbs-server": "{python} -m mbs_server run " + shlex.quote(_case("mbs_server"))
-    + " --bind {endpoint} --wait 30 -q -o {tmpdir}/out.h5" + _LIVENESS,
+    "mbs-server": "{python} -m mbs_server run "
+    + shlex.quote(_case("mbs_server"))
+    + " --bind {endpoint} --wait 30 -q -o {tmpdir}/out.h5"
+    + _LIVENESS,
 }
 
 
 def pytest_fsic_targets(config):
     return {"workers": WORKERS, "servers": SERVERS, "fluids": FLUIDS}
-
 
 
 def pytest_collection_modifyitems(config, items):

@@ -32,35 +32,58 @@ def compare(h5: Path, csv: Path, every: float = 2.5e-4, window: float = 1e-4) ->
         v = f["bodies/cell/v"][:]
     lb = np.loadtxt(csv, delimiter=",", skiprows=1)
     tl, yl, vxl, vyl, oml = lb[:, 0], lb[:, 2], lb[:, 4], lb[:, 5], lb[:, 6]
-    out = [f"`{h5.name}` against `{csv.name}` (b = {B * 1e6:.0f} um):", "",
-           "| t (ms) | y (um) | y_LB (um) | (y - y_LB) / b |", "|---|---|---|---|"]
+    out = [
+        f"`{h5.name}` against `{csv.name}` (b = {B * 1e6:.0f} um):",
+        "",
+        "| t (ms) | y (um) | y_LB (um) | (y - y_LB) / b |",
+        "|---|---|---|---|",
+    ]
     for tt in np.arange(every, t[-1] + 1e-12, every):
         i = int(np.argmin(np.abs(t - tt)))
         y_lb = float(np.interp(t[i], tl, yl))
-        out.append(f"| {t[i] * 1e3:.2f} | {q[i, 1] * 1e6:.3f} | {y_lb * 1e6:.3f} | "
-                   f"{100 * (q[i, 1] - y_lb) / B:+.2f} % |")
+        out.append(
+            f"| {t[i] * 1e3:.2f} | {q[i, 1] * 1e6:.3f} | {y_lb * 1e6:.3f} | "
+            f"{100 * (q[i, 1] - y_lb) / B:+.2f} % |"
+        )
     d = np.abs(q[:, 1] - np.interp(t, tl, yl)) / B
-    out += ["", f"Largest |y - y_LB| / b over every record: {100 * d.max():.2f} % at "
-                f"t = {t[d.argmax()] * 1e3:.3f} ms.", ""]
+    out += [
+        "",
+        f"Largest |y - y_LB| / b over every record: {100 * d.max():.2f} % at "
+        f"t = {t[d.argmax()] * 1e3:.3f} ms.",
+        "",
+    ]
     w, wl = t > t[-1] - window, tl > tl[-1] - window
     sp = np.hypot(v[:, 0], v[:, 1])
     sl = np.hypot(vxl, vyl)
-    rows = [("speed (m/s)", sp[-1], np.interp(t[-1], tl, sl), sp[w].mean(), sl[wl].mean()),
-            ("rotation rate (rad/s)", v[-1, 2], np.interp(t[-1], tl, oml), v[w, 2].mean(),
-             oml[wl].mean())]
-    out += [f"| at t = {t[-1] * 1e3:.2f} ms | SPH | LB | error | SPH, mean of the last "
-            f"{window * 1e3:.1f} ms | LB, same | error |", "|---|---|---|---|---|---|---|"]
+    rows = [
+        ("speed (m/s)", sp[-1], np.interp(t[-1], tl, sl), sp[w].mean(), sl[wl].mean()),
+        (
+            "rotation rate (rad/s)",
+            v[-1, 2],
+            np.interp(t[-1], tl, oml),
+            v[w, 2].mean(),
+            oml[wl].mean(),
+        ),
+    ]
+    out += [
+        f"| at t = {t[-1] * 1e3:.2f} ms | SPH | LB | error | SPH, mean of the last "
+        f"{window * 1e3:.1f} ms | LB, same | error |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, a, b, am, bm in rows:
-        out.append(f"| {name} | {a:.5g} | {b:.5g} | {100 * (a / b - 1):+.1f} % | {am:.5g} | "
-                   f"{bm:.5g} | {100 * (am / bm - 1):+.1f} % |")
+        out.append(
+            f"| {name} | {a:.5g} | {b:.5g} | {100 * (a / b - 1):+.1f} % | {am:.5g} | "
+            f"{bm:.5g} | {100 * (am / bm - 1):+.1f} % |"
+        )
     return "\n".join(out)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("h5", type=Path, help="results file of an SPH case-3 run")
-    ap.add_argument("--lbm", type=Path,
-                    default=ROOT / "results" / "lbm_validation" / "case3_100.csv")
+    ap.add_argument(
+        "--lbm", type=Path, default=ROOT / "results" / "lbm_validation" / "case3_100.csv"
+    )
     a = ap.parse_args(argv)
     print(compare(a.h5, a.lbm))
     return 0

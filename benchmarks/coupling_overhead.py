@@ -40,8 +40,9 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def cases(ppw: int, steps: int, tmp: Path, threads: int | None,
-          substeps: int = 1) -> tuple[Path, Path]:
+def cases(
+    ppw: int, steps: int, tmp: Path, threads: int | None, substeps: int = 1
+) -> tuple[Path, Path]:
     c = yaml.safe_load((ROOT / "cases/demo_cell_channel.yaml").read_text())
     c["time"]["substeps"] = substeps
     c["fluid"]["dx"] = 50e-6 / ppw
@@ -77,8 +78,10 @@ def layout_args(pin: bool, io_core: str = "server") -> tuple[list[str], list[str
         return ["--layout", "shared"], []
     if len(os.sched_getaffinity(0)) < 2:
         raise SystemExit("--pin needs at least two cores")
-    return (["--layout", "split"],
-            ["--cpus", "{cpus}"] + (["--io-cpus", "{io_cpus}"] if io_core == "server" else []))
+    return (
+        ["--layout", "split"],
+        ["--cpus", "{cpus}"] + (["--io-cpus", "{io_cpus}"] if io_core == "server" else []),
+    )
 
 
 def alone_args(pin: bool) -> list[str]:
@@ -87,16 +90,40 @@ def alone_args(pin: bool) -> list[str]:
     return ["--cpus", ",".join(map(str, cpus[:-1]))] if pin else []
 
 
-def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool,
-                io_core: str = "server") -> tuple[float, float]:
+def run_coupled(
+    case: Path, tmp: Path, overlap: bool, pin: bool, io_core: str = "server"
+) -> tuple[float, float]:
     """(loop wall time, median wall time of a coupling step), s."""
     srv, wrk = layout_args(pin, io_core)
-    worker = " ".join([sys.executable, "-m", "sph_client", "--connect", "{endpoint}",
-                       "--outdir", f"{tmp}/w", "--overlap" if overlap else "--no-overlap"]
-                      + wrk)
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
-                        str(tmp / "c.h5"), "--worker-cmd", worker] + srv, capture_output=True,
-                       text=True)
+    worker = " ".join(
+        [
+            sys.executable,
+            "-m",
+            "sph_client",
+            "--connect",
+            "{endpoint}",
+            "--outdir",
+            f"{tmp}/w",
+            "--overlap" if overlap else "--no-overlap",
+        ]
+        + wrk
+    )
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mbs_server",
+            "run",
+            str(case),
+            "-o",
+            str(tmp / "c.h5"),
+            "--worker-cmd",
+            worker,
+        ]
+        + srv,
+        capture_output=True,
+        text=True,
+    )
     if r.returncode:
         raise SystemExit(r.stderr)
     m = re.search(r"in ([0-9.]+) s \(.*median step ([0-9.]+) ms\)", r.stderr)
@@ -106,8 +133,11 @@ def run_coupled(case: Path, tmp: Path, overlap: bool, pin: bool,
 def run_alone(case: Path, tmp: Path, pin: bool) -> tuple[float, float]:
     """(loop time, median time of a step), s."""
     out = tmp / "alone"
-    r = subprocess.run([sys.executable, "-m", "sph_client"] + alone_args(pin)
-                       + ["run", str(case), "-o", str(out)], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "sph_client"] + alone_args(pin) + ["run", str(case), "-o", str(out)],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode:
         raise SystemExit(r.stderr)
     s = json.loads((out / "run.json").read_text())
@@ -119,18 +149,36 @@ def main() -> None:
     ap.add_argument("--ppw", type=int, default=100)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--threads", type=int, default=None,
-                    help="numba threads of the worker in both runs (default: all)")
-    ap.add_argument("--no-overlap", action="store_true",
-                    help="the worker runs its fluid part after STEP instead of meanwhile")
-    ap.add_argument("--pin", action="store_true",
-                    help="mbs-server's --layout split: the worker on all cores but the last, "
-                         "the server and the messages on the last one (the fluid-only run "
-                         "on the worker's cores)")
-    ap.add_argument("--io-core", choices=["server", "worker"], default="server",
-                    help="with --pin: where the worker's ZeroMQ I/O thread runs")
-    ap.add_argument("--substeps", type=int, default=1,
-                    help="fluid steps per coupling step (time.substeps; default 1: every step)")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="numba threads of the worker in both runs (default: all)",
+    )
+    ap.add_argument(
+        "--no-overlap",
+        action="store_true",
+        help="the worker runs its fluid part after STEP instead of meanwhile",
+    )
+    ap.add_argument(
+        "--pin",
+        action="store_true",
+        help="mbs-server's --layout split: the worker on all cores but the last, "
+        "the server and the messages on the last one (the fluid-only run "
+        "on the worker's cores)",
+    )
+    ap.add_argument(
+        "--io-core",
+        choices=["server", "worker"],
+        default="server",
+        help="with --pin: where the worker's ZeroMQ I/O thread runs",
+    )
+    ap.add_argument(
+        "--substeps",
+        type=int,
+        default=1,
+        help="fluid steps per coupling step (time.substeps; default 1: every step)",
+    )
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     threads = a.threads
@@ -150,23 +198,28 @@ def main() -> None:
             ta.append(t)
             ma.append(m)
     ratio = min(tc) / min(ta)
-    spread = (f"{min(tc) / max(ta):.3f}-{max(tc) / min(ta):.3f}" if a.repeat > 1 else "")
+    spread = f"{min(tc) / max(ta):.3f}-{max(tc) / min(ta):.3f}" if a.repeat > 1 else ""
     mratio = min(mc) / min(ma)
-    text = (f"### Coupling overhead ({datetime.date.today()})\n\n"
-            f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
-            f"--repeat {a.repeat}" + (f" --threads {a.threads}" if a.threads else "")
-            + (" --no-overlap" if a.no_overlap else "") + (" --pin" if a.pin else "")
-            + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
-            + (f" --substeps {a.substeps}" if a.substeps > 1 else "") + "`\n\n"
-            f"| particles per width | worker threads | overlap | pinned (I/O thread) | steps | "
-            f"fluid steps per exchange | "
-            f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs | "
-            f"median fluid step, fluid-only / coupled (ms) | median ratio |\n"
-            f"|---|---|---|---|---|---|---|---|---|---|---|---|\n"
-            f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
-            f"{f'yes ({a.io_core} core)' if a.pin else 'no'} | {a.steps} | {a.substeps} "
-            f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} "
-            f"| {min(ma) * 1e3:.3f} / {min(mc) * 1e3:.3f} | {mratio:.3f} |\n")
+    text = (
+        f"### Coupling overhead ({datetime.date.today()})\n\n"
+        f"`python benchmarks/coupling_overhead.py --ppw {a.ppw} --steps {a.steps} "
+        f"--repeat {a.repeat}"
+        + (f" --threads {a.threads}" if a.threads else "")
+        + (" --no-overlap" if a.no_overlap else "")
+        + (" --pin" if a.pin else "")
+        + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
+        + (f" --substeps {a.substeps}" if a.substeps > 1 else "")
+        + "`\n\n"
+        f"| particles per width | worker threads | overlap | pinned (I/O thread) | steps | "
+        f"fluid steps per exchange | "
+        f"fluid-only loop (s) | coupled loop (s) | coupled / fluid-only | all pairs | "
+        f"median fluid step, fluid-only / coupled (ms) | median ratio |\n"
+        f"|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        f"| {a.ppw} | {threads or 'all'} | {'no' if a.no_overlap else 'yes'} | "
+        f"{f'yes ({a.io_core} core)' if a.pin else 'no'} | {a.steps} | {a.substeps} "
+        f"| {min(ta):.3f} | {min(tc):.3f} | {ratio:.3f} | {spread} "
+        f"| {min(ma) * 1e3:.3f} / {min(mc) * 1e3:.3f} | {mratio:.3f} |\n"
+    )
     print(text)
     if a.out:
         p = Path(a.out)

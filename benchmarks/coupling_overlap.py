@@ -38,17 +38,20 @@ def run(work_s: float, overlap: bool, steps: int, tmp: Path) -> dict:
     case = tmp / f"c{overlap}.yaml"
     case.write_text(yaml.safe_dump(c))
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-q"],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(case), "-q"], capture_output=True, text=True
+    )
     wall = time.perf_counter() - t0
     if r.returncode:
         raise SystemExit(r.stderr)
     with h5py.File(c["output"]["file"], "r") as f:
         tm = {k: f["timing"][k][2:] for k in f["timing"]}
         n = len(f["time"]) - 1
-    return {"wall_per_step_ms": wall / n * 1e3,
-            **{k: float(np.nanmedian(v)) * 1e3 for k, v in tm.items()},
-            "loop_per_step_ms": float(np.nanmedian(tm["mbs_s"] + tm["wait_s"])) * 1e3}
+    return {
+        "wall_per_step_ms": wall / n * 1e3,
+        **{k: float(np.nanmedian(v)) * 1e3 for k, v in tm.items()},
+        "loop_per_step_ms": float(np.nanmedian(tm["mbs_s"] + tm["wait_s"])) * 1e3,
+    }
 
 
 def main() -> None:
@@ -59,20 +62,28 @@ def main() -> None:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         res = {ov: run(a.work_ms / 1e3, ov, a.steps, Path(d)) for ov in (True, False)}
-    lines = [f"### Overlap of the worker's fluid part with the server's step "
-             f"({datetime.date.today()})", "",
-             f"`python benchmarks/coupling_overlap.py --steps {a.steps} --work-ms {a.work_ms}`"
-             " (medians per coupling step, ms)", "",
-             "| run | server MBS | server wait | worker fluid part | worker FSI part | "
-             "loop per step |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"### Overlap of the worker's fluid part with the server's step ({datetime.date.today()})",
+        "",
+        f"`python benchmarks/coupling_overlap.py --steps {a.steps} --work-ms {a.work_ms}`"
+        " (medians per coupling step, ms)",
+        "",
+        "| run | server MBS | server wait | worker fluid part | worker FSI part | loop per step |",
+        "|---|---|---|---|---|---|",
+    ]
     for ov, r in res.items():
-        lines.append(f"| {'overlapped (protocol)' if ov else 'serial (same work after STEP)'} "
-                     f"| {r['mbs_s']:.2f} | {r['wait_s']:.2f} | {r['worker_fluid_s']:.2f} | "
-                     f"{r['worker_fsi_s']:.2f} | {r['loop_per_step_ms']:.2f} |")
+        lines.append(
+            f"| {'overlapped (protocol)' if ov else 'serial (same work after STEP)'} "
+            f"| {r['mbs_s']:.2f} | {r['wait_s']:.2f} | {r['worker_fluid_s']:.2f} | "
+            f"{r['worker_fsi_s']:.2f} | {r['loop_per_step_ms']:.2f} |"
+        )
     o, s = res[True], res[False]
     saved = s["loop_per_step_ms"] - o["loop_per_step_ms"]
-    lines += ["", f"The overlap saves {saved:.2f} ms per step of the possible "
-              f"{min(o['mbs_s'], o['worker_fluid_s']):.2f} ms (min of MBS and fluid part)."]
+    lines += [
+        "",
+        f"The overlap saves {saved:.2f} ms per step of the possible "
+        f"{min(o['mbs_s'], o['worker_fluid_s']):.2f} ms (min of MBS and fluid part).",
+    ]
     text = "\n".join(lines) + "\n"
     print(text)
     if a.out:

@@ -46,8 +46,11 @@ PIECES = [
     ("  dfdv (SPHWorker._linearization)", "sph_client.worker", "SPHWorker._linearization"),
     ("receive STEP (Channel.recv_frames)", "protocol.channel", "Channel.recv_frames"),
     ("decode (codec.decode)", "protocol.channel", "decode"),
-    ("check STEP (WorkerSession._check_step)", "protocol.worker_session",
-     "WorkerSession._check_step"),
+    (
+        "check STEP (WorkerSession._check_step)",
+        "protocol.worker_session",
+        "WorkerSession._check_step",
+    ),
     ("send FORCES (WorkerSession._send)", "protocol.worker_session", "WorkerSession._send"),
     ("  encode (codec.encode)", "protocol.channel", "encode"),
     ("  zmq sends (Channel._send_parts)", "protocol.channel", "Channel._send_parts"),
@@ -67,8 +70,7 @@ def _thread_cpu() -> dict[str, float]:
                 comm = fh.read()
         except (OSError, ValueError, IndexError):
             continue  # a thread that ended meanwhile
-        kind = ("main" if int(t) == pid else
-                "zmq I/O" if comm.startswith("ZMQbg/IO") else "other")
+        kind = "main" if int(t) == pid else "zmq I/O" if comm.startswith("ZMQbg/IO") else "other"
         cpu[kind] += ns * 1e-9
     return cpu
 
@@ -146,11 +148,19 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--pin", action="store_true")
     ap.add_argument("--substeps", type=int, default=1)
-    ap.add_argument("--io-core", choices=["server", "worker"], default="server",
-                    help="with --pin: where the worker's ZeroMQ I/O thread runs")
-    ap.add_argument("--repeat", type=int, default=1,
-                    help="pairs of runs (coupled, then fluid-only); each median is the "
-                         "smallest of its runs' (the least disturbed on a shared machine)")
+    ap.add_argument(
+        "--io-core",
+        choices=["server", "worker"],
+        default="server",
+        help="with --pin: where the worker's ZeroMQ I/O thread runs",
+    )
+    ap.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="pairs of runs (coupled, then fluid-only); each median is the "
+        "smallest of its runs' (the least disturbed on a shared machine)",
+    )
     a = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     import coupling_overhead as co
@@ -163,27 +173,58 @@ def main() -> None:
         tmp = Path(d)
         coupled, alone = co.cases(a.ppw, a.steps, tmp, threads, a.substeps)
         for _ in range(a.repeat):
-            worker = " ".join(me + ["--as-worker", str(tmp / "w.json"), "--connect",
-                                    "{endpoint}", "--outdir", str(tmp / "w")] + wrk)
-            r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(coupled),
-                                "-o", str(tmp / "c.h5"), "--worker-cmd", worker] + srv,
-                               capture_output=True, text=True)
+            worker = " ".join(
+                me
+                + [
+                    "--as-worker",
+                    str(tmp / "w.json"),
+                    "--connect",
+                    "{endpoint}",
+                    "--outdir",
+                    str(tmp / "w"),
+                ]
+                + wrk
+            )
+            r = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "mbs_server",
+                    "run",
+                    str(coupled),
+                    "-o",
+                    str(tmp / "c.h5"),
+                    "--worker-cmd",
+                    worker,
+                ]
+                + srv,
+                capture_output=True,
+                text=True,
+            )
             if r.returncode:
                 raise SystemExit(r.stderr)
-            r = subprocess.run(me + ["--as-fluid-only", str(tmp / "a.json")]
-                               + co.alone_args(a.pin) + ["run", str(alone), "-o",
-                                                         str(tmp / "alone")],
-                               capture_output=True, text=True)
+            r = subprocess.run(
+                me
+                + ["--as-fluid-only", str(tmp / "a.json")]
+                + co.alone_args(a.pin)
+                + ["run", str(alone), "-o", str(tmp / "alone")],
+                capture_output=True,
+                text=True,
+            )
             if r.returncode:
                 raise SystemExit(r.stderr)
-            runs.append((json.loads((tmp / "w.json").read_text()),
-                         json.loads((tmp / "a.json").read_text())))
+            runs.append(
+                (json.loads((tmp / "w.json").read_text()), json.loads((tmp / "a.json").read_text()))
+            )
     n = a.steps // a.substeps
-    print(f"`python benchmarks/coupling_profile.py --ppw {a.ppw} --steps {a.steps}"
-          + (" --pin" if a.pin else "") + (f" --substeps {a.substeps}" if a.substeps > 1
-                                          else "")
-          + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
-          + (f" --repeat {a.repeat}" if a.repeat > 1 else "") + "`\n")
+    print(
+        f"`python benchmarks/coupling_profile.py --ppw {a.ppw} --steps {a.steps}"
+        + (" --pin" if a.pin else "")
+        + (f" --substeps {a.substeps}" if a.substeps > 1 else "")
+        + (" --io-core worker" if a.pin and a.io_core == "worker" else "")
+        + (f" --repeat {a.repeat}" if a.repeat > 1 else "")
+        + "`\n"
+    )
     print("| piece | run | calls | median per call (us) | per coupling step (us) |")
     print("|---|---|---:|---:|---:|")
     best = {}
@@ -194,27 +235,36 @@ def main() -> None:
                 continue
             calls, total, med = min(got, key=lambda g: g[2])
             best[run, label] = med
-            print(f"| {label.strip()} | {run} | {calls} | {med * 1e6:,.1f} | "
-                  f"{total / per * 1e6 * (a.substeps if run == 'fluid-only' else 1):,.1f}"
-                  " |")
+            print(
+                f"| {label.strip()} | {run} | {calls} | {med * 1e6:,.1f} | "
+                f"{total / per * 1e6 * (a.substeps if run == 'fluid-only' else 1):,.1f}"
+                " |"
+            )
     # the worker's work besides the fluid, per exchange, in each coupled run
     parts = ("cycle: FORCES to FORCES", "fluid-only part (first_half)", "FSI part (second_half)")
-    extra = [c[parts[0]][2] - a.substeps * (c[parts[1]][2] + c[parts[2]][2])
-             for c, _ in runs]
+    extra = [c[parts[0]][2] - a.substeps * (c[parts[1]][2] + c[parts[2]][2]) for c, _ in runs]
     whole = best.get(("fluid-only", "whole fluid step (fluid-only run)"))
     cycle = best.get(("coupled", parts[0]))
-    print(f"\nthe worker's work besides the fluid per exchange (median cycle - "
-          f"{a.substeps} x the medians of its fluid parts): "
-          + ", ".join(f"{e * 1e6:,.0f}" for e in extra) + " us")
+    print(
+        f"\nthe worker's work besides the fluid per exchange (median cycle - "
+        f"{a.substeps} x the medians of its fluid parts): "
+        + ", ".join(f"{e * 1e6:,.0f}" for e in extra)
+        + " us"
+    )
     if whole and cycle:
-        print(f"median cycle / (substeps x median whole fluid step of the fluid-only run): "
-              f"{cycle / (a.substeps * whole):.3f}")
+        print(
+            f"median cycle / (substeps x median whole fluid step of the fluid-only run): "
+            f"{cycle / (a.substeps * whole):.3f}"
+        )
     for c, _ in runs:  # where the worker's CPU time goes, per exchange
         th = c.get("threads")
         if th:
-            print(f"worker CPU per exchange (us): main thread {th['main'] * 1e6:,.0f}, "
-                  f"ZeroMQ I/O thread {th['zmq I/O'] * 1e6:,.0f}, other threads "
-                  f"{th['other'] * 1e6:,.0f}; wall time per exchange {th['wall'] * 1e6:,.0f}")
+            print(
+                f"worker CPU per exchange (us): main thread {th['main'] * 1e6:,.0f}, "
+                f"ZeroMQ I/O thread {th['zmq I/O'] * 1e6:,.0f}, other threads "
+                f"{th['other'] * 1e6:,.0f}; wall time per exchange {th['wall'] * 1e6:,.0f}"
+            )
+
 
 if __name__ == "__main__":
     main()

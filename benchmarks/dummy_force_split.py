@@ -56,13 +56,25 @@ def split(ppw: int, variant: str, h_over_dx: float | None = None) -> dict:
             fp, fv = sol.fdp.T, sol.fd.T - sol.fdp.T
             f, rn = out["f"], X - c
             tq = lambda rr, F: np.sum(rr[:, 0] * F[:, 1] - rr[:, 1] * F[:, 0])  # noqa: E731
-            rows.append([f[:, 0].sum(), fp[:, 0].sum(), fv[:, 0].sum(),
-                         f[:, 1].sum(), fp[:, 1].sum(), fv[:, 1].sum(),
-                         tq(rn, f), tq(r, fp), tq(r, fv)])
+            rows.append(
+                [
+                    f[:, 0].sum(),
+                    fp[:, 0].sum(),
+                    fv[:, 0].sum(),
+                    f[:, 1].sum(),
+                    fp[:, 1].sum(),
+                    fv[:, 1].sum(),
+                    tq(rn, f),
+                    tq(r, fp),
+                    tq(r, fv),
+                ]
+            )
     m = np.mean(rows, axis=0)
     ref = table1.REFERENCE[2]
-    return {q: (m[3 * k] / ref[k], m[3 * k + 1] / ref[k], m[3 * k + 2] / ref[k])
-            for k, q in enumerate(table1.QUANTITIES)}
+    return {
+        q: (m[3 * k] / ref[k], m[3 * k + 1] / ref[k], m[3 * k + 2] / ref[k])
+        for k, q in enumerate(table1.QUANTITIES)
+    }
 
 
 def main(argv=None) -> int:
@@ -70,22 +82,40 @@ def main(argv=None) -> int:
     ap.add_argument("--ppw", type=int, nargs="+", default=[25, 50])
     # the variants with a dummy-particle cell (sph-dwrc-tv: the accurate scheme); the tables
     # in docs/sph.md were made with the since pruned sph-dw-pb
-    ap.add_argument("--variant", default="sph-dwrc-tv",
-                    choices=[v for v in VARIANTS if not VARIANTS[v].get("pruned")
-                             and (VARIANTS[v]["fluid"].get("solid_model") == "dummy"
-                                  or VARIANTS[v]["fluid"].get("scheme") == "accurate")])
-    ap.add_argument("--h-over-dx", type=float, nargs="+", default=[None],
-                    help="kernel h / dx (default: the fluid map's, 1.5)")
+    ap.add_argument(
+        "--variant",
+        default="sph-dwrc-tv",
+        choices=[
+            v
+            for v in VARIANTS
+            if not VARIANTS[v].get("pruned")
+            and (
+                VARIANTS[v]["fluid"].get("solid_model") == "dummy"
+                or VARIANTS[v]["fluid"].get("scheme") == "accurate"
+            )
+        ],
+    )
+    ap.add_argument(
+        "--h-over-dx",
+        type=float,
+        nargs="+",
+        default=[None],
+        help="kernel h / dx (default: the fluid map's, 1.5)",
+    )
     a = ap.parse_args(argv)
-    print(f"Case 2, `{a.variant}`, fractions of the reference (total = pressure + viscous + "
-          "guard):\n")
+    print(
+        f"Case 2, `{a.variant}`, fractions of the reference (total = pressure + viscous + guard):\n"
+    )
     print("| per width | h / dx | quantity | total | pressure | viscous | guard |")
     print("|---|---|---|---|---|---|---|")
     for n in a.ppw:
         for hd in a.h_over_dx:
             for q, (tot, p, v) in split(n, a.variant, hd).items():
-                print(f"| {n} | {hd or 1.5:g} | {q} | {tot:.3f} | {p:.3f} | {v:.3f} | "
-                      f"{tot - p - v:.3f} |", flush=True)
+                print(
+                    f"| {n} | {hd or 1.5:g} | {q} | {tot:.3f} | {p:.3f} | {v:.3f} | "
+                    f"{tot - p - v:.3f} |",
+                    flush=True,
+                )
     return 0
 
 

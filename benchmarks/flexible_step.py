@@ -92,15 +92,21 @@ def time_steps(s: System, h: float, steps: int, rtol: float) -> tuple[float, flo
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--ordering", action="store_true",
-                    help="also time SuperLU with the MMD_AT_PLUS_A ordering")
+    ap.add_argument(
+        "--ordering", action="store_true", help="also time SuperLU with the MMD_AT_PLUS_A ordering"
+    )
     a = ap.parse_args()
     print(f"load average: {os.getloadavg()}")
     specs = ["COLAMD"] + (["MMD_AT_PLUS_A"] if a.ordering else [])
-    print("\nANCF cantilever under gravity, h = 1e-3 s, rtol 1e-8 (above the roundoff floor "
-          "of the finest mesh, docs/flexible.md)")
-    print("| elements | coordinates | " + " | ".join(f"ms/step ({sp_}) | solve share"
-                                                    for sp_ in specs) + " | Newton it/step |")
+    print(
+        "\nANCF cantilever under gravity, h = 1e-3 s, rtol 1e-8 (above the roundoff floor "
+        "of the finest mesh, docs/flexible.md)"
+    )
+    print(
+        "| elements | coordinates | "
+        + " | ".join(f"ms/step ({sp_}) | solve share" for sp_ in specs)
+        + " | Newton it/step |"
+    )
     print("|---|---|" + "---|---|" * len(specs) + "---|")
     for n in (8, 16, 32, 64, 128, 256):
         cells, its = [], 0.0
@@ -110,8 +116,11 @@ def main() -> None:
             cells.append(f"{1e3 * wall:.2f} | {100 * solve / wall:.0f} %")
         print(f"| {n} | {4 * (n + 1)} | " + " | ".join(cells) + f" | {its:.1f} |")
     print("\nPlane-stress disc of case 4 (Q9), h = 6.8e-8 s (coarse case-4 step), rtol 1e-8")
-    print("| divisions | elements | coordinates | surface nodes | " + " | ".join(
-        f"ms/step ({sp_}) | solve share" for sp_ in specs) + " | Newton it/step |")
+    print(
+        "| divisions | elements | coordinates | surface nodes | "
+        + " | ".join(f"ms/step ({sp_}) | solve share" for sp_ in specs)
+        + " | Newton it/step |"
+    )
     print("|---|---|---|---|" + "---|---|" * len(specs) + "---|")
     for n in (4, 6, 8, 12):
         cells, its = [], 0.0
@@ -121,8 +130,7 @@ def main() -> None:
             wall, its, solve = time_steps(s, 6.8e-8, a.steps, 1e-8)
             cells.append(f"{1e3 * wall:.2f} | {100 * solve / wall:.0f} %")
         b = s.bodies[0]
-        print(f"| {n} | {b.ne} | {b.ndof} | {s.n_nodes} | " + " | ".join(cells)
-              + f" | {its:.1f} |")
+        print(f"| {n} | {b.ne} | {b.ndof} | {s.n_nodes} | " + " | ".join(cells) + f" | {its:.1f} |")
 
 
 if __name__ == "__main__":

@@ -35,14 +35,17 @@ def ancf() -> None:
         s, b = ta.cantilever(n, load=(0.0, -P))
         tip = -ta.solve_static(s, steps=1).q[b.node_dofs(-1)[1]]
         ref = P * L**3 / (3 * EI)
-        print(f"| tip load, P L^3/(3 EI) | {n} | {tip:.9e} m | {ref:.9e} m | "
-              f"{abs(tip / ref - 1):.1e} |")
+        print(
+            f"| tip load, P L^3/(3 EI) | {n} | {tip:.9e} m | {ref:.9e} m | "
+            f"{abs(tip / ref - 1):.1e} |"
+        )
     qy = 1e-5 * 8 * EI / L**4
     s, b = ta.cantilever(4, dist=(0.0, -qy))
     tip = -solve_static(s, steps=1).q[b.node_dofs(-1)[1]]
     ref = qy * L**4 / (8 * EI)
-    print(f"| distributed, q L^4/(8 EI) | 4 | {tip:.9e} m | {ref:.9e} m | "
-          f"{abs(tip / ref - 1):.1e} |")
+    print(
+        f"| distributed, q L^4/(8 EI) | 4 | {tip:.9e} m | {ref:.9e} m | {abs(tip / ref - 1):.1e} |"
+    )
     print("\nLarge deflection, P L^2/EI = 5, vs the extensible elastica (shooting):")
     F = (0.0, -5.0 * EI / L**2)
     ref = ta.elastica_tip(F)
@@ -66,8 +69,10 @@ def ancf() -> None:
     for n in (2, 4, 8, 16):
         s, _ = ta.cantilever(n)
         f, _ = linear_modes(s, n=2)
-        print(f"| {n} | {f[0]:.6f} | {abs(f[0] / f1 - 1):.1e} | {f[1]:.6f} | "
-              f"{abs(f[1] / f2 - 1):.1e} |")
+        print(
+            f"| {n} | {f[0]:.6f} | {abs(f[0] / f1 - 1):.1e} | {f[1]:.6f} | "
+            f"{abs(f[1] / f2 - 1):.1e} |"
+        )
 
 
 def dynamic_frequency() -> None:
@@ -88,14 +93,18 @@ def dynamic_frequency() -> None:
     k = np.nonzero(np.sign(y[1:]) != np.sign(y[:-1]))[0]
     tz = t[k] - y[k] * (t[k + 1] - t[k]) / (y[k + 1] - y[k])
     f = 1 / (2 * np.mean(np.diff(tz)))
-    print(f"\nDynamic run (4 elements, h = T/200, rho_inf = 1): f1 = {f:.6f} Hz, error "
-          f"{abs(f / ref - 1):.1e}")
+    print(
+        f"\nDynamic run (4 elements, h = T/200, rho_inf = 1): f1 = {f:.6f} Hz, error "
+        f"{abs(f / ref - 1):.1e}"
+    )
 
 
 def pendulum() -> None:
     mgl = 1000.0 * 1e-3 * 9.81 * 0.5
-    print("\nFlexible pendulum released horizontally (4 elements, rho_inf = 1, "
-          "index2-stabilized), t = 0.5 s\n")
+    print(
+        "\nFlexible pendulum released horizontally (4 elements, rho_inf = 1, "
+        "index2-stabilized), t = 0.5 s\n"
+    )
     print("| h (s) | tip (x, y) (m) | change vs h/2... | max energy error / (m g L/2) |")
     print("|---|---|---|---|")
     rows = [(h, *ta._swing(h)[:2]) for h in (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)]
@@ -123,8 +132,10 @@ def plane_stress() -> None:
             s.assemble()
             tip = H / 2 - b.point(solve_static(s, steps=1).q, (L, H / 2))[1]
             print(f"| {el} | {nx} x {ny} | {b.ndof} | {tip / ref - 1:+.4f} |")
-    print("\nCase-4 disc (Q9): area error and first elastic frequencies of the free disc "
-          "(E = 33 kPa, nu = 0.45, rho = 1000, R = 4e-6 m)\n")
+    print(
+        "\nCase-4 disc (Q9): area error and first elastic frequencies of the free disc "
+        "(E = 33 kPa, nu = 0.45, rho = 1000, R = 4e-6 m)\n"
+    )
     print("| divisions | coordinates | area / (pi R^2) - 1 | f4 (MHz) | f5 | f6 |")
     print("|---|---|---|---|---|---|")
     for n in (2, 4, 6, 8):
@@ -133,8 +144,11 @@ def plane_stress() -> None:
         b = s.add(PlaneStress2D("d", m, 33000.0, 0.45, density=1000.0))
         s.assemble()
         f, _ = linear_modes(s, n=6)
-        print(f"| {n} | {b.ndof} | {b.area / (np.pi * 16e-12) - 1:.1e} | "
-              + " | ".join(f"{x / 1e6:.5f}" for x in f[3:6]) + " |")
+        print(
+            f"| {n} | {b.ndof} | {b.area / (np.pi * 16e-12) - 1:.1e} | "
+            + " | ".join(f"{x / 1e6:.5f}" for x in f[3:6])
+            + " |"
+        )
 
 
 if __name__ == "__main__":

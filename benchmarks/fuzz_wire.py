@@ -77,16 +77,91 @@ LIMIT = 1 << 31  # what the fuzzer's own decoder accepts from the peers under te
 
 # -- mutations ---------------------------------------------------------------------------------
 
-INTERESTING = [0, 1, -1, 2, 5, 10, 2**31, 2**32, 2**62, 2**63 - 1, 2**63, 2**64 - 1, -2**63,
-               1 << 20, 1 << 30, (1 << 30) + 1, True, False, None, 0.0, -0.0, 1e308, -1e308,
-               math.inf, -math.inf, math.nan, 1e-300, "", "x", "FSIC", "HELLO", "WELCOME",
-               "STEP", "FORCES", "ERROR", "BYE", "<f8", "<i4", "|b1", ">f8", "\u00e9\u4e2d",
-               "x" * 300, b"", b"\x00\xff", [], {}, [1, 0], [2, 0], [1], [[1, 0]], [1, 0, 0],
-               ["linearization"], {"a": 1}, {"": None}, [None], [[[[[]]]]]]
-SHAPES = [[0, 2**63], [2**62, 0, 2**62], [0, 2**64 - 1], [2**63, 0], [0, 0, 0, 0],
-          [0, 2**31, 2**31, 2**31], [2**32, 2**32, 0], [-1], [0, -1], [True, 2], [1.5], [None],
-          [1, 1, 1, 1, 1], [0] * 5, [], [0], [1], [3, 2], [4, 2], [2**31], [0, 1 << 27],
-          [0, (1 << 27) + 1], "shape", {"a": 1}, None]
+INTERESTING = [
+    0,
+    1,
+    -1,
+    2,
+    5,
+    10,
+    2**31,
+    2**32,
+    2**62,
+    2**63 - 1,
+    2**63,
+    2**64 - 1,
+    -(2**63),
+    1 << 20,
+    1 << 30,
+    (1 << 30) + 1,
+    True,
+    False,
+    None,
+    0.0,
+    -0.0,
+    1e308,
+    -1e308,
+    math.inf,
+    -math.inf,
+    math.nan,
+    1e-300,
+    "",
+    "x",
+    "FSIC",
+    "HELLO",
+    "WELCOME",
+    "STEP",
+    "FORCES",
+    "ERROR",
+    "BYE",
+    "<f8",
+    "<i4",
+    "|b1",
+    ">f8",
+    "\u00e9\u4e2d",
+    "x" * 300,
+    b"",
+    b"\x00\xff",
+    [],
+    {},
+    [1, 0],
+    [2, 0],
+    [1],
+    [[1, 0]],
+    [1, 0, 0],
+    ["linearization"],
+    {"a": 1},
+    {"": None},
+    [None],
+    [[[[[]]]]],
+]
+SHAPES = [
+    [0, 2**63],
+    [2**62, 0, 2**62],
+    [0, 2**64 - 1],
+    [2**63, 0],
+    [0, 0, 0, 0],
+    [0, 2**31, 2**31, 2**31],
+    [2**32, 2**32, 0],
+    [-1],
+    [0, -1],
+    [True, 2],
+    [1.5],
+    [None],
+    [1, 1, 1, 1, 1],
+    [0] * 5,
+    [],
+    [0],
+    [1],
+    [3, 2],
+    [4, 2],
+    [2**31],
+    [0, 1 << 27],
+    [0, (1 << 27) + 1],
+    "shape",
+    {"a": 1},
+    None,
+]
 MTYPES = list(schema.MESSAGES) + ["NOPE", ""]
 
 
@@ -111,7 +186,7 @@ def _value(rng: random.Random):
     if r < 0.6:
         return copy.deepcopy(rng.choice(INTERESTING))
     if r < 0.8:
-        return rng.randint(-2**63, 2**64 - 1)
+        return rng.randint(-(2**63), 2**64 - 1)
     if r < 0.9:
         return rng.uniform(-1e6, 1e6)
     return [_value(rng) for _ in range(rng.randint(0, 3))]
@@ -122,8 +197,21 @@ def mutate(frames: list, rng: random.Random) -> list:
     frames = [bytes(f) for f in frames]
     header = msgpack.unpackb(frames[0], raw=False)
     for _ in range(rng.randint(1, 3)):
-        op = rng.choice(["set", "set", "shape", "shape", "dtype", "delete", "add", "type",
-                         "seq", "frames", "frames"])
+        op = rng.choice(
+            [
+                "set",
+                "set",
+                "shape",
+                "shape",
+                "dtype",
+                "delete",
+                "add",
+                "type",
+                "seq",
+                "frames",
+                "frames",
+            ]
+        )
         paths = [p for p in _paths(header) if p]
         arrays = header.get("arrays") if isinstance(header.get("arrays"), list) else []
         if op == "set" and paths:
@@ -139,8 +227,13 @@ def mutate(frames: list, rng: random.Random) -> list:
                 else:
                     arrays[i]["dtype"] = rng.choice([*schema.DTYPES, "<c8", 4, None])
         elif op == "shape":  # a message without arrays gets one
-            header["arrays"] = [{"name": "pad", "dtype": rng.choice(schema.DTYPES),
-                                 "shape": copy.deepcopy(rng.choice(SHAPES))}]
+            header["arrays"] = [
+                {
+                    "name": "pad",
+                    "dtype": rng.choice(schema.DTYPES),
+                    "shape": copy.deepcopy(rng.choice(SHAPES)),
+                }
+            ]
             frames.append(b"" if rng.random() < 0.7 else bytes(rng.choice([1, 8, 16])))
         elif op == "delete" and paths:
             p = rng.choice(paths)
@@ -149,15 +242,17 @@ def mutate(frames: list, rng: random.Random) -> list:
             where = [p for p in _paths(header) if isinstance(_get(header, p), dict | list)]
             t = _get(header, rng.choice(where))
             if isinstance(t, dict):
-                t[rng.choice(["x", "re", "seq", "type", "fields", "arrays", "extra", "f"])] = \
+                t[rng.choice(["x", "re", "seq", "type", "fields", "arrays", "extra", "f"])] = (
                     _value(rng)
+                )
             else:
                 t.append(_value(rng))
         elif op == "type":
             header["type"] = rng.choice(MTYPES)
         elif op == "seq":
-            header[rng.choice(["seq", "re"])] = _value(rng) if rng.random() < 0.5 else \
-                rng.randint(0, 5)
+            header[rng.choice(["seq", "re"])] = (
+                _value(rng) if rng.random() < 0.5 else rng.randint(0, 5)
+            )
         else:
             i = rng.randint(1, max(1, len(frames)))
             kind = rng.choice(["drop", "add", "grow", "cut", "empty", "flip"])
@@ -168,7 +263,7 @@ def mutate(frames: list, rng: random.Random) -> list:
             elif kind == "grow":
                 frames[i] += rng.randbytes(rng.choice([1, 8]))
             elif kind == "cut":
-                frames[i] = frames[i][:rng.randint(0, len(frames[i]))]
+                frames[i] = frames[i][: rng.randint(0, len(frames[i]))]
             elif kind == "empty":
                 frames[i] = b""
             elif frames[i]:
@@ -183,7 +278,7 @@ def mutate(frames: list, rng: random.Random) -> list:
             b[rng.randrange(len(b))] = rng.randrange(256)
         head = bytes(b)
     elif r < 0.13:
-        head = head[:rng.randint(0, len(head))]
+        head = head[: rng.randint(0, len(head))]
     elif r < 0.15:
         head = rng.randbytes(rng.randint(0, 40))
     return [head, *frames[1:]]
@@ -191,14 +286,28 @@ def mutate(frames: list, rng: random.Random) -> list:
 
 # -- valid messages ----------------------------------------------------------------------------
 
-HELLO = {"name": "fuzz", "capabilities": ["linearization", "snapshot", "checkpoint"],
-         "heartbeat_ms": 200, "timeout_ms": 5000, "max_message_bytes": 1 << 30,
-         "impl_version": "1", "host": "h", "pid": 1}
+HELLO = {
+    "name": "fuzz",
+    "capabilities": ["linearization", "snapshot", "checkpoint"],
+    "heartbeat_ms": 200,
+    "timeout_ms": 5000,
+    "max_message_bytes": 1 << 30,
+    "impl_version": "1",
+    "host": "h",
+    "pid": 1,
+}
 
 
 def _example(spec) -> tuple[dict, dict]:
-    vals = {"int": 1, "float": 0.5, "str": "s", "bool": True, "map": {"k": 1}, "list": [],
-            "version": [1, 0]}
+    vals = {
+        "int": 1,
+        "float": 0.5,
+        "str": "s",
+        "bool": True,
+        "map": {"k": 1},
+        "list": [],
+        "version": [1, 0],
+    }
     fields = {}
     for f in spec.fields:
         v = f.choices[0] if f.choices else vals[f.type]
@@ -206,8 +315,12 @@ def _example(spec) -> tuple[dict, dict]:
             v = type(v)(f.minimum) + (1 if f.exclusive else 0)
         fields[f.name] = v
     sizes = {"N": 3, "D": 2, "S1": 2, "M": 3, "K": 2, "P": 4}
-    arrays = {a.name: np.zeros(tuple(sizes[s] if isinstance(s, str) else s for s in a.shape),
-                               dtype=a.dtypes[-1]) for a in spec.arrays}
+    arrays = {
+        a.name: np.zeros(
+            tuple(sizes[s] if isinstance(s, str) else s for s in a.shape), dtype=a.dtypes[-1]
+        )
+        for a in spec.arrays
+    }
     return fields, arrays
 
 
@@ -241,8 +354,14 @@ class Tally:
     def fail(self, kind: str, what: str, frames=None, stderr: str = "") -> None:
         self.counts[kind] += 1
         if len(self.failures) < 20:
-            self.failures.append({"kind": kind, "what": what, "stderr": stderr[-2000:],
-                                  "frames": [f[:200].hex() for f in frames or []]})
+            self.failures.append(
+                {
+                    "kind": kind,
+                    "what": what,
+                    "stderr": stderr[-2000:],
+                    "frames": [f[:200].hex() for f in frames or []],
+                }
+            )
         last = stderr.strip().splitlines()[-1:] or [""]
         print(f"  {kind}: {what}: {last[0][:300]}", file=sys.stderr)
 
@@ -313,8 +432,12 @@ def listen(cmd: str, n: int, rng: random.Random, tally: Tally, reply_s: float) -
                     continue
             alive = proc.proc.poll() is None
             kind = "hangs" if alive and "Traceback" not in proc.stderr else "crashes"
-            tally.fail(kind, f"listening server: {'no answer' if alive else 'exited'} "
-                       f"(message {i})", frames, proc.stderr)
+            tally.fail(
+                kind,
+                f"listening server: {'no answer' if alive else 'exited'} (message {i})",
+                frames,
+                proc.stderr,
+            )
             proc.kill()
             sock.close()
             proc, endpoint = _start_server(cmd)
@@ -336,25 +459,32 @@ def session(cmd: str, n: int, rng: random.Random, tally: Tally, exit_s: float) -
             setup = fw.setup = fw.recv(30.0)
             dt = setup["dt"] if setup["dt"] > 0 else 1e-4
             if i % 2 == 0:
-                valid = encode("READY", fw.chan.send_seq, {"dt": dt, "dt_stable": dt},
-                               re=setup.seq)
+                valid = encode("READY", fw.chan.send_seq, {"dt": dt, "dt_stable": dt}, re=setup.seq)
                 what = "mutated READY"
             else:
                 fw.chan.send("READY", {"dt": dt, "dt_stable": dt}, re=setup.seq)
                 step = fw.recv(30.0)
                 while step.type != "STEP":
                     step = fw.recv(30.0)
-                valid = encode("FORCES", fw.chan.send_seq,
-                               {"step": step["step"], "t": step["t"]},
-                               fw.forces_arrays(step), re=step.seq)
+                valid = encode(
+                    "FORCES",
+                    fw.chan.send_seq,
+                    {"step": step["step"], "t": step["t"]},
+                    fw.forces_arrays(step),
+                    re=step.seq,
+                )
                 what = "mutated FORCES"
             frames = mutate(valid, rng)
             tally.counts["messages"] += 1
             fw.chan.send_frames(frames)
             time.sleep(0.05)
         except (AssertionError, CosimError) as exc:
-            tally.fail("hangs" if proc.proc.poll() is None else "crashes",
-                       f"server session {i}: before the mutation: {exc}", frames, proc.stderr)
+            tally.fail(
+                "hangs" if proc.proc.poll() is None else "crashes",
+                f"server session {i}: before the mutation: {exc}",
+                frames,
+                proc.stderr,
+            )
             proc.kill()
             fw.close()
             continue
@@ -371,19 +501,33 @@ def worker(cmd: str, n: int, rng: random.Random, tally: Tally, exit_s: float) ->
         frames = None
         try:
             ident, hello = srv.first_message(60.0)
-            welcome = {"session": "fuzz", "version": [1, 0], "capabilities": ["linearization"],
-                       "heartbeat_ms": 200, "timeout_ms": 5000, "max_message_bytes": 1 << 30}
+            welcome = {
+                "session": "fuzz",
+                "version": [1, 0],
+                "capabilities": ["linearization"],
+                "heartbeat_ms": 200,
+                "timeout_ms": 5000,
+                "max_message_bytes": 1 << 30,
+            }
             valid = encode("WELCOME", 0, welcome, re=0)
             what = "mutated WELCOME"
             if stage:
                 srv.sock.send_to(ident, valid)
                 x = np.array([[1e-3, 0], [0, 1e-3], [-1e-3, 0], [0, -1e-3]])
-                setup = {"dim": 2, "t0": 0.0, "dt": 1e-3, "substeps": 1,
-                         "fluid": {"model": "mock-drag", "U": [0.2, 0.0], "c": 2.5,
-                                   "dt": 1e-3},
-                         "surfaces": [{"name": "disc", "body": "disc", "closed": True}]}
-                arrays = {"x": x, "v": np.zeros_like(x), "node_offsets": np.array([0, 4]),
-                          "segments": np.array([[0, 1], [1, 2], [2, 3], [3, 0]], np.int32)}
+                setup = {
+                    "dim": 2,
+                    "t0": 0.0,
+                    "dt": 1e-3,
+                    "substeps": 1,
+                    "fluid": {"model": "mock-drag", "U": [0.2, 0.0], "c": 2.5, "dt": 1e-3},
+                    "surfaces": [{"name": "disc", "body": "disc", "closed": True}],
+                }
+                arrays = {
+                    "x": x,
+                    "v": np.zeros_like(x),
+                    "node_offsets": np.array([0, 4]),
+                    "segments": np.array([[0, 1], [1, 2], [2, 3], [3, 0]], np.int32),
+                }
                 valid = encode("SETUP", 1, setup, arrays)
                 what = "mutated SETUP"
                 if stage == 2:
@@ -391,8 +535,12 @@ def worker(cmd: str, n: int, rng: random.Random, tally: Tally, exit_s: float) ->
                     got = srv.sock.wait_first(60.0)
                     assert got is not None, "no READY"
                     assert decode(got[1], LIMIT).type in ("READY", "HEARTBEAT"), "no READY"
-                    valid = encode("STEP", 2, {"step": 1, "t": 1e-3, "dt": 1e-3,
-                                               "linearization": True}, {"x": x, "v": x * 0})
+                    valid = encode(
+                        "STEP",
+                        2,
+                        {"step": 1, "t": 1e-3, "dt": 1e-3, "linearization": True},
+                        {"x": x, "v": x * 0},
+                    )
                     what = "mutated STEP"
             frames = mutate(valid, rng)
             tally.counts["messages"] += 1
@@ -401,8 +549,12 @@ def worker(cmd: str, n: int, rng: random.Random, tally: Tally, exit_s: float) ->
             while time.monotonic() < deadline and proc.proc.poll() is None:
                 srv.sock.wait_first(0.05)
         except (AssertionError, CosimError) as exc:
-            tally.fail("hangs" if proc.proc.poll() is None else "crashes",
-                       f"worker {i}: before the mutation: {exc}", frames, proc.stderr)
+            tally.fail(
+                "hangs" if proc.proc.poll() is None else "crashes",
+                f"worker {i}: before the mutation: {exc}",
+                frames,
+                proc.stderr,
+            )
             proc.kill()
             srv.close()
             continue
@@ -416,15 +568,17 @@ def run(args) -> dict:
     out = {"seed": args.seed, "server": args.server, "worker": args.worker}
     t0 = time.monotonic()
     for name, n, fn, cmd, bound in (
-            ("listen", args.listen, listen, server_cmd(args.server), args.reply_s),
-            ("session", args.sessions, session, server_cmd(args.server), args.exit_s),
-            ("worker", args.workers, worker, DEFAULT_WORKERS[args.worker], args.exit_s)):
+        ("listen", args.listen, listen, server_cmd(args.server), args.reply_s),
+        ("session", args.sessions, session, server_cmd(args.server), args.exit_s),
+        ("worker", args.workers, worker, DEFAULT_WORKERS[args.worker], args.exit_s),
+    ):
         if n:
             tally = Tally()
             t = time.monotonic()
             fn(cmd, n, rng, tally, bound)
-            out[name] = dict(tally.counts, seconds=round(time.monotonic() - t, 1),
-                             failures=tally.failures)
+            out[name] = dict(
+                tally.counts, seconds=round(time.monotonic() - t, 1), failures=tally.failures
+            )
             print(f"{name}: {tally.counts}", file=sys.stderr)
     out["seconds"] = round(time.monotonic() - t0, 1)
     return out
@@ -446,8 +600,11 @@ def main(argv=None) -> int:
     text = json.dumps(out, indent=1)
     if args.json:
         Path(args.json).write_text(text + "\n")
-    summary = {k: {c: v[c] for c in ("messages", "crashes", "hangs", "noisy", "seconds")}
-               for k, v in out.items() if isinstance(v, dict)}
+    summary = {
+        k: {c: v[c] for c in ("messages", "crashes", "hangs", "noisy", "seconds")}
+        for k, v in out.items()
+        if isinstance(v, dict)
+    }
     print(json.dumps(summary))
     bad = sum(v["crashes"] + v["hangs"] for v in summary.values())
     return 1 if bad else 0

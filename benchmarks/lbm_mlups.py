@@ -40,9 +40,14 @@ from lbm_worker.worker import LBMWorker  # noqa: E402
 
 def fluid_map(nx, ny, threads):
     dx = 50e-6 / ny
-    return {"model": "lbm", "dx": dx, "tau": 0.8, "gravity": [960.0 * 100 / ny, 0.0],
-            "domain": {"lo": [0.0, 0.0], "hi": [nx * dx, ny * dx], "periodic": [True, False]},
-            "threads": threads}
+    return {
+        "model": "lbm",
+        "dx": dx,
+        "tau": 0.8,
+        "gravity": [960.0 * 100 / ny, 0.0],
+        "domain": {"lo": [0.0, 0.0], "hi": [nx * dx, ny * dx], "periodic": [True, False]},
+        "threads": threads,
+    }
 
 
 def best_of(fn, steps, repeats=3):
@@ -164,20 +169,28 @@ def main():
         rows.append((th, ml_l, ml_w, bw_c, bw_t))
     np_ml = numpy_d2q9(a.nx, a.ny, a.numpy_steps)
     load1 = os.getloadavg()[0]
-    print(f"Command: `.venv/bin/python benchmarks/lbm_mlups.py {' '.join(sys.argv[1:])}`; "
-          f"{a.nx} x {a.ny} cells, {n_solid} PSC cells; numba {numba.__version__}, threading "
-          f"layer {THREADING_LAYER}; load average {load0:.2f} before, {load1:.2f} after "
-          f"(2 cores)\n")
+    print(
+        f"Command: `.venv/bin/python benchmarks/lbm_mlups.py {' '.join(sys.argv[1:])}`; "
+        f"{a.nx} x {a.ny} cells, {n_solid} PSC cells; numba {numba.__version__}, threading "
+        f"layer {THREADING_LAYER}; load average {load0:.2f} before, {load1:.2f} after "
+        f"(2 cores)\n"
+    )
     print("| implementation | threads | MLUPS (double) | % of copy roofline |")
     print("|---|---|---|---|")
     for th, ml_l, ml_w, bw_c, bw_t in rows:
         roof = bw_c * 1e9 / 144 / 1e6
-        print(f"| lbm_worker lattice step (fused kernel + PSC cells) | {th} | {ml_l:.0f} | "
-              f"{100 * ml_l / roof:.0f} |")
-        print(f"| lbm_worker full worker step (turning disc: geometry, PSC, lumping) | {th} | "
-              f"{ml_w:.0f} | {100 * ml_w / roof:.0f} |")
-        print(f"| roofline: copy {bw_c:.1f} GB/s, triad {bw_t:.1f} GB/s, / 144 B | {th} | "
-              f"{roof:.0f} (copy), {bw_t * 1e9 / 144 / 1e6:.0f} (triad) | 100 |")
+        print(
+            f"| lbm_worker lattice step (fused kernel + PSC cells) | {th} | {ml_l:.0f} | "
+            f"{100 * ml_l / roof:.0f} |"
+        )
+        print(
+            f"| lbm_worker full worker step (turning disc: geometry, PSC, lumping) | {th} | "
+            f"{ml_w:.0f} | {100 * ml_w / roof:.0f} |"
+        )
+        print(
+            f"| roofline: copy {bw_c:.1f} GB/s, triad {bw_t:.1f} GB/s, / 144 B | {th} | "
+            f"{roof:.0f} (copy), {bw_t * 1e9 / 144 / 1e6:.0f} (triad) | 100 |"
+        )
     print(f"| plain numpy D2Q9 (np.roll streaming) | 1 | {np_ml:.1f} | |")
 
 

@@ -39,8 +39,9 @@ def time_case(path: str, steps: int, repeat: int) -> tuple[float, float, int]:
     case = load_case(ROOT / path)
     s = build_system(case)
     sv = case["solver"]
-    it = GeneralizedAlpha(s, rho_inf=sv["rho_inf"], rtol=sv["rtol"], ctol=sv["ctol"],
-                          formulation=sv["formulation"])
+    it = GeneralizedAlpha(
+        s, rho_inf=sv["rho_inf"], rtol=sv["rtol"], ctol=sv["ctol"], formulation=sv["formulation"]
+    )
     n = s.n_nodes
     rng = np.random.default_rng(0)
     f0 = rng.normal(size=(n, 2)) * 1e-6

@@ -41,12 +41,22 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def channel_map(nres: int, scheme: str, threads: int) -> dict:
     b, length = 50e-6, 250e-6
-    fm = {"model": "sph", "scheme": "paper" if scheme == "plain" else scheme, "dx": b / nres,
-          "rho0": 1000.0, "mu": 1e-3, "c0": 3.0, "h_over_dx": 1.5, "gravity": [400.0, 0.0],
-          "threads": threads,
-          "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
-          "walls": [{"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
-                    {"name": "top", "points": [[0.0, b], [length, b]]}]}
+    fm = {
+        "model": "sph",
+        "scheme": "paper" if scheme == "plain" else scheme,
+        "dx": b / nres,
+        "rho0": 1000.0,
+        "mu": 1e-3,
+        "c0": 3.0,
+        "h_over_dx": 1.5,
+        "gravity": [400.0, 0.0],
+        "threads": threads,
+        "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
+        "walls": [
+            {"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
+            {"name": "top", "points": [[0.0, b], [length, b]]},
+        ],
+    }
     if nres == 100:
         fm["dt"] = 5e-8
     return fm
@@ -54,8 +64,9 @@ def channel_map(nres: int, scheme: str, threads: int) -> dict:
 
 def load(tree: str, name: str, scratch: Path):
     """The ``sph_client`` of checkout ``tree`` as package ``name`` (config, model)."""
-    shutil.copytree(Path(tree) / "sph_client", scratch / name,
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        Path(tree) / "sph_client", scratch / name, ignore=shutil.ignore_patterns("__pycache__")
+    )
     return (importlib.import_module(f"{name}.config"), importlib.import_module(f"{name}.model"))
 
 
@@ -92,8 +103,10 @@ def main() -> None:
     pkgs = [load(t, f"sph_client_{n.lower()}", scratch) for n, t in zip(names, trees, strict=True)]
     for n, t in zip(names, trees, strict=True):
         print(f"{n}: {t}")
-    print(f"numba {numba.__version__}, layer {numba.config.THREADING_LAYER}, "
-          f"NUMBA_NUM_THREADS {numba.config.NUMBA_NUM_THREADS}")
+    print(
+        f"numba {numba.__version__}, layer {numba.config.THREADING_LAYER}, "
+        f"NUMBA_NUM_THREADS {numba.config.NUMBA_NUM_THREADS}"
+    )
     print("load before:", uptime(), flush=True)
     res, cpu = {}, {}
     for s in schemes:
@@ -122,18 +135,28 @@ def main() -> None:
                         its[k].step()
                     res[s, t][k].append(n * args.block / (time.perf_counter() - t1))
                     cpu[s, t][k].append(n * args.block * t / (time.process_time() - c1))
-            print(f"round {r}: {s} " + "  ".join(
-                f"{t} thr " + " ".join(f"{names[k]}/A {res[s, t][k][-1] / res[s, t][0][-1]:.3f}"
-                                       for k in range(1, len(trees))) for t in threads),
-                  flush=True)
+            print(
+                f"round {r}: {s} "
+                + "  ".join(
+                    f"{t} thr "
+                    + " ".join(
+                        f"{names[k]}/A {res[s, t][k][-1] / res[s, t][0][-1]:.3f}"
+                        for k in range(1, len(trees))
+                    )
+                    for t in threads
+                ),
+                flush=True,
+            )
         print(f"{s}: {n} particles")
     print("load after:", uptime())
     for title, data in (("wall clock", res), ("CPU time of the process, per thread", cpu)):
         print()
         print(f"particle-steps/s by {title}:")
         print()
-        print("| scheme | threads | tree | particle-steps/s (median) | / A (medians) | "
-              "/ A per round: median | min-max | middle half |")
+        print(
+            "| scheme | threads | tree | particle-steps/s (median) | / A (medians) | "
+            "/ A per round: median | min-max | middle half |"
+        )
         print("|---|---|---|---|---|---|---|---|")
         for (s, t), r in data.items():
             ma = statistics.median(r[0])
@@ -142,9 +165,11 @@ def main() -> None:
                 mb = statistics.median(r[k])
                 q = [b / a for a, b in zip(r[0], r[k], strict=True)]
                 q1, q3 = quartiles(q)
-                print(f"| {s} | {t} | {names[k]} | {mb:.3e} | {mb / ma:.3f} | "
-                      f"{statistics.median(q):.3f} | {min(q):.3f}-{max(q):.3f} | "
-                      f"{q1:.3f}-{q3:.3f} |")
+                print(
+                    f"| {s} | {t} | {names[k]} | {mb:.3e} | {mb / ma:.3f} | "
+                    f"{statistics.median(q):.3f} | {min(q):.3f}-{max(q):.3f} | "
+                    f"{q1:.3f}-{q3:.3f} |"
+                )
     shutil.rmtree(scratch, ignore_errors=True)
 
 

@@ -43,16 +43,27 @@ PEERS = ROOT / "benchmarks" / "peers"  # the peers' input decks (docs/peers.md)
 PY = sys.executable
 
 
-def channel_map(nres: int = 100, h_over_dx: float = 1.5, threads: int | None = None,
-                scheme: str = "paper") -> dict:
+def channel_map(
+    nres: int = 100, h_over_dx: float = 1.5, threads: int | None = None, scheme: str = "paper"
+) -> dict:
     b, length = 50e-6, 250e-6
     # scheme paper: the plain WCSPH step with force-field walls, as timed against the peers;
     # "accurate" (the default scheme): dummy-particle walls and the transport velocity
-    fm = {"model": "sph", "scheme": scheme, "dx": b / nres, "rho0": 1000.0, "mu": 1e-3,
-          "c0": 3.0, "h_over_dx": h_over_dx, "gravity": [400.0, 0.0],
-          "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
-          "walls": [{"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
-                    {"name": "top", "points": [[0.0, b], [length, b]]}]}
+    fm = {
+        "model": "sph",
+        "scheme": scheme,
+        "dx": b / nres,
+        "rho0": 1000.0,
+        "mu": 1e-3,
+        "c0": 3.0,
+        "h_over_dx": h_over_dx,
+        "gravity": [400.0, 0.0],
+        "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
+        "walls": [
+            {"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
+            {"name": "top", "points": [[0.0, b], [length, b]]},
+        ],
+    }
     if nres == 100:
         fm["dt"] = 5e-8  # the peers' step (ours is stable with it); else the stable step
     if threads:
@@ -62,6 +73,7 @@ def channel_map(nres: int = 100, h_over_dx: float = 1.5, threads: int | None = N
 
 def cpu_busy(seconds: float = 1.0) -> float:
     """Fraction of all CPUs busy over ``seconds`` (from /proc/stat; 0 where unavailable)."""
+
     def snap():
         with open("/proc/stat") as fh:
             v = [int(x) for x in fh.readline().split()[1:]]
@@ -157,36 +169,54 @@ def cells(nres: int = 100, rounds: int = 20) -> str:
 
     maps = {f"{h} {s}": channel_map(nres, h, 1) for h in (1.3, 1.5) for s in (1, 2)}
     e = dict(os.environ, NUMBA_NUM_THREADS="1")
-    r = subprocess.run([PY, "-c", CELLS, json.dumps(maps), str(rounds)], capture_output=True,
-                       text=True, env=e, cwd=ROOT, timeout=3600)
+    r = subprocess.run(
+        [PY, "-c", CELLS, json.dumps(maps), str(rounds)],
+        capture_output=True,
+        text=True,
+        env=e,
+        cwd=ROOT,
+        timeout=3600,
+    )
     if r.returncode:
         raise RuntimeError(r.stderr)
     res = json.loads(r.stdout.strip().splitlines()[-1])
     t = {k: np.array(v) for k, v in res["t"].items()}
-    out = [f"`.venv/bin/python benchmarks/sph_channel.py --cells --rounds {rounds} --nres {nres}`"
-           f" on {time.strftime('%Y-%m-%d %H:%M')} ({platform.machine()}, {os.cpu_count()} "
-           f"CPUs; load average before the run {os.getloadavg()[0]:.2f}): one thread, "
-           f"{rounds} rounds of 10 steps of each, CPU time per particle-step.\n",
-           "| h | cells per support | particles | ns per particle-step (median) | fastest block |"
-           " against 2 cells per support, per round (median, range) |",
-           "|---|---|---|---|---|---|"]
+    out = [
+        f"`.venv/bin/python benchmarks/sph_channel.py --cells --rounds {rounds} --nres {nres}`"
+        f" on {time.strftime('%Y-%m-%d %H:%M')} ({platform.machine()}, {os.cpu_count()} "
+        f"CPUs; load average before the run {os.getloadavg()[0]:.2f}): one thread, "
+        f"{rounds} rounds of 10 steps of each, CPU time per particle-step.\n",
+        "| h | cells per support | particles | ns per particle-step (median) | fastest block |"
+        " against 2 cells per support, per round (median, range) |",
+        "|---|---|---|---|---|---|",
+    ]
     for k in t:
         h, s = k.split()
         q = t[k] / t[f"{h} 2"]
-        out.append(f"| {h} dx | {s} | {res['n'][k]} | {1e9 * np.median(t[k]):.0f} | "
-                   f"{1e9 * t[k].min():.0f} | {np.median(q):.3f} ({q.min():.3f}-{q.max():.3f}) |")
+        out.append(
+            f"| {h} dx | {s} | {res['n'][k]} | {1e9 * np.median(t[k]):.0f} | "
+            f"{1e9 * t[k].min():.0f} | {np.median(q):.3f} ({q.min():.3f}-{q.max():.3f}) |"
+        )
     for s in ("1", "2"):
         q = t[f"1.3 {s}"] / t[f"1.5 {s}"]
-        out.append(f"\n{s} cell{'s' if s == '2' else ''} per support: h = 1.3 dx over 1.5 dx per "
-                   f"particle-step, per round: median {np.median(q):.3f} "
-                   f"({q.min():.3f}-{q.max():.3f}).")
+        out.append(
+            f"\n{s} cell{'s' if s == '2' else ''} per support: h = 1.3 dx over 1.5 dx per "
+            f"particle-step, per round: median {np.median(q):.3f} "
+            f"({q.min():.3f}-{q.max():.3f})."
+        )
     return "\n".join(out) + "\n"
 
 
 def ours(fm: dict, warm=20, block=40, blocks=5, env=None) -> dict:
     e = dict(os.environ, **(env or {}))
-    r = subprocess.run([PY, "-c", CHILD, json.dumps(fm), str(warm), str(block), str(blocks)],
-                       capture_output=True, text=True, env=e, cwd=ROOT, timeout=3600)
+    r = subprocess.run(
+        [PY, "-c", CHILD, json.dumps(fm), str(warm), str(block), str(blocks)],
+        capture_output=True,
+        text=True,
+        env=e,
+        cwd=ROOT,
+        timeout=3600,
+    )
     if r.returncode:
         raise RuntimeError(r.stderr)
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -237,8 +267,9 @@ def peer_lammps(nsteps: int, ranks: int) -> dict:
 def peer_liggghts(nsteps: int, ranks: int) -> dict:
     exe = shutil.which("liggghts") or shutil.which("lmp_auto")
     if exe is None:
-        subprocess.run(["apt-get", "install", "-y", "-q", "liggghts"], check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["apt-get", "install", "-y", "-q", "liggghts"], check=True, capture_output=True
+        )
         exe = shutil.which("liggghts") or shutil.which("lmp_auto")
     cmd = [exe, "-in", str(PEERS / "liggghts.in.channel2d"), "-var", "nsteps", str(nsteps)]
     if ranks > 1:
@@ -255,8 +286,13 @@ def peer_liggghts(nsteps: int, ranks: int) -> dict:
 
 def peer_pysph(nsteps: int, threads: int) -> dict:
     d = _venv("pysph", "pysph")
-    cmd = [str(d / "bin" / "python"), str(PEERS / "pysph_channel2d.py"), "--disable-output",
-           "--max-steps", str(nsteps)]
+    cmd = [
+        str(d / "bin" / "python"),
+        str(PEERS / "pysph_channel2d.py"),
+        "--disable-output",
+        "--max-steps",
+        str(nsteps),
+    ]
     env = dict(os.environ)
     if threads > 1:
         cmd.append("--openmp")
@@ -266,7 +302,7 @@ def peer_pysph(nsteps: int, threads: int) -> dict:
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")]
     if not line:
         raise RuntimeError(f"no PySPH timing: {r.stdout[-500:]} {r.stderr[-500:]}")
-    j = json.loads(line[-1][len("RESULT "):])
+    j = json.loads(line[-1][len("RESULT ") :])
     return {"step_s": 50_000 / j["fluid_particle_steps_per_s"], "n_fluid": 50_000}
 
 
@@ -279,8 +315,11 @@ def main(argv=None):
     ap.add_argument("--peers", default="", help="comma list: lammps,liggghts,pysph")
     ap.add_argument("--out", default=None, help="write the markdown here")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions (best kept)")
-    ap.add_argument("--cells", action="store_true",
-                    help="only: h = 1.3 and 1.5 dx with 1 and 2 cells per support, one thread")
+    ap.add_argument(
+        "--cells",
+        action="store_true",
+        help="only: h = 1.3 and 1.5 dx with 1 and 2 cells per support, one thread",
+    )
     ap.add_argument("--rounds", type=int, default=20, help="--cells: blocks of each")
     ap.add_argument("--nres", type=int, default=100, help="--cells: particles per width")
     a = ap.parse_args(argv)
@@ -292,14 +331,16 @@ def main(argv=None):
         return
     blocks = 3 if a.quick else 5
     block = 20 if a.quick else 40
-    out = [f"Made by `.venv/bin/python benchmarks/sph_channel.py{' --quick' if a.quick else ''}"
-           f"{' --peers ' + a.peers if a.peers else ''}"
-           f"{f' --repeat {a.repeat}' if a.repeat != 3 else ''}` on "
-           f"{time.strftime('%Y-%m-%d %H:%M')}"
-           f" ({platform.machine()}, {os.cpu_count()} CPUs, Python "
-           f"{platform.python_version()}; load average before the run "
-           f"{os.getloadavg()[0]:.2f}). On a shared machine a busy core stalls every parallel "
-           f"region of a 2-thread run: compare only figures of one quiet run.\n"]
+    out = [
+        f"Made by `.venv/bin/python benchmarks/sph_channel.py{' --quick' if a.quick else ''}"
+        f"{' --peers ' + a.peers if a.peers else ''}"
+        f"{f' --repeat {a.repeat}' if a.repeat != 3 else ''}` on "
+        f"{time.strftime('%Y-%m-%d %H:%M')}"
+        f" ({platform.machine()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}; load average before the run "
+        f"{os.getloadavg()[0]:.2f}). On a shared machine a busy core stalls every parallel "
+        f"region of a 2-thread run: compare only figures of one quiet run.\n"
+    ]
     rows = []
     res = {}
     # every configuration a.repeat times, interleaved, best kept: a transient load on the
@@ -338,30 +379,38 @@ def main(argv=None):
                 except Exception as exc:  # a peer that cannot be installed or run here
                     r = {"error": str(exc)[:80]}
                 old = best.get(key)
-                if old is None or "error" in old or ("step_s" in r
-                                                     and r["step_s"] < old["step_s"]):
+                if old is None or "error" in old or ("step_s" in r and r["step_s"] < old["step_s"]):
                     best[key] = r
     for (code, hdx, th), r in best.items():
         if code in ("ours", "accurate"):
             if code == "ours":
                 res[(hdx, th)] = r
-            what = ("paper scheme (force-field walls)" if code == "ours"
-                    else "accurate scheme (dummy walls, transport velocity)")
-            rows.append(f"| fsi-cosim SPH, {what}, h = {hdx} dx | {th} "
-                        f"thread{'s' if th > 1 else ''} ({r['layer']}) | "
-                        f"{r['n'] / r['step_s']:.3g} | {1e9 * r['step_s'] / r['n']:.0f} |")
+            what = (
+                "paper scheme (force-field walls)"
+                if code == "ours"
+                else "accurate scheme (dummy walls, transport velocity)"
+            )
+            rows.append(
+                f"| fsi-cosim SPH, {what}, h = {hdx} dx | {th} "
+                f"thread{'s' if th > 1 else ''} ({r['layer']}) | "
+                f"{r['n'] / r['step_s']:.3g} | {1e9 * r['step_s'] / r['n']:.0f} |"
+            )
         elif "error" in r:
             rows.append(f"| {code} | {th} | failed: {r['error']} | |")
         else:
             unit = "threads" if code == "pysph" else "ranks"
-            rows.append(f"| {code} | {th} {unit} | {r['n_fluid'] / r['step_s']:.3g} | "
-                        f"{1e9 * r['step_s'] / r['n_fluid']:.0f} |")
+            rows.append(
+                f"| {code} | {th} {unit} | {r['n_fluid'] / r['step_s']:.3g} | "
+                f"{1e9 * r['step_s'] / r['n_fluid']:.0f} |"
+            )
     out.append("### Fluid particle-steps per second, 50,000 particles (100 per width)\n")
-    out.append(f"Best of {a.repeat} interleaved runs (ours: median of {blocks} blocks of {block} "
-               "steps in each run, after 20 warm-up steps; peers: their own loop timers, "
-               "after a 10-step warm-up; LAMMPS and PySPH 300 steps, LIGGGHTS 900). Each "
-               "sample waits until the machine is quiet; the busiest second seen before a "
-               f"sample had {100 * busy_max:.0f} % of the CPUs taken by other processes.\n")
+    out.append(
+        f"Best of {a.repeat} interleaved runs (ours: median of {blocks} blocks of {block} "
+        "steps in each run, after 20 warm-up steps; peers: their own loop timers, "
+        "after a 10-step warm-up; LAMMPS and PySPH 300 steps, LIGGGHTS 900). Each "
+        "sample waits until the machine is quiet; the busiest second seen before a "
+        f"sample had {100 * busy_max:.0f} % of the CPUs taken by other processes.\n"
+    )
     out.append("| code | parallel | fluid particle-steps/s | ns per particle-step |")
     out.append("|---|---|---|---|")
     out += rows
@@ -372,25 +421,34 @@ def main(argv=None):
         if nres == 100:
             r = res[(1.5, 2)]
         else:
-            runs = [ours(channel_map(nres, 1.5, 2), block=max(5, block * 100 // nres // 2),
-                         blocks=blocks) for _ in range(a.repeat)]
+            runs = [
+                ours(
+                    channel_map(nres, 1.5, 2), block=max(5, block * 100 // nres // 2), blocks=blocks
+                )
+                for _ in range(a.repeat)
+            ]
             r = min(runs, key=lambda q: q["step_s"])
-        out.append(f"| {nres} | {r['n']} | {1e9 * r['step_s'] / r['n']:.1f} | "
-                   f"{r['n'] / r['step_s']:.3g} |")
+        out.append(
+            f"| {nres} | {r['n']} | {1e9 * r['step_s'] / r['n']:.1f} | {r['n'] / r['step_s']:.3g} |"
+        )
         if nres == 200:
             big = r
     base = baseline_rss()
     out.append("\n### Memory (h = 1.5 dx, 200 per width)\n")
-    out.append(f"Solver arrays: {big['array_bytes'] / big['n']:.0f} B per particle; peak "
-               f"resident size above an interpreter with numpy, numba, h5py and the package "
-               f"imported: {1024 * (big['maxrss_kib'] - base) / big['n']:.0f} B per particle "
-               f"({big['n']} particles).")
+    out.append(
+        f"Solver arrays: {big['array_bytes'] / big['n']:.0f} B per particle; peak "
+        f"resident size above an interpreter with numpy, numba, h5py and the package "
+        f"imported: {1024 * (big['maxrss_kib'] - base) / big['n']:.0f} B per particle "
+        f"({big['n']} particles)."
+    )
     with tempfile.TemporaryDirectory() as cache:
         env = {"NUMBA_CACHE_DIR": cache}
         cold = ours(channel_map(20, 1.5, 2), warm=1, block=1, blocks=1, env=env)
         warm = ours(channel_map(20, 1.5, 2), warm=1, block=1, blocks=1, env=env)
-    out.append("\n### numba compilation (fresh process, 1,000 particles: build the model and "
-               "take the first step)\n")
+    out.append(
+        "\n### numba compilation (fresh process, 1,000 particles: build the model and "
+        "take the first step)\n"
+    )
     out.append("| cache | model build (s) | first step (s) |")
     out.append("|---|---|---|")
     for name, r in (("cold", cold), ("warm", warm)):

@@ -53,13 +53,20 @@ def poiseuille_table(res, quick, figdir):
         r = run_poiseuille(n, times=TIMES, **kw)
         wall = time.perf_counter() - t0
         label = ", ".join(f"{k} = {v}" for k, v in kw.items()) or "defaults"
-        rows.append(f"| {n} | {label} | {r['particles']} | {r['steps']} | "
-                    + " | ".join(f"{100 * e:.3f}" for e in r["errors"]) + f" | {wall:.1f} |")
+        rows.append(
+            f"| {n} | {label} | {r['particles']} | {r['steps']} | "
+            + " | ".join(f"{100 * e:.3f}" for e in r["errors"])
+            + f" | {wall:.1f} |"
+        )
         if figdir and not kw:
             _profile_figure(r, n, figdir)
-    head = ("| per width | settings | particles | steps | "
-            + " | ".join(f"t = {t:g}" for t in TIMES) + " | wall (s) |\n"
-            + "|---" * (5 + len(TIMES)) + "|")
+    head = (
+        "| per width | settings | particles | steps | "
+        + " | ".join(f"t = {t:g}" for t in TIMES)
+        + " | wall (s) |\n"
+        + "|---" * (5 + len(TIMES))
+        + "|"
+    )
     return head + "\n" + "\n".join(rows)
 
 
@@ -75,8 +82,13 @@ def _profile_figure(r, n, figdir):
     fig, ax = plt.subplots(figsize=(5.5, 3.8))
     yy = np.linspace(0, b, 200)
     for k, (t, y, u) in enumerate(r["profiles"]):
-        ax.plot(poiseuille_series(yy, t, g, nu, b), yy * 1e6, "k-", lw=1,
-                label="series" if k == 0 else None)
+        ax.plot(
+            poiseuille_series(yy, t, g, nu, b),
+            yy * 1e6,
+            "k-",
+            lw=1,
+            label="series" if k == 0 else None,
+        )
         ax.plot(u, y * 1e6, ".", ms=2.5, label=f"SPH, t = {TIMES[k]:g}")
     ax.set_xlabel("u (m/s)")
     ax.set_ylabel("y (um)")
@@ -94,13 +106,18 @@ def couette_table(res):
         r = run_couette(n, times=TIMES)
         fx = r["force"][0]
         fe = r["force_exact"][0]
-        rows.append(f"| {n} | {r['particles']} | {r['steps']} | "
-                    + " | ".join(f"{100 * e:.3f}" for e in r["errors"])
-                    + f" | {fx:.5e} | {fe:.5e} | {100 * (fx / fe - 1):+.2f} |")
-    head = ("| per width | particles | steps | "
-            + " | ".join(f"t = {t:g}" for t in TIMES)
-            + " | wall force fx (N/m) | series (N/m) | diff (%) |\n" + "|---" * (6 + len(TIMES))
-            + "|")
+        rows.append(
+            f"| {n} | {r['particles']} | {r['steps']} | "
+            + " | ".join(f"{100 * e:.3f}" for e in r["errors"])
+            + f" | {fx:.5e} | {fe:.5e} | {100 * (fx / fe - 1):+.2f} |"
+        )
+    head = (
+        "| per width | particles | steps | "
+        + " | ".join(f"t = {t:g}" for t in TIMES)
+        + " | wall force fx (N/m) | series (N/m) | diff (%) |\n"
+        + "|---" * (6 + len(TIMES))
+        + "|"
+    )
     return head + "\n" + "\n".join(rows)
 
 
@@ -117,18 +134,26 @@ def hydrostatic_table(res):
         rms = np.sqrt(np.mean((p[inner] - pe[inner]) ** 2)) / r["p_bottom"]
         mx = np.abs(p[inner] - pe[inner]).max() / r["p_bottom"]
         first = np.abs(p[y < dx] - pe[y < dx]).mean() / r["p_bottom"]
-        rows.append(f"| {n} | {len(p)} | {150 * n} | {slope:.4f} | {100 * rms:.2f} | "
-                    f"{100 * mx:.2f} | {100 * first:.1f} | {r['v_max']:.2e} |")
-    head = ("| per depth | particles | steps | dp/dy / (-rho0 g) | rms error (% p_bottom) | "
-            "max error (%) | first row mean error (%) | max speed (m/s) |\n" + "|---" * 8 + "|")
+        rows.append(
+            f"| {n} | {len(p)} | {150 * n} | {slope:.4f} | {100 * rms:.2f} | "
+            f"{100 * mx:.2f} | {100 * first:.1f} | {r['v_max']:.2e} |"
+        )
+    head = (
+        "| per depth | particles | steps | dp/dy / (-rho0 g) | rms error (% p_bottom) | "
+        "max error (%) | first row mean error (%) | max speed (m/s) |\n" + "|---" * 8 + "|"
+    )
     return head + "\n" + "\n".join(rows)
 
 
 def crossing_table(n, steps):
     b = 50e-6
-    fm = channel_map(n, b=b, umax=1.0, length_dx=50,
-                     initial={"velocity": {"type": "poiseuille", "umax": 1.0, "y0": 0.0,
-                                           "y1": b}})
+    fm = channel_map(
+        n,
+        b=b,
+        umax=1.0,
+        length_dx=50,
+        initial={"velocity": {"type": "poiseuille", "umax": 1.0, "y0": 0.0, "y1": b}},
+    )
     it = FluidModel(config.parse(fm)).integrator
     ylo, yhi = np.inf, -np.inf
     t0 = time.perf_counter()
@@ -139,12 +164,15 @@ def crossing_table(n, steps):
     wall = time.perf_counter() - t0
     o = it.ordered()
     y = o["x"][:, 1]
-    err = np.sqrt(np.mean((o["v"][:, 0] - 4 * y * (b - y) / b ** 2) ** 2))
-    return ("| per width | particles | steps | Re (peak) | closest to y = 0 (dx) | "
-            "closest to y = b (dx) | L2 error vs steady profile (% peak) | wall (s) |\n"
-            + "|---" * 8 + "|\n"
-            + f"| {n} | {it.n} | {steps} | 50 | {ylo / (b / n):.3f} | {(b - yhi) / (b / n):.3f}"
-              f" | {100 * err:.3f} | {wall:.1f} |")
+    err = np.sqrt(np.mean((o["v"][:, 0] - 4 * y * (b - y) / b**2) ** 2))
+    return (
+        "| per width | particles | steps | Re (peak) | closest to y = 0 (dx) | "
+        "closest to y = b (dx) | L2 error vs steady profile (% peak) | wall (s) |\n"
+        + "|---" * 8
+        + "|\n"
+        + f"| {n} | {it.n} | {steps} | 50 | {ylo / (b / n):.3f} | {(b - yhi) / (b / n):.3f}"
+        f" | {100 * err:.3f} | {wall:.1f} |"
+    )
 
 
 def main(argv=None):
@@ -163,14 +191,18 @@ def main(argv=None):
         "Couette: U = 0.3 m/s), in %, at t in units of b^2 / (pi^2 nu) (t = 5: steady state). "
         "Channel b = 50 um, nu = 1e-6 m^2/s, c0 = 3 m/s, periodic length 12 dx.\n",
         "### Plane Poiseuille start-up (series solution, Morris et al. 1997, eq. 21)\n",
-        poiseuille_table(res, a.quick, a.figures), "",
+        poiseuille_table(res, a.quick, a.figures),
+        "",
         "### Couette start-up, moving wall from the server (Morris et al. 1997, eq. 22)\n",
-        couette_table(res[1:2] if not a.quick else res[:1]), "",
+        couette_table(res[1:2] if not a.quick else res[:1]),
+        "",
         "### Hydrostatic pressure in a closed box (depth 20 mm, g = 9.81, mu = 1 Pa s)\n",
         "Interior: particles more than 3 dx from every wall and from the free surface.\n",
-        hydrostatic_table((20, 40) if not a.quick else (20,)), "",
+        hydrostatic_table((20, 40) if not a.quick else (20,)),
+        "",
         "### No wall crossing at Re = 50\n",
-        crossing_table(50 if not a.quick else 20, 10_000), "",
+        crossing_table(50 if not a.quick else 20, 10_000),
+        "",
         f"Total wall time {time.perf_counter() - t0:.0f} s.",
     ]
     text = "\n".join(parts) + "\n"

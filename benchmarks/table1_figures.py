@@ -54,8 +54,13 @@ def force_figures(summary, variants, ppws, figdir: Path) -> list[Path]:
             plt.close(fig)
             continue
         for k, (a, q) in enumerate(zip(ax, table1.QUANTITIES, strict=True)):
-            a.axhline(table1.REFERENCE[case][k] / table1.SCALE[q], color="k", ls="--", lw=1,
-                      label="reference")
+            a.axhline(
+                table1.REFERENCE[case][k] / table1.SCALE[q],
+                color="k",
+                ls="--",
+                lw=1,
+                label="reference",
+            )
             a.set_ylabel(f"{q} / {table1.SCALE[q]:g}")
             a.grid(alpha=0.3)
         ax[0].legend(fontsize=7, ncol=3)
@@ -71,8 +76,11 @@ def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     fluid variant (those run at two resolutions or more), the target as a dashed line."""
     summary = completed(summary)
     plt = pyplot()
-    shown = [v for v in variants
-             if max(sum(f"{v}_case{c}_{n}" in summary for n in ppws) for c in (1, 2)) >= 2]
+    shown = [
+        v
+        for v in variants
+        if max(sum(f"{v}_case{c}_{n}" in summary for n in ppws) for c in (1, 2)) >= 2
+    ]
     if not shown:
         return None
     fig, ax = plt.subplots(3, 2, figsize=(10, 9.5), sharex=True)
@@ -84,11 +92,14 @@ def convergence_figure(summary, variants, ppws, figdir: Path) -> Path | None:
                     e = summary.get(f"{v}_case{case}_{n}")
                     if e:
                         ns.append(n)
-                        errs.append(abs(table1.table_values(e["h5"])[q].rel(
-                            table1.REFERENCE[case][k])) * 100)
+                        errs.append(
+                            abs(table1.table_values(e["h5"])[q].rel(table1.REFERENCE[case][k]))
+                            * 100
+                        )
                 if ns:
-                    ax[k, ci].loglog(ns, errs, "o-", color=f"C{vi}",
-                                     label=v if k == 0 and ci == 0 else None)
+                    ax[k, ci].loglog(
+                        ns, errs, "o-", color=f"C{vi}", label=v if k == 0 and ci == 0 else None
+                    )
         for k, q in enumerate(table1.QUANTITIES):
             a = ax[k, ci]
             a.axhline(100 * table1.TARGET[q], color="k", ls="--", lw=1)
@@ -138,8 +149,9 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
     """|v| of the last fluid snapshot of the finest case-2 run (cf. the paper's Fig. 2 right)."""
     summary = completed(summary)
     for n in sorted(ppws, reverse=True):
-        for v in sorted((v for v in variants if v.startswith("sph")),
-                        key=lambda v: v != "sph-dummy"):
+        for v in sorted(
+            (v for v in variants if v.startswith("sph")), key=lambda v: v != "sph-dummy"
+        ):
             e = summary.get(f"{v}_case2_{n}")
             if not e:
                 continue
@@ -152,8 +164,15 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
                 continue
             plt = pyplot()
             fig, ax = plt.subplots(figsize=(10, 2.6))
-            sc = ax.scatter(x[:, 0] * 1e6, x[:, 1] * 1e6, c=np.hypot(vel[:, 0], vel[:, 1]),
-                            s=0.4 if len(x) > 20000 else 2, cmap="jet", vmin=0, rasterized=True)
+            sc = ax.scatter(
+                x[:, 0] * 1e6,
+                x[:, 1] * 1e6,
+                c=np.hypot(vel[:, 0], vel[:, 1]),
+                s=0.4 if len(x) > 20000 else 2,
+                cmap="jet",
+                vmin=0,
+                rasterized=True,
+            )
             circ = plt.Circle((q[0] * 1e6, q[1] * 1e6), 4.0, color="r", fill=False, lw=1)
             ax.add_patch(circ)
             fig.colorbar(sc, ax=ax, label="|v| (m/s)", pad=0.01)
@@ -167,8 +186,9 @@ def snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
 
 
 def _case4_runs(summary, variants, ppws):
-    return [(v, n, e) for v in variants for n in ppws
-            if (e := completed(summary).get(f"{v}_case4_{n}"))]
+    return [
+        (v, n, e) for v in variants for n in ppws if (e := completed(summary).get(f"{v}_case4_{n}"))
+    ]
 
 
 def _rigid_of(summary, v, n):
@@ -194,17 +214,28 @@ def case4_figure(summary, variants, ppws, figdir: Path):
         ax[1].plot(h["t"] * 1e3, h["theta"], color=col)
         ax[2].plot(h["t"] * 1e3, h["taylor"], color=col)
         w = h["t"] >= h["t"][-1] - 0.25e-3
-        row = {"run": f"{v}, {n} per width", "y": float(h["y"][w].mean()),
-               "dy": float(h["y"][w][-1] - h["y"][w][0]),
-               "omega": float(np.polyfit(h["t"][w], h["theta"][w], 1)[0]),
-               "D": float(h["taylor"][w].mean()), "Dmax": float(h["taylor"].max()),
-               "incl": float(np.degrees(h["inclination"][w].mean())), "y_rigid": None,
-               "omega_rigid": None}
+        row = {
+            "run": f"{v}, {n} per width",
+            "y": float(h["y"][w].mean()),
+            "dy": float(h["y"][w][-1] - h["y"][w][0]),
+            "omega": float(np.polyfit(h["t"][w], h["theta"][w], 1)[0]),
+            "D": float(h["taylor"][w].mean()),
+            "Dmax": float(h["taylor"].max()),
+            "incl": float(np.degrees(h["inclination"][w].mean())),
+            "y_rigid": None,
+            "omega_rigid": None,
+        }
         rig = _rigid_of(summary, v, n)
         if rig:
             r = table1.forces(rig["h5"])
-            ax[0].plot(r["t"] * 1e3, r["q"][:, 1] * 1e6, color=col, ls="--", lw=1,
-                       label=f"{rig['variant']} {n}, rigid (case 3)")
+            ax[0].plot(
+                r["t"] * 1e3,
+                r["q"][:, 1] * 1e6,
+                color=col,
+                ls="--",
+                lw=1,
+                label=f"{rig['variant']} {n}, rigid (case 3)",
+            )
             ax[1].plot(r["t"] * 1e3, r["q"][:, 2], color=col, ls="--", lw=1)
             wr = r["t"] >= r["t"][-1] - 0.25e-3
             row["y_rigid"] = float(r["q"][wr, 1].mean())
@@ -234,8 +265,13 @@ def _fields(path: Path):
             x, v = g["x"][:], g["v"][:]
             return "particles", x[:, 0], x[:, 1], np.hypot(v[:, 0], v[:, 1]), g["p"][:]
         if "ux" in f:
-            return ("grid", f["x"][:], f["y"][:], np.hypot(f["ux"][:], f["uy"][:]),
-                    np.where(f["B"][:] < 0.5, f["p"][:], np.nan))
+            return (
+                "grid",
+                f["x"][:],
+                f["y"][:],
+                np.hypot(f["ux"][:], f["uy"][:]),
+                np.where(f["B"][:] < 0.5, f["p"][:], np.nan),
+            )
     return None
 
 
@@ -265,11 +301,19 @@ def case4_snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
         order = np.argsort(rel_x) if kind == "grid" else slice(None)
         plt = pyplot()
         fig, ax = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
-        for a, data, lab, cmap in ((ax[0], vel, "|v| (m/s)", "jet"),
-                                   (ax[1], pres, "p (Pa)", "coolwarm")):
+        for a, data, lab, cmap in (
+            (ax[0], vel, "|v| (m/s)", "jet"),
+            (ax[1], pres, "p (Pa)", "coolwarm"),
+        ):
             if kind == "grid":
-                im = a.pcolormesh(rel_x[order] * 1e6, y * 1e6, data[:, order], cmap=cmap,
-                                  shading="auto", rasterized=True)
+                im = a.pcolormesh(
+                    rel_x[order] * 1e6,
+                    y * 1e6,
+                    data[:, order],
+                    cmap=cmap,
+                    shading="auto",
+                    rasterized=True,
+                )
             else:
                 im = a.scatter(rel_x * 1e6, y * 1e6, c=data, s=3, cmap=cmap, rasterized=True)
             a.plot((q[loop, 0] - xc) * 1e6, q[loop, 1] * 1e6, "k-", lw=1)
@@ -279,8 +323,10 @@ def case4_snapshot_figure(summary, variants, ppws, figdir: Path) -> Path | None:
             a.set_ylabel("y (um)")
             fig.colorbar(im, ax=a, label=lab, pad=0.01)
         ax[1].set_xlabel(f"x - x_cell (um), x_cell = {xc * 1e6 % 250:.1f} um (periodic)")
-        ax[0].set_title(f"Case 4, {v}, {n} per width, t = {t[i] * 1e3:.2f} ms: velocity and "
-                        "pressure, deformed cell (black)")
+        ax[0].set_title(
+            f"Case 4, {v}, {n} per width, t = {t[i] * 1e3:.2f} ms: velocity and "
+            "pressure, deformed cell (black)"
+        )
         p = save_figure(fig, figdir / "validation_case4_fields.png", 130)
         return p
     return None

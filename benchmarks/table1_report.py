@@ -30,16 +30,18 @@ def _fmt(x, q):
     return f"{x / table1.SCALE[q]:.3f}"
 
 
-
 def table1_markdown(summary, variants, ppws) -> str:
     """One table per case: a row per source (the paper's three, then each run)."""
     summary = completed(summary)
     refs = table1.REFERENCE
     out = []
     for case in (1, 2):
-        lines = [f"**Case {case}** (reference: fx {_fmt(refs[case][0], 'fx')}, fy "
-                 f"{_fmt(refs[case][1], 'fy')}, m {_fmt(refs[case][2], 'm')})\n",
-                 "| source | per width | fx | fy | m |", "|---|---|---|---|---|"]
+        lines = [
+            f"**Case {case}** (reference: fx {_fmt(refs[case][0], 'fx')}, fy "
+            f"{_fmt(refs[case][1], 'fy')}, m {_fmt(refs[case][2], 'm')})\n",
+            "| source | per width | fx | fy | m |",
+            "|---|---|---|---|---|",
+        ]
         for src in ("Fluent", "IB-LB (paper)", "MBD-SPH (paper)"):
             cells = []
             for k, q in enumerate(table1.QUANTITIES):
@@ -58,25 +60,32 @@ def table1_markdown(summary, variants, ppws) -> str:
                     ref = refs[case][k]
                     err = 100 * st.rel(ref)
                     mark = "**" if n >= 90 and abs(err) <= 100 * table1.TARGET[q] else ""
-                    cells.append(f"{_fmt(st.mean, q)} ({mark}{err:+.1f}{mark} ± "
-                                 f"{100 * st.stderr / abs(ref):.1f} %)")
+                    cells.append(
+                        f"{_fmt(st.mean, q)} ({mark}{err:+.1f}{mark} ± "
+                        f"{100 * st.stderr / abs(ref):.1f} %)"
+                    )
                 lines.append(f"| {v} | {n} | " + " | ".join(cells) + " |")
         out.append("\n".join(lines))
     return "\n\n".join(out)
 
 
 def runs_markdown(summary) -> str:
-    lines = ["| run | per width | particles | coupling steps | dt (s) | wall (s) |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| run | per width | particles | coupling steps | dt (s) | wall (s) |",
+        "|---|---|---|---|---|---|",
+    ]
     failed = []
-    for key, e in sorted(summary.items(), key=lambda kv: (kv[1]["variant"], kv[1]["case"],
-                                                         kv[1]["ppw"])):
+    for key, e in sorted(
+        summary.items(), key=lambda kv: (kv[1]["variant"], kv[1]["case"], kv[1]["ppw"])
+    ):
         if e.get("failed"):
             failed.append(f"| {key} | {e['failed']} |")
             continue
         wall = "-" if e.get("wall_s") is None else f"{e['wall_s']:.0f}"
-        lines.append(f"| {key} | {e['ppw']} | {e['n_particles'] or '-'} | {e['steps']} | "
-                     f"{e['dt']:.3g} | {wall} |")
+        lines.append(
+            f"| {key} | {e['ppw']} | {e['n_particles'] or '-'} | {e['steps']} | "
+            f"{e['dt']:.3g} | {wall} |"
+        )
     if failed:
         lines += ["", "Runs that stopped:", "", "| run | error |", "|---|---|", *failed]
     return "\n".join(lines)
@@ -92,9 +101,14 @@ def drift_markdown(summary, variants, ppws) -> str:
                 if not e:
                     continue
                 vals = table1.table_values(e["h5"])
-                lines.append(f"| {v} case {case}, {n} per width | " + " | ".join(
-                    f"{100 * vals[q].drift / abs(table1.REFERENCE[case][k]):+.1f} %"
-                    for k, q in enumerate(table1.QUANTITIES)) + " |")
+                lines.append(
+                    f"| {v} case {case}, {n} per width | "
+                    + " | ".join(
+                        f"{100 * vals[q].drift / abs(table1.REFERENCE[case][k]):+.1f} %"
+                        for k, q in enumerate(table1.QUANTITIES)
+                    )
+                    + " |"
+                )
     return "\n".join(lines)
 
 
@@ -105,9 +119,12 @@ def trajectory_comparison(summary, ppws) -> str:
     if not lb:
         return ""
     ref = table1.forces(summary[f"lbm_case3_{max(lb)}"]["h5"])
-    lines = [f"Against the IB-LB trajectory at {max(lb)} cells per width (target: within 3 % of "
-             "b over the whole run):\n", "| run | max |y - y_LB| / b | at t (s) |",
-             "|---|---|---|"]
+    lines = [
+        f"Against the IB-LB trajectory at {max(lb)} cells per width (target: within 3 % of "
+        "b over the whole run):\n",
+        "| run | max |y - y_LB| / b | at t (s) |",
+        "|---|---|---|",
+    ]
     for key, e in sorted(summary.items()):
         if e["case"] != 3 or key == f"lbm_case3_{max(lb)}":
             continue
@@ -119,18 +136,21 @@ def trajectory_comparison(summary, ppws) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-
 def case4_markdown(rows) -> str:
-    head = ("| run | y at the end | change over the last 0.25 ms | y of the rigid cell "
-            "(case 3) | rotation rate (rigid) | Taylor D (max) | major axis |\n"
-            "|---|---|---|---|---|---|---|\n")
+    head = (
+        "| run | y at the end | change over the last 0.25 ms | y of the rigid cell "
+        "(case 3) | rotation rate (rigid) | Taylor D (max) | major axis |\n"
+        "|---|---|---|---|---|---|---|\n"
+    )
     body = []
     for r in rows:
         yr = "-" if r["y_rigid"] is None else f"{r['y_rigid'] * 1e6:.3f} um"
         wr = "" if r["omega_rigid"] is None else f" ({r['omega_rigid']:.0f})"
-        body.append(f"| {r['run']} | {r['y'] * 1e6:.3f} um | {r['dy'] * 1e6:+.3f} um | {yr} | "
-                    f"{r['omega']:.0f}{wr} rad/s | {r['D']:.4f} ({r['Dmax']:.4f}) | "
-                    f"{r['incl']:.0f} deg |")
+        body.append(
+            f"| {r['run']} | {r['y'] * 1e6:.3f} um | {r['dy'] * 1e6:+.3f} um | {yr} | "
+            f"{r['omega']:.0f}{wr} rad/s | {r['D']:.4f} ({r['Dmax']:.4f}) | "
+            f"{r['incl']:.0f} deg |"
+        )
     return head + "\n".join(body) + "\n"
 
 
@@ -175,30 +195,45 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
     conv = convergence_figure(summary, variants, ppws, figdir)
     traj, trows = trajectory_figure(summary, variants, ppws, figdir)
     snap = snapshot_figure(summary, variants, ppws, figdir)
-    text = [MD_HEAD.format(command=command, date=datetime.date.today().isoformat(),
-                           machine=f"{platform.machine()}, {os.cpu_count()} cores, "
-                                   f"Python {platform.python_version()}")]
-    text.append("## Table 1\n\nValues in the paper's units (fx 1e-3 N/m, fy 1e-4 N/m, "
-                "m 1e-9 N m/m); in brackets the error against the converged reference, "
-                "± the standard error of the time average; in bold where a run at ~100 per "
-                "width meets its target.\n\n")
+    text = [
+        MD_HEAD.format(
+            command=command,
+            date=datetime.date.today().isoformat(),
+            machine=f"{platform.machine()}, {os.cpu_count()} cores, "
+            f"Python {platform.python_version()}",
+        )
+    ]
+    text.append(
+        "## Table 1\n\nValues in the paper's units (fx 1e-3 N/m, fy 1e-4 N/m, "
+        "m 1e-9 N m/m); in brackets the error against the converged reference, "
+        "± the standard error of the time average; in bold where a run at ~100 per "
+        "width meets its target.\n\n"
+    )
     text.append(table1_markdown(summary, variants, ppws))
-    text.append("\n\nTargets at ~100 per width (docs/physics.md, section 3): |error| <= 3 % "
-                "for fx and m, <= 5 % for fy.\n")
+    text.append(
+        "\n\nTargets at ~100 per width (docs/physics.md, section 3): |error| <= 3 % "
+        "for fx and m, <= 5 % for fy.\n"
+    )
     if conv:
         text.append(f"\n![convergence]({rel(conv)})\n")
-    text.append("\n### Steady state\n\nDrift of each average: the mean of the last quarter "
-                "of the run minus that of the quarter before, relative to the reference.\n\n")
+    text.append(
+        "\n### Steady state\n\nDrift of each average: the mean of the last quarter "
+        "of the run minus that of the quarter before, relative to the reference.\n\n"
+    )
     text.append(drift_markdown(summary, variants, ppws))
     for p in figs:
         text.append(f"\n\n![force histories]({rel(p)})")
     text.append("\n\n## Case 3: free rigid cell (Fig. 3)\n")
     comp = trajectory_comparison(summary, ppws)
     if traj:
-        head = ("| run | y at the end (mean of the last 0.25 ms) | change over those 0.25 ms "
-                "| y min | y max |\n|---|---|---|---|---|\n")
-        body = "\n".join(f"| {a} | {b * 1e6:.3f} um | {c * 1e6:+.3f} um | {d * 1e6:.3f} um | "
-                         f"{e * 1e6:.3f} um |" for a, b, c, d, e in trows)
+        head = (
+            "| run | y at the end (mean of the last 0.25 ms) | change over those 0.25 ms "
+            "| y min | y max |\n|---|---|---|---|---|\n"
+        )
+        body = "\n".join(
+            f"| {a} | {b * 1e6:.3f} um | {c * 1e6:+.3f} um | {d * 1e6:.3f} um | {e * 1e6:.3f} um |"
+            for a, b, c, d, e in trows
+        )
         text.append(f"\n![trajectory]({rel(traj)})\n\n" + comp + head + body + "\n")
     else:
         text.append("\nNot run yet.\n")
@@ -215,12 +250,17 @@ def report(summary, variants, ppws, out: Path, figdir: Path, command: str) -> No
         text.append("\nNot run yet.\n")
     text.append(MD_ANALYSIS)
     mv = table1.MEAN_VELOCITY
-    text.append(f"\nMean fluid velocity at the end of each run (reference: {mv[1]:.4f} m/s in "
-                f"case 1, {mv[2]:.4f} m/s in case 2; docs/physics.md, section 2):\n\n"
-                + flow_markdown(summary) + "\n")
-    text.append("\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
-                "within 0.9 dx, outside the cell and 1 dx from the walls; "
-                "`mbs_server.table1.void_area`):\n\n" + void_markdown(summary) + "\n")
+    text.append(
+        f"\nMean fluid velocity at the end of each run (reference: {mv[1]:.4f} m/s in "
+        f"case 1, {mv[2]:.4f} m/s in case 2; docs/physics.md, section 2):\n\n"
+        + flow_markdown(summary)
+        + "\n"
+    )
+    text.append(
+        "\nEmpty area at the end of each run (grid points dx/2 apart with no particle "
+        "within 0.9 dx, outside the cell and 1 dx from the walls; "
+        "`mbs_server.table1.void_area`):\n\n" + void_markdown(summary) + "\n"
+    )
     text.append("\n## Runs\n\n" + runs_markdown(summary) + "\n")
     out.write_text("".join(text))
     print(f"wrote {out}")

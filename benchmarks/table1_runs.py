@@ -26,8 +26,9 @@ def completed(summary) -> dict:
     return {k: e for k, e in summary.items() if not e.get("failed")}
 
 
-def run_one(variant: str, d: dict, case: int, ppw: int, outdir: Path, rerun: bool,
-            summary: dict) -> dict | None:
+def run_one(
+    variant: str, d: dict, case: int, ppw: int, outdir: Path, rerun: bool, summary: dict
+) -> dict | None:
     """Run the case dictionary ``d`` of ``variant``, case ``case`` at ``ppw`` per width into
     ``outdir`` (unless a complete run of the same case text is there and not ``rerun``);
     record it in ``summary``. Returns the summary entry, or None when the run failed."""
@@ -36,30 +37,47 @@ def run_one(variant: str, d: dict, case: int, ppw: int, outdir: Path, rerun: boo
     yml = outdir / f"{key}.yaml"
     h5 = outdir / f"{key}.h5"
     old = summary.get(key)
-    if (not rerun and old and old.get("case_text") == text and h5.exists()
-            and is_complete(h5)):
+    if not rerun and old and old.get("case_text") == text and h5.exists() and is_complete(h5):
         return old
     yml.write_text(text)
     print(f"[{datetime.datetime.now():%H:%M:%S}] {key}: running", flush=True)
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(h5),
-                        "-q"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(h5), "-q"],
+        capture_output=True,
+        text=True,
+    )
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         print(f"{key}: failed (exit {r.returncode}):\n{r.stderr[-2000:]}", file=sys.stderr)
         lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mbs-server: error")]
-        summary[key] = {"variant": variant, "case": case, "ppw": ppw, "wall_s": wall,
-                        "case_text": text, "h5": str(h5),
-                        "failed": (lines or r.stderr.strip().splitlines() or ["?"])[-1]}
+        summary[key] = {
+            "variant": variant,
+            "case": case,
+            "ppw": ppw,
+            "wall_s": wall,
+            "case_text": text,
+            "h5": str(h5),
+            "failed": (lines or r.stderr.strip().splitlines() or ["?"])[-1],
+        }
         return None
     res = table1.forces(h5)
-    entry = {"variant": variant, "case": case, "ppw": ppw, "wall_s": wall,
-             "n_particles": int(res["attrs"].get("n_particles", 0)),
-             "steps": int(len(res["t"]) and round(res["t"][-1] / res["attrs"]["dt"])),
-             "dt": float(res["attrs"]["dt"]), "case_text": text, "h5": str(h5)}
+    entry = {
+        "variant": variant,
+        "case": case,
+        "ppw": ppw,
+        "wall_s": wall,
+        "n_particles": int(res["attrs"].get("n_particles", 0)),
+        "steps": int(len(res["t"]) and round(res["t"][-1] / res["attrs"]["dt"])),
+        "dt": float(res["attrs"]["dt"]),
+        "case_text": text,
+        "h5": str(h5),
+    }
     summary[key] = entry
-    print(f"  done in {wall:.0f} s ({entry['n_particles']} particles, {entry['steps']} steps)",
-          flush=True)
+    print(
+        f"  done in {wall:.0f} s ({entry['n_particles']} particles, {entry['steps']} steps)",
+        flush=True,
+    )
     return entry
 
 
@@ -77,11 +95,17 @@ def adopt(directory: Path, variant: str, summary: dict) -> None:
         with open_results(h5) as f:
             text = str(f.attrs.get("case", ""))
         summary[f"{variant}_case{case}_{ppw}"] = {
-            "variant": variant, "case": case, "ppw": ppw, "wall_s": None,
+            "variant": variant,
+            "case": case,
+            "ppw": ppw,
+            "wall_s": None,
             "n_particles": int(res["attrs"].get("n_particles", 0) or 0),
             "steps": int(round(res["t"][-1] / res["attrs"]["dt"])),
-            "dt": float(res["attrs"]["dt"]), "case_text": text, "h5": str(h5),
-            "made_by": str(directory)}
+            "dt": float(res["attrs"]["dt"]),
+            "case_text": text,
+            "h5": str(h5),
+            "made_by": str(directory),
+        }
 
 
 def is_complete(h5: Path) -> bool:

@@ -36,8 +36,10 @@ def main() -> int:
         return midpoint()
     print("| inner cylinder | R1 / dx | without correction | with correction |")
     print("|---|---|---|---|")
-    for model, label in (("force_field", "force fields (the paper's)"),
-                         ("dummy", "dummy particles")):
+    for model, label in (
+        ("force_field", "force fields (the paper's)"),
+        ("dummy", "dummy particles"),
+    ):
         for dx in (1e-6, 5e-7):
             cells = []
             for tc in (False, True):

@@ -89,8 +89,9 @@ for line in sys.stdin:
 """
 
 
-def cost(ppw: int, variant: str, blocks: int = 5, against: str | None = None,
-         block: int = 200) -> int:
+def cost(
+    ppw: int, variant: str, blocks: int = 5, against: str | None = None, block: int = 200
+) -> int:
     pt = VARIANTS[variant]["fluid"]["p_transport"]
     trees = [("this checkout", str(ROOT))]
     if against:
@@ -100,7 +101,11 @@ def cost(ppw: int, variant: str, blocks: int = 5, against: str | None = None,
         for p in (0.0, pt):
             runs[(name, p)] = subprocess.Popen(
                 [sys.executable, "-c", CHILD, root, variant, str(ppw), repr(p), str(block)],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=root)
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+                cwd=root,
+            )
     n = {}
     for key, proc in runs.items():
         word, count = proc.stdout.readline().split()
@@ -110,7 +115,7 @@ def cost(ppw: int, variant: str, blocks: int = 5, against: str | None = None,
     cpu = {key: [] for key in runs}
     keys = list(runs)
     for b in range(blocks):
-        for key in keys[b % len(keys):] + keys[:b % len(keys)]:
+        for key in keys[b % len(keys) :] + keys[: b % len(keys)]:
             runs[key].stdin.write("go\n")
             runs[key].stdin.flush()
             wall, proc_s = map(float, runs[key].stdout.readline().split())
@@ -119,28 +124,36 @@ def cost(ppw: int, variant: str, blocks: int = 5, against: str | None = None,
     for proc in runs.values():
         proc.stdin.close()
         proc.wait()
-    print(f"{variant}, case 2, {ppw} per width: time per step, median of {blocks} blocks of "
-          f"{block} steps (interleaved); wall time, and the process's CPU time (less "
-          "sensitive to other processes on a shared machine)")
+    print(
+        f"{variant}, case 2, {ppw} per width: time per step, median of {blocks} blocks of "
+        f"{block} steps (interleaved); wall time, and the process's CPU time (less "
+        "sensitive to other processes on a shared machine)"
+    )
     for what, tt in (("wall", times), ("CPU", cpu)):
         for name, _ in trees:
             base = float(np.median(tt[(name, 0.0)]))
             for p in (0.0, pt):
                 t = tt[(name, p)]
                 m = float(np.median(t))
-                print(f"  {what}: {name}, p_transport {p:g}: {1e3 * m:.3f} ms, "
-                      f"{1e9 * m / n[(name, p)]:.0f} ns per particle-step ({m / base:.3f} x; "
-                      f"blocks {min(t) * 1e3:.3f}-{max(t) * 1e3:.3f} ms)")
+                print(
+                    f"  {what}: {name}, p_transport {p:g}: {1e3 * m:.3f} ms, "
+                    f"{1e9 * m / n[(name, p)]:.0f} ns per particle-step ({m / base:.3f} x; "
+                    f"blocks {min(t) * 1e3:.3f}-{max(t) * 1e3:.3f} ms)"
+                )
             # the ratio block by block (neighbouring blocks share the machine's load)
             r = np.array(tt[(name, pt)]) / np.array(tt[(name, 0.0)])
-            print(f"  {what}: {name}: p_transport {pt:g} / 0 per round: median "
-                  f"{np.median(r):.3f} (range {r.min():.3f}-{r.max():.3f}); of the fastest "
-                  f"blocks {min(tt[(name, pt)]) / min(tt[(name, 0.0)]):.3f}")
+            print(
+                f"  {what}: {name}: p_transport {pt:g} / 0 per round: median "
+                f"{np.median(r):.3f} (range {r.min():.3f}-{r.max():.3f}); of the fastest "
+                f"blocks {min(tt[(name, pt)]) / min(tt[(name, 0.0)]):.3f}"
+            )
         if against:
             for p in (0.0, pt):
                 r = np.array(tt[(trees[1][0], p)]) / np.array(tt[(trees[0][0], p)])
-                print(f"  {what}: p_transport {p:g}: this checkout / {against} per round: "
-                      f"median {np.median(r):.3f} (range {r.min():.3f}-{r.max():.3f})")
+                print(
+                    f"  {what}: p_transport {p:g}: this checkout / {against} per round: "
+                    f"median {np.median(r):.3f} (range {r.min():.3f}-{r.max():.3f})"
+                )
     return 0
 
 
@@ -151,8 +164,9 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", default="sph-dwc-tv")
     ap.add_argument("--cost", action="store_true", help="time steps with and without it")
     ap.add_argument("--blocks", type=int, default=5, help="--cost: timed blocks per run")
-    ap.add_argument("--against", default=None,
-                    help="--cost: also time the checkout in this folder, interleaved")
+    ap.add_argument(
+        "--against", default=None, help="--cost: also time the checkout in this folder, interleaved"
+    )
     a = ap.parse_args(argv)
     if a.cost:
         return cost(a.ppw, a.variant, a.blocks, a.against)
@@ -167,20 +181,25 @@ def main(argv=None) -> int:
         w.step(step_message(k, k * dt, dt, X, V))
         if k % 1000 == 0 or k == a.steps:
             dv, vv = np.hypot(*it.dvs), np.hypot(*it.v)
-            print(f"step {k}: |v~ - v| max {dv.max():.3g} mean {dv.mean():.3g} m/s; "
-                  f"|v| max {vv.max():.3g} mean {vv.mean():.3g} m/s", flush=True)
+            print(
+                f"step {k}: |v~ - v| max {dv.max():.3g} mean {dv.mean():.3g} m/s; "
+                f"|v| max {vv.max():.3g} mean {vv.mean():.3g} m/s",
+                flush=True,
+            )
     dv = np.hypot(*it.dvs)
     p = np.percentile(dv, [50, 90, 99, 99.9])
     print("|v~ - v| percentiles 50/90/99/99.9: " + " / ".join(f"{q:.3g}" for q in p) + " m/s")
     dx = d["fluid"]["dx"]
     y = it.x[1]
     r = np.hypot(it.x[0] - cx, it.x[1] - cy)
-    for name, m in (("within 1.5 dx of a wall", (y < 1.5 * dx) | (y > b - 1.5 * dx)),
-                    ("within 1.5 dx of the cell", r < R + 1.5 * dx),
-                    ("bulk (3 dx from walls and cell)", (y > 3 * dx) & (y < b - 3 * dx)
-                     & (r > R + 3 * dx))):
-        print(f"{name}: mean {dv[m].mean():.3g}, 99th percentile "
-              f"{np.percentile(dv[m], 99):.3g} m/s")
+    for name, m in (
+        ("within 1.5 dx of a wall", (y < 1.5 * dx) | (y > b - 1.5 * dx)),
+        ("within 1.5 dx of the cell", r < R + 1.5 * dx),
+        ("bulk (3 dx from walls and cell)", (y > 3 * dx) & (y < b - 3 * dx) & (r > R + 3 * dx)),
+    ):
+        print(
+            f"{name}: mean {dv[m].mean():.3g}, 99th percentile {np.percentile(dv[m], 99):.3g} m/s"
+        )
     return 0
 
 

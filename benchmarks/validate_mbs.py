@@ -76,8 +76,10 @@ def energy() -> list[str]:
         ref = M * G * L / 2
         drift = (Et[-1] - E0) / ref
         worst = float(np.max(np.abs(np.array(Et) - E0))) / ref
-        rows.append(f"| T/{n_per} | {len(Et)} | {drift:+.2e} | {worst:.2e} | "
-                    f"{(_energy(st) - E0) / ref:+.2e} | {osc / ref:.2e} | {us:.0f} |")
+        rows.append(
+            f"| T/{n_per} | {len(Et)} | {drift:+.2e} | {worst:.2e} | "
+            f"{(_energy(st) - E0) / ref:+.2e} | {osc / ref:.2e} | {us:.0f} |"
+        )
     it = GeneralizedAlpha(pendulum(th0), rho_inf=1.0, formulation="index3")
     it.initialize()
     try:
@@ -94,36 +96,47 @@ def main() -> None:
     ap.add_argument("--out", default="docs/validation-mbs.md")
     args = ap.parse_args()
     lines = [
-        "# Multibody integrator validation", "",
+        "# Multibody integrator validation",
+        "",
         f"Made by `python benchmarks/validate_mbs.py` on {datetime.date.today()} "
         f"({platform.processor() or platform.machine()}, Python {platform.python_version()}).",
-        "", "## Pendulum: generalized-alpha (rho_inf = 0.9) against the ODE solution", "",
+        "",
+        "## Pendulum: generalized-alpha (rho_inf = 0.9) against the ODE solution",
+        "",
         "Bar of length 1 m and mass 1 kg/m pinned at one end, released horizontally under "
-        "g = 9.81 m/s^2; error of the angle at t = 1 s.", "",
+        "g = 9.81 m/s^2; error of the angle at t = 1 s.",
+        "",
         "| formulation | h (s) | angle error (rad) | order | max pin violation (m) |",
         "|---|---|---|---|---|",
     ]
     lines += convergence("index3") + convergence("index2-stabilized")
-    lines += ["", "## Energy with rho_inf = 1 over 100 periods", "",
-              "The same pendulum, stabilized index-2 formulation, 100 periods T of the exact "
-              "solution. Energies relative to m g L/2. The trapezoidal rule's energy "
-              "oscillates within each period and its period is slightly off, so the energy "
-              "at t = 100 T depends on where in its swing the numerical pendulum is then. "
-              "The drift is therefore read at the same phase every period: at the turning "
-              "points on the release side (omega changes sign from + to -, energy "
-              "interpolated linearly between the two steps around it).", "",
-              "- turning points: how many there were in 100 T;",
-              "- drift: energy at the last turning point minus the initial energy;",
-              "- worst drift: largest such difference over all turning points;",
-              "- at t = 100 T: energy at the end minus the initial energy (drift plus the "
-              "oscillation at that phase);",
-              "- oscillation: largest difference at any step (bounded, O(h^2)).", "",
-              "The last row is the index-3 scheme, whose multipliers oscillate with growing "
-              "amplitude at rho_inf = 1 (Cardona & Géradin 1989). Before the symmetric "
-              "correction (mbs_server/integrator.py docstring) the stabilized formulation "
-              "lost 2.8e-3 over the 100 periods at T/100, steadily, third order in h.", "",
-              "| h | turning points | drift | worst drift | at t = 100 T | oscillation | "
-              "us/step |", "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Energy with rho_inf = 1 over 100 periods",
+        "",
+        "The same pendulum, stabilized index-2 formulation, 100 periods T of the exact "
+        "solution. Energies relative to m g L/2. The trapezoidal rule's energy "
+        "oscillates within each period and its period is slightly off, so the energy "
+        "at t = 100 T depends on where in its swing the numerical pendulum is then. "
+        "The drift is therefore read at the same phase every period: at the turning "
+        "points on the release side (omega changes sign from + to -, energy "
+        "interpolated linearly between the two steps around it).",
+        "",
+        "- turning points: how many there were in 100 T;",
+        "- drift: energy at the last turning point minus the initial energy;",
+        "- worst drift: largest such difference over all turning points;",
+        "- at t = 100 T: energy at the end minus the initial energy (drift plus the "
+        "oscillation at that phase);",
+        "- oscillation: largest difference at any step (bounded, O(h^2)).",
+        "",
+        "The last row is the index-3 scheme, whose multipliers oscillate with growing "
+        "amplitude at rho_inf = 1 (Cardona & Géradin 1989). Before the symmetric "
+        "correction (mbs_server/integrator.py docstring) the stabilized formulation "
+        "lost 2.8e-3 over the 100 periods at T/100, steadily, third order in h.",
+        "",
+        "| h | turning points | drift | worst drift | at t = 100 T | oscillation | us/step |",
+        "|---|---|---|---|---|---|---|",
+    ]
     lines += energy()
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

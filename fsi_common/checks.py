@@ -26,8 +26,7 @@ class FieldChecks:
     def fail(self, key: str, value, expected: str):
         raise self.error(f"SETUP fluid '{key}' is {value!r}, expected {expected}", field=key)
 
-    def number(self, d: Mapping, key: str, default=None, *, positive=False, nonneg=False,
-               unit=""):
+    def number(self, d: Mapping, key: str, default=None, *, positive=False, nonneg=False, unit=""):
         """``d[key]`` (or ``default``) as a finite float; None when both are None."""
         v = d.get(key, default)
         if v is None:
@@ -43,9 +42,14 @@ class FieldChecks:
         v = d.get(key, default)
         if v is None:
             return None
-        if not (isinstance(v, list | tuple) and len(v) == 2 and all(
+        if not (
+            isinstance(v, list | tuple)
+            and len(v) == 2
+            and all(
                 isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
-                for c in v)):
+                for c in v
+            )
+        ):
             self.fail(key, v, "[x, y]" + (f" ({unit})" if unit else ""))
         return (float(v[0]), float(v[1]))
 
@@ -68,6 +72,8 @@ class FieldChecks:
         allowed = set(allowed)
         unknown = sorted(set(d) - allowed)
         if unknown:
-            raise self.error(f"SETUP fluid {where}key {unknown[0]!r} is not known to the "
-                             f"{model} model (known: {', '.join(sorted(allowed))})",
-                             field=unknown[0])
+            raise self.error(
+                f"SETUP fluid {where}key {unknown[0]!r} is not known to the "
+                f"{model} model (known: {', '.join(sorted(allowed))})",
+                field=unknown[0],
+            )

@@ -21,8 +21,17 @@ def ring(n: int) -> np.ndarray:
     return np.stack([np.arange(n), (np.arange(n) + 1) % n], 1).astype(np.int32)
 
 
-def setup_message(fluid: dict, x0, v0, segments=None, closed: bool | None = None,
-                  dt: float = 0.0, substeps: int = 1, name: str = "s", body: str = "b") -> Msg:
+def setup_message(
+    fluid: dict,
+    x0,
+    v0,
+    segments=None,
+    closed: bool | None = None,
+    dt: float = 0.0,
+    substeps: int = 1,
+    name: str = "s",
+    body: str = "b",
+) -> Msg:
     """A SETUP message with one surface of nodes ``x0``, velocities ``v0`` ((n, 2) each).
 
     ``segments`` (M, 2) node pairs; None: the closed polygon of the nodes in order
@@ -32,12 +41,25 @@ def setup_message(fluid: dict, x0, v0, segments=None, closed: bool | None = None
     if segments is None:
         segments = ring(len(x0))
         closed = True if closed is None else closed
-    return Msg("SETUP", 1, (1, 0), fields={
-        "dim": 2, "t0": 0.0, "dt": dt, "substeps": substeps, "fluid": fluid,
-        "surfaces": [{"name": name, "body": body, "closed": bool(closed)}]},
-        arrays={"x": x0, "v": np.asarray(v0, float),
-                "node_offsets": np.array([0, len(x0)], np.int64),
-                "segments": np.asarray(segments, np.int32)})
+    return Msg(
+        "SETUP",
+        1,
+        (1, 0),
+        fields={
+            "dim": 2,
+            "t0": 0.0,
+            "dt": dt,
+            "substeps": substeps,
+            "fluid": fluid,
+            "surfaces": [{"name": name, "body": body, "closed": bool(closed)}],
+        },
+        arrays={
+            "x": x0,
+            "v": np.asarray(v0, float),
+            "node_offsets": np.array([0, len(x0)], np.int64),
+            "segments": np.asarray(segments, np.int32),
+        },
+    )
 
 
 def step_message(step: int, t: float, dt: float, x, v, linearization: bool = False) -> Msg:
@@ -46,8 +68,13 @@ def step_message(step: int, t: float, dt: float, x, v, linearization: bool = Fal
     f = {"step": step, "t": t, "dt": dt}
     if linearization:
         f["linearization"] = True
-    return Msg("STEP", step + 1, (1, 0), fields=f,
-               arrays={"x": np.asarray(x, float), "v": np.asarray(v, float)})
+    return Msg(
+        "STEP",
+        step + 1,
+        (1, 0),
+        fields=f,
+        arrays={"x": np.asarray(x, float), "v": np.asarray(v, float)},
+    )
 
 
 def circle(centre, radius: float, omega: float, t: float, nodes: int = 64, vel=(0.0, 0.0)):

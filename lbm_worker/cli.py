@@ -33,9 +33,12 @@ class LBMOnlyWorker(WorkerHandler):
     def setup(self, msg: Msg) -> dict:
         model = msg["fluid"].get("model") if isinstance(msg["fluid"], dict) else None
         if model != MODEL:
-            raise SetupError(f"SETUP fluid 'model' is {model!r}; lbm-worker serves only "
-                             f"'{MODEL}' (sph-worker serves the others)", ErrorCode.UNSUPPORTED,
-                             field="fluid")
+            raise SetupError(
+                f"SETUP fluid 'model' is {model!r}; lbm-worker serves only "
+                f"'{MODEL}' (sph-worker serves the others)",
+                ErrorCode.UNSUPPORTED,
+                field="fluid",
+            )
         from .worker import LBMWorker
 
         self.impl = LBMWorker(self.outdir)
@@ -67,8 +70,12 @@ def _warm_up() -> None:
 
 
 main = worker_command(
-    "lbm-worker", __version__, LBMOnlyWorker, before_connect=_warm_up,
+    "lbm-worker",
+    __version__,
+    LBMOnlyWorker,
+    before_connect=_warm_up,
     doc="""Lattice Boltzmann fluid worker of fsi-cosim (fluid model 'lbm').
 
     Join a server with --connect.
-    """)
+    """,
+)

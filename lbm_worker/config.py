@@ -29,40 +29,88 @@ CS = 1.0 / math.sqrt(3.0)
 #: key -> (unit, default, description); "required" marks keys without a default
 SCHEMA: dict[str, tuple[str, object, str]] = {
     "model": ("-", "required", "must be 'lbm'"),
-    "dx": ("m", "required", "lattice spacing (the resolution knob); the domain lengths must be "
-           "whole multiples of it"),
-    "domain": ("-", "required", "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}: the box; a "
-               "side that is not periodic is a no-slip wall (half-way bounce-back)"),
+    "dx": (
+        "m",
+        "required",
+        "lattice spacing (the resolution knob); the domain lengths must be whole multiples of it",
+    ),
+    "domain": (
+        "-",
+        "required",
+        "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}: the box; a "
+        "side that is not periodic is a no-slip wall (half-way bounce-back)",
+    ),
     "rho0": ("kg/m^3", 1000.0, "reference density"),
     "mu": ("Pa s", 1.0e-3, "dynamic viscosity (> 0)"),
     "gravity": ("m/s^2", [0.0, 0.0], "body-force acceleration g (Guo forcing)"),
-    "walls": ("-", [], "optional names and tangential velocities of the wall sides: list of "
-              "{name: str, points: [[x, y], [x, y]] (a segment on a non-periodic side of the "
-              "box), closed: false, velocity: [vx, vy] (m/s, tangential, default [0, 0])}"),
-    "tau": ("-", 1.0, "BGK relaxation time in LB steps (> 0.5); sets the largest LB step "
-            "dt = (tau - 1/2) dx^2 / (3 nu); a coupling step that is no whole multiple of it "
-            "is split into equal LB steps, with tau lowered to match"),
+    "walls": (
+        "-",
+        [],
+        "optional names and tangential velocities of the wall sides: list of "
+        "{name: str, points: [[x, y], [x, y]] (a segment on a non-periodic side of the "
+        "box), closed: false, velocity: [vx, vy] (m/s, tangential, default [0, 0])}",
+    ),
+    "tau": (
+        "-",
+        1.0,
+        "BGK relaxation time in LB steps (> 0.5); sets the largest LB step "
+        "dt = (tau - 1/2) dx^2 / (3 nu); a coupling step that is no whole multiple of it "
+        "is split into equal LB steps, with tau lowered to match",
+    ),
     "dt": ("s", None, "largest LB step instead of tau (tau = 1/2 + 3 nu dt / dx^2)"),
-    "v_ref": ("m/s", None, "expected peak speed: SETUP refuses a lattice whose Mach number "
-              "v_ref dt / (dx c_s) exceeds mach_max"),
+    "v_ref": (
+        "m/s",
+        None,
+        "expected peak speed: SETUP refuses a lattice whose Mach number "
+        "v_ref dt / (dx c_s) exceeds mach_max",
+    ),
     "mach_max": ("-", 0.3, "largest lattice Mach number accepted for v_ref"),
-    "psc_weighting": ("-", "nt", "'nt': Noble & Torczynski's B = eps (tau - 1/2) / ((1 - eps) + "
-                      "(tau - 1/2)); 'linear': B = eps (eq. 12 as printed)"),
-    "solid_subsamples": ("-", 0, "0: exact polygon-cell overlap for the solid fraction eps; "
-                         "n > 0: n x n sub-sample points per cell"),
-    "even_substeps": ("-", True, "an even number of LB steps per coupling step (an odd SETUP "
-                      "substeps is doubled): the force then does not carry the undamped "
-                      "step-to-step oscillation of the virtual fluid inside a body, which made "
-                      "a free neutrally buoyant body unstable (lbm_worker.worker)"),
-    "initial": ("-", {}, "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
-                "(umax, y0, y1)}}"),
-    "threads": ("-", None, "numba threads; default 1 (docs/lbm.md, \"Performance\")"),
+    "psc_weighting": (
+        "-",
+        "nt",
+        "'nt': Noble & Torczynski's B = eps (tau - 1/2) / ((1 - eps) + "
+        "(tau - 1/2)); 'linear': B = eps (eq. 12 as printed)",
+    ),
+    "solid_subsamples": (
+        "-",
+        0,
+        "0: exact polygon-cell overlap for the solid fraction eps; "
+        "n > 0: n x n sub-sample points per cell",
+    ),
+    "even_substeps": (
+        "-",
+        True,
+        "an even number of LB steps per coupling step (an odd SETUP "
+        "substeps is doubled): the force then does not carry the undamped "
+        "step-to-step oscillation of the virtual fluid inside a body, which made "
+        "a free neutrally buoyant body unstable (lbm_worker.worker)",
+    ),
+    "initial": (
+        "-",
+        {},
+        "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille (umax, y0, y1)}}",
+    ),
+    "threads": ("-", None, 'numba threads; default 1 (docs/lbm.md, "Performance")'),
 }
 
 #: SPH keys that have no meaning on the lattice
-SPH_ONLY = ("h_over_dx", "c0", "viscosity", "eta_over_h", "fill", "exclude", "wall_gap",
-            "force_field", "scheme", "solid_model", "wall_model", "no_slip", "p_transport",
-            "midpoint_torque", "traction_correction")
+SPH_ONLY = (
+    "h_over_dx",
+    "c0",
+    "viscosity",
+    "eta_over_h",
+    "fill",
+    "exclude",
+    "wall_gap",
+    "force_field",
+    "scheme",
+    "solid_model",
+    "wall_model",
+    "no_slip",
+    "p_transport",
+    "midpoint_torque",
+    "traction_correction",
+)
 
 
 @dataclass
@@ -118,9 +166,11 @@ _fail, _num, _vec = _checks.fail, _checks.number, _checks.vector
 def _check_keys(d: Mapping, allowed, where: str):
     unknown = sorted(set(d) - set(allowed))
     if not where and unknown and unknown[0] in SPH_ONLY:
-        raise SetupError(f"SETUP fluid key {unknown[0]!r} belongs to the sph model and has no "
-                         f"meaning for the lbm model (known: {', '.join(sorted(allowed))})",
-                         field=unknown[0])
+        raise SetupError(
+            f"SETUP fluid key {unknown[0]!r} belongs to the sph model and has no "
+            f"meaning for the lbm model (known: {', '.join(sorted(allowed))})",
+            field=unknown[0],
+        )
     _checks.known_keys(d, allowed, where, MODEL)
 
 
@@ -128,8 +178,12 @@ def _cells(length: float, dx: float, axis: str, dom) -> int:
     n = length / dx
     m = round(n)
     if m < 3 or abs(n - m) > 1e-6 * max(1.0, n):
-        _fail("domain", dom, f"a length in {axis} that is a whole multiple (>= 3) of dx = {dx:g} m "
-              f"(it is {n:.6g} dx)")
+        _fail(
+            "domain",
+            dom,
+            f"a length in {axis} that is a whole multiple (>= 3) of dx = {dx:g} m "
+            f"(it is {n:.6g} dx)",
+        )
     return int(m)
 
 
@@ -152,8 +206,9 @@ def parse(fluid: Mapping) -> LBMConfig:
     if lo is None or hi is None or not (hi[0] > lo[0] and hi[1] > lo[1]):
         _fail("domain", dom, "lo and hi with hi > lo in x and y (m)")
     per = dom.get("periodic", [False, False])
-    if not (isinstance(per, list | tuple) and len(per) == 2
-            and all(isinstance(p, bool) for p in per)):
+    if not (
+        isinstance(per, list | tuple) and len(per) == 2 and all(isinstance(p, bool) for p in per)
+    ):
         _fail("domain.periodic", per, "[bool, bool]")
     cfg = LBMConfig(dx=dx, lo=lo, hi=hi, periodic=(per[0], per[1]))
     cfg.nx = _cells(hi[0] - lo[0], dx, "x", dom)
@@ -164,16 +219,20 @@ def parse(fluid: Mapping) -> LBMConfig:
     tau = _num(fluid, "tau", None)
     dt = _num(fluid, "dt", None, positive=True, unit="s")
     if tau is not None and dt is not None:
-        raise SetupError(f"SETUP fluid has both 'tau' ({tau!r}) and 'dt' ({dt!r}); give one",
-                         field="dt")
+        raise SetupError(
+            f"SETUP fluid has both 'tau' ({tau!r}) and 'dt' ({dt!r}); give one", field="dt"
+        )
     if dt is not None:
         tau = 0.5 + 3.0 * cfg.nu * dt / (dx * dx)
     elif tau is None:
         tau = 1.0
     if not 0.5 < tau <= 10.0 or tau - 0.5 < 1e-3:
         key = "dt" if dt is not None else "tau"
-        _fail(key, dt if dt is not None else tau,
-              "a value giving a relaxation time tau in [0.501, 10] (tau = 1/2 + 3 nu dt / dx^2)")
+        _fail(
+            key,
+            dt if dt is not None else tau,
+            "a value giving a relaxation time tau in [0.501, 10] (tau = 1/2 + 3 nu dt / dx^2)",
+        )
     cfg.tau = tau
     cfg.v_ref = _num(fluid, "v_ref", positive=True, unit="m/s")
     cfg.mach_max = _num(fluid, "mach_max", 0.3, positive=True)
@@ -209,17 +268,22 @@ def check_mach(cfg: LBMConfig, dt: float) -> None:
     if ma > cfg.mach_max:
         raise SetupError(
             f"SETUP fluid 'v_ref' is {cfg.v_ref!r} m/s: with dx = {cfg.dx:g} m and the LB step "
-            f"{dt:.4g} s (tau = {0.5 + 3 * cfg.nu * dt / cfg.dx ** 2:.4g}) the lattice Mach "
+            f"{dt:.4g} s (tau = {0.5 + 3 * cfg.nu * dt / cfg.dx**2:.4g}) the lattice Mach "
             f"number is {ma:.3g} > mach_max = {cfg.mach_max:g}; lower tau (or dt) or dx",
-            field="v_ref")
+            field="v_ref",
+        )
 
 
 def _walls(fluid: Mapping, cfg: LBMConfig) -> None:
     walls = fluid.get("walls", [])
     if not isinstance(walls, list):
         _fail("walls", walls, "a list of {name, points, closed, velocity}")
-    sides = {"bottom": (1, cfg.lo[1]), "top": (1, cfg.hi[1]), "left": (0, cfg.lo[0]),
-             "right": (0, cfg.hi[0])}
+    sides = {
+        "bottom": (1, cfg.lo[1]),
+        "top": (1, cfg.hi[1]),
+        "left": (0, cfg.lo[0]),
+        "right": (0, cfg.hi[0]),
+    }
     tol = 1e-6 * cfg.dx
     for i, w in enumerate(walls):
         if not isinstance(w, Mapping):
@@ -237,15 +301,22 @@ def _walls(fluid: Mapping, cfg: LBMConfig) -> None:
             if abs(p0[ax] - c) <= tol and abs(p1[ax] - c) <= tol and not cfg.periodic[ax]:
                 side = name
         if side is None:
-            _fail("walls.points", pts, "a segment on a non-periodic side of the domain box "
-                  f"(y = {cfg.lo[1]:g} or {cfg.hi[1]:g} m when y is not periodic, x = "
-                  f"{cfg.lo[0]:g} or {cfg.hi[0]:g} m when x is not periodic); the lbm model "
-                  "has no other walls: give solids as closed surfaces")
+            _fail(
+                "walls.points",
+                pts,
+                "a segment on a non-periodic side of the domain box "
+                f"(y = {cfg.lo[1]:g} or {cfg.hi[1]:g} m when y is not periodic, x = "
+                f"{cfg.lo[0]:g} or {cfg.hi[0]:g} m when x is not periodic); the lbm model "
+                "has no other walls: give solids as closed surfaces",
+            )
         vel = _vec(w, "velocity", [0.0, 0.0], unit="m/s")
         ax = sides[side][0]
         if abs(vel[ax]) > 0.0:
-            _fail("walls.velocity", list(vel), f"a velocity tangential to the {side} wall "
-                  f"({'xy'[ax]} component 0)")
+            _fail(
+                "walls.velocity",
+                list(vel),
+                f"a velocity tangential to the {side} wall ({'xy'[ax]} component 0)",
+            )
         cfg.walls.append(Wall(str(w.get("name", f"wall{i}")), side, vel))
 
 

@@ -62,28 +62,52 @@ def _bgk(f0, f1, f2, f3, f4, f5, f6, f7, f8, omega, gx, gy, sf):
     o0 = f0 + omega * (e0 - f0) + s0
     # axis directions
     r1 = W1 * rho
-    o1 = f1 + omega * (r1 * (1.0 + 3.0 * ux + 4.5 * ux * ux - usq) - f1) + sf * W1 * (
-        3.0 * (fx - uf) + 9.0 * ux * fx)
-    o3 = f3 + omega * (r1 * (1.0 - 3.0 * ux + 4.5 * ux * ux - usq) - f3) + sf * W1 * (
-        3.0 * (-fx - uf) + 9.0 * ux * fx)
-    o2 = f2 + omega * (r1 * (1.0 + 3.0 * uy + 4.5 * uy * uy - usq) - f2) + sf * W1 * (
-        3.0 * (fy - uf) + 9.0 * uy * fy)
-    o4 = f4 + omega * (r1 * (1.0 - 3.0 * uy + 4.5 * uy * uy - usq) - f4) + sf * W1 * (
-        3.0 * (-fy - uf) + 9.0 * uy * fy)
+    o1 = (
+        f1
+        + omega * (r1 * (1.0 + 3.0 * ux + 4.5 * ux * ux - usq) - f1)
+        + sf * W1 * (3.0 * (fx - uf) + 9.0 * ux * fx)
+    )
+    o3 = (
+        f3
+        + omega * (r1 * (1.0 - 3.0 * ux + 4.5 * ux * ux - usq) - f3)
+        + sf * W1 * (3.0 * (-fx - uf) + 9.0 * ux * fx)
+    )
+    o2 = (
+        f2
+        + omega * (r1 * (1.0 + 3.0 * uy + 4.5 * uy * uy - usq) - f2)
+        + sf * W1 * (3.0 * (fy - uf) + 9.0 * uy * fy)
+    )
+    o4 = (
+        f4
+        + omega * (r1 * (1.0 - 3.0 * uy + 4.5 * uy * uy - usq) - f4)
+        + sf * W1 * (3.0 * (-fy - uf) + 9.0 * uy * fy)
+    )
     # diagonals
     r2 = W2 * rho
     a = ux + uy
     fa = fx + fy
-    o5 = f5 + omega * (r2 * (1.0 + 3.0 * a + 4.5 * a * a - usq) - f5) + sf * W2 * (
-        3.0 * (fa - uf) + 9.0 * a * fa)
-    o7 = f7 + omega * (r2 * (1.0 - 3.0 * a + 4.5 * a * a - usq) - f7) + sf * W2 * (
-        3.0 * (-fa - uf) + 9.0 * a * fa)
+    o5 = (
+        f5
+        + omega * (r2 * (1.0 + 3.0 * a + 4.5 * a * a - usq) - f5)
+        + sf * W2 * (3.0 * (fa - uf) + 9.0 * a * fa)
+    )
+    o7 = (
+        f7
+        + omega * (r2 * (1.0 - 3.0 * a + 4.5 * a * a - usq) - f7)
+        + sf * W2 * (3.0 * (-fa - uf) + 9.0 * a * fa)
+    )
     b = uy - ux
     fb = fy - fx
-    o6 = f6 + omega * (r2 * (1.0 + 3.0 * b + 4.5 * b * b - usq) - f6) + sf * W2 * (
-        3.0 * (fb - uf) + 9.0 * b * fb)
-    o8 = f8 + omega * (r2 * (1.0 - 3.0 * b + 4.5 * b * b - usq) - f8) + sf * W2 * (
-        3.0 * (-fb - uf) + 9.0 * b * fb)
+    o6 = (
+        f6
+        + omega * (r2 * (1.0 + 3.0 * b + 4.5 * b * b - usq) - f6)
+        + sf * W2 * (3.0 * (fb - uf) + 9.0 * b * fb)
+    )
+    o8 = (
+        f8
+        + omega * (r2 * (1.0 - 3.0 * b + 4.5 * b * b - usq) - f8)
+        + sf * W2 * (3.0 * (-fb - uf) + 9.0 * b * fb)
+    )
     return o0, o1, o2, o3, o4, o5, o6, o7, o8
 
 
@@ -120,15 +144,21 @@ def _pull(fin, q, j, i, nx, ny, perx, pery, uw):
 
 @njit(inline="always", fastmath=FASTMATH)
 def _generic_cell(fin, fout, j, i, nx, ny, perx, pery, uw, omega, gx, gy):
-    o = _bgk(_pull(fin, 0, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 1, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 2, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 3, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 4, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 5, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 6, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 7, j, i, nx, ny, perx, pery, uw),
-             _pull(fin, 8, j, i, nx, ny, perx, pery, uw), omega, gx, gy, 1.0 - 0.5 * omega)
+    o = _bgk(
+        _pull(fin, 0, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 1, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 2, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 3, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 4, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 5, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 6, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 7, j, i, nx, ny, perx, pery, uw),
+        _pull(fin, 8, j, i, nx, ny, perx, pery, uw),
+        omega,
+        gx,
+        gy,
+        1.0 - 0.5 * omega,
+    )
     for q in range(9):
         fout[q, j, i] = o[q]
 
@@ -166,8 +196,20 @@ def stream_collide(fin, fout, omega, gx, gy, perx, pery, uw):  # pragma: no cove
         h8 = fout[8, j]
         for i in range(1, nx - 1):
             o0, o1, o2, o3, o4, o5, o6, o7, o8 = _bgk(
-                g0[i], g1[i - 1], g2[i], g3[i + 1], g4[i], g5[i - 1], g6[i + 1], g7[i + 1],
-                g8[i - 1], omega, gx, gy, sf)
+                g0[i],
+                g1[i - 1],
+                g2[i],
+                g3[i + 1],
+                g4[i],
+                g5[i - 1],
+                g6[i + 1],
+                g7[i + 1],
+                g8[i - 1],
+                omega,
+                gx,
+                gy,
+                sf,
+            )
             h0[i] = o0
             h1[i] = o1
             h2[i] = o2
@@ -199,8 +241,7 @@ def solid_cells(fin, fout, omega, gx, gy, perx, pery, uw, cj, ci, eps, B, us, fo
         b = B[k]
         a = 1.0 - eps[k]
         sf = 1.0 / (1.0 - b) - 0.5 * omega if b < 1.0 - 1e-12 else 0.0
-        o = _bgk(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], omega, a * gx,
-                 a * gy, sf)
+        o = _bgk(f[0], f[1], f[2], f[3], f[4], f[5], f[6], f[7], f[8], omega, a * gx, a * gy, sf)
         usx = us[k, 0]
         usy = us[k, 1]
         mx = 0.0

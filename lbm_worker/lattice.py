@@ -33,8 +33,8 @@ class Lattice:
         self.tau = 0.5 + 3.0 * cfg.nu * self.dt / (self.dx * self.dx)
         self.omega = 1.0 / self.tau
         self.u_scale = self.dx / self.dt  # m/s per lattice velocity
-        self.f_scale = cfg.rho0 * self.dx ** 3 / self.dt ** 2  # N/m per lattice force
-        self.g = (cfg.gravity[0] * self.dt ** 2 / self.dx, cfg.gravity[1] * self.dt ** 2 / self.dx)
+        self.f_scale = cfg.rho0 * self.dx**3 / self.dt**2  # N/m per lattice force
+        self.g = (cfg.gravity[0] * self.dt**2 / self.dx, cfg.gravity[1] * self.dt**2 / self.dx)
         self.perx, self.pery = bool(cfg.periodic[0]), bool(cfg.periodic[1])
         uw = np.zeros((4, 2))
         for k, side in enumerate(("bottom", "top", "left", "right")):
@@ -84,9 +84,14 @@ class Lattice:
         """Cells covered by the closed polygon ``poly`` (n, 2) (m): wrapped (j, i), fraction
         eps, and the unwrapped cell centres (m)."""
         c = self.cfg
-        j, i, eps = polygon_cells(np.ascontiguousarray(poly[:, 0]),
-                                  np.ascontiguousarray(poly[:, 1]), c.lo[0], c.lo[1], self.dx,
-                                  c.solid_subsamples)
+        j, i, eps = polygon_cells(
+            np.ascontiguousarray(poly[:, 0]),
+            np.ascontiguousarray(poly[:, 1]),
+            c.lo[0],
+            c.lo[1],
+            self.dx,
+            c.solid_subsamples,
+        )
         xc = c.lo[0] + (i + 0.5) * self.dx
         yc = c.lo[1] + (j + 0.5) * self.dx
         if self.perx:
@@ -128,17 +133,33 @@ class Lattice:
         u = (1.0 - eps)[:, None] * m / rho[:, None] + eps[:, None] * self.us
         cu = u @ np.stack([kernels.CX, kernels.CY]).astype(float)
         usq = 1.5 * (u * u).sum(axis=1)
-        self.f[:, cj, ci] = (kernels.W[None, :] * rho[:, None]
-                             * (1.0 + 3.0 * cu + 4.5 * cu * cu - usq[:, None])).T
+        self.f[:, cj, ci] = (
+            kernels.W[None, :] * rho[:, None] * (1.0 + 3.0 * cu + 4.5 * cu * cu - usq[:, None])
+        ).T
 
     # -- stepping -----------------------------------------------------------------------------
     def step(self) -> None:
-        kernels.stream_collide(self.f, self.f2, self.omega, self.g[0], self.g[1], self.perx,
-                               self.pery, self.uw)
+        kernels.stream_collide(
+            self.f, self.f2, self.omega, self.g[0], self.g[1], self.perx, self.pery, self.uw
+        )
         if len(self.cj):
-            kernels.solid_cells(self.f, self.f2, self.omega, self.g[0], self.g[1], self.perx,
-                                self.pery, self.uw, self.cj, self.ci, self.eps, self.B,
-                                self.us, self.force, self._scratch)
+            kernels.solid_cells(
+                self.f,
+                self.f2,
+                self.omega,
+                self.g[0],
+                self.g[1],
+                self.perx,
+                self.pery,
+                self.uw,
+                self.cj,
+                self.ci,
+                self.eps,
+                self.B,
+                self.us,
+                self.force,
+                self._scratch,
+            )
         self.f, self.f2 = self.f2, self.f
         self.steps += 1
 
@@ -164,7 +185,7 @@ class Lattice:
 
     def pressure(self, rho: np.ndarray) -> np.ndarray:
         """p - p0 = c_s^2 (rho - rho0) (Pa)."""
-        return (rho - self.cfg.rho0) * self.u_scale ** 2 / 3.0
+        return (rho - self.cfg.rho0) * self.u_scale**2 / 3.0
 
     def finite(self) -> bool:
         return bool(np.isfinite(self.f[0].sum()))

@@ -62,18 +62,25 @@ def polygon_order(seg: np.ndarray, lo: int, hi: int, name: str) -> np.ndarray:
     nxt = {}
     for a, b in s:
         if not (lo <= b < hi) or a in nxt:
-            raise SetupError(f"SETUP surface {name!r}: segments do not form one closed loop "
-                             f"over its nodes {lo}..{hi - 1}", field="segments")
+            raise SetupError(
+                f"SETUP surface {name!r}: segments do not form one closed loop "
+                f"over its nodes {lo}..{hi - 1}",
+                field="segments",
+            )
         nxt[int(a)] = int(b)
     if len(nxt) != n:
-        raise SetupError(f"SETUP surface {name!r} is closed but has {len(nxt)} segments for "
-                         f"{n} nodes (a closed polygon has one per node)", field="segments")
+        raise SetupError(
+            f"SETUP surface {name!r} is closed but has {len(nxt)} segments for "
+            f"{n} nodes (a closed polygon has one per node)",
+            field="segments",
+        )
     order = [lo]
     while len(order) < n:
         order.append(nxt[order[-1]])
     if len(set(order)) != n or nxt[order[-1]] != lo:
-        raise SetupError(f"SETUP surface {name!r}: segments do not form one closed loop",
-                         field="segments")
+        raise SetupError(
+            f"SETUP surface {name!r}: segments do not form one closed loop", field="segments"
+        )
     return np.array(order, np.int64)
 
 
@@ -115,12 +122,19 @@ class LBMWorker(WorkerHandler):
             if hi == lo:
                 continue
             if not (isinstance(s, dict) and s.get("closed")):
-                raise SetupError(f"SETUP surface {name!r} is open: the lbm model immerses "
-                                 "closed surfaces (solid bodies) only; walls are the sides of "
-                                 "the lattice box", ErrorCode.UNSUPPORTED, field="surfaces")
+                raise SetupError(
+                    f"SETUP surface {name!r} is open: the lbm model immerses "
+                    "closed surfaces (solid bodies) only; walls are the sides of "
+                    "the lattice box",
+                    ErrorCode.UNSUPPORTED,
+                    field="surfaces",
+                )
             if hi - lo < 3:
-                raise SetupError(f"SETUP surface {name!r} has {hi - lo} nodes; a closed "
-                                 "polygon needs at least 3", field="surfaces")
+                raise SetupError(
+                    f"SETUP surface {name!r} has {hi - lo} nodes; a closed "
+                    "polygon needs at least 3",
+                    field="surfaces",
+                )
             self.bodies.append(Body(name, polygon_order(seg, lo, hi, name)))
         k_sub = int(msg["substeps"])
         if cfg.even_substeps and k_sub % 2:
@@ -134,12 +148,14 @@ class LBMWorker(WorkerHandler):
             self.n_sub = k_sub
             self.dt = k_sub * cfg.dt_max
         dt_lb = self.dt / self.n_sub
-        tau = 0.5 + 3.0 * cfg.nu * dt_lb / cfg.dx ** 2
+        tau = 0.5 + 3.0 * cfg.nu * dt_lb / cfg.dx**2
         if tau - 0.5 < 1e-3:
-            raise SetupError(f"SETUP 'dt' {dt_c!r} s split into {self.n_sub} LB steps gives "
-                             f"tau = {tau:.6g}, too close to 1/2 for a stable BGK fluid; use a "
-                             f"coupling step near a multiple of {cfg.dt_max:.4g} s",
-                             field="dt")
+            raise SetupError(
+                f"SETUP 'dt' {dt_c!r} s split into {self.n_sub} LB steps gives "
+                f"tau = {tau:.6g}, too close to 1/2 for a stable BGK fluid; use a "
+                f"coupling step near a multiple of {cfg.dt_max:.4g} s",
+                field="dt",
+            )
         config.check_mach(cfg, dt_lb)
         state = None
         if "restart" in msg.fields:
@@ -149,14 +165,33 @@ class LBMWorker(WorkerHandler):
         self._apply_solids(x, v)
         if state is None:
             self.lat.impose_solid_velocity(self._merged[5])
-        info = {"model": "lbm", "nx": cfg.nx, "ny": cfg.ny, "tau": self.lat.tau,
-                "lb_dt": dt_lb, "substeps": self.n_sub, "threads": self.lat.threads,
-                "threading_layer": THREADING_LAYER, "psc_weighting": cfg.psc_weighting,
-                "bodies": [b.name for b in self.bodies]}
-        log.info("lbm: %d x %d cells, tau %.4g, coupling dt %.3g s in %d LB steps", cfg.nx,
-                 cfg.ny, self.lat.tau, self.dt, self.n_sub)
-        return {"dt": self.dt, "dt_stable": cfg.dt_max, "n_particles": self.lat.n_cells,
-                "step": self.step_done, "info": info}
+        info = {
+            "model": "lbm",
+            "nx": cfg.nx,
+            "ny": cfg.ny,
+            "tau": self.lat.tau,
+            "lb_dt": dt_lb,
+            "substeps": self.n_sub,
+            "threads": self.lat.threads,
+            "threading_layer": THREADING_LAYER,
+            "psc_weighting": cfg.psc_weighting,
+            "bodies": [b.name for b in self.bodies],
+        }
+        log.info(
+            "lbm: %d x %d cells, tau %.4g, coupling dt %.3g s in %d LB steps",
+            cfg.nx,
+            cfg.ny,
+            self.lat.tau,
+            self.dt,
+            self.n_sub,
+        )
+        return {
+            "dt": self.dt,
+            "dt_stable": cfg.dt_max,
+            "n_particles": self.lat.n_cells,
+            "step": self.step_done,
+            "info": info,
+        }
 
     # -- solids -------------------------------------------------------------------------------
     def _apply_solids(self, x: np.ndarray, v: np.ndarray) -> None:
@@ -187,22 +222,28 @@ class LBMWorker(WorkerHandler):
         if len(self.bodies) == 1:  # one body: its cells are distinct
             j, i, eps, centres = self.bodies[0].cells
             eps = np.minimum(eps, 1.0)
-            return j, i, lat.weighting(eps), np.zeros(len(j), np.int64), [
-                self.bodies[0].map.phi_at(centres)], eps
+            return (
+                j,
+                i,
+                lat.weighting(eps),
+                np.zeros(len(j), np.int64),
+                [self.bodies[0].map.phi_at(centres)],
+                eps,
+            )
         rows = np.concatenate([b.cells[0] for b in self.bodies])
         cols = np.concatenate([b.cells[1] for b in self.bodies])
         E = np.concatenate([b.cells[2] for b in self.bodies])
         X = np.concatenate([b.cells[3] for b in self.bodies])
-        own = np.concatenate([np.full(len(b.cells[0]), k, np.int64)
-                              for k, b in enumerate(self.bodies)])
+        own = np.concatenate(
+            [np.full(len(b.cells[0]), k, np.int64) for k, b in enumerate(self.bodies)]
+        )
         cid = rows * lat.nx + cols
         order = np.lexsort((-E, cid))
         cid_s = cid[order]
         first = np.ones(len(order), bool)
         first[1:] = cid_s[1:] != cid_s[:-1]
         keep = order[first]
-        eps = np.minimum(np.add.reduceat(E[order], np.flatnonzero(first)), 1.0) if len(
-            order) else E
+        eps = np.minimum(np.add.reduceat(E[order], np.flatnonzero(first)), 1.0) if len(order) else E
         B = lat.weighting(eps)
         owner = own[keep]
         centres = X[keep]
@@ -255,8 +296,10 @@ class LBMWorker(WorkerHandler):
         f /= n
         self._unchecked += n
         if not np.all(np.isfinite(f)) or (self._unchecked >= 16 and not lat.finite()):
-            raise SolverFailure(f"the LB fluid blew up at step {msg['step']} (non-finite "
-                                f"populations; tau {lat.tau:.4g}, check the Mach number)")
+            raise SolverFailure(
+                f"the LB fluid blew up at step {msg['step']} (non-finite "
+                f"populations; tau {lat.tau:.4g}, check the Mach number)"
+            )
         if self._unchecked >= 16:
             self._unchecked = 0
         t_fsi = time.perf_counter() - t0 - t_fluid
@@ -290,18 +333,23 @@ class LBMWorker(WorkerHandler):
             import h5py
 
             os.makedirs(self.outdir, exist_ok=True)
-            path = os.path.abspath(os.path.join(self.outdir,
-                                                f"lbm_snapshot_{msg['index']:05d}.h5"))
+            path = os.path.abspath(os.path.join(self.outdir, f"lbm_snapshot_{msg['index']:05d}.h5"))
             x, y = lat.cell_centres()
             eps = np.zeros((lat.ny, lat.nx))
             if len(lat.cj):
                 np.maximum.at(eps, (lat.cj, lat.ci), lat.B)
             with h5py.File(path, "w") as h:
-                h.attrs.update(t=float(msg["t"]), step=int(msg["step"]), dx=lat.dx,
-                               lb_dt=lat.dt, tau=lat.tau)
+                h.attrs.update(
+                    t=float(msg["t"]), step=int(msg["step"]), dx=lat.dx, lb_dt=lat.dt, tau=lat.tau
+                )
                 h["x"], h["y"] = x, y
-                for k, a, unit in (("rho", rho, "kg/m^3"), ("ux", ux, "m/s"), ("uy", uy, "m/s"),
-                                   ("p", p, "Pa"), ("B", eps, "-")):
+                for k, a, unit in (
+                    ("rho", rho, "kg/m^3"),
+                    ("ux", ux, "m/s"),
+                    ("uy", uy, "m/s"),
+                    ("p", p, "Pa"),
+                    ("B", eps, "-"),
+                ):
                     h[k] = a
                     h[k].attrs["unit"] = unit
             files = [path]
@@ -309,17 +357,26 @@ class LBMWorker(WorkerHandler):
         if msg.get("inline"):
             x, y = lat.cell_centres()
             X, Y = np.meshgrid(x, y)
-            arrays = {"x": np.stack([X.ravel(), Y.ravel()], 1),
-                      "v": np.stack([ux.ravel(), uy.ravel()], 1),
-                      "rho": rho.ravel(), "p": p.ravel()}
+            arrays = {
+                "x": np.stack([X.ravel(), Y.ravel()], 1),
+                "v": np.stack([ux.ravel(), uy.ravel()], 1),
+                "rho": rho.ravel(),
+                "p": p.ravel(),
+            }
         return files, arrays
 
     def checkpoint(self, msg: Msg):
         d = self.outdir or "."
         os.makedirs(d, exist_ok=True)
         path = os.path.abspath(os.path.join(d, f"lbm_checkpoint_{msg['index']:05d}.npz"))
-        meta = {"step": self.step_done, "t": float(msg["t"]), "lb_steps": self.lat.steps,
-                "nx": self.lat.nx, "ny": self.lat.ny, "lb_dt": self.lat.dt}
+        meta = {
+            "step": self.step_done,
+            "t": float(msg["t"]),
+            "lb_steps": self.lat.steps,
+            "nx": self.lat.nx,
+            "ny": self.lat.ny,
+            "lb_dt": self.lat.dt,
+        }
         np.savez(path, meta=json.dumps(meta), f=self.lat.f, X0=self.X0, V0=self.V0)
         return path, os.path.getsize(path)
 
@@ -329,15 +386,20 @@ class LBMWorker(WorkerHandler):
                 meta = json.loads(str(z["meta"]))
                 f, X0, V0 = z["f"], z["X0"], z["V0"]
         except (OSError, ValueError, KeyError) as exc:
-            raise SetupError(f"SETUP 'restart' {ref!r} cannot be read: {exc}",
-                             field="restart") from None
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} cannot be read: {exc}", field="restart"
+            ) from None
         if f.shape != (9, cfg.ny, cfg.nx):
-            raise SetupError(f"SETUP 'restart' {ref!r} holds a {f.shape[2]} x {f.shape[1]} "
-                             f"lattice; this fluid map has {cfg.nx} x {cfg.ny}",
-                             field="restart")
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} holds a {f.shape[2]} x {f.shape[1]} "
+                f"lattice; this fluid map has {cfg.nx} x {cfg.ny}",
+                field="restart",
+            )
         if len(X0) != n_nodes:
-            raise SetupError(f"SETUP 'restart' {ref!r} holds {len(X0)} surface nodes; this "
-                             f"case has {n_nodes}", field="restart")
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} holds {len(X0)} surface nodes; this case has {n_nodes}",
+                field="restart",
+            )
         self.step_done = int(meta["step"])
         return f, X0, V0
 
@@ -352,8 +414,13 @@ def warm_up() -> None:
     from fsi_common.messages import circle, setup_message, step_message
 
     w = LBMWorker(None)
-    fm = {"model": "lbm", "dx": 1e-6, "gravity": [1.0, 0.0], "threads": 1,
-          "domain": {"lo": [0.0, 0.0], "hi": [8e-6, 6e-6], "periodic": [True, False]}}
+    fm = {
+        "model": "lbm",
+        "dx": 1e-6,
+        "gravity": [1.0, 0.0],
+        "threads": 1,
+        "domain": {"lo": [0.0, 0.0], "hi": [8e-6, 6e-6], "periodic": [True, False]},
+    }
     x, v = circle((4e-6, 3e-6), 1.5e-6, 1.0, 0.0, nodes=8)
     dt = w.setup(setup_message(fm, x, v))["dt"]
     w.step(step_message(1, dt, dt, x, v, linearization=True))

@@ -53,9 +53,11 @@ from .fem import Assembly, LinearConstraint, gauss_01
 #: Gauss points per element (axial, bending) of each integration rule
 INTEGRATION = {"full": (5, 3), "reduced-4-2": (4, 2), "reduced-3-2": (3, 2)}
 #: names that no longer say which rule they mean, and why
-AMBIGUOUS = {"reduced": "'reduced' is ambiguous: 'reduced-3-2' (3 axial / 2 bending Gauss "
-                        "points, this code's former 'reduced') or 'reduced-4-2' (4 / 2, Exudyn's "
-                        "useReducedOrderIntegration)"}
+AMBIGUOUS = {
+    "reduced": "'reduced' is ambiguous: 'reduced-3-2' (3 axial / 2 bending Gauss "
+    "points, this code's former 'reduced') or 'reduced-4-2' (4 / 2, Exudyn's "
+    "useReducedOrderIntegration)"
+}
 
 
 @njit(cache=True)
@@ -175,9 +177,11 @@ def _element_loop(q, Le, EA, EI, kappa0, xa, wa, xb, wb, want_k, fe, ke):
                         ke[e, 2 * k + 1, 2 * m + 1] -= d
                 for i in range(8):
                     for j in range(8):
-                        ke[e, i, j] += (w * dk[i] * dk[j]
-                                        - a2 * (dc[i] * dg[j] + dg[i] * dc[j])
-                                        + a3 * dg[i] * dg[j])
+                        ke[e, i, j] += (
+                            w * dk[i] * dk[j]
+                            - a2 * (dc[i] * dg[j] + dg[i] * dc[j])
+                            + a3 * dg[i] * dg[j]
+                        )
     return energy
 
 
@@ -198,9 +202,19 @@ class ANCFBeam2D(Body):
     sparse_kinematics = True
     kind = "ancf_beam"
 
-    def __init__(self, name: str, start: Sequence[float], end: Sequence[float],
-                 elements: int, E: float, A: float, I: float, density: float,  # noqa: E741
-                 integration: str = "full", velocity: Sequence[float] = (0.0, 0.0)):
+    def __init__(
+        self,
+        name: str,
+        start: Sequence[float],
+        end: Sequence[float],
+        elements: int,
+        E: float,
+        A: float,
+        I: float,  # noqa: E741
+        density: float,
+        integration: str = "full",
+        velocity: Sequence[float] = (0.0, 0.0),
+    ):
         if elements < 1:
             raise ValueError(f"beam '{name}': needs at least one element")
         for key, val in (("E", E), ("A", A), ("I", I), ("density", density)):
@@ -209,8 +223,10 @@ class ANCFBeam2D(Body):
         if integration in AMBIGUOUS:
             raise ValueError(f"beam '{name}': integration {AMBIGUOUS[integration]}")
         if integration not in INTEGRATION:
-            raise ValueError(f"beam '{name}': integration must be one of "
-                             f"{', '.join(INTEGRATION)}, got {integration!r}")
+            raise ValueError(
+                f"beam '{name}': integration must be one of "
+                f"{', '.join(INTEGRATION)}, got {integration!r}"
+            )
         p0, p1 = np.asarray(start, float), np.asarray(end, float)
         length = float(np.linalg.norm(p1 - p0))
         if not length > 0:
@@ -226,12 +242,12 @@ class ANCFBeam2D(Body):
         self.Le = np.full(self.n_el, length / self.n_el)
         q0 = np.zeros(self.ndof)
         for i in range(n_nodes):
-            q0[4 * i:4 * i + 2] = p0 + (i / self.n_el) * (p1 - p0)
-            q0[4 * i + 2:4 * i + 4] = self.t0
+            q0[4 * i : 4 * i + 2] = p0 + (i / self.n_el) * (p1 - p0)
+            q0[4 * i + 2 : 4 * i + 4] = self.t0
         self.q0 = q0
         v0 = np.zeros(self.ndof)
         for i in range(n_nodes):
-            v0[4 * i:4 * i + 2] = velocity
+            v0[4 * i : 4 * i + 2] = velocity
         self.v0 = v0
         na, nb = INTEGRATION[integration]
         self._xa, self._wa = gauss_01(na)
@@ -270,18 +286,53 @@ class ANCFBeam2D(Body):
         return t
 
     def strain_energy(self, q) -> float:
-        return _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA,
-                             self.EI, 0.0, self._xa, self._wa, self._xb, self._wb, False,
-                             self._fe, self._ke)
+        return _element_loop(
+            np.ascontiguousarray(q, dtype=np.float64),
+            self.Le,
+            self.EA,
+            self.EI,
+            0.0,
+            self._xa,
+            self._wa,
+            self._xb,
+            self._wb,
+            False,
+            self._fe,
+            self._ke,
+        )
 
     def internal_forces(self, q, v):
-        _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA, self.EI, 0.0,
-                      self._xa, self._wa, self._xb, self._wb, False, self._fe, self._ke)
+        _element_loop(
+            np.ascontiguousarray(q, dtype=np.float64),
+            self.Le,
+            self.EA,
+            self.EI,
+            0.0,
+            self._xa,
+            self._wa,
+            self._xb,
+            self._wb,
+            False,
+            self._fe,
+            self._ke,
+        )
         return -self.asm.vector(self._fe)
 
     def internal_tangents(self, q, v):
-        _element_loop(np.ascontiguousarray(q, dtype=np.float64), self.Le, self.EA, self.EI, 0.0,
-                      self._xa, self._wa, self._xb, self._wb, True, self._fe, self._ke)
+        _element_loop(
+            np.ascontiguousarray(q, dtype=np.float64),
+            self.Le,
+            self.EA,
+            self.EI,
+            0.0,
+            self._xa,
+            self._wa,
+            self._xb,
+            self._wb,
+            True,
+            self._fe,
+            self._ke,
+        )
         return self.asm.matrix(self._ke), self.asm.zeros()
 
     # -- kinematics ---------------------------------------------------------------------------
@@ -361,9 +412,12 @@ class ANCFBeam2D(Body):
         nt = np.linalg.norm(t, axis=1)
         e = t / nt[:, None]
         ae = np.sum(a * e, axis=1)
-        H = (3 * ae[:, None, None] * e[:, :, None] * e[:, None, :]
-             - ae[:, None, None] * np.eye(2)[None]
-             - e[:, :, None] * a[:, None, :] - a[:, :, None] * e[:, None, :])
+        H = (
+            3 * ae[:, None, None] * e[:, :, None] * e[:, None, :]
+            - ae[:, None, None] * np.eye(2)[None]
+            - e[:, :, None] * a[:, None, :]
+            - a[:, :, None] * e[:, None, :]
+        )
         return H / (nt**2)[:, None, None]
 
     def _jac_local(self, q, s):
@@ -393,11 +447,11 @@ class ANCFBeam2D(Body):
         s_, _ = self._pts(s)
         Jl, cols = self._jac_local(q, s_)
         n = len(s_)
-        rows = np.broadcast_to((2 * np.arange(n))[:, None, None] + np.arange(2)[None, :, None],
-                               Jl.shape)
+        rows = np.broadcast_to(
+            (2 * np.arange(n))[:, None, None] + np.arange(2)[None, :, None], Jl.shape
+        )
         cc = np.broadcast_to(cols[:, None, :], Jl.shape)
-        return sp.csr_matrix((Jl.ravel(), (rows.ravel(), cc.ravel())),
-                             shape=(2 * n, self.ndof))
+        return sp.csr_matrix((Jl.ravel(), (rows.ravel(), cc.ravel())), shape=(2 * n, self.ndof))
 
     def point_hessian(self, q, s, w):
         s_, _ = self._pts(s)
@@ -415,8 +469,9 @@ class ANCFBeam2D(Body):
         cc = cols[on]
         rows = np.broadcast_to(cc[:, :, None], blk.shape)
         cl = np.broadcast_to(cc[:, None, :], blk.shape)
-        return sp.csr_matrix((blk.ravel(), (rows.ravel(), cl.ravel())),
-                             shape=(self.ndof, self.ndof))
+        return sp.csr_matrix(
+            (blk.ravel(), (rows.ravel(), cl.ravel())), shape=(self.ndof, self.ndof)
+        )
 
     def point_velocity_jacobian_q(self, q, v, s):
         s_, one = self._pts(s)
@@ -460,11 +515,20 @@ class ANCFBeam2D(Body):
 
     def describe(self) -> dict:
         """What a results file needs to rebuild the body."""
-        return {"attrs": {"kind": self.kind, "elements": self.n_el, "length": self.length,
-                          "E": self.E, "A": self.A, "I": self.I, "density": self.rho,
-                          "integration": self.integration,
-                          "coordinates": "per node: r_x, r_y (m), r'_x, r'_y (-)"},
-                "arrays": {"reference_q": self.q0}}
+        return {
+            "attrs": {
+                "kind": self.kind,
+                "elements": self.n_el,
+                "length": self.length,
+                "E": self.E,
+                "A": self.A,
+                "I": self.I,
+                "density": self.rho,
+                "integration": self.integration,
+                "coordinates": "per node: r_x, r_y (m), r'_x, r'_y (-)",
+            },
+            "arrays": {"reference_q": self.q0},
+        }
 
     # -- boundary conditions ------------------------------------------------------------------
     def clamp(self, end: str = "start", name: str | None = None) -> LinearConstraint:

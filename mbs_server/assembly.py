@@ -43,5 +43,6 @@ def add_block(rows, cols, vals, r0, c0, blk) -> None:
 def coo(rows, cols, vals, shape) -> sp.csr_matrix:
     if not rows:
         return sp.csr_matrix(shape)
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=shape)
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=shape
+    )

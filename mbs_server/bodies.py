@@ -98,8 +98,14 @@ class RigidBody2D(Body):
 
     ndof = 3
 
-    def __init__(self, name: str, mass: float, inertia: float, q0: Sequence[float],
-                 v0: Sequence[float] = (0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        name: str,
+        mass: float,
+        inertia: float,
+        q0: Sequence[float],
+        v0: Sequence[float] = (0.0, 0.0, 0.0),
+    ):
         if not mass > 0 or not inertia > 0:
             raise ValueError(f"body '{name}': mass and inertia must be > 0")
         self.name = name
@@ -154,7 +160,6 @@ class RigidBody2D(Body):
         J = np.zeros(shape)
         J[..., :, 2] = -v[2] * r  # d/dtheta (omega e_z x A s) = -omega A s
         return J
-
 
 
 @dataclass

@@ -32,12 +32,22 @@ def build_system(case: dict) -> System:
             r = surf["radius"]
             mass = mass if mass is not None else b["density"] * np.pi * r**2
             inertia = inertia if inertia is not None else 0.5 * mass * r**2
-        body = s.add(RigidBody2D(b["name"], mass, inertia,
-                                 q0=(*b["position"], b["angle"]), v0=(*b["velocity"], b["omega"])))
+        body = s.add(
+            RigidBody2D(
+                b["name"],
+                mass,
+                inertia,
+                q0=(*b["position"], b["angle"]),
+                v0=(*b["velocity"], b["omega"]),
+            )
+        )
         bodies[b["name"]] = body
         if surf:
-            pts = circle_points(surf["radius"], surf["nodes"]) if surf["type"] == "circle" \
+            pts = (
+                circle_points(surf["radius"], surf["nodes"])
+                if surf["type"] == "circle"
                 else np.array(surf["points"])
+            )
             s.add(Surface(b["name"], body, pts, closed=surf.get("closed", True)))
 
     def world_to_local(body, p):
@@ -51,18 +61,26 @@ def build_system(case: dict) -> System:
         t = c["type"]
         if t == "fixed":
             loc = np.array(c["point"])
-            s.add(PointConstraint(Marker(body, loc), Marker(None, body.point(body.q0, loc)),
-                                  name=name))
+            s.add(
+                PointConstraint(
+                    Marker(body, loc), Marker(None, body.point(body.q0, loc)), name=name
+                )
+            )
         elif t == "revolute":
             other = None if c["other"] == "ground" else bodies[c["other"]]
-            mb = Marker(None, np.array(c["point"])) if other is None else \
-                Marker(other, world_to_local(other, c["point"]))
-            s.add(PointConstraint(Marker(body, world_to_local(body, c["point"])), mb,
-                                  name=name))
+            mb = (
+                Marker(None, np.array(c["point"]))
+                if other is None
+                else Marker(other, world_to_local(other, c["point"]))
+            )
+            s.add(PointConstraint(Marker(body, world_to_local(body, c["point"])), mb, name=name))
         elif t == "prismatic":
             other = None if c["other"] == "ground" else bodies[c["other"]]
-            ma = Marker(None, body.q0[:2].copy()) if other is None else \
-                Marker(other, world_to_local(other, body.q0[:2]))
+            ma = (
+                Marker(None, body.q0[:2].copy())
+                if other is None
+                else Marker(other, world_to_local(other, body.q0[:2]))
+            )
             s.add(PrismaticJoint(ma, Marker(body, np.zeros(2)), c["axis"], name=name))
         elif t in ("lock", "prescribed"):
             k = COORDS.index(c["coordinate"])
@@ -78,13 +96,26 @@ def build_system(case: dict) -> System:
         name = f"forces[{i}]:{f['type']}"
         if f["type"] == "spring":
             other = None if f["other"] == "ground" else bodies[f["other"]]
-            s.add(SpringDamper(Marker(body, np.array(f["point"])),
-                               Marker(other, np.array(f["other_point"])), f["stiffness"],
-                               f["damping"], f["rest_length"], name=name))
+            s.add(
+                SpringDamper(
+                    Marker(body, np.array(f["point"])),
+                    Marker(other, np.array(f["other_point"])),
+                    f["stiffness"],
+                    f["damping"],
+                    f["rest_length"],
+                    name=name,
+                )
+            )
         else:
             fx, fy = f["force"]
-            s.add(Load(Marker(body, np.zeros(2)), (TimeFunction(fx), TimeFunction(fy)),
-                       TimeFunction(f["torque"]), name=name))
+            s.add(
+                Load(
+                    Marker(body, np.zeros(2)),
+                    (TimeFunction(fx), TimeFunction(fy)),
+                    TimeFunction(f["torque"]),
+                    name=name,
+                )
+            )
     s.assemble()
     return s
 
@@ -93,9 +124,20 @@ def _flexible_body(s: System, b: dict):
     """Add an ANCF beam or a plane-stress body, with its end conditions, loads and surface."""
     name = b["name"]
     if b["type"] == "ancf_beam":
-        body = s.add(ANCFBeam2D(name, b["start"], b["end"], b["elements"], b["E"], b["A"],
-                                b["I"], b["density"], integration=b["integration"],
-                                velocity=b["velocity"]))
+        body = s.add(
+            ANCFBeam2D(
+                name,
+                b["start"],
+                b["end"],
+                b["elements"],
+                b["E"],
+                b["A"],
+                b["I"],
+                b["density"],
+                integration=b["integration"],
+                velocity=b["velocity"],
+            )
+        )
         for end in ("start", "end"):
             cond = b["boundary"][end]
             if cond == "clamped":
@@ -105,25 +147,42 @@ def _flexible_body(s: System, b: dict):
         if any(b["tip_load"]):
             s.add(GeneralizedLoad(body, body.tip_load(b["tip_load"]), name=f"{name}:tip_load"))
         if any(b["distributed_load"]):
-            s.add(GeneralizedLoad(body, body.distributed_load(b["distributed_load"]),
-                                  name=f"{name}:distributed_load"))
+            s.add(
+                GeneralizedLoad(
+                    body,
+                    body.distributed_load(b["distributed_load"]),
+                    name=f"{name}:distributed_load",
+                )
+            )
         surf = b["surface"]
         if surf:
             if surf["type"] == "centreline":
-                s.add(Surface(name, body, body.centreline_points(surf["per_element"]),
-                              closed=False))
+                s.add(
+                    Surface(name, body, body.centreline_points(surf["per_element"]), closed=False)
+                )
             else:
-                s.add(Surface(name, body, body.outline_points(surf["thickness"],
-                                                              surf["per_element"])))
+                s.add(
+                    Surface(name, body, body.outline_points(surf["thickness"], surf["per_element"]))
+                )
         return body
     m = b["mesh"]
     if m["type"] == "disc":
         mh = mesh.disc(m["centre"], m["radius"], m["divisions"], m["layers"], b["element"])
     else:
         mh = mesh.rectangle(m["origin"], m["size"], m["nx"], m["ny"], b["element"])
-    body = s.add(PlaneStress2D(name, mh, b["E"], b["nu"], b["density"], b["thickness"],
-                               velocity=b["velocity"], omega=b["omega"],
-                               damping=b["damping"]))
+    body = s.add(
+        PlaneStress2D(
+            name,
+            mh,
+            b["E"],
+            b["nu"],
+            b["density"],
+            b["thickness"],
+            velocity=b["velocity"],
+            omega=b["omega"],
+            damping=b["damping"],
+        )
+    )
     for e in b["clamped"]:
         s.add(body.fix_nodes(mh.sets[e], name=f"{name}:clamped_{e}"))
     if b["surface"]:

@@ -28,12 +28,17 @@ def _fluid_module(name: str, ep):
     try:
         mod = ep.load()
     except Exception as exc:  # a broken plug-in: say which, not a traceback
-        raise CaseError(f"fluid.model: the installed fluid model {name!r} ({ep.value}) cannot "
-                        f"be loaded ({type(exc).__name__}: {exc})") from None
-    if not (isinstance(getattr(mod, "SCHEMA", None), Mapping)
-            and callable(getattr(mod, "parse", None))):
-        raise CaseError(f"fluid.model: the installed fluid model {name!r} ({ep.value}) has no "
-                        "SCHEMA and parse (entry points " + FLUID_MODELS + ")")
+        raise CaseError(
+            f"fluid.model: the installed fluid model {name!r} ({ep.value}) cannot "
+            f"be loaded ({type(exc).__name__}: {exc})"
+        ) from None
+    if not (
+        isinstance(getattr(mod, "SCHEMA", None), Mapping) and callable(getattr(mod, "parse", None))
+    ):
+        raise CaseError(
+            f"fluid.model: the installed fluid model {name!r} ({ep.value}) has no "
+            "SCHEMA and parse (entry points " + FLUID_MODELS + ")"
+        )
     return mod
 
 
@@ -50,24 +55,31 @@ def check_fluid(fluid: Mapping) -> str | None:
     if name not in models:
         close = difflib.get_close_matches(str(name), list(models), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        return (f"fluid.model: {name!r} is not installed here{hint}, so the fluid section is "
-                f"checked only by the worker (installed: {', '.join(models) or 'none'})")
+        return (
+            f"fluid.model: {name!r} is not installed here{hint}, so the fluid section is "
+            f"checked only by the worker (installed: {', '.join(models) or 'none'})"
+        )
     mod = _fluid_module(name, models[name])
     try:
         mod.parse(fluid)
     except SetupError as exc:
         raise CaseError(fluid_error(fluid, exc.message, exc.field)) from None
     except Exception as exc:  # the model's check itself failed: name it, no traceback
-        raise CaseError(f"fluid: the {name} model's check failed on this section "
-                        f"({type(exc).__name__}: {exc})") from None
+        raise CaseError(
+            f"fluid: the {name} model's check failed on this section ({type(exc).__name__}: {exc})"
+        ) from None
     return None
 
 
-_EXPECTED = re.compile(r"SETUP fluid '(?P<key>[^']+)' is (?P<value>.*), expected (?P<what>.*)",
-                       re.S)
+_EXPECTED = re.compile(
+    r"SETUP fluid '(?P<key>[^']+)' is (?P<value>.*), expected (?P<what>.*)", re.S
+)
 _MISSING = re.compile(r"SETUP fluid '(?P<key>[^']+)' is missing ?(?P<rest>.*)", re.S)
-_UNKNOWN = re.compile(r"SETUP fluid (?:(?P<where>\S+) )?key (?P<key>'[^']*'|\S+) (?P<why>.*?)"
-                      r" ?\(known: (?P<known>[^)]*)\)", re.S)
+_UNKNOWN = re.compile(
+    r"SETUP fluid (?:(?P<where>\S+) )?key (?P<key>'[^']*'|\S+) (?P<why>.*?)"
+    r" ?\(known: (?P<known>[^)]*)\)",
+    re.S,
+)
 _IS = re.compile(r"SETUP fluid '(?P<key>[^']+)' is (?P<value>[^:{}\[\]]+): (?P<why>.*)", re.S)
 _ANY_KEY = re.compile(r"SETUP fluid '(?P<key>[^']+)'")
 
@@ -128,8 +140,10 @@ def _locate(fluid: Mapping, dotted: str, value: str | None) -> str:
     want = f"fluid.{dotted}"
     nodes = list(_nodes(fluid, "fluid"))
     plain = [(p, n, re.sub(r"\[\d+\]", "", p)) for p, n in nodes]
-    for found in ([(p, n) for p, n, q in plain if q == want],
-                  [(p, n) for p, n, q in plain if q.endswith("." + dotted)]):
+    for found in (
+        [(p, n) for p, n, q in plain if q == want],
+        [(p, n) for p, n, q in plain if q.endswith("." + dotted)],
+    ):
         if found:
             same = [p for p, n in found if value is not None and repr(n) == value]
             return same[0] if same else found[0][0]
@@ -148,17 +162,26 @@ def _cell(text) -> str:
 def fluid_markdown() -> str:
     """One table per installed fluid model, from its ``SCHEMA``."""
     models = fluid_models()
-    out = ["## `fluid`", "",
-           "The fluid section goes to the worker as SETUP.fluid. `mbs-server validate` and "
-           "`mbs-server run` check it with the installed fluid model that `fluid.model` names "
-           f"(entry points `{FLUID_MODELS}`: a module with `SCHEMA` and `parse`) before "
-           "anything starts; unknown keys are errors. A model not installed here is checked by "
-           "its worker only (validate warns). Installed: "
-           + ", ".join(f"`{n}`" for n in models) + ".", ""]
+    out = [
+        "## `fluid`",
+        "",
+        "The fluid section goes to the worker as SETUP.fluid. `mbs-server validate` and "
+        "`mbs-server run` check it with the installed fluid model that `fluid.model` names "
+        f"(entry points `{FLUID_MODELS}`: a module with `SCHEMA` and `parse`) before "
+        "anything starts; unknown keys are errors. A model not installed here is checked by "
+        "its worker only (validate warns). Installed: " + ", ".join(f"`{n}`" for n in models) + ".",
+        "",
+    ]
     for name, ep in models.items():
         mod = _fluid_module(name, ep)
-        out += [f"## `fluid (model: {name})`", "", f"From `{ep.value}`.", "",
-                "| key | unit | default | description |", "|---|---|---|---|"]
+        out += [
+            f"## `fluid (model: {name})`",
+            "",
+            f"From `{ep.value}`.",
+            "",
+            "| key | unit | default | description |",
+            "|---|---|---|---|",
+        ]
         for key, (unit, default, doc) in mod.SCHEMA.items():
             d = "required" if default == "required" else f"`{_cell(default)}`"
             out.append(f"| `{key}` | {_cell(unit)} | {d} | {_cell(doc)} |")

@@ -26,7 +26,6 @@ def g3(x: float) -> str:
     return re.sub(r"e\+?(-?)0*(\d)", r"e\1\2", f"{x:.3g}")
 
 
-
 #: YAML 1.2 floats that YAML 1.1 (PyYAML) reads as text: an exponent without a dot in the
 #: mantissa (5e-2, 1e3) or without a sign (1.0e5, .5e3)
 _FLOAT_12 = re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$")
@@ -53,8 +52,10 @@ class CaseLoader(yaml.SafeLoader):
             self.aliases += 1
             if self.aliases > MAX_ALIASES:
                 mark = self.peek_event().start_mark
-                raise CaseError(f"line {mark.line + 1}: more than {MAX_ALIASES} YAML aliases "
-                                "(the limit; write the values out)")
+                raise CaseError(
+                    f"line {mark.line + 1}: more than {MAX_ALIASES} YAML aliases "
+                    "(the limit; write the values out)"
+                )
         return super().compose_node(parent, index)
 
     def construct_yaml_float(self, node):
@@ -79,13 +80,16 @@ def read_text(path: Path) -> str:
     except OSError as exc:
         raise CaseError(f"{path}: cannot read ({exc.strerror})") from None
     if len(raw) > MAX_FILE_BYTES:
-        raise CaseError(f"{path}: larger than the limit of {MAX_FILE_BYTES >> 20} MiB for a "
-                        "case file")
+        raise CaseError(
+            f"{path}: larger than the limit of {MAX_FILE_BYTES >> 20} MiB for a case file"
+        )
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise CaseError(f"{path}: not a text file: byte 0x{raw[exc.start]:02x} at offset "
-                        f"{exc.start} is not UTF-8") from None
+        raise CaseError(
+            f"{path}: not a text file: byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start} is not UTF-8"
+        ) from None
 
 
 def parse_yaml(text: str, name: str = "<case>"):
@@ -97,8 +101,9 @@ def parse_yaml(text: str, name: str = "<case>"):
         loader = CaseLoader(text)
     except yaml.reader.ReaderError as exc:
         line = text.count("\n", 0, exc.position) + 1
-        raise CaseError(f"{name}: line {line}: not valid YAML (character #x{exc.character:04x} "
-                        "is not allowed)") from None
+        raise CaseError(
+            f"{name}: line {line}: not valid YAML (character #x{exc.character:04x} is not allowed)"
+        ) from None
     try:
         node = loader.get_single_node()
         if node is None:
@@ -108,8 +113,9 @@ def parse_yaml(text: str, name: str = "<case>"):
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f": line {mark.line + 1}" if mark else ""
-        raise CaseError(f"{name}{where}: not valid YAML ({getattr(exc, 'problem', None) or exc})") \
-            from None
+        raise CaseError(
+            f"{name}{where}: not valid YAML ({getattr(exc, 'problem', None) or exc})"
+        ) from None
     except CaseError as exc:
         raise CaseError(f"{name}: {exc}") from None
     except RecursionError:
@@ -129,8 +135,10 @@ def _check_expansion(root) -> None:
             return memo[k]
         if k in open_:
             mark = n.start_mark
-            raise CaseError(f"line {mark.line + 1}: a YAML alias refers to a node that "
-                            "contains it (a recursive document)")
+            raise CaseError(
+                f"line {mark.line + 1}: a YAML alias refers to a node that "
+                "contains it (a recursive document)"
+            )
         open_.add(k)
         if isinstance(n, yaml.SequenceNode):
             total = 1 + sum(size(c) for c in n.value)
@@ -145,9 +153,13 @@ def _check_expansion(root) -> None:
     expanded = size(root)
     written = len(memo)
     if expanded > MAX_YAML_NODES:
-        raise CaseError(f"the YAML document expands to {g3(expanded)} nodes (the limit "
-                        f"is {MAX_YAML_NODES}; {written} written, the rest by aliases)")
+        raise CaseError(
+            f"the YAML document expands to {g3(expanded)} nodes (the limit "
+            f"is {MAX_YAML_NODES}; {written} written, the rest by aliases)"
+        )
     if expanded > max(ALIAS_FLOOR_NODES, MAX_ALIAS_EXPANSION * written):
-        raise CaseError(f"YAML aliases expand the document to {expanded} nodes from "
-                        f"{written} written (the limit: {MAX_ALIAS_EXPANSION} times the nodes "
-                        f"written, beyond {ALIAS_FLOOR_NODES}); write the values out")
+        raise CaseError(
+            f"YAML aliases expand the document to {expanded} nodes from "
+            f"{written} written (the limit: {MAX_ALIAS_EXPANSION} times the nodes "
+            f"written, beyond {ALIAS_FLOOR_NODES}); write the values out"
+        )

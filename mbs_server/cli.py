@@ -74,9 +74,11 @@ def _load(case_file: str, fluid_overrides: dict | None = None):
             sys.stderr.write(f"{PROG}: error: {exc}\n")
             raise SystemExit(2) from None
         if fitted:
-            sys.stderr.write(f"{PROG}: warning: time.dt {t['dt']:g} s does not divide time.end "
-                             f"{t['end']:g} s: {n} steps of {dt:.6g} s instead, so that the "
-                             "run ends on time.end\n")
+            sys.stderr.write(
+                f"{PROG}: warning: time.dt {t['dt']:g} s does not divide time.end "
+                f"{t['end']:g} s: {n} steps of {dt:.6g} s instead, so that the "
+                "run ends on time.end\n"
+            )
     return case, system
 
 
@@ -85,11 +87,13 @@ def _load(case_file: str, fluid_overrides: dict | None = None):
 def validate(case_file):
     """Check a case file, its fluid section included, and print what it builds."""
     case, s = _load(case_file)
-    click.echo(f"{case_file}: valid; {len(s.bodies)} bodies ({s.n_q} coordinates), "
-               f"{len(s.constraints)} constraints ({s.n_c} equations), "
-               f"{len(s.force_elements)} force elements, {len(s.surfaces)} surfaces "
-               f"({s.n_nodes} nodes); fluid model '{case['fluid']['model']}'"
-               + (" (not checked here)" if case["_warnings"] else ""))
+    click.echo(
+        f"{case_file}: valid; {len(s.bodies)} bodies ({s.n_q} coordinates), "
+        f"{len(s.constraints)} constraints ({s.n_c} equations), "
+        f"{len(s.force_elements)} force elements, {len(s.surfaces)} surfaces "
+        f"({s.n_nodes} nodes); fluid model '{case['fluid']['model']}'"
+        + (" (not checked here)" if case["_warnings"] else "")
+    )
 
 
 def plan_layout(layout: str, custom_worker: bool = False) -> dict:
@@ -117,13 +121,26 @@ def plan_layout(layout: str, custom_worker: bool = False) -> dict:
         if not can_bind:
             raise click.UsageError("--layout split needs CPU binding (Linux); use shared")
         if len(cpus) < 2:
-            raise click.UsageError(f"--layout split needs two CPUs or more; this process may "
-                                   f"use {len(cpus)}")
-        return {"layout": "split", "server_cpus": cpus[-1:], "worker_cpus": cpus[:-1],
-                "io_cpus": cpus[-1:], "threads": len(cpus) - 1, "overlap": True}
+            raise click.UsageError(
+                f"--layout split needs two CPUs or more; this process may use {len(cpus)}"
+            )
+        return {
+            "layout": "split",
+            "server_cpus": cpus[-1:],
+            "worker_cpus": cpus[:-1],
+            "io_cpus": cpus[-1:],
+            "threads": len(cpus) - 1,
+            "overlap": True,
+        }
     n = len(cpus)
-    return {"layout": "shared", "server_cpus": None, "worker_cpus": None, "io_cpus": None,
-            "threads": n if n <= 2 else n - 1, "overlap": n > 2}
+    return {
+        "layout": "shared",
+        "server_cpus": None,
+        "worker_cpus": None,
+        "io_cpus": None,
+        "threads": n if n <= 2 else n - 1,
+        "overlap": n > 2,
+    }
 
 
 def local_worker_env(plan: dict | None = None) -> dict:
@@ -147,14 +164,21 @@ def default_worker_cmd(outdir: Path, plan: dict | None = None, model: str = "sph
         mod = None
     module = getattr(mod, "WORKER_MODULE", None)
     if not module:
-        why = ("is not installed here" if ep is None
-               else f"({ep.value}) names no worker (WORKER_MODULE)")
-        sys.stderr.write(f"{PROG}: error: fluid.model {model!r} {why}, so no local worker "
-                         "can be started for it; start its worker yourself and give --bind, "
-                         "or give --worker-cmd\n")
+        why = (
+            "is not installed here"
+            if ep is None
+            else f"({ep.value}) names no worker (WORKER_MODULE)"
+        )
+        sys.stderr.write(
+            f"{PROG}: error: fluid.model {model!r} {why}, so no local worker "
+            "can be started for it; start its worker yourself and give --bind, "
+            "or give --worker-cmd\n"
+        )
         raise SystemExit(2)
-    cmd = (f"{shlex.quote(sys.executable)} -m {module} --connect {{endpoint}} "
-           f"--outdir {shlex.quote(str(outdir))}")
+    cmd = (
+        f"{shlex.quote(sys.executable)} -m {module} --connect {{endpoint}} "
+        f"--outdir {shlex.quote(str(outdir))}"
+    )
     if getattr(mod, "WORKER_OVERLAP", False):
         cmd += " --overlap" if plan["overlap"] else " --no-overlap"
     if plan["worker_cpus"]:
@@ -166,88 +190,153 @@ def worker_command(template: str, endpoint: str, plan: dict) -> list[str]:
     """The local worker's argv: ``template`` with {endpoint}, {cpus} and {io_cpus} filled in
     (the CPU lists of ``plan``; all of this process's CPUs where nothing is bound)."""
     every = format_cpus(allowed_cpus())
-    return shlex.split(template.replace("{endpoint}", endpoint)
-                       .replace("{cpus}", format_cpus(plan["worker_cpus"] or ()) or every)
-                       .replace("{io_cpus}", format_cpus(plan["io_cpus"] or ()) or every))
+    return shlex.split(
+        template.replace("{endpoint}", endpoint)
+        .replace("{cpus}", format_cpus(plan["worker_cpus"] or ()) or every)
+        .replace("{io_cpus}", format_cpus(plan["io_cpus"] or ()) or every)
+    )
 
 
 @main.command()
 @click.argument("case_file", type=click.Path(dir_okay=False))
-@click.option("--bind", default=None, metavar="ENDPOINT", callback=address_callback(bind=True),
-              help="wait for an external worker on this endpoint (e.g. tcp://*:5555); "
-                   "default: start a local worker on loopback")
-@click.option("--worker-cmd", default=None,
-              help="command of the local worker; {endpoint}, {cpus} and {io_cpus} (the "
-                   "CPU lists of --layout) are replaced "
-                   "[default: sph-worker --connect {endpoint}]")
-@click.option("-o", "--output", default=None, type=click.Path(dir_okay=False),
-              help="results file [default: from the case, or results/<name>.h5]")
-@click.option("--wait", "wait_s", default=120.0, show_default=True,
-              type=click.FloatRange(0, min_open=True), help="seconds to wait for a worker")
-@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
-              type=HEARTBEAT_MS)
+@click.option(
+    "--bind",
+    default=None,
+    metavar="ENDPOINT",
+    callback=address_callback(bind=True),
+    help="wait for an external worker on this endpoint (e.g. tcp://*:5555); "
+    "default: start a local worker on loopback",
+)
+@click.option(
+    "--worker-cmd",
+    default=None,
+    help="command of the local worker; {endpoint}, {cpus} and {io_cpus} (the "
+    "CPU lists of --layout) are replaced "
+    "[default: sph-worker --connect {endpoint}]",
+)
+@click.option(
+    "-o",
+    "--output",
+    default=None,
+    type=click.Path(dir_okay=False),
+    help="results file [default: from the case, or results/<name>.h5]",
+)
+@click.option(
+    "--wait",
+    "wait_s",
+    default=120.0,
+    show_default=True,
+    type=click.FloatRange(0, min_open=True),
+    help="seconds to wait for a worker",
+)
+@click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True, type=HEARTBEAT_MS)
 @click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=TIMEOUT_MS)
-@click.option("--layout", type=click.Choice(["auto", "split", "shared"]), default="auto",
-              show_default=True,
-              help="CPUs of the local worker: split = the fluid on all but the last, the "
-                   "server and the messages on the last; shared = nothing bound; auto = "
-                   "split with 3 CPUs or more and the default worker")
-@click.option("--scheme", default=None, metavar="NAME",
-              help="SPH boundary-model preset instead of the case's fluid.scheme: accurate "
-                   "(the default) or paper (the paper's force fields); docs/sph.md, Schemes")
+@click.option(
+    "--layout",
+    type=click.Choice(["auto", "split", "shared"]),
+    default="auto",
+    show_default=True,
+    help="CPUs of the local worker: split = the fluid on all but the last, the "
+    "server and the messages on the last; shared = nothing bound; auto = "
+    "split with 3 CPUs or more and the default worker",
+)
+@click.option(
+    "--scheme",
+    default=None,
+    metavar="NAME",
+    help="SPH boundary-model preset instead of the case's fluid.scheme: accurate "
+    "(the default) or paper (the paper's force fields); docs/sph.md, Schemes",
+)
 @security_options(bind=True)
 @click.option("-q", "--quiet", is_flag=True, help="no progress line")
-def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, layout, scheme,
-        keys_dir, insecure, quiet):
+def run(
+    case_file,
+    bind,
+    worker_cmd,
+    output,
+    wait_s,
+    heartbeat_ms,
+    timeout_ms,
+    layout,
+    scheme,
+    keys_dir,
+    insecure,
+    quiet,
+):
     """Run a coupled case."""
     logging.basicConfig(level=logging.WARNING, format=f"{PROG}: %(name)s: %(message)s")
     embedded = bind is None
     if embedded and (keys_dir is not None or insecure):
-        raise click.UsageError("--keys and --insecure are for --bind: the local worker's "
-                               "loopback link needs no keys")
+        raise click.UsageError(
+            "--keys and --insecure are for --bind: the local worker's loopback link needs no keys"
+        )
     case, system = _load(case_file, {"scheme": scheme} if scheme else None)
     out = output_path(case, output)
     # before any socket: an address off this host without keys is refused here
     keys = None if embedded else link_keys(PROG, bind, keys_dir, insecure, bind=True)
     if not embedded and layout == "split":
-        raise click.UsageError("--layout places the local worker; with --bind, bind the "
-                               "worker itself (sph-worker --cpus, --io-cpus)")
+        raise click.UsageError(
+            "--layout places the local worker; with --bind, bind the "
+            "worker itself (sph-worker --cpus, --io-cpus)"
+        )
     plan = plan_layout(layout if embedded else "shared", custom_worker=worker_cmd is not None)
     try:
-        sock = ServerSocket("tcp://127.0.0.1:*" if embedded else bind,
-                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            io_cpus=plan["io_cpus"], curve=keys)
+        sock = ServerSocket(
+            "tcp://127.0.0.1:*" if embedded else bind,
+            heartbeat_ms=heartbeat_ms,
+            timeout_ms=timeout_ms,
+            io_cpus=plan["io_cpus"],
+            curve=keys,
+        )
     except (OSError, ValueError) as exc:
         raise SystemExit(die(PROG, exc)) from None
     if not quiet:
-        click.echo(f"{PROG}: case '{case['name']}', listening on {sock.endpoint}"
-                   + (f" (CURVE: {len(keys.workers)} worker key(s) from {keys.workers_dir})"
-                      if keys else ""), err=True)
+        click.echo(
+            f"{PROG}: case '{case['name']}', listening on {sock.endpoint}"
+            + (
+                f" (CURVE: {len(keys.workers)} worker key(s) from {keys.workers_dir})"
+                if keys
+                else ""
+            ),
+            err=True,
+        )
         if embedded and plan["worker_cpus"]:
-            click.echo(f"{PROG}: layout split: the fluid on CPUs {format_cpus(plan['worker_cpus'])}"
-                       f", the server and the messages on {format_cpus(plan['server_cpus'])}",
-                       err=True)
-    session = ServerSession(sock, name=f"fsi-cosim mbs-server {__version__}",
-                            heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms)
+            click.echo(
+                f"{PROG}: layout split: the fluid on CPUs {format_cpus(plan['worker_cpus'])}"
+                f", the server and the messages on {format_cpus(plan['server_cpus'])}",
+                err=True,
+            )
+    session = ServerSession(
+        sock,
+        name=f"fsi-cosim mbs-server {__version__}",
+        heartbeat_ms=heartbeat_ms,
+        timeout_ms=timeout_ms,
+    )
     child = None
     if embedded:
-        template = worker_cmd or default_worker_cmd(out.parent / f"{out.stem}_fluid", plan,
-                                                     case["fluid"]["model"])
-        child = subprocess.Popen(worker_command(template, sock.endpoint, plan),
-                                 env=local_worker_env(plan))
+        template = worker_cmd or default_worker_cmd(
+            out.parent / f"{out.stem}_fluid", plan, case["fluid"]["model"]
+        )
+        child = subprocess.Popen(
+            worker_command(template, sock.endpoint, plan), env=local_worker_env(plan)
+        )
     status = EXIT_OK
     try:
         if plan["server_cpus"]:  # after the worker started: it must not inherit the binding
             try:
                 bind_threads(plan["server_cpus"])
             except OSError as exc:
-                raise CosimError(f"cannot bind the server to CPU "
-                                 f"{format_cpus(plan['server_cpus'])}: {exc}; try --layout "
-                                 "shared", ErrorCode.INTERNAL) from None
+                raise CosimError(
+                    f"cannot bind the server to CPU "
+                    f"{format_cpus(plan['server_cpus'])}: {exc}; try --layout "
+                    "shared",
+                    ErrorCode.INTERNAL,
+                ) from None
         with interrupts_raise():
             accept_with_child(session, child, wait_s)
-            driver = CoupledRun(case, system, session, str(out),
-                                Progress(case["time"]["end"], enabled=not quiet))
+            driver = CoupledRun(
+                case, system, session, str(out), Progress(case["time"]["end"], enabled=not quiet)
+            )
             summary = driver.run()
             session.bye("run complete")
         if not quiet:
@@ -258,8 +347,9 @@ def run(case_file, bind, worker_cmd, output, wait_s, heartbeat_ms, timeout_ms, l
                 try:
                     click.echo(table(out, case["reference"]), err=True)
                 except (OSError, KeyError, ValueError) as exc:
-                    click.echo(f"{PROG}: warning: no comparison with the reference ({exc})",
-                               err=True)
+                    click.echo(
+                        f"{PROG}: warning: no comparison with the reference ({exc})", err=True
+                    )
     except ConvergenceError as exc:
         err = CosimError(str(exc), ErrorCode.SOLVER_FAILURE)
         session.fail(err)
@@ -293,18 +383,26 @@ def keygen(folder):
     except OSError as exc:
         sys.stderr.write(f"{PROG}: error: {exc}\n")
         raise SystemExit(1) from None
-    click.echo(f"{server}: the server's keys (secret: server.key_secret, mode 0600) and "
-               "workers/, the public keys of the workers it accepts; give it: mbs-server run "
-               f"CASE --bind tcp://*:5555 --keys {server}")
-    click.echo(f"{worker}: the worker's keys (secret: worker.key_secret, mode 0600) and "
-               f"server.key, the server it accepts; give it: sph-worker --connect HOST "
-               f"--keys {worker}")
+    click.echo(
+        f"{server}: the server's keys (secret: server.key_secret, mode 0600) and "
+        "workers/, the public keys of the workers it accepts; give it: mbs-server run "
+        f"CASE --bind tcp://*:5555 --keys {server}"
+    )
+    click.echo(
+        f"{worker}: the worker's keys (secret: worker.key_secret, mode 0600) and "
+        f"server.key, the server it accepts; give it: sph-worker --connect HOST "
+        f"--keys {worker}"
+    )
 
 
 @main.command()
 @click.argument("results", type=click.Path(exists=True, dir_okay=False))
-@click.option("--outdir", type=click.Path(file_okay=False), default=None,
-              help="where the PNGs go [default: beside the results file]")
+@click.option(
+    "--outdir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="where the PNGs go [default: beside the results file]",
+)
 def plot(results, outdir):
     """Draw the standard figures of a results file as PNG."""
     from .plot import plot_results
@@ -340,7 +438,9 @@ def protocol_cmd(as_json: bool):
     if as_json:
         click.echo(schema.to_json(), nl=False)
         return
-    click.echo(f"protocol {schema.PROTOCOL_NAME} {schema.VERSION[0]}.{schema.VERSION[1]}, "
-               f"default endpoint {schema.DEFAULT_ENDPOINT}")
+    click.echo(
+        f"protocol {schema.PROTOCOL_NAME} {schema.VERSION[0]}.{schema.VERSION[1]}, "
+        f"default endpoint {schema.DEFAULT_ENDPOINT}"
+    )
     for m in schema.MESSAGES.values():
         click.echo(f"  {m.type:<16} {m.sender:<7} {m.doc}")

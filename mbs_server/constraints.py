@@ -163,11 +163,14 @@ class CoordinateConstraint(Constraint):
     neq = 1
     constant_jacobian = True
 
-    def __init__(self, body: Body, index: int, f: TimeFunction | None = None,
-                 name: str = "coordinate"):
+    def __init__(
+        self, body: Body, index: int, f: TimeFunction | None = None, name: str = "coordinate"
+    ):
         if not 0 <= index < body.ndof:
-            raise ValueError(f"constraint '{name}': coordinate {index} outside body "
-                             f"'{body.name}' (ndof {body.ndof})")
+            raise ValueError(
+                f"constraint '{name}': coordinate {index} outside body "
+                f"'{body.name}' (ndof {body.ndof})"
+            )
         self.body, self.index, self.name = body, index, name
         self.f = f if f is not None else constant(float(body.q0[index]))
 

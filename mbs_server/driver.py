@@ -43,8 +43,14 @@ class Progress:
     worker's start-up and compilation do not count), and the time left is shown only once
     the run has advanced ``eta_after`` of its span and ``eta_wait_s`` seconds since then."""
 
-    def __init__(self, t_end: float, enabled: bool = True, stream=None,
-                 eta_after: float = 0.01, eta_wait_s: float = 2.0):
+    def __init__(
+        self,
+        t_end: float,
+        enabled: bool = True,
+        stream=None,
+        eta_after: float = 0.01,
+        eta_wait_s: float = 2.0,
+    ):
         self.t_end, self.enabled = t_end, enabled
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
@@ -68,8 +74,9 @@ class Progress:
 
     def update(self, t: float, step: int, force: bool = False) -> None:
         now = time.monotonic()
-        if not self.enabled or (now - self.last < self.every and not force
-                                and self._ref is not None):
+        if not self.enabled or (
+            now - self.last < self.every and not force and self._ref is not None
+        ):
             return
         self.last = now
         rate, eta = self.eta(t, step, now)
@@ -107,7 +114,7 @@ class RunSummary:
         memory follows the steps run, not the steps planned."""
         if n > len(self.step_s):
             grown = np.zeros(max(n, min(2 * len(self.step_s), MAX_STEPS), STEP_S_INITIAL))
-            grown[:len(self.step_s)] = self.step_s
+            grown[: len(self.step_s)] = self.step_s
             self.step_s = grown
         self.step_s[n - 1] = seconds
 
@@ -115,13 +122,15 @@ class RunSummary:
     def step_median_s(self) -> float:
         """Median wall time of a coupling step (s): the loop's pace without the steps that
         an output or a busy machine made slow."""
-        return float(np.median(self.step_s[:self.steps])) if self.steps else 0.0
+        return float(np.median(self.step_s[: self.steps])) if self.steps else 0.0
 
     def line(self) -> str:
-        return (f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
-                f"'{self.worker}' in {self.wall_s:.2f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
-                f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s; "
-                f"median step {self.step_median_s * 1e3:.3f} ms); results in {self.output}")
+        return (
+            f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
+            f"'{self.worker}' in {self.wall_s:.2f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
+            f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s; "
+            f"median step {self.step_median_s * 1e3:.3f} ms); results in {self.output}"
+        )
 
 
 #: the step times first allocated (then doubled as the run goes on)
@@ -139,8 +148,11 @@ def fluid_load(system: System, f, msg, v_ref) -> FluidLoad:
     if msg is None or "dfdv" not in msg.arrays:
         return FluidLoad(f)
     if system.dense:
-        blocks = (np.asarray(msg["dfdv_rows"]), np.asarray(msg["dfdv_cols"]),
-                  np.asarray(msg["dfdv"]))
+        blocks = (
+            np.asarray(msg["dfdv_rows"]),
+            np.asarray(msg["dfdv_cols"]),
+            np.asarray(msg["dfdv"]),
+        )
         return FluidLoad(f, v_ref=v_ref, blocks=blocks)
     return FluidLoad(f, linearization_matrix(msg, system.n_nodes), v_ref)
 
@@ -154,7 +166,7 @@ def body_resultants(system: System, q: np.ndarray, f: np.ndarray) -> dict:
         sl = slice(s.node_offset, s.node_offset + s.n_nodes)
         F = f[sl].sum(axis=0)
         b = s.body
-        c = b.centre_of_mass(q[b.offset:b.offset + b.ndof])
+        c = b.centre_of_mass(q[b.offset : b.offset + b.ndof])
         r = x[sl] - c
         T = float(np.sum(r[:, 0] * f[sl, 1] - r[:, 1] * f[sl, 0]))
         F0, T0 = out.get(s.body.name, (np.zeros(2), 0.0))
@@ -184,16 +196,27 @@ def step_length(n: int, n_steps: int, dt: float, t: float, end: float, fitted: b
 class CoupledRun:
     """One coupled run of ``case`` over an accepted :class:`ServerSession`."""
 
-    def __init__(self, case: dict, system: System, session: ServerSession, output: str,
-                 progress: Progress | None = None):
+    def __init__(
+        self,
+        case: dict,
+        system: System,
+        session: ServerSession,
+        output: str,
+        progress: Progress | None = None,
+    ):
         self.case, self.sys, self.session = case, system, session
         self.output = output
         self.progress = progress or Progress(case["time"]["end"], enabled=False)
         sv = case["solver"]
         self.linearized = sv["coupling"] == "linearized"
-        self.integ = GeneralizedAlpha(system, rho_inf=sv["rho_inf"], rtol=sv["rtol"],
-                                      ctol=sv["ctol"], max_iter=sv["max_iter"],
-                                      formulation=sv["formulation"])
+        self.integ = GeneralizedAlpha(
+            system,
+            rho_inf=sv["rho_inf"],
+            rtol=sv["rtol"],
+            ctol=sv["ctol"],
+            max_iter=sv["max_iter"],
+            formulation=sv["formulation"],
+        )
 
     def setup_message(self) -> tuple[dict, dict]:
         s, case = self.sys, self.case
@@ -201,13 +224,22 @@ class CoupledRun:
         dt = case["time"]["dt"]
         if dt != "auto":
             dt = fit_dt(case["time"]["end"], float(dt))[0]
-        fields = {"dim": 2, "t0": 0.0, "dt": 0.0 if dt == "auto" else float(dt),
-                  "substeps": case["time"]["substeps"], "fluid": case["fluid"],
-                  "surfaces": [{"name": x.name, "body": x.body.name, "closed": x.closed}
-                               for x in s.surfaces]}
-        arrays = {"x": s.surface_nodes(q0) if s.n_nodes else np.zeros((0, 2)),
-                  "v": s.surface_velocities(q0, v0) if s.n_nodes else np.zeros((0, 2)),
-                  "node_offsets": s.node_offsets(), "segments": s.surface_segments()}
+        fields = {
+            "dim": 2,
+            "t0": 0.0,
+            "dt": 0.0 if dt == "auto" else float(dt),
+            "substeps": case["time"]["substeps"],
+            "fluid": case["fluid"],
+            "surfaces": [
+                {"name": x.name, "body": x.body.name, "closed": x.closed} for x in s.surfaces
+            ],
+        }
+        arrays = {
+            "x": s.surface_nodes(q0) if s.n_nodes else np.zeros((0, 2)),
+            "v": s.surface_velocities(q0, v0) if s.n_nodes else np.zeros((0, 2)),
+            "node_offsets": s.node_offsets(),
+            "segments": s.surface_segments(),
+        }
         return fields, arrays
 
     def run(self) -> RunSummary:
@@ -215,11 +247,16 @@ class CoupledRun:
         -> record; snapshots, checkpoints, timing and progress around it."""
         s, sess = self.sys, self.session
         dt, n_steps, lin, ready, v0 = self._start()
-        summary = self.summary = RunSummary(dt=dt, worker=sess.hello["name"],
-                                            output=str(self.output))
-        writer = self.writer = ResultsWriter(self.output, self.case, s,
-                                             flush_every=self.case["output"]["flush_every"],
-                                             meta=self._meta(dt, ready, lin))
+        summary = self.summary = RunSummary(
+            dt=dt, worker=sess.hello["name"], output=str(self.output)
+        )
+        writer = self.writer = ResultsWriter(
+            self.output,
+            self.case,
+            s,
+            flush_every=self.case["output"]["flush_every"],
+            meta=self._meta(dt, ready, lin),
+        )
         sched = _Schedule(self.case["output"], sess.capabilities, dt)
         complete = False
         # forces in the initial state, when the worker sends them with READY
@@ -253,16 +290,18 @@ class CoupledRun:
         except ConvergenceError:
             if summary.steps > self.recorded:  # the last good state, not yet in the file
                 with np.errstate(all="ignore"):
-                    writer.record(summary.steps, st.t, st.q, st.v, st.lam,
-                                  body_resultants(s, st.q, f), {})
+                    writer.record(
+                        summary.steps, st.t, st.q, st.v, st.lam, body_resultants(s, st.q, f), {}
+                    )
             raise
         finally:
             self.progress.update(st.t, summary.steps, force=True)
             self.progress.done()
             writer.close(complete)
             summary.wall_s = time.monotonic() - t_start
-            summary.final_q = {b.name: st.q[b.offset:b.offset + b.ndof].tolist()
-                               for b in s.bodies}
+            summary.final_q = {
+                b.name: st.q[b.offset : b.offset + b.ndof].tolist() for b in s.bodies
+            }
         return summary
 
     # -- the steps of the loop -----------------------------------------------------------------
@@ -271,9 +310,11 @@ class CoupledRun:
         sent with SETUP); the runaway bounds set from the case's scales."""
         s, case, sess = self.sys, self.case, self.session
         if case["time"]["substeps"] > 1 and "subcycling" not in sess.capabilities:
-            raise CosimError(f"case asks for time.substeps = {case['time']['substeps']} but "
-                             f"worker '{sess.hello['name']}' does not sub-cycle",
-                             ErrorCode.UNSUPPORTED)
+            raise CosimError(
+                f"case asks for time.substeps = {case['time']['substeps']} but "
+                f"worker '{sess.hello['name']}' does not sub-cycle",
+                ErrorCode.UNSUPPORTED,
+            )
         fields, arrays = self.setup_message()
         ready = sess.setup(fields, arrays)
         auto = case["time"]["dt"] == "auto"
@@ -294,10 +335,14 @@ class CoupledRun:
 
     def _meta(self, dt: float, ready, lin: bool) -> dict:
         sess = self.session
-        return {"worker": sess.hello["name"], "dt": dt, "dt_stable": float(ready["dt_stable"]),
-                "n_particles": int(ready.get("n_particles", 0)),
-                "coupling": "linearized" if lin else "explicit",
-                "protocol_version": ".".join(map(str, sess.welcome["version"]))}
+        return {
+            "worker": sess.hello["name"],
+            "dt": dt,
+            "dt_stable": float(ready["dt_stable"]),
+            "n_particles": int(ready.get("n_particles", 0)),
+            "coupling": "linearized" if lin else "explicit",
+            "protocol_version": ".".join(map(str, sess.welcome["version"])),
+        }
 
     def _mbs_step(self, load: FluidLoad, dt: float):
         """One implicit MBS step with the fluid load of the last step: (state, surface node
@@ -323,10 +368,20 @@ class CoupledRun:
         self.summary.wait_s += wait_s
         if n % self.case["output"]["every"] == 0 or n == n_steps:
             self.recorded = n
-            self.writer.record(n, st.t, st.q, st.v, st.lam, body_resultants(self.sys, st.q, f), {
-                "mbs_s": mbs_s, "wait_s": wait_s,
-                "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
-                "worker_fsi_s": msg.get("wall_fsi_s", np.nan)})
+            self.writer.record(
+                n,
+                st.t,
+                st.q,
+                st.v,
+                st.lam,
+                body_resultants(self.sys, st.q, f),
+                {
+                    "mbs_s": mbs_s,
+                    "wait_s": wait_s,
+                    "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
+                    "worker_fsi_s": msg.get("wall_fsi_s", np.nan),
+                },
+            )
 
     def _snapshot_if_due(self, sched: _Schedule, step: int, t: float) -> None:
         """A fluid snapshot of the state at ``t`` (after ``step`` steps), when due."""

@@ -55,8 +55,9 @@ class Assembly:
         self.nnz = len(uniq)
         r, c = uniq // ndof, uniq % ndof
         self.indices = c.astype(np.int32)
-        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=ndof))]) \
-            .astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(r, minlength=ndof))]).astype(
+            np.int32
+        )
         self.flat_dofs = dofs.ravel()
 
     def vector(self, fe: np.ndarray) -> np.ndarray:
@@ -76,12 +77,15 @@ class LinearConstraint(Constraint):
     Clamps and pins of flexible bodies are of this kind: fixed nodal positions, and for an
     ANCF clamp the slope held along its initial direction (n0 . r' = 0)."""
 
-    def __init__(self, body: Body, A: np.ndarray, b: Sequence[float] | None = None,
-                 name: str = "linear"):
+    def __init__(
+        self, body: Body, A: np.ndarray, b: Sequence[float] | None = None, name: str = "linear"
+    ):
         A = np.atleast_2d(np.asarray(A, float))
         if A.shape[1] != body.ndof:
-            raise ValueError(f"constraint '{name}': A has {A.shape[1]} columns, body "
-                             f"'{body.name}' has {body.ndof} coordinates")
+            raise ValueError(
+                f"constraint '{name}': A has {A.shape[1]} columns, body "
+                f"'{body.name}' has {body.ndof} coordinates"
+            )
         self.body, self.A, self.name = body, A, name
         self.neq = A.shape[0]
         self.b = A @ body.q0 if b is None else np.asarray(b, float)
@@ -112,12 +116,15 @@ class GeneralizedLoad(ForceElement):
     e.g. :meth:`ANCFBeam2D.distributed_load`; N, or N/m per depth). No tangent (dead load
     with kinematics linear in q)."""
 
-    def __init__(self, body: Body, Q0: np.ndarray, scale: TimeFunction | None = None,
-                 name: str = "load"):
+    def __init__(
+        self, body: Body, Q0: np.ndarray, scale: TimeFunction | None = None, name: str = "load"
+    ):
         Q0 = np.asarray(Q0, float)
         if Q0.shape != (body.ndof,):
-            raise ValueError(f"load '{name}': Q0 has shape {Q0.shape}, body '{body.name}' "
-                             f"has {body.ndof} coordinates")
+            raise ValueError(
+                f"load '{name}': Q0 has shape {Q0.shape}, body '{body.name}' "
+                f"has {body.ndof} coordinates"
+            )
         self.body, self.Q0, self.name = body, Q0, name
         self.scale = scale if scale is not None else TimeFunction(offset=1.0)
 

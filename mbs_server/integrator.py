@@ -79,8 +79,14 @@ class Bounds:
     why: str = ""
 
 
-def runaway_bounds(system: System, length: float, speed: float, angle: float,
-                   rate: float, factor: float = RUNAWAY_FACTOR) -> Bounds:
+def runaway_bounds(
+    system: System,
+    length: float,
+    speed: float,
+    angle: float,
+    rate: float,
+    factor: float = RUNAWAY_FACTOR,
+) -> Bounds:
     """:class:`Bounds` from a case's scales: ``factor`` times ``length`` (m) and ``speed``
     (m/s) for the coordinates that translate a body (positions), ``angle`` (rad, or the
     dimensionless slopes of a beam) and ``rate`` (1/s) for the others."""
@@ -92,10 +98,17 @@ def runaway_bounds(system: System, length: float, speed: float, angle: float,
         pos = (b.translation((1.0, 0.0)) != 0) | (b.translation((0.0, 1.0)) != 0)
         qb[sl] = np.where(pos, length, angle) * factor
         vb[sl] = np.where(pos, speed, rate) * factor
-    times = f"10^{round(math.log10(factor))}" if factor > 0 and math.log10(factor).is_integer() \
+    times = (
+        f"10^{round(math.log10(factor))}"
+        if factor > 0 and math.log10(factor).is_integer()
         else f"{factor:g}"
-    return Bounds(qb, vb, f"{times} times the case's scales: {length:.3g} m, "
-                  f"{speed:.3g} m/s, {angle:.3g} rad, {rate:.3g} rad/s")
+    )
+    return Bounds(
+        qb,
+        vb,
+        f"{times} times the case's scales: {length:.3g} m, "
+        f"{speed:.3g} m/s, {angle:.3g} rad, {rate:.3g} rad/s",
+    )
 
 
 def coordinate_name(body, k: int) -> tuple[str, bool]:
@@ -154,13 +167,19 @@ class GeneralizedAlpha:
 
     FORMULATIONS = ("index3", "index2-stabilized")
 
-    def __init__(self, system: System, rho_inf: float = 0.9, rtol: float = 1e-10,
-                 ctol: float = 1e-13, max_iter: int = 25, formulation: str = "index3"):
+    def __init__(
+        self,
+        system: System,
+        rho_inf: float = 0.9,
+        rtol: float = 1e-10,
+        ctol: float = 1e-13,
+        max_iter: int = 25,
+        formulation: str = "index3",
+    ):
         if not system.assembled:
             system.assemble()
         if formulation not in self.FORMULATIONS:
-            raise ValueError(f"formulation must be one of {self.FORMULATIONS}, got "
-                             f"{formulation!r}")
+            raise ValueError(f"formulation must be one of {self.FORMULATIONS}, got {formulation!r}")
         self.ggl = formulation == "index2-stabilized"
         self.sys = system
         self.p = AlphaParameters.from_rho(rho_inf)
@@ -183,16 +202,20 @@ class GeneralizedAlpha:
         if s.n_c and np.max(np.abs(C)) > 1e-9:
             worst = int(np.argmax(np.abs(C)))
             name = next(c.name for c in s.constraints if c.row <= worst < c.row + c.neq)
-            raise ValueError(f"initial state violates constraint '{name}' by "
-                             f"{np.max(np.abs(C)):.3e}")
+            raise ValueError(
+                f"initial state violates constraint '{name}' by {np.max(np.abs(C)):.3e}"
+            )
         Q = s.forces(q, v, t0)
         if not np.all(np.isfinite(Q)):
-            self._non_finite_forces(Q, f"the initial state at t = {t0:.6e} s",
-                                    "the state or a force element is not finite")
+            self._non_finite_forces(
+                Q,
+                f"the initial state at t = {t0:.6e} s",
+                "the state or a force element is not finite",
+            )
         Cq = s.constraint_jacobian(q, t0)
         rhs = np.concatenate([Q, s.constraint_accel_rhs(q, v, t0)])
         sol = _solve(s, [[s.M, Cq.T], [Cq, None]], rhs) if len(rhs) else np.zeros(0)
-        qdd, lam = sol[: s.n_q], sol[s.n_q:]
+        qdd, lam = sol[: s.n_q], sol[s.n_q :]
         self.state = State(t0, q, v, qdd.copy(), qdd.copy(), lam)
         return self.state
 
@@ -219,9 +242,10 @@ class GeneralizedAlpha:
                 return
         elif (np.abs(st.q) <= b.q).all() and (np.abs(st.v) <= b.v).all():
             return
-        for what, x, lim, unit in (("", st.q, None if b is None else b.q, ("m", "rad")),
-                                   ("velocity of ", st.v, None if b is None else b.v,
-                                    ("m/s", "rad/s"))):
+        for what, x, lim, unit in (
+            ("", st.q, None if b is None else b.q, ("m", "rad")),
+            ("velocity of ", st.v, None if b is None else b.v, ("m/s", "rad/s")),
+        ):
             bad = ~np.isfinite(x) if lim is None else ~(np.abs(x) <= lim)
             if not bad.any():
                 continue
@@ -231,13 +255,16 @@ class GeneralizedAlpha:
             u = unit[0] if pos else unit[1]
             where = f"step {self.steps + 1} at t = {st.t:.6e} s"
             if not np.isfinite(x[i]):
-                raise DivergenceError(f"{where}: the state is not finite: body '{body.name}' "
-                                      f"{what}{name} = {x[i]} (the run diverged)")
+                raise DivergenceError(
+                    f"{where}: the state is not finite: body '{body.name}' "
+                    f"{what}{name} = {x[i]} (the run diverged)"
+                )
             raise DivergenceError(
                 f"{where}: the state runs away: body '{body.name}' {what}{name} = "
                 f"{x[i]:.3e} {u}, beyond {lim[i]:.3e} {u} ({b.why}); the run diverged: a "
                 "coupling step too large for the forces (try a smaller time.dt, or "
-                "solver.coupling: linearized)")
+                "solver.coupling: linearized)"
+            )
 
     def _step(self, h: float) -> State:
         st, s, p = self.state, self.sys, self.p
@@ -262,14 +289,20 @@ class GeneralizedAlpha:
             v1 = v_base + h * p.gamma * a1
             Q = s.forces(q1, v1, t1)
             if not np.all(np.isfinite(Q)):
-                self._non_finite_forces(Q, f"step {self.steps + 1} at t = {t1:.6e} s",
-                                        f"Newton iteration {it}; the run diverged")
+                self._non_finite_forces(
+                    Q,
+                    f"step {self.steps + 1} at t = {t1:.6e} s",
+                    f"Newton iteration {it}; the run diverged",
+                )
             Cq = s.constraint_jacobian(q1, t1)
             R = s.M @ x + Cq.T @ lam - Q
             C = s.constraint_residual(q1, t1)
-            ref = max(float(np.max(np.abs(Q))) if len(Q) else 0.0,
-                      float(np.max(np.abs(s.M @ x))) if len(x) else 0.0,
-                      float(np.max(np.abs(Cq.T @ lam))) if s.n_c else 0.0, 1e-300)
+            ref = max(
+                float(np.max(np.abs(Q))) if len(Q) else 0.0,
+                float(np.max(np.abs(s.M @ x))) if len(x) else 0.0,
+                float(np.max(np.abs(Cq.T @ lam))) if s.n_c else 0.0,
+                1e-300,
+            )
             res = float(np.max(np.abs(R))) / ref if len(R) else 0.0
             cres = float(np.max(np.abs(C))) if len(C) else 0.0
             if self.ggl and s.n_c:
@@ -277,8 +310,12 @@ class GeneralizedAlpha:
                 vres = float(np.max(np.abs(G))) * h  # as a position error over one step
             else:
                 vres = 0.0
-            if (it > 1 and (res <= self.rtol or dq_small) and cres <= self.ctol
-                    and vres <= self.ctol):
+            if (
+                it > 1
+                and (res <= self.rtol or dq_small)
+                and cres <= self.ctol
+                and vres <= self.ctol
+            ):
                 break
             K, D = s.force_tangents(q1, v1, t1)
             Kc = s.constraint_hessian(q1, t1, lam) if s.n_c else None
@@ -291,45 +328,50 @@ class GeneralizedAlpha:
                 rhs = -np.concatenate([R, sc * C / cq])
             else:
                 Cs = 0.5 * (Cq0 + Cq)
-                blocks = [[S, sc * Cq.T, cq * (Kt @ Cs.T)],
-                          [sc * Cq, None, sc * (Cq @ Cs.T)],
-                          [sc * Cq, None, None]]
+                blocks = [
+                    [S, sc * Cq.T, cq * (Kt @ Cs.T)],
+                    [sc * Cq, None, sc * (Cq @ Cs.T)],
+                    [sc * Cq, None, None],
+                ]
                 rhs = -np.concatenate([R, sc * C / cq, sc * G / cv])
             try:
                 dx = _solve(s, blocks, rhs)
             except (RuntimeError, np.linalg.LinAlgError) as exc:  # singular matrix
-                raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
-                                       f"matrix is singular ({exc})") from None
+                raise ConvergenceError(
+                    f"step {self.steps + 1} at t = {t1:.6e} s: iteration matrix is singular ({exc})"
+                ) from None
             if not np.all(np.isfinite(dx)):
-                raise ConvergenceError(f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
-                                       "matrix is singular (non-finite update)")
+                raise ConvergenceError(
+                    f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
+                    "matrix is singular (non-finite update)"
+                )
             x += dx[: s.n_q]
             # a stiff body's residual can stall above rtol at round-off of q (one ulp of a
             # position changes its elastic forces by more): accept an update below that
             dq = cq * float(np.max(np.abs(dx[: s.n_q]))) if s.n_q else 0.0
-            dq_small = dq <= DQ_ROUNDOFF * max(float(np.max(np.abs(q1))) if s.n_q else 0.0,
-                                               1e-300)
+            dq_small = dq <= DQ_ROUNDOFF * max(float(np.max(np.abs(q1))) if s.n_q else 0.0, 1e-300)
             if s.n_c:
-                lam += sc * dx[s.n_q:s.n_q + s.n_c]
+                lam += sc * dx[s.n_q : s.n_q + s.n_c]
             if self.ggl and s.n_c:
-                nu += cq * dx[s.n_q + s.n_c:]
+                nu += cq * dx[s.n_q + s.n_c :]
                 corr = Cs.T @ nu
             self.newton_iterations += 1
         else:
             raise ConvergenceError(
                 f"Newton did not converge in step {self.steps + 1} at t = {t1:.6e} s after "
                 f"{self.max_iter} iterations: relative residual {res:.3e} (tol {self.rtol:g}), "
-                f"constraint residual {cres:.3e} (tol {self.ctol:g})")
+                f"constraint residual {cres:.3e} (tol {self.ctol:g})"
+            )
         a1 = a_base + ca * x
-        return State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1,
-                     x, a1, lam)
+        return State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1, x, a1, lam)
 
     def _non_finite_forces(self, Q: np.ndarray, where: str, why: str) -> None:
         i = int(np.flatnonzero(~np.isfinite(Q))[0])
         body = next(y for y in self.sys.bodies if y.offset <= i < y.offset + y.ndof)
         name, _ = coordinate_name(body, i - body.offset)
-        raise DivergenceError(f"{where}: the forces are not finite: body '{body.name}' {name} "
-                              f"force = {Q[i]} ({why})")
+        raise DivergenceError(
+            f"{where}: the forces are not finite: body '{body.name}' {name} force = {Q[i]} ({why})"
+        )
 
 
 #: a Newton update that moves the coordinates by less than this, relative to their largest
@@ -341,8 +383,10 @@ def _solve(system, blocks, rhs) -> np.ndarray:
     """Solve the block system: LAPACK for a dense (small) system, SuperLU for a sparse one."""
     if system.dense:
         sizes_r = [next(b.shape[0] for b in row if b is not None) for row in blocks]
-        sizes_c = [next(row[j].shape[1] for row in blocks if row[j] is not None)
-                   for j in range(len(blocks[0]))]
+        sizes_c = [
+            next(row[j].shape[1] for row in blocks if row[j] is not None)
+            for j in range(len(blocks[0]))
+        ]
         r0, c0 = [0], [0]
         for n in sizes_r:
             r0.append(r0[-1] + n)
@@ -352,7 +396,7 @@ def _solve(system, blocks, rhs) -> np.ndarray:
         for i, row in enumerate(blocks):
             for j, b in enumerate(row):
                 if b is not None:
-                    A[r0[i]:r0[i + 1], c0[j]:c0[j + 1]] = b
+                    A[r0[i] : r0[i + 1], c0[j] : c0[j + 1]] = b
         return np.linalg.solve(A, rhs)
     # minimum degree on A^T + A: 1.6-2.2x faster than the default COLAMD on plane-stress meshes
     # (docs/flexible.md)

@@ -61,8 +61,14 @@ class ForceElement:
                     fm = self.forces(m, vs, t) if which == 0 else self.forces(qs, m, t)
                     store.append([-(fp[i] - fm[i]) / (2 * eps) for i in range(len(qs))])
             for i in range(len(qs)):
-                out.append((i, j, np.stack([c[i] for c in Kc], axis=1),
-                            np.stack([c[i] for c in Dc], axis=1)))
+                out.append(
+                    (
+                        i,
+                        j,
+                        np.stack([c[i] for c in Kc], axis=1),
+                        np.stack([c[i] for c in Dc], axis=1),
+                    )
+                )
         return out
 
 
@@ -71,8 +77,15 @@ class SpringDamper(ForceElement):
     tension = k (L - L0) + c dL/dt; k in N/m and c in N s/m (per unit depth in 2D: N/m^2,
     N s/m^2). ``rest_length`` defaults to the initial distance."""
 
-    def __init__(self, a: Marker, b: Marker, stiffness: float, damping: float = 0.0,
-                 rest_length: float | None = None, name: str = "spring"):
+    def __init__(
+        self,
+        a: Marker,
+        b: Marker,
+        stiffness: float,
+        damping: float = 0.0,
+        rest_length: float | None = None,
+        name: str = "spring",
+    ):
         if a.body is None and b.body is None:
             raise ValueError(f"spring '{name}': at least one marker must be on a body")
         self.a, self.b, self.k, self.c, self.name = a, b, float(stiffness), float(damping), name
@@ -88,8 +101,10 @@ class SpringDamper(ForceElement):
     def potential(self, qs):
         """1/2 k (L - L0)^2 (J, per depth J/m)."""
         it = iter(qs)
-        pa, pb = (m.body.point(next(it), m.local) if m.body is not None else m.local
-                  for m in (self.a, self.b))
+        pa, pb = (
+            m.body.point(next(it), m.local) if m.body is not None else m.local
+            for m in (self.a, self.b)
+        )
         return 0.5 * self.k * (float(np.linalg.norm(pb - pa)) - self.L0) ** 2
 
     def _state(self, m: Marker, it):
@@ -120,8 +135,13 @@ class Load(ForceElement):
     """A force (N, per depth N/m) at a marker and/or a torque (N m, per depth N) on a rigid
     body, each a vector of time functions."""
 
-    def __init__(self, marker: Marker, force: Sequence[TimeFunction] = (),
-                 torque: TimeFunction | None = None, name: str = "load"):
+    def __init__(
+        self,
+        marker: Marker,
+        force: Sequence[TimeFunction] = (),
+        torque: TimeFunction | None = None,
+        name: str = "load",
+    ):
         if marker.body is None:
             raise ValueError(f"load '{name}' must act on a body")
         self.m, self.force, self.torque, self.name = marker, tuple(force), torque, name

@@ -27,8 +27,14 @@ def body_from_results(group) -> PlaneStress2D:
     if a.get("kind") != "plane_stress":
         raise ValueError(f"{group.name}: not a plane-stress body (kind {a.get('kind')!r})")
     m = Mesh(group["reference_nodes"][:], group["elements"][:], kind=str(a["mesh"]))
-    return PlaneStress2D(group.name.split("/")[-1], m, float(a["E"]), float(a["nu"]),
-                         float(a["density"]), float(a["thickness"]))
+    return PlaneStress2D(
+        group.name.split("/")[-1],
+        m,
+        float(a["E"]),
+        float(a["nu"]),
+        float(a["density"]),
+        float(a["thickness"]),
+    )
 
 
 def plane_stress_history(path: str | Path, body: str | None = None) -> dict:

@@ -111,8 +111,9 @@ def _p(element: str) -> int:
     return 1 if element == "q4" else 2
 
 
-def rectangle(origin: Sequence[float], size: Sequence[float], nx: int, ny: int,
-              element: str = "q9") -> Mesh:
+def rectangle(
+    origin: Sequence[float], size: Sequence[float], nx: int, ny: int, element: str = "q9"
+) -> Mesh:
     """[x0, x0 + Lx] x [y0, y0 + Ly] with nx x ny elements; node sets left, right, bottom,
     top (m)."""
     x0, y0 = map(float, origin)
@@ -122,15 +123,22 @@ def rectangle(origin: Sequence[float], size: Sequence[float], nx: int, ny: int,
     p = _p(element)
     pts, els = _block(lambda U, V: np.stack([x0 + lx * U, y0 + ly * V], axis=-1), nx, ny, p)
     tol = 1e-9 * max(lx, ly)
-    sets = {"left": np.nonzero(np.abs(pts[:, 0] - x0) < tol)[0],
-            "right": np.nonzero(np.abs(pts[:, 0] - x0 - lx) < tol)[0],
-            "bottom": np.nonzero(np.abs(pts[:, 1] - y0) < tol)[0],
-            "top": np.nonzero(np.abs(pts[:, 1] - y0 - ly) < tol)[0]}
+    sets = {
+        "left": np.nonzero(np.abs(pts[:, 0] - x0) < tol)[0],
+        "right": np.nonzero(np.abs(pts[:, 0] - x0 - lx) < tol)[0],
+        "bottom": np.nonzero(np.abs(pts[:, 1] - y0) < tol)[0],
+        "top": np.nonzero(np.abs(pts[:, 1] - y0 - ly) < tol)[0],
+    }
     return Mesh(pts, els, sets, kind="rectangle")
 
 
-def disc(centre: Sequence[float], radius: float, n: int = 4, layers: int | None = None,
-         element: str = "q9") -> Mesh:
+def disc(
+    centre: Sequence[float],
+    radius: float,
+    n: int = 4,
+    layers: int | None = None,
+    element: str = "q9",
+) -> Mesh:
     """O-grid disc mesh (module docstring): n elements per side of the inner square,
     ``layers`` radial element layers outside it. Node set 'boundary' (the circle)."""
     R = float(radius)

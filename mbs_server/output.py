@@ -45,9 +45,13 @@ class _Series:
     """A growing dataset with an in-memory buffer of rows."""
 
     def __init__(self, group: h5py.Group, name: str, shape: tuple, dtype="f8", unit: str = ""):
-        self.ds = group.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
-                                       dtype=dtype, chunks=(max(1, 4096 // max(1, int(
-                                           np.prod(shape) or 1))), *shape))
+        self.ds = group.create_dataset(
+            name,
+            shape=(0, *shape),
+            maxshape=(None, *shape),
+            dtype=dtype,
+            chunks=(max(1, 4096 // max(1, int(np.prod(shape) or 1))), *shape),
+        )
         if unit:
             self.ds.attrs["unit"] = unit
         self.buf: list = []
@@ -68,8 +72,9 @@ class _Series:
 class ResultsWriter:
     """Writes one run. Use as a context manager; :meth:`close` flushes and marks completion."""
 
-    def __init__(self, path: str | Path, case: dict, system, flush_every: int = 100,
-                 meta: dict | None = None):
+    def __init__(
+        self, path: str | Path, case: dict, system, flush_every: int = 100, meta: dict | None = None
+    ):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.f = h5py.File(self.path, "w", libver="latest")
@@ -105,8 +110,9 @@ class ResultsWriter:
                     self.series[f"bodies/{b.name}/v"].ds.attrs["unit"] = "d/dt of q"
         cg = self.f.create_group("constraints")
         for c in system.constraints:
-            self._add(cg.create_group(c.name.replace("/", "_")), "reaction", (c.neq,),
-                      unit="N/m or N m/m")
+            self._add(
+                cg.create_group(c.name.replace("/", "_")), "reaction", (c.neq,), unit="N/m or N m/m"
+            )
         tg = self.f.create_group("timing")
         for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
             self._add(tg, k, (), unit="s")
@@ -140,8 +146,7 @@ class ResultsWriter:
             s[f"bodies/{b.name}/fsi_force"].append(F)
             s[f"bodies/{b.name}/fsi_torque"].append(T)
         for c in self.sys.constraints:
-            s[f"constraints/{c.name.replace('/', '_')}/reaction"].append(
-                lam[c.row:c.row + c.neq])
+            s[f"constraints/{c.name.replace('/', '_')}/reaction"].append(lam[c.row : c.row + c.neq])
         for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
             s[f"timing/{k}"].append(timing.get(k, np.nan))
         self.records += 1

@@ -164,8 +164,9 @@ def _element_loop(x, v, conn, dN, wd, C, beta, want_k, fe, ke, de):
                         ke[e, i, j] += w * kij
                         if visc:
                             de[e, i, j] += w * beta * kij
-                            ke[e, i, j] += w * beta * (c0 * Bd[0, j] + c1 * Bd[1, j]
-                                                       + c2 * Bd[2, j])
+                            ke[e, i, j] += (
+                                w * beta * (c0 * Bd[0, j] + c1 * Bd[1, j] + c2 * Bd[2, j])
+                            )
                 for a in range(nen):
                     da0 = dN[e, g, a, 0]
                     da1 = dN[e, g, a, 1]
@@ -195,9 +196,18 @@ class PlaneStress2D(Body):
     sparse_kinematics = True
     kind = "plane_stress"
 
-    def __init__(self, name: str, mesh: Mesh, E: float, nu: float, density: float,
-                 thickness: float = 1.0, velocity: Sequence[float] = (0.0, 0.0),
-                 omega: float = 0.0, damping: float = 0.0):
+    def __init__(
+        self,
+        name: str,
+        mesh: Mesh,
+        E: float,
+        nu: float,
+        density: float,
+        thickness: float = 1.0,
+        velocity: Sequence[float] = (0.0, 0.0),
+        omega: float = 0.0,
+        damping: float = 0.0,
+    ):
         if not E > 0 or not density > 0 or not thickness > 0:
             raise ValueError(f"body '{name}': E, density and thickness must be > 0")
         if not damping >= 0.0:
@@ -220,8 +230,9 @@ class PlaneStress2D(Body):
         self.asm = Assembly(dofs.reshape(self.ne, -1), self.ndof)
         self._fe = np.zeros((self.ne, 2 * self.nen))
         self._ke = np.zeros((self.ne, 2 * self.nen, 2 * self.nen))
-        self._de = (np.zeros((self.ne, 2 * self.nen, 2 * self.nen)) if self.damping
-                    else np.zeros((1, 1, 1)))
+        self._de = (
+            np.zeros((self.ne, 2 * self.nen, 2 * self.nen)) if self.damping else np.zeros((1, 1, 1))
+        )
         # mass and area functionals
         pts, wts = gauss_square(nm)
         N, dxi = shape_functions(self.order, pts)
@@ -236,8 +247,9 @@ class PlaneStress2D(Body):
         self._M = self.asm.matrix(Me)
         self.area = float(np.sum(wdm) / self.t)
         #: centroid = cvec @ x ; mean deformation gradient F_ij = sum_a x_ai G_aj
-        self.cvec = np.bincount(conn.ravel(), weights=np.einsum("eg,ga->ea", wdm, N).ravel(),
-                                minlength=self.nn) / (self.area * self.t)
+        self.cvec = np.bincount(
+            conn.ravel(), weights=np.einsum("eg,ga->ea", wdm, N).ravel(), minlength=self.nn
+        ) / (self.area * self.t)
         G = np.zeros((self.nn, 2))
         np.add.at(G, conn.ravel(), np.einsum("eg,egaj->eaj", self.wd, self.dN).reshape(-1, 2))
         self.Gbar = G / (self.area * self.t)
@@ -279,8 +291,9 @@ class PlaneStress2D(Body):
             vv, beta = x, 0.0
         else:
             vv, beta = np.ascontiguousarray(v, dtype=np.float64).reshape(-1, 2), self.damping
-        return _element_loop(x, vv, self.conn, self.dN, self.wd, self.C, beta, want_k,
-                             self._fe, self._ke, self._de)
+        return _element_loop(
+            x, vv, self.conn, self.dN, self.wd, self.C, beta, want_k, self._fe, self._ke, self._de
+        )
 
     def strain_energy(self, q) -> float:
         return self._loop(q, False)
@@ -402,15 +415,19 @@ class PlaneStress2D(Body):
         """Hold the given nodes at their reference positions (2 equations per node)."""
         nodes = np.asarray(nodes, np.int64)
         idx = np.stack([2 * nodes, 2 * nodes + 1], axis=1).ravel()
-        return LinearConstraint(self, select_rows(self.ndof, idx),
-                                name=name or f"{self.name}:fixed")
+        return LinearConstraint(
+            self, select_rows(self.ndof, idx), name=name or f"{self.name}:fixed"
+        )
 
     def edge_load(self, nodes: Sequence[int], traction: Sequence[float]) -> np.ndarray:
         """Consistent generalized force of a uniform dead traction (Pa, force per reference
         area of the edge; times t per unit depth) on the straight edge through ``nodes``."""
         nodes = set(int(n) for n in nodes)
-        edges = ((0, 1), (1, 2), (2, 3), (3, 0)) if self.order == 1 else \
-            ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
+        edges = (
+            ((0, 1), (1, 2), (2, 3), (3, 0))
+            if self.order == 1
+            else ((0, 1, 2), (2, 5, 8), (8, 7, 6), (6, 3, 0))
+        )
         x1, w1 = np.polynomial.legendre.leggauss(4)
         Q = np.zeros(self.ndof)
         trac = np.asarray(traction, float)
@@ -429,7 +446,7 @@ class PlaneStress2D(Body):
                 jac = np.linalg.norm(dl @ P, axis=1)
                 for a, n in enumerate(ids):
                     s = np.sum(w1 * jac * Nl[:, a]) * self.t
-                    Q[2 * n:2 * n + 2] += s * trac
+                    Q[2 * n : 2 * n + 2] += s * trac
         return Q
 
     # -- measures -----------------------------------------------------------------------------
@@ -455,13 +472,26 @@ class PlaneStress2D(Body):
         l2, l1 = lam
         major = R @ vec[:, 1]
         Eg = 0.5 * (U @ U - np.eye(2))
-        return {"x": float(c[0]), "y": float(c[1]), "theta": th,
-                "taylor": float((l1 - l2) / (l1 + l2)),
-                "inclination": float(np.arctan2(major[1], major[0]) % np.pi),
-                "shear": float(2 * Eg[0, 1]), "area_ratio": float(np.linalg.det(F))}
+        return {
+            "x": float(c[0]),
+            "y": float(c[1]),
+            "theta": th,
+            "taylor": float((l1 - l2) / (l1 + l2)),
+            "inclination": float(np.arctan2(major[1], major[0]) % np.pi),
+            "shear": float(2 * Eg[0, 1]),
+            "area_ratio": float(np.linalg.det(F)),
+        }
 
     def describe(self) -> dict:
-        return {"attrs": {"kind": self.kind, "E": self.E, "nu": self.nu, "density": self.rho,
-                          "thickness": self.t, "mesh": self.mesh.kind,
-                          "coordinates": "per node: x, y (m)"},
-                "arrays": {"reference_nodes": self.X, "elements": self.conn}}
+        return {
+            "attrs": {
+                "kind": self.kind,
+                "E": self.E,
+                "nu": self.nu,
+                "density": self.rho,
+                "thickness": self.t,
+                "mesh": self.mesh.kind,
+                "coordinates": "per node: x, y (m)",
+            },
+            "arrays": {"reference_nodes": self.X, "elements": self.conn},
+        }

@@ -86,17 +86,22 @@ def plot_results(path: str | Path, outdir: str | Path | None = None) -> list[Pat
             if grid is not None:  # a lattice snapshot (the lattice Boltzmann worker)
                 im = ax.pcolormesh(*grid, cmap="viridis", shading="auto", rasterized=True)
             else:
-                im = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2,
-                                cmap="viridis")
+                im = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2, cmap="viridis")
             fig.colorbar(im, ax=ax, label="|v| (m/s)")
             t_snap = _snapshot_time(snap)
             for k, (xy, seg) in enumerate(_outlines(path, t_snap)):
                 from matplotlib.collections import LineCollection
 
-                ax.add_collection(LineCollection(xy[seg], colors="white", linewidths=2.2,
-                                                 zorder=3))
-                ax.add_collection(LineCollection(xy[seg], colors="black", linewidths=1.0,
-                                                 zorder=4, label="bodies" if k == 0 else None))
+                ax.add_collection(LineCollection(xy[seg], colors="white", linewidths=2.2, zorder=3))
+                ax.add_collection(
+                    LineCollection(
+                        xy[seg],
+                        colors="black",
+                        linewidths=1.0,
+                        zorder=4,
+                        label="bodies" if k == 0 else None,
+                    )
+                )
             ax.set_aspect("equal")
             when = f", t = {t_snap:.4g} s" if t_snap is not None else ""
             ax.set_title(f"fluid velocity magnitude: {snap.name}{when}")
@@ -148,7 +153,7 @@ def _outlines(path: Path, t: float | None) -> list[tuple[np.ndarray, np.ndarray]
             system = build_system(case)
             q = np.zeros(system.n_q)
             for b in system.bodies:
-                q[b.offset:b.offset + b.ndof] = f[f"bodies/{b.name}/q"][i]
+                q[b.offset : b.offset + b.ndof] = f[f"bodies/{b.name}/q"][i]
     except Exception:  # noqa: BLE001 - a figure without outlines rather than none
         return []
     if not system.surfaces:
@@ -162,8 +167,9 @@ def last_snapshot(path: str | Path) -> Path | None:
         if "fluid/snapshot_file" not in f:
             return None
         files = [b.decode() for b in f["fluid/snapshot_file"][:]]
-    return next((Path(p) for s in reversed(files) for p in s.split(";")
-                 if p and Path(p).exists()), None)
+    return next(
+        (Path(p) for s in reversed(files) for p in s.split(";") if p and Path(p).exists()), None
+    )
 
 
 def _centres(group) -> tuple[np.ndarray, str]:
@@ -177,8 +183,9 @@ def _centres(group) -> tuple[np.ndarray, str]:
         b = body_from_results(group)
         return np.array([b.centre_of_mass(qi) for qi in q]), " (centre of mass)"
     if kind == "ancf_beam":
-        return np.stack([q[:, 0::4].mean(axis=1), q[:, 1::4].mean(axis=1)], axis=1), \
-            " (mean of the nodes)"
+        return np.stack(
+            [q[:, 0::4].mean(axis=1), q[:, 1::4].mean(axis=1)], axis=1
+        ), " (mean of the nodes)"
     return q[:, :2], ""
 
 

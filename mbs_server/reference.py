@@ -40,8 +40,11 @@ def steady_values(path: str | Path, body: str) -> dict:
     with open_results(path) as f:
         t = f["time"][:]
         g = f[f"bodies/{body}"]
-        series = {"fx": g["fsi_force"][:, 0], "fy": g["fsi_force"][:, 1],
-                  "torque": g["fsi_torque"][:]}
+        series = {
+            "fx": g["fsi_force"][:, 0],
+            "fy": g["fsi_force"][:, 1],
+            "torque": g["fsi_torque"][:],
+        }
     if len(t) < 4:
         raise ValueError(f"{path}: too few records ({len(t)}) for a steady value")
     w = t >= 0.5 * t[-1]
@@ -66,9 +69,17 @@ def comparison(path: str | Path, ref: dict | None = None) -> list[dict]:
             continue
         r = float(ref[k])
         mean, drift = vals[k]
-        rows.append({"quantity": k, "label": label, "unit": unit, "value": mean,
-                     "reference": r, "error": mean / r - 1.0 if r else float("nan"),
-                     "drift": drift / abs(r) if r else float("nan")})
+        rows.append(
+            {
+                "quantity": k,
+                "label": label,
+                "unit": unit,
+                "value": mean,
+                "reference": r,
+                "error": mean / r - 1.0 if r else float("nan"),
+                "drift": drift / abs(r) if r else float("nan"),
+            }
+        )
     return rows
 
 
@@ -78,19 +89,24 @@ def table(path: str | Path, ref: dict | None = None) -> str:
     rows = comparison(path, ref)
     if not rows:
         return ""
-    lines = [f"{ref['body']}: steady values (mean over the second half) against "
-             f"{ref['source']}",
-             f"  {'':9s} {'this run':>12s} {'reference':>12s} {'error':>8s} {'drift':>8s}"]
+    lines = [
+        f"{ref['body']}: steady values (mean over the second half) against {ref['source']}",
+        f"  {'':9s} {'this run':>12s} {'reference':>12s} {'error':>8s} {'drift':>8s}",
+    ]
     for r in rows:
-        lines.append(f"  {r['label']:9s} {r['value']:12.4e} {r['reference']:12.4e} "
-                     f"{100 * r['error']:+7.1f}% {100 * r['drift']:+7.1f}%  ({r['unit']})")
-    lines.append("  drift: the change between the halves of the averaging window, "
-                 "relative to the reference")
+        lines.append(
+            f"  {r['label']:9s} {r['value']:12.4e} {r['reference']:12.4e} "
+            f"{100 * r['error']:+7.1f}% {100 * r['drift']:+7.1f}%  ({r['unit']})"
+        )
+    lines.append(
+        "  drift: the change between the halves of the averaging window, relative to the reference"
+    )
     return "\n".join(lines)
 
 
-def max_hole(x: np.ndarray, centre, radius: float, dx: float, width: float,
-             lo=None, hi=None) -> float:
+def max_hole(
+    x: np.ndarray, centre, radius: float, dx: float, width: float, lo=None, hi=None
+) -> float:
     """Diameter (m) of the largest particle-free hole in the fluid near a circular body: the
     largest distance from a point of the ring ``radius + dx < r < radius + width`` (inside
     the box [lo, hi], at least dx from its sides) to the nearest particle, doubled. A regular

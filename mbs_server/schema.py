@@ -32,7 +32,6 @@ class Key:
     choices: tuple | None = None
     max_items: int | None = None  # the most points a ``points`` key may hold
 
-
     @property
     def required(self) -> bool:
         return self.default is _MISSING
@@ -75,8 +74,11 @@ def validate(spec: Map, data: Any, path: str = "") -> dict:
     ctx = _Ctx()
     out = _check_map(spec, data, path, ctx)
     if ctx.errors:
-        raise CaseError("; ".join(ctx.errors) if len(ctx.errors) < 2 else
-                        f"{len(ctx.errors)} problems:\n  " + "\n  ".join(ctx.errors))
+        raise CaseError(
+            "; ".join(ctx.errors)
+            if len(ctx.errors) < 2
+            else f"{len(ctx.errors)} problems:\n  " + "\n  ".join(ctx.errors)
+        )
     return out
 
 
@@ -90,8 +92,9 @@ def _check_map(spec: Map, data, path, ctx) -> dict:
         if k not in spec.keys:
             close = [n for n in spec.keys if n.lower() == str(k).lower()]
             hint = f" (did you mean '{close[0]}'?)" if close else ""
-            ctx.errors.append(f"{_join(path, k)}: unknown key{hint}; allowed: "
-                              f"{', '.join(spec.keys)}")
+            ctx.errors.append(
+                f"{_join(path, k)}: unknown key{hint}; allowed: {', '.join(spec.keys)}"
+            )
     for name, key in spec.keys.items():
         p = _join(path, name)
         if name not in data or data[name] is None and key.default is None:
@@ -137,12 +140,12 @@ def _check_value(key: Key, v, p, ctx):
         return [_check_value(Key(t.item), x, _join(p, i), ctx) for i, x in enumerate(v)]
     if isinstance(t, OneOf):
         if not isinstance(v, dict) or t.tag not in v:
-            ctx.errors.append(f"{p}: expected a map with '{t.tag}': one of "
-                              f"{', '.join(t.variants)}")
+            ctx.errors.append(f"{p}: expected a map with '{t.tag}': one of {', '.join(t.variants)}")
             return {}
         if v[t.tag] not in t.variants:
-            ctx.errors.append(f"{p}.{t.tag}: {_fmt(v[t.tag])} is not allowed: one of "
-                              f"{', '.join(t.variants)}")
+            ctx.errors.append(
+                f"{p}.{t.tag}: {_fmt(v[t.tag])} is not allowed: one of {', '.join(t.variants)}"
+            )
             return {}
         rest = {k: x for k, x in v.items() if k != t.tag}
         out = _check_map(t.variants[v[t.tag]], rest, p, ctx)
@@ -159,17 +162,18 @@ def _check_value(key: Key, v, p, ctx):
         ctx.errors.append(f"{p}: {_fmt(v)} is not allowed: expected {what}{_unit(key)}")
         return v
     if key.choices is not None and val not in key.choices:
-        ctx.errors.append(f"{p}: {_fmt(v)} is not allowed: one of "
-                          f"{', '.join(map(str, key.choices))}")
+        ctx.errors.append(
+            f"{p}: {_fmt(v)} is not allowed: one of {', '.join(map(str, key.choices))}"
+        )
     if key.minimum is not None and isinstance(val, int | float):
         bad = val <= key.minimum if key.exclusive else val < key.minimum
         if bad:
             op = ">" if key.exclusive else ">="
-            ctx.errors.append(f"{p}: {_fmt(v)} is not allowed: must be {op} {key.minimum}"
-                              f"{_unit(key)}")
+            ctx.errors.append(
+                f"{p}: {_fmt(v)} is not allowed: must be {op} {key.minimum}{_unit(key)}"
+            )
     if key.maximum is not None and isinstance(val, int | float) and val > key.maximum:
-        ctx.errors.append(f"{p}: {_fmt(v)} is not allowed: must be <= {key.maximum}"
-                          f"{_unit(key)}")
+        ctx.errors.append(f"{p}: {_fmt(v)} is not allowed: must be <= {key.maximum}{_unit(key)}")
     return val
 
 
@@ -205,8 +209,11 @@ def _scalar(t, v):
         ok = isinstance(v, list) and len(v) == 2 and all(_is_num(x) for x in v)
         return ok, [float(x) for x in v] if ok else v, "[x, y]"
     if t == "points":
-        ok = (isinstance(v, list) and len(v) >= 2 and all(
-            isinstance(p, list) and len(p) == 2 and all(_is_num(x) for x in p) for p in v))
+        ok = (
+            isinstance(v, list)
+            and len(v) >= 2
+            and all(isinstance(p, list) and len(p) == 2 and all(_is_num(x) for x in p) for p in v)
+        )
         return ok, [[float(a), float(b)] for a, b in v] if ok else v, "a list of [x, y] (>= 2)"
     if t == "map":
         return isinstance(v, dict), v, "a map"
@@ -247,8 +254,7 @@ def to_markdown(spec: Map, title: str) -> str:
                 extra.append(f"<= {k.maximum}")
             if k.choices:
                 extra.append("one of " + ", ".join(f"`{c}`" for c in k.choices))
-            items = k.max_items if k.max_items is not None else getattr(k.type, "max_items",
-                                                                          None)
+            items = k.max_items if k.max_items is not None else getattr(k.type, "max_items", None)
             if items is not None:
                 extra.append(f"at most {items} entries")
             desc = k.doc + (f" ({'; '.join(extra)})" if extra else "")
@@ -258,8 +264,9 @@ def to_markdown(spec: Map, title: str) -> str:
                 sections.append((f"{path}.{name}" if path else name, sub))
             elif isinstance(sub, OneOf):
                 for tag, vm in sub.variants.items():
-                    sections.append((f"{path}.{name}" if path else name + f" ({sub.tag}: {tag})",
-                                     vm))
+                    sections.append(
+                        (f"{path}.{name}" if path else name + f" ({sub.tag}: {tag})", vm)
+                    )
         return rows
 
     out += table(spec, "")

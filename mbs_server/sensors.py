@@ -31,8 +31,9 @@ class BodySensor:
 
     def __init__(self, body: Body, what: str = "q", name: str | None = None):
         if what not in self.WHAT:
-            raise ValueError(f"BodySensor: what must be one of {', '.join(self.WHAT)}, "
-                             f"got {what!r}")
+            raise ValueError(
+                f"BodySensor: what must be one of {', '.join(self.WHAT)}, got {what!r}"
+            )
         self.body, self.what = body, what
         self.name = name or f"{body.name}.{what}"
 
@@ -50,8 +51,9 @@ class PointSensor:
     point of a body: a rigid body's point in its frame, a beam's (x along it, y across: the
     tip is (length, 0)), a plane-stress body's reference coordinates (a node)."""
 
-    def __init__(self, body: Body, local: Sequence[float], what: str = "position",
-                 name: str | None = None):
+    def __init__(
+        self, body: Body, local: Sequence[float], what: str = "position", name: str | None = None
+    ):
         if what not in ("position", "velocity"):
             raise ValueError(f"PointSensor: what must be position or velocity, got {what!r}")
         self.body, self.local, self.what = body, np.asarray(local, float), what
@@ -85,8 +87,15 @@ class Recording(dict):
     integrator: GeneralizedAlpha
 
 
-def run(system, t_end: float, h: float, sensors: Sequence = (),
-        integrator: GeneralizedAlpha | None = None, every: int = 1, **options) -> Recording:
+def run(
+    system,
+    t_end: float,
+    h: float,
+    sensors: Sequence = (),
+    integrator: GeneralizedAlpha | None = None,
+    every: int = 1,
+    **options,
+) -> Recording:
     """Integrate ``system`` from its initial state (or from ``integrator``'s current state)
     to ``t_end`` (s) in steps of ``h`` (s); the last step lands on ``t_end`` to round-off
     (ceil((t_end - t) / h) steps of h). ``options`` go to :class:`GeneralizedAlpha`."""

@@ -55,9 +55,17 @@ def _internal(system: System, q: np.ndarray):
     return Q, system._mat(rows, cols, vals, (system.n_q, system.n_q))
 
 
-def solve_static(system: System, steps: int = 10, t: float = 0.0, q0=None,
-                 rtol: float = 1e-10, ctol: float = 1e-12, xtol: float = 1e-13,
-                 max_iter: int = 30, max_cuts: int = 8) -> StaticResult:
+def solve_static(
+    system: System,
+    steps: int = 10,
+    t: float = 0.0,
+    q0=None,
+    rtol: float = 1e-10,
+    ctol: float = 1e-12,
+    xtol: float = 1e-13,
+    max_iter: int = 30,
+    max_cuts: int = 8,
+) -> StaticResult:
     """Equilibrium under the system's loads at time t, reached in ``steps`` load increments
     from ``q0`` (default: the reference configuration). Raises ConvergenceError."""
     s = system
@@ -82,8 +90,12 @@ def solve_static(system: System, steps: int = 10, t: float = 0.0, q0=None,
             CtL = Cq.T @ lam_try if s.n_c else np.zeros(s.n_q)
             R = CtL - Qi - f1 * Qe
             C = s.constraint_residual(q_try, t)
-            ref = max(float(np.max(np.abs(Qi))), float(np.max(np.abs(f1 * Qe))),
-                      float(np.max(np.abs(CtL))), 1e-300)
+            ref = max(
+                float(np.max(np.abs(Qi))),
+                float(np.max(np.abs(f1 * Qe))),
+                float(np.max(np.abs(CtL))),
+                1e-300,
+            )
             res = float(np.max(np.abs(R))) / ref
             cres = float(np.max(np.abs(C))) if s.n_c else 0.0
             if not np.isfinite(res):
@@ -103,9 +115,9 @@ def solve_static(system: System, steps: int = 10, t: float = 0.0, q0=None,
                 break
             if not np.all(np.isfinite(dx)):
                 break
-            q_try += dx[:s.n_q]
-            lam_try += dx[s.n_q:]
-            small_step = float(np.max(np.abs(dx[:s.n_q]))) <= xtol * float(np.max(np.abs(q_try)))
+            q_try += dx[: s.n_q]
+            lam_try += dx[s.n_q :]
+            small_step = float(np.max(np.abs(dx[: s.n_q]))) <= xtol * float(np.max(np.abs(q_try)))
         if ok:
             q, lam, f = q_try, lam_try, f1
             out.load_factors.append(f)
@@ -114,16 +126,19 @@ def solve_static(system: System, steps: int = 10, t: float = 0.0, q0=None,
             continue
         cuts += 1
         if cuts > max_cuts:
-            raise ConvergenceError(f"static solution: Newton failed at load factor {f1:.4g} "
-                                   f"after {max_cuts} increment cuts (residual {res:.3e}, "
-                                   f"constraints {cres:.3e})")
+            raise ConvergenceError(
+                f"static solution: Newton failed at load factor {f1:.4g} "
+                f"after {max_cuts} increment cuts (residual {res:.3e}, "
+                f"constraints {cres:.3e})"
+            )
         df *= 0.5
     out.q, out.lam = q, lam
     return out
 
 
-def linear_modes(system: System, q: np.ndarray | None = None, t: float = 0.0,
-                 n: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def linear_modes(
+    system: System, q: np.ndarray | None = None, t: float = 0.0, n: int = 6
+) -> tuple[np.ndarray, np.ndarray]:
     """Natural frequencies (Hz) and mode shapes of the system linearised about ``q``
     (default: reference), constraints eliminated by a null-space basis of C_q (dense)."""
     import scipy.linalg as sla

@@ -73,16 +73,18 @@ class SurfaceCoupling:
     def surface_nodes(self, q) -> np.ndarray:
         out = np.empty((self.n_nodes, 2))
         for s in self.surfaces:
-            out[s.node_offset:s.node_offset + s.n_nodes] = s.body.point(q[self._sl(s.body)],
-                                                                        s.points)
+            out[s.node_offset : s.node_offset + s.n_nodes] = s.body.point(
+                q[self._sl(s.body)], s.points
+            )
         return out
 
     def surface_velocities(self, q, v) -> np.ndarray:
         out = np.empty((self.n_nodes, 2))
         for s in self.surfaces:
             sl = self._sl(s.body)
-            out[s.node_offset:s.node_offset + s.n_nodes] = s.body.point_velocity(q[sl], v[sl],
-                                                                                 s.points)
+            out[s.node_offset : s.node_offset + s.n_nodes] = s.body.point_velocity(
+                q[sl], v[sl], s.points
+            )
         return out
 
     def surface_segments(self) -> np.ndarray:
@@ -124,8 +126,7 @@ class SurfaceCoupling:
             n2 = 2 * self.n_nodes
             if fl.blocks is not None:
                 r, c, vals = block_entries(*fl.blocks)
-                fl.dense = np.bincount(r * n2 + c, weights=vals,
-                                       minlength=n2 * n2).reshape(n2, n2)
+                fl.dense = np.bincount(r * n2 + c, weights=vals, minlength=n2 * n2).reshape(n2, n2)
             else:
                 fl.dense = fl.D.toarray()
         Jn = self._node_jacobians(q).reshape(2 * self.n_nodes, self.n_q)
@@ -158,9 +159,12 @@ class SurfaceCoupling:
         out = np.zeros((self.n_nodes, 2, self.n_q))
         for s in self.surfaces:
             sl = self._sl(s.body)
-            J = (s.body.point_jacobian(q[sl], s.points) if v is None else
-                 s.body.point_velocity_jacobian_q(q[sl], v[sl], s.points))
-            out[s.node_offset:s.node_offset + s.n_nodes, :, sl] = J
+            J = (
+                s.body.point_jacobian(q[sl], s.points)
+                if v is None
+                else s.body.point_velocity_jacobian_q(q[sl], v[sl], s.points)
+            )
+            out[s.node_offset : s.node_offset + s.n_nodes, :, sl] = J
         return out
 
     def fluid_generalized(self, q, v) -> np.ndarray:
@@ -172,7 +176,7 @@ class SurfaceCoupling:
         Q = np.zeros(self.n_q)
         for s in self.surfaces:
             sl = self._sl(s.body)
-            fs = f[s.node_offset:s.node_offset + s.n_nodes]
+            fs = f[s.node_offset : s.node_offset + s.n_nodes]
             if getattr(s.body, "sparse_kinematics", False):
                 Q[sl] += s.body.point_jacobian_sparse(q[sl], s.points).T @ fs.reshape(-1)
                 continue
@@ -189,7 +193,7 @@ class SurfaceCoupling:
         rows, cols, vals = [], [], []
         for s in self.surfaces:
             sl = self._sl(s.body)
-            H = s.body.point_hessian(q[sl], s.points, f[s.node_offset:s.node_offset + s.n_nodes])
+            H = s.body.point_hessian(q[sl], s.points, f[s.node_offset : s.node_offset + s.n_nodes])
             add_block(rows, cols, vals, s.body.offset, s.body.offset, -H)
         K = self._mat(rows, cols, vals, (self.n_q, self.n_q))
         fl = self.fluid
@@ -225,8 +229,9 @@ class SurfaceCoupling:
         K = np.zeros((self.n_q, self.n_q))
         for s in self.surfaces:
             sl = self._sl(s.body)
-            K[sl, sl] -= s.body.point_hessian(q[sl], s.points,
-                                              f[s.node_offset:s.node_offset + s.n_nodes])
+            K[sl, sl] -= s.body.point_hessian(
+                q[sl], s.points, f[s.node_offset : s.node_offset + s.n_nodes]
+            )
         if Df is None:
             return K, np.zeros((self.n_q, self.n_q))
         JtD = Jn.T @ Df

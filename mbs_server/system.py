@@ -103,12 +103,16 @@ class System(SurfaceCoupling):
         q, v = np.asarray(q, float), np.asarray(v, float)
         kinetic = 0.5 * float(v @ (self.M @ v))
         strain = sum(b.strain_energy(q[self._sl(b)]) for b in self.bodies)
-        strain += sum(fe.potential([q[self._sl(b)] for b in fe.bodies()])
-                      for fe in self.force_elements if fe.active)
+        strain += sum(
+            fe.potential([q[self._sl(b)] for b in fe.bodies()])
+            for fe in self.force_elements
+            if fe.active
+        )
         return Energy(kinetic, float(strain), -float(self.Q_gravity @ q))
 
-    def run(self, t_end: float, h: float, sensors=(), integrator=None, every: int = 1,
-            **options) -> Recording:
+    def run(
+        self, t_end: float, h: float, sensors=(), integrator=None, every: int = 1, **options
+    ) -> Recording:
         """Integrate to time ``t_end`` (s) in steps of ``h`` (s), recording ``sensors`` at
         the start and every ``every`` steps (and at the end): :func:`mbs_server.sensors.run`;
         ``options`` (rho_inf, rtol, ...) go to the generalized-alpha integrator."""
@@ -139,8 +143,11 @@ class System(SurfaceCoupling):
         blocks = [sp.csr_matrix(b.mass_matrix()) for b in self.bodies]
         M = sp.block_diag(blocks, format="csr") if blocks else sp.csr_matrix((0, 0))
         self.M = M.toarray() if self.dense else M
-        self.Q_gravity = np.concatenate([b.gravity_forces(self.gravity) for b in self.bodies]) \
-            if self.bodies else np.zeros(0)
+        self.Q_gravity = (
+            np.concatenate([b.gravity_forces(self.gravity) for b in self.bodies])
+            if self.bodies
+            else np.zeros(0)
+        )
         self._cq_const = None  # C_q, once known to be constant
         self._fcache = None  # dense fluid load at the last (q, v): see _fluid_dense
         self.assembled = True
@@ -158,7 +165,7 @@ class System(SurfaceCoupling):
     def constraint_residual(self, q, t) -> np.ndarray:
         out = np.empty(self.n_c)
         for c in self.constraints:
-            out[c.row:c.row + c.neq] = c.residual([q[self._sl(b)] for b in c.bodies()], t)
+            out[c.row : c.row + c.neq] = c.residual([q[self._sl(b)] for b in c.bodies()], t)
         return out
 
     def constraint_jacobian(self, q, t) -> sp.csr_matrix:
@@ -177,8 +184,7 @@ class System(SurfaceCoupling):
         rows, cols, vals = [], [], []
         for c in self.constraints:
             bodies = c.bodies()
-            for b, blk in zip(bodies, c.jacobian([q[self._sl(b)] for b in bodies], t),
-                              strict=True):
+            for b, blk in zip(bodies, c.jacobian([q[self._sl(b)] for b in bodies], t), strict=True):
                 r, k = np.nonzero(blk) if blk.size else ([], [])
                 rows.append(c.row + r)
                 cols.append(b.offset + k)
@@ -188,7 +194,7 @@ class System(SurfaceCoupling):
     def constraint_dt(self, q, t) -> np.ndarray:
         out = np.zeros(self.n_c)
         for c in self.constraints:
-            out[c.row:c.row + c.neq] = c.dt([q[self._sl(b)] for b in c.bodies()], t)
+            out[c.row : c.row + c.neq] = c.dt([q[self._sl(b)] for b in c.bodies()], t)
         return out
 
     def constraint_hessian(self, q, t, lam) -> sp.csr_matrix:
@@ -196,8 +202,9 @@ class System(SurfaceCoupling):
         rows, cols, vals = [], [], []
         for c in self.constraints:
             bodies = c.bodies()
-            for i, j, blk in c.hessian([q[self._sl(b)] for b in bodies], t,
-                                       lam[c.row:c.row + c.neq]):
+            for i, j, blk in c.hessian(
+                [q[self._sl(b)] for b in bodies], t, lam[c.row : c.row + c.neq]
+            ):
                 add_block(rows, cols, vals, bodies[i].offset, bodies[j].offset, blk)
         return self._mat(rows, cols, vals, (self.n_q, self.n_q))
 
@@ -243,8 +250,9 @@ class System(SurfaceCoupling):
             if not fe.active:
                 continue
             bodies = fe.bodies()
-            for i, j, K, D in fe.tangents([q[self._sl(b)] for b in bodies],
-                                          [v[self._sl(b)] for b in bodies], t):
+            for i, j, K, D in fe.tangents(
+                [q[self._sl(b)] for b in bodies], [v[self._sl(b)] for b in bodies], t
+            ):
                 add_block(rk, ck, vk, bodies[i].offset, bodies[j].offset, K)
                 add_block(rd, cd, vd, bodies[i].offset, bodies[j].offset, D)
         K = self._mat(rk, ck, vk, (self.n_q, self.n_q))

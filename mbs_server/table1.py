@@ -31,12 +31,22 @@ from .output import open_results
 ROOT = Path(__file__).resolve().parents[1]
 B = 50.0e-6  # m, channel width
 
-CASE_FILES = {1: "paper_case1_rotating_cell.yaml", 2: "paper_case2_fixed_cell.yaml",
-              3: "paper_case3_free_cell.yaml", 4: "paper_case4_deformable_cell.yaml"}
+CASE_FILES = {
+    1: "paper_case1_rotating_cell.yaml",
+    2: "paper_case2_fixed_cell.yaml",
+    3: "paper_case3_free_cell.yaml",
+    4: "paper_case4_deformable_cell.yaml",
+}
 
 
-def case_variant(case: int, ppw: float, fluid: dict | None = None, end: float | None = None,
-                 case_dir: Path | None = None, filename: str | None = None) -> dict:
+def case_variant(
+    case: int,
+    ppw: float,
+    fluid: dict | None = None,
+    end: float | None = None,
+    case_dir: Path | None = None,
+    filename: str | None = None,
+) -> dict:
     """The case dictionary of paper case 1, 2, 3 or 4 at ``ppw`` particles (or cells) per
     channel width (the resolution knob: ``fluid.dx = b / ppw``), with ``fluid`` keys replaced
     (e.g. ``{"solid_model": "dummy"}``) and optionally another end time (s); ``filename``
@@ -72,8 +82,11 @@ def steady(t: np.ndarray, y: np.ndarray, t0: float, blocks: int = 8) -> Steady:
         raise ValueError(f"too few samples after t = {t0:g} s ({len(ys)})")
     bm = np.array([b.mean() for b in np.array_split(ys, blocks)])
     half = len(ys) // 2
-    return Steady(float(ys.mean()), float(bm.std(ddof=1) / np.sqrt(blocks)),
-                  float(ys[half:].mean() - ys[:half].mean()))
+    return Steady(
+        float(ys.mean()),
+        float(bm.std(ddof=1) / np.sqrt(blocks)),
+        float(ys[half:].mean() - ys[:half].mean()),
+    )
 
 
 def forces(path: str | Path, body: str = "cell") -> dict:
@@ -82,8 +95,9 @@ def forces(path: str | Path, body: str = "cell") -> dict:
         out = {"t": f["time"][:], "q": f[f"bodies/{body}/q"][:]}
         F = f[f"bodies/{body}/fsi_force"][:]
         out.update(fx=F[:, 0], fy=F[:, 1], m=f[f"bodies/{body}/fsi_torque"][:])
-        out["attrs"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()
-                        if k != "case"}
+        out["attrs"] = {
+            k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items() if k != "case"
+        }
     return out
 
 
@@ -101,8 +115,9 @@ def equilibrium(t: np.ndarray, y: np.ndarray, window: float) -> tuple[float, flo
     return float(y[s].mean()), float(y[s][-1] - y[s][0])
 
 
-def void_area(x: np.ndarray, dx: float, centre, radius: float, b: float = B,
-              length: float = 250e-6) -> float:
+def void_area(
+    x: np.ndarray, dx: float, centre, radius: float, b: float = B, length: float = 250e-6
+) -> float:
     """Area (m^2) of the channel that holds no fluid particle (no particle within 0.9 dx of
     a dx/2 grid point), outside the cell and away from the walls: where the fluid has torn
     apart. ``x`` (n, 2) particle positions, m."""

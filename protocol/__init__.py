@@ -32,8 +32,24 @@ from .transport import ServerSocket, WorkerSocket
 from .worker_session import WorkerHandler, WorkerSession
 
 __all__ = [
-    "DEFAULT_ENDPOINT", "VERSION", "CosimError", "ErrorCode", "Msg", "PeerError", "PeerGone",
-    "PeerTimeout", "ProtocolError", "Rejected", "ServerSession", "ServerSocket", "SetupError",
-    "SolverFailure", "WorkerHandler", "WorkerSession", "WorkerSocket", "decode", "encode",
+    "DEFAULT_ENDPOINT",
+    "VERSION",
+    "CosimError",
+    "ErrorCode",
+    "Msg",
+    "PeerError",
+    "PeerGone",
+    "PeerTimeout",
+    "ProtocolError",
+    "Rejected",
+    "ServerSession",
+    "ServerSocket",
+    "SetupError",
+    "SolverFailure",
+    "WorkerHandler",
+    "WorkerSession",
+    "WorkerSocket",
+    "decode",
+    "encode",
     "run_worker",
 ]

@@ -150,9 +150,16 @@ class Channel:
         Initial values; :meth:`negotiated` sets the values agreed in the handshake.
     """
 
-    def __init__(self, sock: zmq.Socket, monitor: zmq.Socket, identity: bytes | None = None, *,
-                 heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES):
+    def __init__(
+        self,
+        sock: zmq.Socket,
+        monitor: zmq.Socket,
+        identity: bytes | None = None,
+        *,
+        heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+        timeout_ms: int = DEFAULT_TIMEOUT_MS,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+    ):
         self.sock = sock
         self.monitor = monitor
         self.identity = identity
@@ -191,13 +198,20 @@ class Channel:
         self.last_recv = time.monotonic()
         self.heartbeats_enabled = True
         if self._hb_thread is None:
-            self._hb_thread = threading.Thread(target=self._heartbeat_loop, daemon=True,
-                                               name="fsic-heartbeat")
+            self._hb_thread = threading.Thread(
+                target=self._heartbeat_loop, daemon=True, name="fsic-heartbeat"
+            )
             self._hb_thread.start()
 
     # -- sending ------------------------------------------------------------------------------
-    def send(self, mtype: str, fields: Mapping | None = None, arrays: Mapping | None = None,
-             *, re: int | None = None) -> int:
+    def send(
+        self,
+        mtype: str,
+        fields: Mapping | None = None,
+        arrays: Mapping | None = None,
+        *,
+        re: int | None = None,
+    ) -> int:
         """Send one message; returns its sequence number."""
         with self._lock:
             return self._send_locked(mtype, fields, arrays, re)
@@ -226,7 +240,9 @@ class Channel:
         if nbytes > self.max_message_bytes:
             raise CosimError(
                 f"outgoing {mtype} of {nbytes} bytes exceeds the negotiated limit of "
-                f"{self.max_message_bytes} bytes", ErrorCode.TOO_LARGE)
+                f"{self.max_message_bytes} bytes",
+                ErrorCode.TOO_LARGE,
+            )
         if not self._send_raw(frames, block, nbytes):
             return -1
         self.send_seq += 1
@@ -301,8 +317,12 @@ class Channel:
         with self._lock:
             if not self.closed:  # a message that is already here: no poll
                 try:
-                    frames = recv_bounded(self.sock, self.max_message_bytes, zmq.NOBLOCK,
-                                          routed=self.identity is not None)
+                    frames = recv_bounded(
+                        self.sock,
+                        self.max_message_bytes,
+                        zmq.NOBLOCK,
+                        routed=self.identity is not None,
+                    )
                 except zmq.Again:
                     pass
                 else:
@@ -332,8 +352,11 @@ class Channel:
                         continue
                     raise PeerGone(self._lost)
                 if self.sock in events:
-                    frames = self._arrived(recv_bounded(
-                        self.sock, self.max_message_bytes, routed=self.identity is not None))
+                    frames = self._arrived(
+                        recv_bounded(
+                            self.sock, self.max_message_bytes, routed=self.identity is not None
+                        )
+                    )
                     if frames is None:
                         continue
                     return frames
@@ -360,8 +383,9 @@ class Channel:
                 return None
             frames = strip_identity(frames)
         self.last_recv = time.monotonic()
-        self.bytes_received += (frames.total if isinstance(frames, CutFrames)
-                                else sum(map(len, frames)))
+        self.bytes_received += (
+            frames.total if isinstance(frames, CutFrames) else sum(map(len, frames))
+        )
         return frames
 
     def recv(self, timeout_s: float | None) -> Msg | None:
@@ -382,9 +406,11 @@ class Channel:
                 if exc.code == ErrorCode.UNKNOWN_TYPE:
                     if exc.seq != self.recv_seq:
                         raise ProtocolError(
-                            f"message of unknown type has seq {exc.seq}, expected "
-                            f"{self.recv_seq}", ErrorCode.BAD_SEQUENCE, field="seq",
-                            seq=exc.seq) from None
+                            f"message of unknown type has seq {exc.seq}, expected {self.recv_seq}",
+                            ErrorCode.BAD_SEQUENCE,
+                            field="seq",
+                            seq=exc.seq,
+                        ) from None
                     self.recv_seq += 1  # a well-formed unknown message still takes its number
                 raise
             if msg.seq != self.recv_seq:
@@ -429,8 +455,9 @@ class Channel:
             self.on_handshake_failed(event)
             return
         if self._lost is None:
-            self._lost = handshake_failure(event["event"], event["value"], server=False,
-                                           secure=self.secure)
+            self._lost = handshake_failure(
+                event["event"], event["value"], server=False, secure=self.secure
+            )
 
     def _on_disconnect(self) -> None:
         """Record a lost connection; :meth:`recv_frames` raises once the inbox is empty."""
@@ -458,4 +485,3 @@ class Channel:
         self._hb_stop.set()
         if self._hb_thread is not None and self._hb_thread is not threading.current_thread():
             self._hb_thread.join(timeout=1.0)
-

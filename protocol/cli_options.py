@@ -38,10 +38,12 @@ def address_callback(bind: bool = False):
             return None
         v = str(value).strip()
         if v.isdigit():
-            hint = (f"tcp://127.0.0.1:{v} (this host only) or tcp://*:{v} (every interface)"
-                    if bind else f"127.0.0.1:{v} (this host) or HOST:{v}")
-            raise click.BadParameter(f"{value!r} is a bare port; give an endpoint, such as "
-                                     f"{hint}")
+            hint = (
+                f"tcp://127.0.0.1:{v} (this host only) or tcp://*:{v} (every interface)"
+                if bind
+                else f"127.0.0.1:{v} (this host) or HOST:{v}"
+            )
+            raise click.BadParameter(f"{value!r} is a bare port; give an endpoint, such as {hint}")
         try:
             normalize_endpoint(v, bind=bind)
         except ValueError as exc:
@@ -53,20 +55,31 @@ def address_callback(bind: bool = False):
 
 def security_options(bind: bool):
     """``--keys DIR`` and ``--insecure`` for a server (``bind``) or a worker."""
-    keys_help = (f"CURVE key folder of the server ({SERVER_SECRET}, {WORKERS_DIR}/*.key: the "
-                 "workers accepted), made by 'mbs-server keygen DIR' (DIR/server)"
-                 if bind else
-                 f"CURVE key folder of the worker ({WORKER_SECRET}, server.key: the server "
-                 "accepted), made by 'mbs-server keygen DIR' (DIR/worker)")
-    insecure_help = ("bind an address off this host without keys (unauthenticated, "
-                     "unencrypted: anyone reaching the port can join)" if bind else
-                     "connect to an address off this host without keys (unauthenticated, "
-                     "unencrypted: anyone on the path can pose as the server)")
+    keys_help = (
+        f"CURVE key folder of the server ({SERVER_SECRET}, {WORKERS_DIR}/*.key: the "
+        "workers accepted), made by 'mbs-server keygen DIR' (DIR/server)"
+        if bind
+        else f"CURVE key folder of the worker ({WORKER_SECRET}, server.key: the server "
+        "accepted), made by 'mbs-server keygen DIR' (DIR/worker)"
+    )
+    insecure_help = (
+        "bind an address off this host without keys (unauthenticated, "
+        "unencrypted: anyone reaching the port can join)"
+        if bind
+        else "connect to an address off this host without keys (unauthenticated, "
+        "unencrypted: anyone on the path can pose as the server)"
+    )
 
     def deco(f):
         f = click.option("--insecure", is_flag=True, help=insecure_help)(f)
-        return click.option("--keys", "keys_dir", default=None, metavar="DIR",
-                            type=click.Path(file_okay=False), help=keys_help)(f)
+        return click.option(
+            "--keys",
+            "keys_dir",
+            default=None,
+            metavar="DIR",
+            type=click.Path(file_okay=False),
+            help=keys_help,
+        )(f)
 
     return deco
 

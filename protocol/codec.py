@@ -213,7 +213,9 @@ def decode(frames: Sequence, max_message_bytes: int, expect_major: int = VERSION
             pass
         raise ProtocolError(
             f"cannot decode this message: {type(exc).__name__}: {str(exc)[:200]}",
-            ErrorCode.INTERNAL, seq=seq if type(seq) is int else None) from None
+            ErrorCode.INTERNAL,
+            seq=seq if type(seq) is int else None,
+        ) from None
 
 
 def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg | None:
@@ -232,13 +234,23 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
         return None
     mtype, seq, ver, re = h.get("type"), h.get("seq"), h.get("version"), h.get("re")
     fields, descs = h.get("fields", {}), h.get("arrays", [])
-    if (h.get("proto") != PROTOCOL_NAME or type(mtype) is not str or type(seq) is not int
-            or seq < 0 or type(ver) is not list or len(ver) != 2 or type(ver[0]) is not int
-            or type(ver[1]) is not int or ver[0] < 0 or ver[1] < 0
-            or (ver[0] != expect_major and mtype not in FROZEN_TYPES)
-            or (re is not None and (type(re) is not int or re < 0))
-            or type(fields) is not dict or type(descs) is not list
-            or len(descs) != len(bufs) - 1):
+    if (
+        h.get("proto") != PROTOCOL_NAME
+        or type(mtype) is not str
+        or type(seq) is not int
+        or seq < 0
+        or type(ver) is not list
+        or len(ver) != 2
+        or type(ver[0]) is not int
+        or type(ver[1]) is not int
+        or ver[0] < 0
+        or ver[1] < 0
+        or (ver[0] != expect_major and mtype not in FROZEN_TYPES)
+        or (re is not None and (type(re) is not int or re < 0))
+        or type(fields) is not dict
+        or type(descs) is not list
+        or len(descs) != len(bufs) - 1
+    ):
         return None
     key = [mtype]
     for d in descs:
@@ -295,8 +307,7 @@ def cut(bufs) -> bool:
     return isinstance(bufs, _Cut)
 
 
-def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
-                    expect_major: int) -> Msg:
+def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect_major: int) -> Msg:
     total = bufs.total if cut(bufs) else sum(b.nbytes for b in bufs)
     n_frames = bufs.count if cut(bufs) else len(frames)
     if bufs[0].nbytes > MAX_HEADER_BYTES:
@@ -336,11 +347,17 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
         and len(ver) == 2
         and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ver)
     ):
-        fail(f"header 'version' is {_short(ver)}, expected [major, minor]", ErrorCode.BAD_FIELD,
-             "version")
+        fail(
+            f"header 'version' is {_short(ver)}, expected [major, minor]",
+            ErrorCode.BAD_FIELD,
+            "version",
+        )
     if seq is None or seq < 0:
-        fail(f"header 'seq' is {_short(header['seq'])}, expected an integer >= 0",
-             ErrorCode.BAD_FIELD, "seq")
+        fail(
+            f"header 'seq' is {_short(header['seq'])}, expected an integer >= 0",
+            ErrorCode.BAD_FIELD,
+            "seq",
+        )
     mtype = header["type"]
     if not isinstance(mtype, str):
         fail(f"header 'type' is {_short(mtype)}, expected a string", ErrorCode.BAD_FIELD, "type")
@@ -361,15 +378,20 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int,
 
     fields = header.get("fields", {})
     if not isinstance(fields, dict):
-        fail(f"header 'fields' is {type(fields).__name__}, expected a map", ErrorCode.BAD_FIELD,
-             "fields")
+        fail(
+            f"header 'fields' is {type(fields).__name__}, expected a map",
+            ErrorCode.BAD_FIELD,
+            "fields",
+        )
     descs = header.get("arrays", [])
     if not isinstance(descs, list):
-        fail(f"header 'arrays' is {type(descs).__name__}, expected a list", ErrorCode.BAD_FIELD,
-             "arrays")
+        fail(
+            f"header 'arrays' is {type(descs).__name__}, expected a list",
+            ErrorCode.BAD_FIELD,
+            "arrays",
+        )
     if len(descs) > MAX_ARRAYS:
-        fail(f"{len(descs)} arrays exceed the limit of {MAX_ARRAYS}", ErrorCode.TOO_LARGE,
-             "arrays")
+        fail(f"{len(descs)} arrays exceed the limit of {MAX_ARRAYS}", ErrorCode.TOO_LARGE, "arrays")
     if len(descs) != n_frames - 1:
         fail(
             f"header describes {len(descs)} arrays but {n_frames - 1} array frames arrived",
@@ -426,19 +448,29 @@ def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
             name,
         )
     if type(shape) is not list or not all(type(n) is int and n >= 0 for n in shape):
-        fail(f"array {_short(name)} has shape {_short(shape)}, expected a list of "
-             "integers >= 0", ErrorCode.BAD_SHAPE, name)  # type(True) is bool, not int
+        fail(
+            f"array {_short(name)} has shape {_short(shape)}, expected a list of integers >= 0",
+            ErrorCode.BAD_SHAPE,
+            name,
+        )  # type(True) is bool, not int
     if len(shape) > MAX_NDIM:
-        fail(f"array {_short(name)} has {len(shape)} dimensions (limit {MAX_NDIM})",
-             ErrorCode.BAD_SHAPE, name)
+        fail(
+            f"array {_short(name)} has {len(shape)} dimensions (limit {MAX_NDIM})",
+            ErrorCode.BAD_SHAPE,
+            name,
+        )
     # Bound every dimension before numpy sees the shape: an empty frame matches [0, 2**63]
     # as well as [0, 2], and numpy cannot make the former. With its zero dimensions taken as
     # 1, the array must fit in the message size limit, as any array with elements must.
     extent = _extent(dtype, shape)
     if extent > min(max_message_bytes, _MAX_NBYTES):
-        fail(f"array {_short(name)} has shape {_short(shape)}: with dtype {dtype} its "
-             f"non-zero dimensions need {extent} bytes, more than the message size limit of "
-             f"{max_message_bytes} bytes", ErrorCode.BAD_SHAPE, name)
+        fail(
+            f"array {_short(name)} has shape {_short(shape)}: with dtype {dtype} its "
+            f"non-zero dimensions need {extent} bytes, more than the message size limit of "
+            f"{max_message_bytes} bytes",
+            ErrorCode.BAD_SHAPE,
+            name,
+        )
     expected = _ITEMSIZE[dtype]
     for n in shape:
         expected *= n
@@ -487,8 +519,11 @@ def _type_ok(f: Field, v) -> bool:
 
 
 def _is_version(v) -> bool:
-    return (isinstance(v, list) and len(v) == 2
-            and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v))
+    return (
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)
+    )
 
 
 _ITEM_CHECKS = {
@@ -503,7 +538,8 @@ def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
         if f.name not in fields:
             if f.required:
                 raise ProtocolError(
-                    f"{spec.type} field '{f.name}' is missing", ErrorCode.MISSING_FIELD,
+                    f"{spec.type} field '{f.name}' is missing",
+                    ErrorCode.MISSING_FIELD,
                     field=f.name,
                 )
             continue
@@ -514,7 +550,8 @@ def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
                 what = f"a list of {f.items}"
             raise ProtocolError(
                 f"{spec.type} field '{f.name}' is {_short(v)}, expected {what}",
-                ErrorCode.BAD_FIELD, field=f.name,
+                ErrorCode.BAD_FIELD,
+                field=f.name,
             )
         if f.minimum is not None and (v <= f.minimum if f.exclusive else v < f.minimum):
             raise ProtocolError(
@@ -543,7 +580,8 @@ def _check_arrays(spec, arrays: Mapping[str, tuple[str, tuple]]) -> None:
         if a.name not in arrays:
             if a.required:
                 raise ProtocolError(
-                    f"{spec.type} array '{a.name}' is missing", ErrorCode.MISSING_FIELD,
+                    f"{spec.type} array '{a.name}' is missing",
+                    ErrorCode.MISSING_FIELD,
                     field=a.name,
                 )
             continue

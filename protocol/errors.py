@@ -13,8 +13,14 @@ class CosimError(Exception):
 
     code: ErrorCode = ErrorCode.INTERNAL
 
-    def __init__(self, message: str, code: ErrorCode | None = None, *, field: str | None = None,
-                 seq: int | None = None):
+    def __init__(
+        self,
+        message: str,
+        code: ErrorCode | None = None,
+        *,
+        field: str | None = None,
+        seq: int | None = None,
+    ):
         if code is not None:
             self.code = ErrorCode(code)
         self.message = " ".join(str(message).split())  # one line

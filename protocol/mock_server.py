@@ -62,8 +62,9 @@ class Script:
     center: tuple = (0.0, 0.0)
     velocity: tuple = (0.05, -0.02)
     omega: float = 3.0
-    fluid: dict = field(default_factory=lambda: {"model": MOCK_MODEL, "U": [0.2, 0.0],
-                                                 "c": 2.5, "dt": 1e-3})
+    fluid: dict = field(
+        default_factory=lambda: {"model": MOCK_MODEL, "U": [0.2, 0.0], "c": 2.5, "dt": 1e-3}
+    )
     linearization: bool = False
     snapshot_every: int = 0
     checkpoint_at: int = 0
@@ -94,25 +95,40 @@ class Report:
 
     def summary(self) -> str:
         rt = np.median(self.round_trip_us) if self.round_trip_us else float("nan")
-        s = (f"{self.steps} steps with worker '{self.worker}', {self.nodes} surface nodes, "
-             f"all replies valid; median STEP->FORCES round trip {rt:.0f} us")
+        s = (
+            f"{self.steps} steps with worker '{self.worker}', {self.nodes} surface nodes, "
+            f"all replies valid; median STEP->FORCES round trip {rt:.0f} us"
+        )
         if self.snapshots or self.checkpoints:
             s += f"; {self.snapshots} snapshots, {self.checkpoints} checkpoints"
         if self.max_force_error is not None:
-            s += (f"; analytic drag: max nodal error {self.max_force_error:.2e} N/m, "
-                  f"total force [{self.total_force[0]:.6e}, {self.total_force[1]:.6e}] N/m")
+            s += (
+                f"; analytic drag: max nodal error {self.max_force_error:.2e} N/m, "
+                f"total force [{self.total_force[0]:.6e}, {self.total_force[1]:.6e}] N/m"
+            )
         return s
 
 
-def drive(session: ServerSession, script: Script, *, ready_timeout_s: float | None = None
-          ) -> Report:
+def drive(
+    session: ServerSession, script: Script, *, ready_timeout_s: float | None = None
+) -> Report:
     """Run ``script`` on an accepted session; raise CosimError on the first bad reply."""
     rep = Report(nodes=script.nodes, worker=session.hello["name"])
     x0, v0 = script.state(0.0)
-    fields = {"dim": 2, "t0": 0.0, "dt": script.dt, "substeps": 1, "fluid": script.fluid,
-              "surfaces": [{"name": "disc", "body": "disc", "closed": True}]}
-    arrays = {"x": x0, "v": v0, "node_offsets": np.array([0, script.nodes], np.int64),
-              "segments": script.segments()}
+    fields = {
+        "dim": 2,
+        "t0": 0.0,
+        "dt": script.dt,
+        "substeps": 1,
+        "fluid": script.fluid,
+        "surfaces": [{"name": "disc", "body": "disc", "closed": True}],
+    }
+    arrays = {
+        "x": x0,
+        "v": v0,
+        "node_offsets": np.array([0, script.nodes], np.int64),
+        "segments": script.segments(),
+    }
     ready = session.setup(fields, arrays, timeout_s=ready_timeout_s)
     dt = ready["dt"] if ready["dt"] > 0 else script.dt
     analytic = script.fluid.get("model") == MOCK_MODEL
@@ -127,14 +143,20 @@ def drive(session: ServerSession, script: Script, *, ready_timeout_s: float | No
         if analytic:
             _check_drag(msg, x, v, seg, script, rep, lin)
         rep.steps = n
-        if script.snapshot_every and n % script.snapshot_every == 0 \
-                and "snapshot" in session.capabilities:
+        if (
+            script.snapshot_every
+            and n % script.snapshot_every == 0
+            and "snapshot" in session.capabilities
+        ):
             snap = session.snapshot(rep.snapshots, n, t, inline=True)
             if snap["index"] != rep.snapshots:
                 raise CheckFailed(f"SNAPSHOT_DATA index {snap['index']} != {rep.snapshots}")
             rep.snapshots += 1
-        if script.checkpoint_at and n == script.checkpoint_at \
-                and "checkpoint" in session.capabilities:
+        if (
+            script.checkpoint_at
+            and n == script.checkpoint_at
+            and "checkpoint" in session.capabilities
+        ):
             ck = session.checkpoint(rep.checkpoints, n, t)
             if not ck["ref"]:
                 raise CheckFailed("CHECKPOINT_DONE has an empty 'ref'")
@@ -149,18 +171,22 @@ def _check_drag(msg, x, v, seg, script: Script, rep: Report, lin: bool) -> None:
     err = float(np.max(np.abs(msg["f"] - f_ref)))
     scale = float(np.max(np.abs(f_ref))) or 1.0
     if err > 1e-12 * scale:
-        raise CheckFailed(f"FORCES 'f' at step {msg['step']} differs from the analytic drag by "
-                          f"{err:.3e} N/m")
+        raise CheckFailed(
+            f"FORCES 'f' at step {msg['step']} differs from the analytic drag by {err:.3e} N/m"
+        )
     perimeter = np.sum(np.linalg.norm(x[seg[:, 1]] - x[seg[:, 0]], axis=1))
     total_ref = c * perimeter * (U - np.asarray(script.velocity))
     total = msg["f"].sum(axis=0)
     if np.max(np.abs(total - total_ref)) > 1e-10 * (np.max(np.abs(total_ref)) or 1.0):
-        raise CheckFailed(f"total force {total} at step {msg['step']} != c P (U - V) = "
-                          f"{total_ref}")
+        raise CheckFailed(f"total force {total} at step {msg['step']} != c P (U - V) = {total_ref}")
     if lin:
         blocks = np.zeros((len(x), 2, 2))
-        np.add.at(blocks, msg["dfdv_rows"], np.asarray(msg["dfdv"]) * (
-            np.asarray(msg["dfdv_rows"]) == np.asarray(msg["dfdv_cols"]))[:, None, None])
+        np.add.at(
+            blocks,
+            msg["dfdv_rows"],
+            np.asarray(msg["dfdv"])
+            * (np.asarray(msg["dfdv_rows"]) == np.asarray(msg["dfdv_cols"]))[:, None, None],
+        )
         ref = diag[:, None, None] * np.eye(2)
         if np.max(np.abs(blocks - ref)) > 1e-12 * (np.max(np.abs(ref)) or 1.0):
             raise CheckFailed(f"FORCES 'dfdv' at step {msg['step']} is not -c l_i I")
@@ -188,35 +214,76 @@ def load_fluid(path: str | None) -> dict | None:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--bind", default=None, help=f"endpoint to bind [default: {DEFAULT_ENDPOINT}, "
-              "or a free loopback port with --embedded]")
+@click.option(
+    "--bind",
+    default=None,
+    help=f"endpoint to bind [default: {DEFAULT_ENDPOINT}, or a free loopback port with --embedded]",
+)
 @click.option("--embedded", is_flag=True, help="start a local worker on loopback")
-@click.option("--worker-cmd", default=None,
-              help="worker command for --embedded; {endpoint} is replaced "
-                   "[default: python -m protocol.mock_worker]")
+@click.option(
+    "--worker-cmd",
+    default=None,
+    help="worker command for --embedded; {endpoint} is replaced "
+    "[default: python -m protocol.mock_worker]",
+)
 @click.option("--steps", default=50, show_default=True, type=click.IntRange(1))
 @click.option("--nodes", default=64, show_default=True, type=click.IntRange(3))
-@click.option("--dt", default=1e-3, show_default=True, type=click.FloatRange(0, min_open=True),
-              help="coupling step, s")
-@click.option("--fluid", "fluid_file", type=click.Path(exists=True, dir_okay=False),
-              help="YAML file with the SETUP fluid map [default: the mock drag fluid]")
+@click.option(
+    "--dt",
+    default=1e-3,
+    show_default=True,
+    type=click.FloatRange(0, min_open=True),
+    help="coupling step, s",
+)
+@click.option(
+    "--fluid",
+    "fluid_file",
+    type=click.Path(exists=True, dir_okay=False),
+    help="YAML file with the SETUP fluid map [default: the mock drag fluid]",
+)
 @click.option("--linearization", is_flag=True, help="ask for dfdv with every STEP")
 @click.option("--snapshot-every", default=0, type=click.IntRange(0), help="steps; 0: none")
 @click.option("--checkpoint-at", default=0, type=click.IntRange(0), help="step; 0: none")
-@click.option("--wait", "wait_s", default=60.0, show_default=True,
-              type=click.FloatRange(0, min_open=True),
-              help="seconds to wait for a worker")
+@click.option(
+    "--wait",
+    "wait_s",
+    default=60.0,
+    show_default=True,
+    type=click.FloatRange(0, min_open=True),
+    help="seconds to wait for a worker",
+)
 @click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True, type=int)
 @click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True, type=int)
 @security_options(bind=True)
 @click.option("-q", "--quiet", is_flag=True)
-def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization,
-         snapshot_every, checkpoint_at, wait_s, heartbeat_ms, timeout_ms, keys_dir, insecure,
-         quiet):
+def main(
+    bind,
+    embedded,
+    worker_cmd,
+    steps,
+    nodes,
+    dt,
+    fluid_file,
+    linearization,
+    snapshot_every,
+    checkpoint_at,
+    wait_s,
+    heartbeat_ms,
+    timeout_ms,
+    keys_dir,
+    insecure,
+    quiet,
+):
     """Mock MBS server: scripted prescribed surface motion, every reply checked."""
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
-    script = Script(nodes=nodes, steps=steps, dt=dt, linearization=linearization,
-                    snapshot_every=snapshot_every, checkpoint_at=checkpoint_at)
+    script = Script(
+        nodes=nodes,
+        steps=steps,
+        dt=dt,
+        linearization=linearization,
+        snapshot_every=snapshot_every,
+        checkpoint_at=checkpoint_at,
+    )
     fluid = load_fluid(fluid_file)
     if fluid is not None:
         script.fluid = fluid
@@ -229,8 +296,9 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
         raise SystemExit(die("mock-server", exc)) from None
     if not quiet:
         click.echo(f"mock-server: listening on {sock.endpoint}", err=True)
-    session = ServerSession(sock, name="fsi-cosim mock-server", heartbeat_ms=heartbeat_ms,
-                            timeout_ms=timeout_ms)
+    session = ServerSession(
+        sock, name="fsi-cosim mock-server", heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms
+    )
     child = spawn_worker(worker_cmd, sock.endpoint) if embedded else None
     status = EXIT_OK
     try:
@@ -243,8 +311,9 @@ def main(bind, embedded, worker_cmd, steps, nodes, dt, fluid_file, linearization
     except (CosimError, KeyboardInterrupt) as exc:
         if session.chan is not None and not session.chan.closed:
             session.fail(exc if isinstance(exc, CosimError) else Interrupted("keyboard"))
-        status = die("mock-server", with_child_status(exc, child)
-                     if isinstance(exc, CosimError) else exc)
+        status = die(
+            "mock-server", with_child_status(exc, child) if isinstance(exc, CosimError) else exc
+        )
     except Exception as exc:  # a bug here: tell the worker, then one line (and the trace)
         err = CosimError(f"{type(exc).__name__}: {exc}", ErrorCode.INTERNAL)
         if session.chan is not None and not session.chan.closed:

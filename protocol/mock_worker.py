@@ -45,8 +45,9 @@ def tributary_lengths(x: np.ndarray, segments: np.ndarray) -> np.ndarray:
     d = x.take(segments[:, 1], axis=0)
     d -= x.take(segments[:, 0], axis=0)
     half = 0.5 * np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
-    return (np.bincount(segments[:, 0], weights=half, minlength=len(x))
-            + np.bincount(segments[:, 1], weights=half, minlength=len(x)))
+    return np.bincount(segments[:, 0], weights=half, minlength=len(x)) + np.bincount(
+        segments[:, 1], weights=half, minlength=len(x)
+    )
 
 
 #: above this many nodes the drag is computed by one compiled pass (numba is imported lazily:
@@ -87,8 +88,16 @@ def drag_forces(x, v, segments, U, c, out=None) -> tuple[np.ndarray, np.ndarray]
     U = np.asarray(U, dtype=np.float64)
     if len(x) >= NUMBA_NODES:
         f, dg = out if out is not None else (np.empty((len(x), 2)), np.empty(len(x)))
-        _compiled_drag()(np.asarray(x, np.float64), np.asarray(v, np.float64),
-                         np.asarray(segments), float(U[0]), float(U[1]), float(c), f, dg)
+        _compiled_drag()(
+            np.asarray(x, np.float64),
+            np.asarray(v, np.float64),
+            np.asarray(segments),
+            float(U[0]),
+            float(U[1]),
+            float(c),
+            f,
+            dg,
+        )
         return f, dg
     lengths = tributary_lengths(x, segments)
     cl = c * lengths
@@ -112,8 +121,10 @@ def parse_mock_fluid(fluid: dict) -> dict:
     allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s", "work_s", "fsi_work_s"}
     unknown = sorted(set(fluid) - allowed)
     if unknown:
-        raise SetupError(f"SETUP fluid key {unknown[0]!r} is not known to {MOCK_MODEL} "
-                         f"(known: {', '.join(sorted(allowed))})")
+        raise SetupError(
+            f"SETUP fluid key {unknown[0]!r} is not known to {MOCK_MODEL} "
+            f"(known: {', '.join(sorted(allowed))})"
+        )
     U = fluid.get("U", [0.0, 0.0])
     if not (isinstance(U, list) and len(U) == 2 and all(isinstance(u, int | float) for u in U)):
         raise SetupError(f"SETUP fluid 'U' is {U!r}, expected [ux, uy] in m/s")
@@ -127,10 +138,15 @@ def parse_mock_fluid(fluid: dict) -> dict:
         val = fluid.get(key, 0.0)
         if not isinstance(val, int | float) or val < 0:
             raise SetupError(f"SETUP fluid {key!r} is {val!r}, expected a number >= 0 (s)")
-    return {"U": np.array(U, float), "c": float(c), "dt": float(dt),
-            "fail_at_step": fluid.get("fail_at_step"), "delay_s": float(fluid.get("delay_s", 0)),
-            "work_s": float(fluid.get("work_s", 0)),
-            "fsi_work_s": float(fluid.get("fsi_work_s", 0))}
+    return {
+        "U": np.array(U, float),
+        "c": float(c),
+        "dt": float(dt),
+        "fail_at_step": fluid.get("fail_at_step"),
+        "delay_s": float(fluid.get("delay_s", 0)),
+        "work_s": float(fluid.get("work_s", 0)),
+        "fsi_work_s": float(fluid.get("fsi_work_s", 0)),
+    }
 
 
 #: The fluid map's keys, key -> (unit, default, description): with :func:`parse` this module is
@@ -139,8 +155,12 @@ def parse_mock_fluid(fluid: dict) -> dict:
 SCHEMA: dict[str, tuple[str, object, str]] = {
     "model": ("-", "required", f"must be '{MOCK_MODEL}'"),
     "U": ("m/s", [0.0, 0.0], "the uniform stream [ux, uy]"),
-    "c": ("N s/m^3", 1.0, "drag coefficient: force per unit depth, per unit length of surface, "
-          "per unit velocity (>= 0)"),
+    "c": (
+        "N s/m^3",
+        1.0,
+        "drag coefficient: force per unit depth, per unit length of surface, "
+        "per unit velocity (>= 0)",
+    ),
     "dt": ("s", 1e-3, "the worker's step (READY.dt_stable; > 0)"),
     "fail_at_step": ("-", None, "tests: the solver fails at this step"),
     "delay_s": ("s", 0.0, "tests: sleep in every STEP"),
@@ -172,8 +192,11 @@ class MockDragWorker(WorkerHandler):
     def setup(self, msg: Msg) -> dict:
         fluid = msg["fluid"]
         if fluid.get("model") != MOCK_MODEL:
-            raise SetupError(f"SETUP fluid 'model' is {fluid.get('model')!r}; this worker "
-                             f"implements only {MOCK_MODEL!r}", ErrorCode.UNSUPPORTED)
+            raise SetupError(
+                f"SETUP fluid 'model' is {fluid.get('model')!r}; this worker "
+                f"implements only {MOCK_MODEL!r}",
+                ErrorCode.UNSUPPORTED,
+            )
         self.params = parse_mock_fluid(fluid)
         self.segments = np.array(msg["segments"], dtype=np.int64)
         self.x, self.v = msg["x"], msg["v"]  # read-only views of the received frames
@@ -182,10 +205,14 @@ class MockDragWorker(WorkerHandler):
             self.step_done = self._restore(msg["restart"])
         dt_stable = self.params["dt"]
         dt = msg["dt"] if msg["dt"] > 0 else dt_stable
-        return {"dt": dt, "dt_stable": dt_stable, "n_particles": 0, "step": self.step_done,
-                "info": {"model": MOCK_MODEL, "c": self.params["c"],
-                         "U": self.params["U"].tolist()},
-                "arrays": self._forces(self.x, self.v, linearization=True)}
+        return {
+            "dt": dt,
+            "dt_stable": dt_stable,
+            "n_particles": 0,
+            "step": self.step_done,
+            "info": {"model": MOCK_MODEL, "c": self.params["c"], "U": self.params["U"].tolist()},
+            "arrays": self._forces(self.x, self.v, linearization=True),
+        }
 
     def prepare_step(self) -> None:
         """The mock's "fluid-only part": ``work_s`` seconds of busy CPU work per sub-step (to
@@ -209,8 +236,13 @@ class MockDragWorker(WorkerHandler):
             diag = np.zeros(len(x0))
             for j in range(1, k + 1):
                 s = j / k
-                f, d = drag_forces(x0 + s * (x1 - x0), v0 + s * (v1 - v0), self.segments,
-                                   self.params["U"], self.params["c"])
+                f, d = drag_forces(
+                    x0 + s * (x1 - x0),
+                    v0 + s * (v1 - v0),
+                    self.segments,
+                    self.params["U"],
+                    self.params["c"],
+                )
                 out["f"] += f / k
                 diag += s * d / k
             if lin:
@@ -224,8 +256,9 @@ class MockDragWorker(WorkerHandler):
         # FORCES before it sends the STEP that makes us overwrite them (lock-step).
         if self._buffers is None and len(x) >= NUMBA_NODES:
             self._buffers = (np.empty((len(x), 2)), np.empty(len(x)))
-        f, dfdv_diag = drag_forces(x, v, self.segments, self.params["U"], self.params["c"],
-                                   out=self._buffers)
+        f, dfdv_diag = drag_forces(
+            x, v, self.segments, self.params["U"], self.params["c"], out=self._buffers
+        )
         out = {"f": f}
         if linearization:
             out.update(self._blocks(dfdv_diag))
@@ -235,8 +268,11 @@ class MockDragWorker(WorkerHandler):
     def _blocks(diag: np.ndarray) -> dict:
         """dfdv arrays of a per-node isotropic derivative diag_i I."""
         idx = np.arange(len(diag), dtype=np.int32)
-        return {"dfdv_rows": idx, "dfdv_cols": idx,
-                "dfdv": diag[:, None, None] * np.eye(2)[None, :, :]}
+        return {
+            "dfdv_rows": idx,
+            "dfdv_cols": idx,
+            "dfdv": diag[:, None, None] * np.eye(2)[None, :, :],
+        }
 
     def snapshot(self, msg: Msg):
         files = []
@@ -246,8 +282,12 @@ class MockDragWorker(WorkerHandler):
             files.append(path)
         arrays = {}
         if msg.get("inline"):
-            arrays = {"x": self.x, "v": self.v, "rho": np.zeros(len(self.x)),
-                      "p": np.zeros(len(self.x))}
+            arrays = {
+                "x": self.x,
+                "v": self.v,
+                "rho": np.zeros(len(self.x)),
+                "p": np.zeros(len(self.x)),
+            }
         return files, arrays
 
     def checkpoint(self, msg: Msg):
@@ -262,10 +302,13 @@ class MockDragWorker(WorkerHandler):
         folder = os.path.realpath(self.outdir or tempfile.gettempdir())
         path = os.path.realpath(ref)
         name = os.path.basename(path)
-        if os.path.dirname(path) != folder or not (name.startswith("mock_checkpoint_")
-                                                   and name.endswith(".json")):
-            raise SetupError(f"SETUP 'restart' {ref!r} is not a checkpoint of this worker "
-                             f"(expected {folder}/mock_checkpoint_*.json)")
+        if os.path.dirname(path) != folder or not (
+            name.startswith("mock_checkpoint_") and name.endswith(".json")
+        ):
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} is not a checkpoint of this worker "
+                f"(expected {folder}/mock_checkpoint_*.json)"
+            )
         try:
             with open(ref) as fh:
                 return int(json.load(fh)["step"])
@@ -274,9 +317,14 @@ class MockDragWorker(WorkerHandler):
 
 
 main = worker_command(
-    "mock-worker", MockDragWorker.impl_version, MockDragWorker, overlap=True,
-    connect_default=DEFAULT_ENDPOINT, outdir_default=None,
-    doc="Mock SPH worker: linear drag towards a uniform stream (protocol testing).")
+    "mock-worker",
+    MockDragWorker.impl_version,
+    MockDragWorker,
+    overlap=True,
+    connect_default=DEFAULT_ENDPOINT,
+    outdir_default=None,
+    doc="Mock SPH worker: linear drag towards a uniform stream (protocol testing).",
+)
 
 
 if __name__ == "__main__":

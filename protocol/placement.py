@@ -29,14 +29,24 @@ def _cpu_list(ctx, param, value):
 
 def placement_options(f):
     """Add ``--cpus`` and ``--io-cpus`` (CPU lists such as ``0-6`` or ``0,2``) to a command."""
-    f = click.option("--io-cpus", default=None, metavar="LIST", callback=_cpu_list,
-                     envvar="FSIC_IO_CPUS",
-                     help="run ZeroMQ's I/O thread on these CPUs (e.g. the server's core), "
-                          "off the fluid's [env FSIC_IO_CPUS]")(f)
-    f = click.option("--cpus", default=None, metavar="LIST", callback=_cpu_list,
-                     envvar="FSIC_WORKER_CPUS",
-                     help="run on these CPUs only (e.g. 0-6), with one fluid thread on each "
-                          "unless NUMBA_NUM_THREADS is set [env FSIC_WORKER_CPUS]")(f)
+    f = click.option(
+        "--io-cpus",
+        default=None,
+        metavar="LIST",
+        callback=_cpu_list,
+        envvar="FSIC_IO_CPUS",
+        help="run ZeroMQ's I/O thread on these CPUs (e.g. the server's core), "
+        "off the fluid's [env FSIC_IO_CPUS]",
+    )(f)
+    f = click.option(
+        "--cpus",
+        default=None,
+        metavar="LIST",
+        callback=_cpu_list,
+        envvar="FSIC_WORKER_CPUS",
+        help="run on these CPUs only (e.g. 0-6), with one fluid thread on each "
+        "unless NUMBA_NUM_THREADS is set [env FSIC_WORKER_CPUS]",
+    )(f)
     return f
 
 
@@ -65,6 +75,7 @@ def bind_process(cpus) -> None:
     try:
         bind_threads(cpus)
     except (OSError, AttributeError) as exc:  # AttributeError: no binding on this OS
-        raise click.BadParameter(f"cannot bind to CPUs {list(cpus)}: {exc}",
-                                 param_hint="--cpus") from None
+        raise click.BadParameter(
+            f"cannot bind to CPUs {list(cpus)}: {exc}", param_hint="--cpus"
+        ) from None
     os.environ.setdefault("NUMBA_NUM_THREADS", str(len(cpus)))

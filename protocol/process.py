@@ -54,21 +54,41 @@ def die(prog: str, exc: BaseException) -> int:
     return EXIT_FAILURE
 
 
-def run_worker(handler: WorkerHandler, connect: str, *, prog: str = "worker",
-               connect_timeout_s: float | None = 60.0, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
-               timeout_ms: int = DEFAULT_TIMEOUT_MS,
-               max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True,
-               io_cpus=None, curve=None) -> int:
+def run_worker(
+    handler: WorkerHandler,
+    connect: str,
+    *,
+    prog: str = "worker",
+    connect_timeout_s: float | None = 60.0,
+    heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+    timeout_ms: int = DEFAULT_TIMEOUT_MS,
+    max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+    overlap: bool = True,
+    io_cpus=None,
+    curve=None,
+) -> int:
     """Connect, run one session with ``handler``, return the process exit status.
     ``io_cpus``: the CPUs of the socket's I/O thread; ``curve``: the worker's CURVE keys
     (:class:`WorkerSocket`)."""
     try:
-        sock = WorkerSocket(connect, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            max_message_bytes=max_message_bytes, io_cpus=io_cpus, curve=curve)
+        sock = WorkerSocket(
+            connect,
+            heartbeat_ms=heartbeat_ms,
+            timeout_ms=timeout_ms,
+            max_message_bytes=max_message_bytes,
+            io_cpus=io_cpus,
+            curve=curve,
+        )
     except (OSError, ValueError) as exc:
         return die(prog, exc)
-    session = WorkerSession(sock, handler, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                            max_message_bytes=max_message_bytes, overlap=overlap)
+    session = WorkerSession(
+        sock,
+        handler,
+        heartbeat_ms=heartbeat_ms,
+        timeout_ms=timeout_ms,
+        max_message_bytes=max_message_bytes,
+        overlap=overlap,
+    )
     try:
         with interrupts_raise():
             session.run(connect_timeout_s)
@@ -120,15 +140,18 @@ def with_child_status(exc: CosimError, child: subprocess.Popen | None) -> CosimE
     return type(exc)(f"{exc.message}: {why}", exc.code, field=exc.field, seq=exc.seq)
 
 
-def accept_with_child(session: ServerSession, child: subprocess.Popen | None,
-                      timeout_s: float | None):
+def accept_with_child(
+    session: ServerSession, child: subprocess.Popen | None, timeout_s: float | None
+):
     """accept(), but give up early if the locally started worker process exits."""
     deadline = None if timeout_s is None else time.monotonic() + timeout_s
     while True:
         if child is not None and child.poll() is not None:
-            raise PeerGone(f"the local worker (pid {child.pid}) "
-                           f"{exit_status(child.returncode)} before saying HELLO; "
-                           f"{CHILD_OUTPUT}")
+            raise PeerGone(
+                f"the local worker (pid {child.pid}) "
+                f"{exit_status(child.returncode)} before saying HELLO; "
+                f"{CHILD_OUTPUT}"
+            )
         left = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
         if left <= 0:
             raise PeerTimeout(f"no worker said HELLO within {timeout_s:g} s")

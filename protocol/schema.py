@@ -182,10 +182,17 @@ _msg(
             Field("name", "str", doc="implementation name, e.g. 'fsi-cosim sph-worker'"),
             Field("impl_version", "str", doc="implementation version string", required=False),
             Field("capabilities", "list", doc=_caps_doc, items="str"),
-            Field("heartbeat_ms", "int", "ms", "proposed heartbeat interval",
-                  minimum=MIN_HEARTBEAT_MS),
-            Field("timeout_ms", "int", "ms", "proposed peer time-out", minimum=MIN_HEARTBEAT_MS,
-                  maximum=MAX_TIMEOUT_MS),
+            Field(
+                "heartbeat_ms", "int", "ms", "proposed heartbeat interval", minimum=MIN_HEARTBEAT_MS
+            ),
+            Field(
+                "timeout_ms",
+                "int",
+                "ms",
+                "proposed peer time-out",
+                minimum=MIN_HEARTBEAT_MS,
+                maximum=MAX_TIMEOUT_MS,
+            ),
             Field(
                 "max_message_bytes",
                 "int",
@@ -212,10 +219,21 @@ _msg(
                 doc="capabilities the server will use (a subset)",
                 items="str",
             ),
-            Field("heartbeat_ms", "int", "ms", "negotiated heartbeat interval",
-                  minimum=MIN_HEARTBEAT_MS),
-            Field("timeout_ms", "int", "ms", "negotiated peer time-out",
-                  minimum=MIN_HEARTBEAT_MS, maximum=MAX_TIMEOUT_MS),
+            Field(
+                "heartbeat_ms",
+                "int",
+                "ms",
+                "negotiated heartbeat interval",
+                minimum=MIN_HEARTBEAT_MS,
+            ),
+            Field(
+                "timeout_ms",
+                "int",
+                "ms",
+                "negotiated peer time-out",
+                minimum=MIN_HEARTBEAT_MS,
+                maximum=MAX_TIMEOUT_MS,
+            ),
             Field(
                 "max_message_bytes",
                 "int",
@@ -324,13 +342,24 @@ _msg(
             Field("info", "map", doc="free-form model summary", required=False),
         ),
         arrays=(
-            Array("f", F8, ("N", "D"), "N (per unit depth in 2D: N/m)",
-                  "fluid force on each surface node in the SETUP state (for the first step)",
-                  required=False),
+            Array(
+                "f",
+                F8,
+                ("N", "D"),
+                "N (per unit depth in 2D: N/m)",
+                "fluid force on each surface node in the SETUP state (for the first step)",
+                required=False,
+            ),
             Array("dfdv_rows", IDX, ("K",), "-", "as in FORCES", required=False),
             Array("dfdv_cols", IDX, ("K",), "-", "as in FORCES", required=False),
-            Array("dfdv", F8, ("K", "D", "D"), "N s/m (per unit depth in 2D: N s/m^2)",
-                  "as in FORCES, at the SETUP state", required=False),
+            Array(
+                "dfdv",
+                F8,
+                ("K", "D", "D"),
+                "N s/m (per unit depth in 2D: N s/m^2)",
+                "as in FORCES, at the SETUP state",
+                required=False,
+            ),
         ),
         reply_to=("SETUP",),
     )
@@ -343,8 +372,7 @@ _msg(
         fields=(
             Field("step", "int", doc="index of the step being completed, 1-based", minimum=1),
             Field("t", "float", "s", "time at the end of the step, t_{n+1}"),
-            Field("dt", "float", "s", "length of this coupling step", minimum=0.0,
-                  exclusive=True),
+            Field("dt", "float", "s", "length of this coupling step", minimum=0.0, exclusive=True),
             Field(
                 "linearization",
                 "bool",
@@ -433,7 +461,9 @@ _msg(
             Field("index", "int", doc="the snapshot answered", minimum=0),
             Field("t", "float", "s", "time of the snapshot"),
             Field(
-                "files", "list", doc="paths written on the worker's host (may be empty)",
+                "files",
+                "list",
+                doc="paths written on the worker's host (may be empty)",
                 items="str",
             ),
         ),
@@ -544,8 +574,10 @@ def as_dict() -> dict:
             "max_timeout_ms": MAX_TIMEOUT_MS,
             "min_timeout_factor": MIN_TIMEOUT_FACTOR,
         },
-        "errors": {c.name: {"code": int(c), "doc": ERROR_DOCS[c],
-                            "fatal": c not in NON_FATAL_CODES} for c in ErrorCode},
+        "errors": {
+            c.name: {"code": int(c), "doc": ERROR_DOCS[c], "fatal": c not in NON_FATAL_CODES}
+            for c in ErrorCode
+        },
         "messages": {k: asdict(m) for k, m in MESSAGES.items()},
         "states": {
             "server": {"recv": SERVER_RECV, "send": SERVER_SEND},
@@ -558,5 +590,3 @@ def as_dict() -> dict:
 
 def to_json() -> str:
     return json.dumps(as_dict(), indent=1, sort_keys=False) + "\n"
-
-

@@ -80,8 +80,10 @@ def keygen(folder) -> tuple[Path, Path]:
     server, worker = root / "server", root / "worker"
     for d in (server, worker):
         if d.exists() and any(d.iterdir()):
-            raise FileExistsError(f"{d} exists and is not empty: keys are never overwritten; "
-                                  "remove it or choose another folder")
+            raise FileExistsError(
+                f"{d} exists and is not empty: keys are never overwritten; "
+                "remove it or choose another folder"
+            )
     old = os.umask(0o077)  # the secret files are never readable by others, not even briefly
     try:
         for d in (server / WORKERS_DIR, worker):
@@ -105,11 +107,13 @@ def _load(path: Path, secret: bool, what: str) -> tuple[bytes, bytes | None]:
     try:
         public, sec = zmq.auth.load_certificate(str(path))
     except (OSError, ValueError) as exc:
-        raise KeyFileError(f"{what} {path}: cannot read it ({exc}); make keys with "
-                        "'mbs-server keygen DIR'") from None
+        raise KeyFileError(
+            f"{what} {path}: cannot read it ({exc}); make keys with 'mbs-server keygen DIR'"
+        ) from None
     if not public or len(public) != 40 or (secret and (not sec or len(sec) != 40)):
-        raise KeyFileError(f"{what} {path}: not a CURVE certificate"
-                        + (" with a secret key" if secret else ""))
+        raise KeyFileError(
+            f"{what} {path}: not a CURVE certificate" + (" with a secret key" if secret else "")
+        )
     return public, sec
 
 
@@ -117,8 +121,9 @@ def load_server_keys(folder) -> ServerKeys:
     """The server's keys from ``folder`` (``server.key_secret``, ``workers/*.key``)."""
     root = Path(folder)
     if not root.is_dir():
-        raise KeyFileError(f"key folder {root} does not exist; make keys with "
-                        "'mbs-server keygen DIR'")
+        raise KeyFileError(
+            f"key folder {root} does not exist; make keys with 'mbs-server keygen DIR'"
+        )
     public, secret = _load(root / SERVER_SECRET, True, "server key")
     wdir = root / WORKERS_DIR
     workers = set()
@@ -126,8 +131,9 @@ def load_server_keys(folder) -> ServerKeys:
         for p in sorted(wdir.glob("*.key")):
             workers.add(_load(p, False, "worker public key")[0])
     if not workers:
-        raise KeyFileError(f"no worker public key (*.key) in {wdir}: the server would accept "
-                        "no worker")
+        raise KeyFileError(
+            f"no worker public key (*.key) in {wdir}: the server would accept no worker"
+        )
     return ServerKeys(public, secret, frozenset(workers), str(wdir))
 
 
@@ -135,8 +141,9 @@ def load_worker_keys(folder) -> WorkerKeys:
     """A worker's keys from ``folder`` (``worker.key_secret``, ``server.key``)."""
     root = Path(folder)
     if not root.is_dir():
-        raise KeyFileError(f"key folder {root} does not exist; make keys with "
-                        "'mbs-server keygen DIR'")
+        raise KeyFileError(
+            f"key folder {root} does not exist; make keys with 'mbs-server keygen DIR'"
+        )
     public, secret = _load(root / WORKER_SECRET, True, "worker key")
     server = _load(root / SERVER_PUBLIC, False, "server public key")[0]
     return WorkerKeys(public, secret, server)
@@ -164,40 +171,57 @@ def check_keys_needed(endpoint: str, keys, insecure: bool, *, bind: bool) -> str
         return None
     verb = "binding" if bind else "connecting to"
     if not insecure:
-        raise ValueError(f"{verb} {endpoint} (not loopback) needs CURVE keys: give "
-                         f"{KEYS_OPTION} DIR (made by 'mbs-server keygen DIR'), or "
-                         "--insecure to run unauthenticated")
-    return (f"WARNING: {verb} {endpoint} WITHOUT authentication or encryption (--insecure): "
-            "anyone who reaches this port can join or impersonate the "
-            + ("worker and read the whole case" if bind else "server"))
+        raise ValueError(
+            f"{verb} {endpoint} (not loopback) needs CURVE keys: give "
+            f"{KEYS_OPTION} DIR (made by 'mbs-server keygen DIR'), or "
+            "--insecure to run unauthenticated"
+        )
+    return (
+        f"WARNING: {verb} {endpoint} WITHOUT authentication or encryption (--insecure): "
+        "anyone who reaches this port can join or impersonate the "
+        + ("worker and read the whole case" if bind else "server")
+    )
 
 
 #: the handshake failures a monitor reports (a peer without keys, with a wrong key, or with a
 #: key the server does not list)
-HANDSHAKE_FAILED = (zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
-                    | zmq.EVENT_HANDSHAKE_FAILED_AUTH)
+HANDSHAKE_FAILED = (
+    zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL
+    | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL
+    | zmq.EVENT_HANDSHAKE_FAILED_AUTH
+)
 
 
 #: the ZMTP protocol errors (a HANDSHAKE_FAILED_PROTOCOL event's value) worth a name
-_ZMTP_ERRORS = {0x11000001: "cryptographic error: not the key pair the other side expects",
-                0x11000002: "mechanism mismatch: one side has keys, the other not"}
+_ZMTP_ERRORS = {
+    0x11000001: "cryptographic error: not the key pair the other side expects",
+    0x11000002: "mechanism mismatch: one side has keys, the other not",
+}
 
 
 def handshake_failure(event: int, value: int, *, server: bool, secure: bool = True) -> str:
     """The one-line reason of a failed ZMTP handshake (a monitor's HANDSHAKE_FAILED event;
     ``secure``: this side has keys)."""
     if event == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
-        return ("the server refused this worker's key (it is not among the server's listed "
-                "worker keys)" if not server else
-                "refused a worker whose key is not listed")
+        return (
+            "the server refused this worker's key (it is not among the server's listed worker keys)"
+            if not server
+            else "refused a worker whose key is not listed"
+        )
     detail = ""
     if event == zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL:
         detail = f"; {_ZMTP_ERRORS.get(value, f'ZMTP error 0x{value:x}')}"
     if server:
-        return ("refused a connection that failed the security handshake (no keys, keys for "
-                f"another server, or a peer that is no worker{detail})")
+        return (
+            "refused a connection that failed the security handshake (no keys, keys for "
+            f"another server, or a peer that is no worker{detail})"
+        )
     if not secure:
-        return ("the ZeroMQ handshake with the server failed: it may require CURVE keys "
-                f"(give {KEYS_OPTION}), or it is no server of this protocol{detail}")
-    return ("the security handshake with the server failed: the server has no keys, or its "
-            f"key is not the one in this worker's key folder (server.key){detail}")
+        return (
+            "the ZeroMQ handshake with the server failed: it may require CURVE keys "
+            f"(give {KEYS_OPTION}), or it is no server of this protocol{detail}"
+        )
+    return (
+        "the security handshake with the server failed: the server has no keys, or its "
+        f"key is not the one in this worker's key folder (server.key){detail}"
+    )

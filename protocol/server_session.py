@@ -48,10 +48,16 @@ class ServerSession(Session):
     recv_table = states.SERVER_RECV
     send_table = states.SERVER_SEND
 
-    def __init__(self, sock: ServerSocket, *, name: str = "fsi-cosim server",
-                 capabilities: Iterable[str] = KNOWN_CAPABILITIES,
-                 heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES):
+    def __init__(
+        self,
+        sock: ServerSocket,
+        *,
+        name: str = "fsi-cosim server",
+        capabilities: Iterable[str] = KNOWN_CAPABILITIES,
+        heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+        timeout_ms: int = DEFAULT_TIMEOUT_MS,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+    ):
         super().__init__()
         self.sock = sock
         self.name = name
@@ -87,19 +93,28 @@ class ServerSession(Session):
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
             got = self.sock.wait_first(left)
             if got is None:
-                raise PeerTimeout(f"no worker connected within {timeout_s:g} s "
-                                  f"(listening on {self.sock.endpoint})")
+                raise PeerTimeout(
+                    f"no worker connected within {timeout_s:g} s "
+                    f"(listening on {self.sock.endpoint})"
+                )
             ident, frames = got
             try:
                 msg = self._first(ident, frames, decode)
             except Exception as exc:  # a defect here must not end a listening server
                 log.debug("internal error on a first message", exc_info=True)
-                log.warning("could not handle a first message (%s: %s); still listening",
-                            type(exc).__name__, " ".join(str(exc).split())[:200])
+                log.warning(
+                    "could not handle a first message (%s: %s); still listening",
+                    type(exc).__name__,
+                    " ".join(str(exc).split())[:200],
+                )
                 try:
-                    self._error_to(ident, ProtocolError(
-                        f"{type(exc).__name__} while handling this message: {exc}",
-                        ErrorCode.INTERNAL))
+                    self._error_to(
+                        ident,
+                        ProtocolError(
+                            f"{type(exc).__name__} while handling this message: {exc}",
+                            ErrorCode.INTERNAL,
+                        ),
+                    )
                 except Exception:  # (the ERROR itself could not be built or sent)
                     pass
                 continue
@@ -110,10 +125,15 @@ class ServerSession(Session):
         self.chan.recv_seq = 1
         self.chan.stranger = self._stranger
         self.state = "HANDSHAKE"
-        self._send("WELCOME", dict(self.welcome, session=self.session_id, name=self.name),
-                   re=msg.seq)
-        self.chan.negotiated(self.welcome["version"], self.welcome["heartbeat_ms"],
-                             self.welcome["timeout_ms"], self.welcome["max_message_bytes"])
+        self._send(
+            "WELCOME", dict(self.welcome, session=self.session_id, name=self.name), re=msg.seq
+        )
+        self.chan.negotiated(
+            self.welcome["version"],
+            self.welcome["heartbeat_ms"],
+            self.welcome["timeout_ms"],
+            self.welcome["max_message_bytes"],
+        )
         return msg
 
     def _first(self, ident: bytes, frames: list, decode) -> Msg | None:
@@ -128,27 +148,40 @@ class ServerSession(Session):
                 self._error_to(ident, exc)
             return None
         if msg.type == "HELLO" and msg.version[0] != VERSION[0]:
-            self._reject(ident, ErrorCode.VERSION_MISMATCH,
-                         f"worker speaks protocol {msg.version[0]}.{msg.version[1]}, this "
-                         f"server {VERSION[0]}.{VERSION[1]}: major versions must match")
+            self._reject(
+                ident,
+                ErrorCode.VERSION_MISMATCH,
+                f"worker speaks protocol {msg.version[0]}.{msg.version[1]}, this "
+                f"server {VERSION[0]}.{VERSION[1]}: major versions must match",
+            )
             return None
         if msg.type != "HELLO" or msg.seq != 0:
-            self._error_to(ident, ProtocolError(
-                f"first message must be HELLO with seq 0, got {msg.type} seq {msg.seq}",
-                ErrorCode.ILLEGAL_STATE if msg.type != "HELLO" else ErrorCode.BAD_SEQUENCE,
-                field="type" if msg.type != "HELLO" else "seq", seq=msg.seq))
+            self._error_to(
+                ident,
+                ProtocolError(
+                    f"first message must be HELLO with seq 0, got {msg.type} seq {msg.seq}",
+                    ErrorCode.ILLEGAL_STATE if msg.type != "HELLO" else ErrorCode.BAD_SEQUENCE,
+                    field="type" if msg.type != "HELLO" else "seq",
+                    seq=msg.seq,
+                ),
+            )
             return None
         self.welcome = negotiate(self.offer, dict(msg.fields, version=list(msg.version)))
         return msg
 
     def _reject(self, ident: bytes, code: ErrorCode, message: str) -> None:
-        frames = encode("REJECT", 0, {"code": int(code), "message": message,
-                                      "versions": [list(VERSION)]}, re=0)
+        frames = encode(
+            "REJECT", 0, {"code": int(code), "message": message, "versions": [list(VERSION)]}, re=0
+        )
         self.sock.send_to(ident, frames)
 
     def _error_to(self, ident: bytes, exc: ProtocolError) -> None:
-        fields = {"code": int(exc.code), "name": exc.code.name, "message": exc.message,
-                  "fatal": exc.fatal}
+        fields = {
+            "code": int(exc.code),
+            "name": exc.code.name,
+            "message": exc.message,
+            "fatal": exc.fatal,
+        }
         if exc.field:
             fields["field"] = exc.field
         if exc.seq is not None:
@@ -180,16 +213,27 @@ class ServerSession(Session):
             self._abort()
             raise
         if "restart" not in fields and self.last_step != 0:
-            exc = ProtocolError(f"READY field 'step' is {self.last_step} but SETUP asked for a "
-                                "fresh start", ErrorCode.BAD_FIELD, field="step", seq=ready.seq)
+            exc = ProtocolError(
+                f"READY field 'step' is {self.last_step} but SETUP asked for a fresh start",
+                ErrorCode.BAD_FIELD,
+                field="step",
+                seq=ready.seq,
+            )
             self._report(exc)
             self._abort()
             raise exc
         return ready
 
     # -- stepping -----------------------------------------------------------------------------
-    def send_step(self, step: int, t: float, dt: float, x: np.ndarray, v: np.ndarray,
-                  linearization: bool = False) -> int:
+    def send_step(
+        self,
+        step: int,
+        t: float,
+        dt: float,
+        x: np.ndarray,
+        v: np.ndarray,
+        linearization: bool = False,
+    ) -> int:
         """Send STEP (surface state at t_{n+1}); pair with :meth:`recv_forces`.
 
         ``x`` and ``v`` must not be modified until :meth:`recv_forces` returns.
@@ -224,8 +268,11 @@ class ServerSession(Session):
 
     def _check_forces(self, msg: Msg, step: int, lin: bool) -> None:
         if msg["step"] != step:
-            raise ProtocolError(f"FORCES field 'step' is {msg['step']}, expected {step}",
-                                ErrorCode.BAD_FIELD, field="step")
+            raise ProtocolError(
+                f"FORCES field 'step' is {msg['step']}, expected {step}",
+                ErrorCode.BAD_FIELD,
+                field="step",
+            )
         self._check_nodal(msg, "FORCES")
         _check_linearization(msg, self.n_nodes, self.dim, required=lin)
 
@@ -234,18 +281,24 @@ class ServerSession(Session):
         if f.shape != (self.n_nodes, self.dim):
             raise ProtocolError(
                 f"{what} array 'f' has shape {list(f.shape)}, SETUP declared "
-                f"[{self.n_nodes}, {self.dim}]", ErrorCode.BAD_SHAPE, field="f")
+                f"[{self.n_nodes}, {self.dim}]",
+                ErrorCode.BAD_SHAPE,
+                field="f",
+            )
         if not all_finite(f):
             bad = int(np.flatnonzero(~np.isfinite(f).all(axis=1))[0])
-            raise ProtocolError(f"{what} array 'f' is not finite at node {bad}",
-                                ErrorCode.BAD_FIELD, field="f")
+            raise ProtocolError(
+                f"{what} array 'f' is not finite at node {bad}", ErrorCode.BAD_FIELD, field="f"
+            )
 
     # -- outputs ------------------------------------------------------------------------------
-    def snapshot(self, index: int, step: int, t: float, inline: bool = False,
-                 timeout_s: float | None = None) -> Msg:
+    def snapshot(
+        self, index: int, step: int, t: float, inline: bool = False, timeout_s: float | None = None
+    ) -> Msg:
         self._need("snapshot")
-        seq = self._send("SNAPSHOT", {"index": index, "step": step, "t": float(t),
-                                      "inline": bool(inline)})
+        seq = self._send(
+            "SNAPSHOT", {"index": index, "step": step, "t": float(t), "inline": bool(inline)}
+        )
         return self._expect(("SNAPSHOT_DATA",), timeout_s, re=seq)
 
     def checkpoint(self, index: int, step: int, t: float, timeout_s: float | None = None) -> Msg:
@@ -261,30 +314,38 @@ class ServerSession(Session):
         self.sock.close()
 
 
-
 def _check_linearization(msg: Msg, n: int, d: int, required: bool) -> None:
     names = ("dfdv_rows", "dfdv_cols", "dfdv")
     have = [k in msg.arrays for k in names]
     if not any(have):
         if required:
-            raise ProtocolError(f"{msg.type} array 'dfdv' is missing (STEP asked for "
-                                "linearization)",
-                                ErrorCode.MISSING_FIELD, field="dfdv")
+            raise ProtocolError(
+                f"{msg.type} array 'dfdv' is missing (STEP asked for linearization)",
+                ErrorCode.MISSING_FIELD,
+                field="dfdv",
+            )
         return
     if not all(have):
         missing = names[have.index(False)]
-        raise ProtocolError(f"FORCES array '{missing}' is missing (dfdv needs all three arrays)",
-                            ErrorCode.MISSING_FIELD, field=missing)
+        raise ProtocolError(
+            f"FORCES array '{missing}' is missing (dfdv needs all three arrays)",
+            ErrorCode.MISSING_FIELD,
+            field=missing,
+        )
     blocks = msg["dfdv"]
     if blocks.shape[1:] != (d, d):
-        raise ProtocolError(f"FORCES array 'dfdv' has shape {list(blocks.shape)}, expected "
-                            f"[K, {d}, {d}]", ErrorCode.BAD_SHAPE, field="dfdv")
+        raise ProtocolError(
+            f"FORCES array 'dfdv' has shape {list(blocks.shape)}, expected [K, {d}, {d}]",
+            ErrorCode.BAD_SHAPE,
+            field="dfdv",
+        )
     for k in names[:2]:
         idx = msg[k]
         if idx.size and (idx.min() < 0 or idx.max() >= n):
-            raise ProtocolError(f"FORCES array '{k}' has node indices outside [0, {n})",
-                                ErrorCode.BAD_FIELD, field=k)
+            raise ProtocolError(
+                f"FORCES array '{k}' has node indices outside [0, {n})",
+                ErrorCode.BAD_FIELD,
+                field=k,
+            )
     if not all_finite(blocks):
-        raise ProtocolError("FORCES array 'dfdv' is not finite", ErrorCode.BAD_FIELD,
-                            field="dfdv")
-
+        raise ProtocolError("FORCES array 'dfdv' is not finite", ErrorCode.BAD_FIELD, field="dfdv")

@@ -44,8 +44,7 @@ def negotiate(server: Mapping, worker: Mapping) -> dict:
         "version": [VERSION[0], min(server["version"][1], worker["version"][1])],
         "heartbeat_ms": int(hb),
         "timeout_ms": int(timeout),
-        "max_message_bytes": int(min(server["max_message_bytes"],
-                                     worker["max_message_bytes"])),
+        "max_message_bytes": int(min(server["max_message_bytes"], worker["max_message_bytes"])),
         "capabilities": [c for c in worker["capabilities"] if c in server["capabilities"]],
     }
 
@@ -73,8 +72,9 @@ class Session:
         self.state = table.get(mtype, self.state)
         return seq
 
-    def _expect(self, types: Iterable[str], timeout_s: float | None, re: int | None = None,
-                what: str = "") -> Msg:
+    def _expect(
+        self, types: Iterable[str], timeout_s: float | None, re: int | None = None, what: str = ""
+    ) -> Msg:
         """Receive the next message, which must be one of ``types`` (or BYE / ERROR)."""
         types = tuple(types)
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
@@ -107,21 +107,27 @@ class Session:
             if msg.type == "ERROR":
                 if msg["fatal"]:
                     self._abort()
-                    raise PeerError(f"peer reports {msg['name']}: {msg['message']}",
-                                    error_code(msg["code"]), field=msg.get("field"))
+                    raise PeerError(
+                        f"peer reports {msg['name']}: {msg['message']}",
+                        error_code(msg["code"]),
+                        field=msg.get("field"),
+                    )
                 log.warning("peer reports %s: %s", msg["name"], msg["message"])
                 continue
             if msg.type == "BYE" and "BYE" not in types:
                 self._answer_bye()
                 code = msg.get("code", 0) or 0
-                raise PeerError(f"peer ended the session: {msg['reason']}",
-                                error_code(code) if code else ErrorCode.PEER_GONE)
+                raise PeerError(
+                    f"peer ended the session: {msg['reason']}",
+                    error_code(code) if code else ErrorCode.PEER_GONE,
+                )
             if msg.type not in types:
                 legal = ", ".join(types)
                 exc = ProtocolError(
-                    f"{msg.type} is not legal in {self.role} state {self.state} "
-                    f"(expected {legal})",
-                    ErrorCode.ILLEGAL_STATE, field="type", seq=msg.seq,
+                    f"{msg.type} is not legal in {self.role} state {self.state} (expected {legal})",
+                    ErrorCode.ILLEGAL_STATE,
+                    field="type",
+                    seq=msg.seq,
                 )
                 self._report(exc)
                 self._abort()
@@ -129,7 +135,9 @@ class Session:
             if re is not None and msg.re != re:
                 exc = ProtocolError(
                     f"{msg.type} has re = {msg.re}, expected {re} (the seq of the request)",
-                    ErrorCode.BAD_SEQUENCE, field="re", seq=msg.seq,
+                    ErrorCode.BAD_SEQUENCE,
+                    field="re",
+                    seq=msg.seq,
                 )
                 self._report(exc)
                 self._abort()
@@ -151,8 +159,12 @@ class Session:
         """Send ERROR for ``exc`` (best effort: the peer may be gone)."""
         if self.chan is None or self.chan.closed:
             return
-        fields = {"code": int(exc.code), "name": exc.code.name, "message": exc.message,
-                  "fatal": exc.fatal}
+        fields = {
+            "code": int(exc.code),
+            "name": exc.code.name,
+            "message": exc.message,
+            "fatal": exc.fatal,
+        }
         if exc.field:
             fields["field"] = str(exc.field)
         if exc.seq is not None:
@@ -209,7 +221,6 @@ def error_code(c) -> ErrorCode:
         return ErrorCode.INTERNAL
 
 
-
 _SMALL = 4096  # entries: below this the direct test costs less than the errstate switch
 
 
@@ -235,4 +246,3 @@ def all_finite(a: np.ndarray) -> bool:
         if np.isfinite(a.sum()):
             return True
     return bool(np.isfinite(a).all())
-

@@ -10,10 +10,28 @@ state tables are generated from them (:mod:`protocol.specgen`).
 # after the handshake started and do not change the state; a fatal ERROR, BYE and connection
 # loss end the session (state CLOSED). They are therefore not listed per state.
 
-SERVER_STATES = ("LISTENING", "HANDSHAKE", "SETUP", "STARTING", "IDLE", "STEPPING",
-                 "SNAPSHOTTING", "CHECKPOINTING", "CLOSING", "CLOSED")
-WORKER_STATES = ("CONNECTING", "HANDSHAKE", "SETUP", "BUILDING", "IDLE", "WORKING", "CLOSING",
-                 "CLOSED")
+SERVER_STATES = (
+    "LISTENING",
+    "HANDSHAKE",
+    "SETUP",
+    "STARTING",
+    "IDLE",
+    "STEPPING",
+    "SNAPSHOTTING",
+    "CHECKPOINTING",
+    "CLOSING",
+    "CLOSED",
+)
+WORKER_STATES = (
+    "CONNECTING",
+    "HANDSHAKE",
+    "SETUP",
+    "BUILDING",
+    "IDLE",
+    "WORKING",
+    "CLOSING",
+    "CLOSED",
+)
 
 # server: what it may receive in each state
 SERVER_RECV = {

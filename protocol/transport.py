@@ -82,13 +82,14 @@ def parse_cpus(spec, allowed=None) -> tuple[int, ...]:
     except (TypeError, ValueError):
         raise ValueError(f"CPU list {spec!r} is not of the form 0,2-3") from None
     if not cpus or not cpus <= set(allowed):
-        raise ValueError(f"CPU list {spec!r} names CPUs this process may not use "
-                         f"(it may use {format_cpus(allowed)})")
+        raise ValueError(
+            f"CPU list {spec!r} names CPUs this process may not use "
+            f"(it may use {format_cpus(allowed)})"
+        )
     return tuple(sorted(cpus))
 
 
-def _context(context: zmq.Context | None, io_cpus, own: bool = False
-             ) -> tuple[zmq.Context, bool]:
+def _context(context: zmq.Context | None, io_cpus, own: bool = False) -> tuple[zmq.Context, bool]:
     """The ZeroMQ context of a socket, and whether the socket owns it: with ``io_cpus`` a
     context of its own whose I/O thread runs on those CPUs (libzmq's
     ZMQ_THREAD_AFFINITY_CPU_ADD), so that receiving and sending does not preempt the
@@ -106,8 +107,9 @@ def _context(context: zmq.Context | None, io_cpus, own: bool = False
             ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, c)
     except zmq.ZMQError as exc:
         ctx.term()
-        raise OSError(f"cannot bind ZeroMQ's I/O thread to CPUs {format_cpus(cpus)}: "
-                      f"{exc}") from None
+        raise OSError(
+            f"cannot bind ZeroMQ's I/O thread to CPUs {format_cpus(cpus)}: {exc}"
+        ) from None
     return ctx, True
 
 
@@ -166,7 +168,6 @@ def _set_common(sock: zmq.Socket, heartbeat_ms: int, timeout_ms: int, max_bytes:
     sock.setsockopt(zmq.HEARTBEAT_TTL, min(zmtp_timeout, 6553500) // 100 * 100)
     sock.setsockopt(zmq.MAXMSGSIZE, min(max_bytes, _MAX_MSGSIZE))
     sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
-
 
 
 # --------------------------------------------------------------------------------------------
@@ -245,10 +246,17 @@ class ServerSocket(_Socket):
     the socket's own).
     """
 
-    def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
-                 timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None, io_cpus=None, curve=None):
+    def __init__(
+        self,
+        endpoint: str,
+        *,
+        heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+        timeout_ms: int = DEFAULT_TIMEOUT_MS,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+        context: zmq.Context | None = None,
+        io_cpus=None,
+        curve=None,
+    ):
         self.ctx, self._own_ctx = _context(context, io_cpus, own=curve is not None)
         self.refused = _RefusalLog()
         try:
@@ -281,8 +289,11 @@ class ServerSocket(_Socket):
             def callback(self, domain, key):  # key: the worker's public key, z85
                 if key in listed:
                     return True
-                log.info("refused worker key %s (not in %s)", key.decode("ascii", "replace"),
-                         keys.workers_dir)
+                log.info(
+                    "refused worker key %s (not in %s)",
+                    key.decode("ascii", "replace"),
+                    keys.workers_dir,
+                )
                 return False
 
         self.auth = ThreadAuthenticator(self.ctx, log=logging.getLogger("fsic.auth"))
@@ -328,8 +339,14 @@ class ServerSocket(_Socket):
             self.refused(handshake_failure(ev["event"], ev["value"], server=True))
 
     def channel(self, identity: bytes) -> Channel:
-        chan = Channel(self.sock, self.monitor, identity, heartbeat_ms=self.heartbeat_ms,
-                       timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+        chan = Channel(
+            self.sock,
+            self.monitor,
+            identity,
+            heartbeat_ms=self.heartbeat_ms,
+            timeout_ms=self.timeout_ms,
+            max_message_bytes=self.max_message_bytes,
+        )
         chan.on_handshake_failed = self.monitor_event
         return chan
 
@@ -346,10 +363,17 @@ class WorkerSocket(_Socket):
     :class:`ServerSocket`. ``curve`` (:class:`~protocol.security.WorkerKeys`): CURVE on; the
     handshake completes only with the server whose public key it names."""
 
-    def __init__(self, endpoint: str, *, heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
-                 timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-                 context: zmq.Context | None = None, io_cpus=None, curve=None):
+    def __init__(
+        self,
+        endpoint: str,
+        *,
+        heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+        timeout_ms: int = DEFAULT_TIMEOUT_MS,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+        context: zmq.Context | None = None,
+        io_cpus=None,
+        curve=None,
+    ):
         self.endpoint = normalize_endpoint(endpoint)
         self.ctx, self._own_ctx = _context(context, io_cpus)
         try:
@@ -377,8 +401,14 @@ class WorkerSocket(_Socket):
             raise OSError(f"cannot connect to {self.endpoint}: {exc}") from None
 
     def channel(self) -> Channel:
-        chan = Channel(self.sock, self.monitor, None, heartbeat_ms=self.heartbeat_ms,
-                       timeout_ms=self.timeout_ms, max_message_bytes=self.max_message_bytes)
+        chan = Channel(
+            self.sock,
+            self.monitor,
+            None,
+            heartbeat_ms=self.heartbeat_ms,
+            timeout_ms=self.timeout_ms,
+            max_message_bytes=self.max_message_bytes,
+        )
         chan.secure = self.secure
         return chan
 

@@ -61,11 +61,18 @@ def served_by(model: str) -> str | None:
     return None
 
 
-def worker_command(prog: str, version: str, handler_factory: Callable[[str | None],
-                                                                      WorkerHandler], *,
-                   doc: str, overlap: bool = False, group: bool = False,
-                   connect_default: str | None = None, outdir_default: str | None = "results",
-                   before_connect: Callable[[], None] | None = None) -> click.Command:
+def worker_command(
+    prog: str,
+    version: str,
+    handler_factory: Callable[[str | None], WorkerHandler],
+    *,
+    doc: str,
+    overlap: bool = False,
+    group: bool = False,
+    connect_default: str | None = None,
+    outdir_default: str | None = "results",
+    before_connect: Callable[[], None] | None = None,
+) -> click.Command:
     """The click command of the worker program ``prog``.
 
     ``handler_factory(outdir)`` makes the session's handler. ``overlap``: add
@@ -78,10 +85,24 @@ def worker_command(prog: str, version: str, handler_factory: Callable[[str | Non
     """
 
     @click.pass_context
-    def main(ctx, connect, outdir, heartbeat_ms, timeout_ms, connect_timeout, keys_dir,
-             insecure, cpus, io_cpus, verbose, overlap=True):
-        logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
-                            format=f"{prog}: %(name)s: %(message)s")
+    def main(
+        ctx,
+        connect,
+        outdir,
+        heartbeat_ms,
+        timeout_ms,
+        connect_timeout,
+        keys_dir,
+        insecure,
+        cpus,
+        io_cpus,
+        verbose,
+        overlap=True,
+    ):
+        logging.basicConfig(
+            level=[logging.WARNING, logging.INFO, logging.DEBUG][min(verbose, 2)],
+            format=f"{prog}: %(name)s: %(message)s",
+        )
         bind_process(cpus)  # before numba starts its threads: they inherit the binding
         if ctx.invoked_subcommand is not None:
             return
@@ -93,39 +114,76 @@ def worker_command(prog: str, version: str, handler_factory: Callable[[str | Non
             os.makedirs(outdir, exist_ok=True)
         if before_connect is not None:
             before_connect()
-        ctx.exit(run_worker(handler_factory(outdir), connect, prog=prog,
-                            connect_timeout_s=connect_timeout, heartbeat_ms=heartbeat_ms,
-                            timeout_ms=timeout_ms, overlap=overlap, io_cpus=io_cpus,
-                            curve=keys))
+        ctx.exit(
+            run_worker(
+                handler_factory(outdir),
+                connect,
+                prog=prog,
+                connect_timeout_s=connect_timeout,
+                heartbeat_ms=heartbeat_ms,
+                timeout_ms=timeout_ms,
+                overlap=overlap,
+                io_cpus=io_cpus,
+                curve=keys,
+            )
+        )
 
     main.__doc__ = doc
     port = DEFAULT_ENDPOINT.rsplit(":", 1)[1]
     options = [
         click.version_option(version, prog_name=prog),
-        click.option("--connect", default=connect_default, show_default=connect_default
-                     is not None, metavar="HOST[:PORT]", callback=address_callback(),
-                     help=f"server to join (host, host:port or tcp://host:port; port default "
-                          f"{port})"),
-        click.option("--outdir", type=click.Path(file_okay=False), default=outdir_default,
-                     show_default=outdir_default is not None,
-                     help="folder for snapshots and checkpoints"),
-        click.option("--heartbeat-ms", default=DEFAULT_HEARTBEAT_MS, show_default=True,
-                     type=HEARTBEAT_MS, help="proposed heartbeat interval"),
-        click.option("--timeout-ms", default=DEFAULT_TIMEOUT_MS, show_default=True,
-                     type=TIMEOUT_MS, help="proposed peer time-out"),
-        click.option("--connect-timeout", default=60.0, show_default=True,
-                     type=click.FloatRange(0, min_open=True),
-                     help="seconds to wait for the server"),
+        click.option(
+            "--connect",
+            default=connect_default,
+            show_default=connect_default is not None,
+            metavar="HOST[:PORT]",
+            callback=address_callback(),
+            help=f"server to join (host, host:port or tcp://host:port; port default {port})",
+        ),
+        click.option(
+            "--outdir",
+            type=click.Path(file_okay=False),
+            default=outdir_default,
+            show_default=outdir_default is not None,
+            help="folder for snapshots and checkpoints",
+        ),
+        click.option(
+            "--heartbeat-ms",
+            default=DEFAULT_HEARTBEAT_MS,
+            show_default=True,
+            type=HEARTBEAT_MS,
+            help="proposed heartbeat interval",
+        ),
+        click.option(
+            "--timeout-ms",
+            default=DEFAULT_TIMEOUT_MS,
+            show_default=True,
+            type=TIMEOUT_MS,
+            help="proposed peer time-out",
+        ),
+        click.option(
+            "--connect-timeout",
+            default=60.0,
+            show_default=True,
+            type=click.FloatRange(0, min_open=True),
+            help="seconds to wait for the server",
+        ),
         security_options(bind=False),
     ]
     if overlap:
-        options.append(click.option(
-            "--overlap/--no-overlap", default=True, show_default=True,
-            help="run the fluid-only part while the server integrates (off: when STEP "
-                 "arrives; faster when worker and server share two cores)"))
-    options += [placement_options,
-                click.option("-v", "--verbose", count=True,
-                             help="more log output (-vv: debug)")]
+        options.append(
+            click.option(
+                "--overlap/--no-overlap",
+                default=True,
+                show_default=True,
+                help="run the fluid-only part while the server integrates (off: when STEP "
+                "arrives; faster when worker and server share two cores)",
+            )
+        )
+    options += [
+        placement_options,
+        click.option("-v", "--verbose", count=True, help="more log output (-vv: debug)"),
+    ]
     f = main
     for opt in reversed(options):
         f = opt(f)

@@ -78,9 +78,16 @@ class WorkerSession(Session):
     recv_table = states.WORKER_RECV
     send_table = states.WORKER_SEND
 
-    def __init__(self, sock: WorkerSocket, handler: WorkerHandler, *,
-                 heartbeat_ms: int = DEFAULT_HEARTBEAT_MS, timeout_ms: int = DEFAULT_TIMEOUT_MS,
-                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES, overlap: bool = True):
+    def __init__(
+        self,
+        sock: WorkerSocket,
+        handler: WorkerHandler,
+        *,
+        heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
+        timeout_ms: int = DEFAULT_TIMEOUT_MS,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+        overlap: bool = True,
+    ):
         super().__init__()
         self.sock = sock
         self.handler = handler
@@ -88,8 +95,11 @@ class WorkerSession(Session):
         # (the paper's scheme). Off: it runs when STEP arrives, so that a worker sharing few
         # cores with its server does not compete with the server's step.
         self.overlap = overlap
-        self.proposal = {"heartbeat_ms": heartbeat_ms, "timeout_ms": timeout_ms,
-                         "max_message_bytes": max_message_bytes}
+        self.proposal = {
+            "heartbeat_ms": heartbeat_ms,
+            "timeout_ms": timeout_ms,
+            "max_message_bytes": max_message_bytes,
+        }
         self.welcome: Msg | None = None
         self.setup_msg: Msg | None = None
         self.n_nodes = 0
@@ -125,18 +135,28 @@ class WorkerSession(Session):
 
     def _run(self, connect_timeout_s: float | None) -> None:
         h = self.handler
-        fields = dict(self.proposal, name=h.name, impl_version=str(h.impl_version),
-                      capabilities=list(h.capabilities), **host_info())
+        fields = dict(
+            self.proposal,
+            name=h.name,
+            impl_version=str(h.impl_version),
+            capabilities=list(h.capabilities),
+            **host_info(),
+        )
         hello_seq = self._send("HELLO", fields)
-        msg = self._expect(("WELCOME", "REJECT"), connect_timeout_s, re=hello_seq,
-                           what=f"WELCOME from {self.sock.endpoint}")
+        msg = self._expect(
+            ("WELCOME", "REJECT"),
+            connect_timeout_s,
+            re=hello_seq,
+            what=f"WELCOME from {self.sock.endpoint}",
+        )
         if msg.type == "REJECT":
             raise Rejected(f"server rejected us: {msg['message']}", error_code(msg["code"]))
         self._check_welcome(msg)
         self.welcome = msg
         self._caps = frozenset(msg["capabilities"])
-        self.chan.negotiated(msg["version"], msg["heartbeat_ms"], msg["timeout_ms"],
-                             msg["max_message_bytes"])
+        self.chan.negotiated(
+            msg["version"], msg["heartbeat_ms"], msg["timeout_ms"], msg["max_message_bytes"]
+        )
         msg = self._expect(("SETUP",), None)
         self.setup_msg = msg
         self.n_nodes, self.dim = msg["x"].shape
@@ -165,20 +185,32 @@ class WorkerSession(Session):
             if msg.type != "STEP":
                 need = msg.type.lower()
                 if need not in self.capabilities:
-                    self._violation(ProtocolError(
-                        f"{msg.type} needs the '{need}' capability, which was not negotiated",
-                        ErrorCode.UNSUPPORTED, field="type", seq=msg.seq))
+                    self._violation(
+                        ProtocolError(
+                            f"{msg.type} needs the '{need}' capability, which was not negotiated",
+                            ErrorCode.UNSUPPORTED,
+                            field="type",
+                            seq=msg.seq,
+                        )
+                    )
             if msg.type == "STEP":
                 self._reply_step(msg)
                 prepare = True
             elif msg.type == "SNAPSHOT":
                 files, arrays = self._call(h.snapshot, msg)
-                self._send("SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"],
-                                             "files": list(files)}, arrays, re=msg.seq)
+                self._send(
+                    "SNAPSHOT_DATA",
+                    {"index": msg["index"], "t": msg["t"], "files": list(files)},
+                    arrays,
+                    re=msg.seq,
+                )
             else:
                 ref, nbytes = self._call(h.checkpoint, msg)
-                self._send("CHECKPOINT_DONE", {"index": msg["index"], "ref": ref,
-                                               "bytes": int(nbytes)}, re=msg.seq)
+                self._send(
+                    "CHECKPOINT_DONE",
+                    {"index": msg["index"], "ref": ref, "bytes": int(nbytes)},
+                    re=msg.seq,
+                )
 
     def _prepare(self) -> None:
         t0 = time.perf_counter()
@@ -189,8 +221,13 @@ class WorkerSession(Session):
         self._check_step(msg)
         t0 = time.perf_counter()
         out = dict(self._call(self.handler.step, msg))
-        fields = {"step": msg["step"], "t": msg["t"], "wall_wait_s": self.t_wait,
-                  "wall_fluid_s": self.t_fluid, "wall_fsi_s": time.perf_counter() - t0}
+        fields = {
+            "step": msg["step"],
+            "t": msg["t"],
+            "wall_wait_s": self.t_wait,
+            "wall_fluid_s": self.t_fluid,
+            "wall_fsi_s": time.perf_counter() - t0,
+        }
         fields.update(out.pop("fields", {}))
         self._send("FORCES", fields, out, re=msg.seq)
         self.steps_done = msg["step"]
@@ -205,8 +242,9 @@ class WorkerSession(Session):
         except KeyboardInterrupt:
             raise
         except Exception as exc:
-            err = CosimError(f"{type(exc).__name__} in {getattr(fn, '__name__', fn)}: {exc}",
-                             ErrorCode.INTERNAL)
+            err = CosimError(
+                f"{type(exc).__name__} in {getattr(fn, '__name__', fn)}: {exc}", ErrorCode.INTERNAL
+            )
             self.fail(err)
             raise err from exc
 
@@ -220,68 +258,128 @@ class WorkerSession(Session):
         extra = [c for c in msg["capabilities"] if c not in mine]
         problem = None
         if extra:
-            problem = ("capabilities", f"WELCOME names capabilities {extra} that the worker "
-                       "did not offer")
+            problem = (
+                "capabilities",
+                f"WELCOME names capabilities {extra} that the worker did not offer",
+            )
         elif msg["version"][0] != VERSION[0] or msg["version"][1] > VERSION[1]:
-            problem = ("version", f"WELCOME version {msg['version']} is not one this worker "
-                       f"offered ({VERSION[0]}.0 to {VERSION[0]}.{VERSION[1]})")
+            problem = (
+                "version",
+                f"WELCOME version {msg['version']} is not one this worker "
+                f"offered ({VERSION[0]}.0 to {VERSION[0]}.{VERSION[1]})",
+            )
         elif not MIN_HEARTBEAT_MS <= msg["heartbeat_ms"] <= MAX_HEARTBEAT_MS:
-            problem = ("heartbeat_ms", f"WELCOME heartbeat_ms {msg['heartbeat_ms']} is outside "
-                       f"[{MIN_HEARTBEAT_MS}, {MAX_HEARTBEAT_MS}]")
+            problem = (
+                "heartbeat_ms",
+                f"WELCOME heartbeat_ms {msg['heartbeat_ms']} is outside "
+                f"[{MIN_HEARTBEAT_MS}, {MAX_HEARTBEAT_MS}]",
+            )
         elif msg["timeout_ms"] < MIN_TIMEOUT_FACTOR * msg["heartbeat_ms"]:
-            problem = ("timeout_ms", f"WELCOME timeout_ms {msg['timeout_ms']} is less than "
-                       f"{MIN_TIMEOUT_FACTOR} heartbeat intervals")
+            problem = (
+                "timeout_ms",
+                f"WELCOME timeout_ms {msg['timeout_ms']} is less than "
+                f"{MIN_TIMEOUT_FACTOR} heartbeat intervals",
+            )
         elif msg["max_message_bytes"] > self.proposal["max_message_bytes"]:
-            problem = ("max_message_bytes", f"WELCOME max_message_bytes "
-                       f"{msg['max_message_bytes']} exceeds the worker's "
-                       f"{self.proposal['max_message_bytes']}")
+            problem = (
+                "max_message_bytes",
+                f"WELCOME max_message_bytes "
+                f"{msg['max_message_bytes']} exceeds the worker's "
+                f"{self.proposal['max_message_bytes']}",
+            )
         if problem:
-            self._violation(ProtocolError(problem[1], ErrorCode.BAD_FIELD, field=problem[0],
-                                          seq=msg.seq))
+            self._violation(
+                ProtocolError(problem[1], ErrorCode.BAD_FIELD, field=problem[0], seq=msg.seq)
+            )
 
     def _check_setup(self, msg: Msg) -> None:
         n, d = self.n_nodes, self.dim
         if d != msg["dim"]:
-            self._violation(ProtocolError(f"SETUP array 'x' has D = {d}, field 'dim' is "
-                                          f"{msg['dim']}", ErrorCode.BAD_SHAPE, field="x",
-                                          seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    f"SETUP array 'x' has D = {d}, field 'dim' is {msg['dim']}",
+                    ErrorCode.BAD_SHAPE,
+                    field="x",
+                    seq=msg.seq,
+                )
+            )
         offs = msg["node_offsets"]
-        if len(offs) != len(msg["surfaces"]) + 1 or (len(offs) and (
-                offs[0] != 0 or offs[-1] != n or np.any(np.diff(offs) < 0))):
-            self._violation(ProtocolError(
-                f"SETUP array 'node_offsets' must hold {len(msg['surfaces']) + 1} "
-                f"non-decreasing entries from 0 to {n}", ErrorCode.BAD_FIELD,
-                field="node_offsets", seq=msg.seq))
+        if len(offs) != len(msg["surfaces"]) + 1 or (
+            len(offs) and (offs[0] != 0 or offs[-1] != n or np.any(np.diff(offs) < 0))
+        ):
+            self._violation(
+                ProtocolError(
+                    f"SETUP array 'node_offsets' must hold {len(msg['surfaces']) + 1} "
+                    f"non-decreasing entries from 0 to {n}",
+                    ErrorCode.BAD_FIELD,
+                    field="node_offsets",
+                    seq=msg.seq,
+                )
+            )
         seg = msg["segments"]
         if seg.size and (seg.min() < 0 or seg.max() >= n):
-            self._violation(ProtocolError(f"SETUP array 'segments' has node indices outside "
-                                          f"[0, {n})", ErrorCode.BAD_FIELD, field="segments",
-                                          seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    f"SETUP array 'segments' has node indices outside [0, {n})",
+                    ErrorCode.BAD_FIELD,
+                    field="segments",
+                    seq=msg.seq,
+                )
+            )
         if msg["substeps"] > 1 and "subcycling" not in self.capabilities:
-            self._violation(ProtocolError("SETUP field 'substeps' > 1 needs 'subcycling'",
-                                          ErrorCode.UNSUPPORTED, field="substeps",
-                                          seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    "SETUP field 'substeps' > 1 needs 'subcycling'",
+                    ErrorCode.UNSUPPORTED,
+                    field="substeps",
+                    seq=msg.seq,
+                )
+            )
         for k in ("x", "v"):
             if not all_finite(msg[k]):
-                self._violation(ProtocolError(f"SETUP array '{k}' is not finite",
-                                              ErrorCode.BAD_FIELD, field=k, seq=msg.seq))
+                self._violation(
+                    ProtocolError(
+                        f"SETUP array '{k}' is not finite",
+                        ErrorCode.BAD_FIELD,
+                        field=k,
+                        seq=msg.seq,
+                    )
+                )
 
     def _check_step(self, msg: Msg) -> None:
         x = msg["x"]
         if x.shape != (self.n_nodes, self.dim):
-            self._violation(ProtocolError(
-                f"STEP array 'x' has shape {list(x.shape)}, SETUP declared "
-                f"[{self.n_nodes}, {self.dim}]", ErrorCode.BAD_SHAPE, field="x", seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    f"STEP array 'x' has shape {list(x.shape)}, SETUP declared "
+                    f"[{self.n_nodes}, {self.dim}]",
+                    ErrorCode.BAD_SHAPE,
+                    field="x",
+                    seq=msg.seq,
+                )
+            )
         if msg["step"] != self.steps_done + 1:
-            self._violation(ProtocolError(
-                f"STEP field 'step' is {msg['step']}, expected {self.steps_done + 1}",
-                ErrorCode.BAD_FIELD, field="step", seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    f"STEP field 'step' is {msg['step']}, expected {self.steps_done + 1}",
+                    ErrorCode.BAD_FIELD,
+                    field="step",
+                    seq=msg.seq,
+                )
+            )
         if msg.get("linearization") and "linearization" not in self._caps:
-            self._violation(ProtocolError(
-                "STEP asks for linearization, which was not negotiated", ErrorCode.UNSUPPORTED,
-                field="linearization", seq=msg.seq))
+            self._violation(
+                ProtocolError(
+                    "STEP asks for linearization, which was not negotiated",
+                    ErrorCode.UNSUPPORTED,
+                    field="linearization",
+                    seq=msg.seq,
+                )
+            )
         for k in ("x", "v"):
             if not all_finite(msg[k]):
-                self._violation(ProtocolError(f"STEP array '{k}' is not finite",
-                                              ErrorCode.BAD_FIELD, field=k, seq=msg.seq))
-
+                self._violation(
+                    ProtocolError(
+                        f"STEP array '{k}' is not finite", ErrorCode.BAD_FIELD, field=k, seq=msg.seq
+                    )
+                )

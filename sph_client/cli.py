@@ -58,13 +58,17 @@ class DispatchingWorker(WorkerHandler):
         if model not in FLUID_MODELS:
             other = served_by(str(model))
             elsewhere = f"; model {model!r} is served by {other}" if other else ""
-            raise SetupError(f"SETUP fluid 'model' is {model!r}; sph-worker serves "
-                             f"{', '.join(sorted(FLUID_MODELS))}{elsewhere}",
-                             ErrorCode.UNSUPPORTED)
+            raise SetupError(
+                f"SETUP fluid 'model' is {model!r}; sph-worker serves "
+                f"{', '.join(sorted(FLUID_MODELS))}{elsewhere}",
+                ErrorCode.UNSUPPORTED,
+            )
         self.impl = fluid_model(model)(self.outdir)
         if msg["substeps"] > 1 and "subcycling" not in self.impl.capabilities:
-            raise SetupError(f"fluid model {model!r} does not sub-cycle (SETUP 'substeps' is "
-                             f"{msg['substeps']})", ErrorCode.UNSUPPORTED)
+            raise SetupError(
+                f"fluid model {model!r} does not sub-cycle (SETUP 'substeps' is {msg['substeps']})",
+                ErrorCode.UNSUPPORTED,
+            )
         return self.impl.setup(msg)
 
     def prepare_step(self) -> None:
@@ -86,17 +90,27 @@ class DispatchingWorker(WorkerHandler):
 
 
 main = worker_command(
-    "sph-worker", __version__, DispatchingWorker, overlap=True, group=True,
+    "sph-worker",
+    __version__,
+    DispatchingWorker,
+    overlap=True,
+    group=True,
     doc="""SPH fluid worker of fsi-cosim.
 
     Join a server with --connect; the server's SETUP chooses the fluid model.
-    """)
+    """,
+)
 
 
 @main.command("run")
 @click.argument("case", type=click.Path(exists=True, dir_okay=False))
-@click.option("-o", "--outdir", type=click.Path(file_okay=False), default=None,
-              help="output folder (default: results/<case name>)")
+@click.option(
+    "-o",
+    "--outdir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="output folder (default: results/<case name>)",
+)
 @click.option("--steps", type=click.IntRange(1), default=None, help="override run.steps")
 @click.option("--threads", type=click.IntRange(1), default=None, help="numba threads")
 def run_cmd(case, outdir, steps, threads):

@@ -29,77 +29,146 @@ PRESETS: dict[str, dict[str, object]] = {
     # the most accurate set measured (docs/validation.md, formerly variant sph-dwrc-tv):
     # dummy particles for the server's closed bodies and for the walls on the box's sides,
     # mirror-point no slip, viscous reactions at the pair midpoints, the transport velocity
-    "accurate": {"solid_model": "dummy", "wall_model": "auto", "no_slip": "mirror",
-                 "midpoint_torque": True, "traction_correction": True,
-                 "p_transport": (TRANSPORT, 4.0 / 9.0)},
+    "accurate": {
+        "solid_model": "dummy",
+        "wall_model": "auto",
+        "no_slip": "mirror",
+        "midpoint_torque": True,
+        "traction_correction": True,
+        "p_transport": (TRANSPORT, 4.0 / 9.0),
+    },
     # the paper's model (Schoergenhumer et al. 2013, eq. 7-8): force fields on the bodies and
     # the walls, for reproducing its results (formerly variant sph-ff)
-    "paper": {"solid_model": "force_field", "wall_model": "force_field", "no_slip": "adami",
-              "midpoint_torque": False, "traction_correction": False, "p_transport": 0.0},
+    "paper": {
+        "solid_model": "force_field",
+        "wall_model": "force_field",
+        "no_slip": "adami",
+        "midpoint_torque": False,
+        "traction_correction": False,
+        "p_transport": 0.0,
+    },
 }
 DEFAULT_SCHEME = "accurate"
 
 #: key -> (unit, default, description); "required" marks keys without a default
 SCHEMA: dict[str, tuple[str, object, str]] = {
     "model": ("-", "required", "must be 'sph'"),
-    "scheme": ("-", DEFAULT_SCHEME, "boundary-model preset: 'accurate' (dummy-particle bodies "
-               "and box walls, mirror-point no slip, midpoint torque, transport velocity where "
-               "the fluid is confined) or 'paper' (the paper's force fields, eq. 7-8); the "
-               "keys it sets (solid_model, wall_model, no_slip, midpoint_torque, "
-               "traction_correction, p_transport) may each be given to override it"),
+    "scheme": (
+        "-",
+        DEFAULT_SCHEME,
+        "boundary-model preset: 'accurate' (dummy-particle bodies "
+        "and box walls, mirror-point no slip, midpoint torque, transport velocity where "
+        "the fluid is confined) or 'paper' (the paper's force fields, eq. 7-8); the "
+        "keys it sets (solid_model, wall_model, no_slip, midpoint_torque, "
+        "traction_correction, p_transport) may each be given to override it",
+    ),
     "dx": ("m", "required", "lattice spacing of the initial particles"),
-    "domain": ("-", "required", "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}: the box; a "
-               "periodic direction repeats with the box length"),
+    "domain": (
+        "-",
+        "required",
+        "{lo: [x, y], hi: [x, y], periodic: [bool, bool]}: the box; a "
+        "periodic direction repeats with the box length",
+    ),
     "rho0": ("kg/m^3", 1000.0, "reference density"),
     "mu": ("Pa s", 1.0e-3, "dynamic viscosity"),
     "h_over_dx": ("-", 1.5, "smoothing length h / dx (kernel support 2h)"),
     "c0": ("m/s", None, "speed of sound; default 10 v_ref"),
     "v_ref": ("m/s", None, "expected peak speed (needed when c0 is not given)"),
     "gravity": ("m/s^2", [0.0, 0.0], "body-force acceleration g (eq. 6's f_i)"),
-    "p_transport": ("Pa", "from scheme", "transport pressure: the particles move with the "
-                    "transport velocity v + dt/2 a_b of Adami, Hu & Adams (2013), a_b the "
-                    "acceleration this uniform pressure would give on the current particle "
-                    "lattice; it keeps the particles evenly spaced without entering the "
-                    "momentum equation (0: off; scheme 'accurate': 4/9 rho0 c0^2 where the "
-                    "fluid is confined, else 0; 'paper': 0)"),
-    "viscosity": ("-", "morris", "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read "
-                  "in docs/physics.md, section 1)"),
+    "p_transport": (
+        "Pa",
+        "from scheme",
+        "transport pressure: the particles move with the "
+        "transport velocity v + dt/2 a_b of Adami, Hu & Adams (2013), a_b the "
+        "acceleration this uniform pressure would give on the current particle "
+        "lattice; it keeps the particles evenly spaced without entering the "
+        "momentum equation (0: off; scheme 'accurate': 4/9 rho0 c0^2 where the "
+        "fluid is confined, else 0; 'paper': 0)",
+    ),
+    "viscosity": (
+        "-",
+        "morris",
+        "'morris' (Morris et al. 1997) or 'monaghan' (eq. 6 as read in docs/physics.md, section 1)",
+    ),
     "eta_over_h": ("-", 0.01, "eta / h of the viscous term"),
-    "fill": ("-", None, "fluid regions: list of {box: [[x0, y0], [x1, y1]]} or "
-             "{polygon: [[x, y], ...]}; default: the whole domain"),
-    "exclude": ("-", [], "solid regions without a force field: list of {polygon: [...]} or "
-                "{circle: {center: [x, y], radius: r}}"),
-    "walls": ("-", [], "static force-field polylines: list of {name: str, points: [[x, y], "
-              "...], closed: bool (false), velocity: [vx, vy] (m/s, [0, 0])}"),
-    "wall_gap": ("dx", 0.5, "lattice points closer than wall_gap dx to a wall or surface are "
-                 "left out"),
-    "initial": ("-", {}, "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
-                "(umax, y0, y1)}, hydrostatic_level: y (m) or null}"),
-    "force_field": ("-", {}, "{k (N/m^2), t (N s/m^3), rc (m), rc_visc (m), frac, gauss}: "
-                    "any subset; the rest from the default rule"),
-    "solid_model": ("-", "from scheme", "boundary of the server's closed surfaces (bodies): "
-                    "'force_field' (the paper's eq. 7-8) or 'dummy' (dummy particles inside, "
-                    "Adami, Hu & Adams 2012); open surfaces and walls keep force fields"),
-    "wall_model": ("-", "from scheme", "boundary of the static walls: 'force_field' (the "
-                   "paper's eq. 7-8), 'dummy' (dummy-particle layers beyond the walls, "
-                   "Adami, Hu & Adams 2012; every wall must lie on a non-periodic side of the "
-                   "domain box) or 'auto' (dummy for the walls that lie on a side of the box, "
-                   "force fields for the others)"),
-    "no_slip": ("-", "from scheme", "no-slip rule of dummy particles (solid_model or "
-                "wall_model 'dummy'): 'adami' (the mirrored Shepard velocity 2 u_w - v~, Adami "
-                "et al. 2012) or 'mirror' (solids only, walls keep 'adami': 2 u_s - v_m with "
-                "v_m the fluid "
-                "velocity at the dummy's mirror point across the surface, by a linear "
-                "least-squares fit, u_s the body's at the surface; after Marrone et al. "
-                "2011)"),
-    "traction_correction": ("-", "from scheme", "add to the server's closed surfaces the viscous "
-                            "traction mu (grad v)^T n that the Morris term does not pass on "
-                            "(sph_client.boundaries.traction.TractionCorrection); only with "
-                            "'morris'"),
-    "midpoint_torque": ("-", "from scheme", "with solid_model 'dummy' and the Morris term: the "
-                        "viscous reaction of each dummy-fluid pair acts on the body at the "
-                        "pair's midpoint, near the surface, instead of at the dummy (the pair "
-                        "force is not central, so this changes the torque, not the force)"),
+    "fill": (
+        "-",
+        None,
+        "fluid regions: list of {box: [[x0, y0], [x1, y1]]} or "
+        "{polygon: [[x, y], ...]}; default: the whole domain",
+    ),
+    "exclude": (
+        "-",
+        [],
+        "solid regions without a force field: list of {polygon: [...]} or "
+        "{circle: {center: [x, y], radius: r}}",
+    ),
+    "walls": (
+        "-",
+        [],
+        "static force-field polylines: list of {name: str, points: [[x, y], "
+        "...], closed: bool (false), velocity: [vx, vy] (m/s, [0, 0])}",
+    ),
+    "wall_gap": (
+        "dx",
+        0.5,
+        "lattice points closer than wall_gap dx to a wall or surface are left out",
+    ),
+    "initial": (
+        "-",
+        {},
+        "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
+        "(umax, y0, y1)}, hydrostatic_level: y (m) or null}",
+    ),
+    "force_field": (
+        "-",
+        {},
+        "{k (N/m^2), t (N s/m^3), rc (m), rc_visc (m), frac, gauss}: "
+        "any subset; the rest from the default rule",
+    ),
+    "solid_model": (
+        "-",
+        "from scheme",
+        "boundary of the server's closed surfaces (bodies): "
+        "'force_field' (the paper's eq. 7-8) or 'dummy' (dummy particles inside, "
+        "Adami, Hu & Adams 2012); open surfaces and walls keep force fields",
+    ),
+    "wall_model": (
+        "-",
+        "from scheme",
+        "boundary of the static walls: 'force_field' (the "
+        "paper's eq. 7-8), 'dummy' (dummy-particle layers beyond the walls, "
+        "Adami, Hu & Adams 2012; every wall must lie on a non-periodic side of the "
+        "domain box) or 'auto' (dummy for the walls that lie on a side of the box, "
+        "force fields for the others)",
+    ),
+    "no_slip": (
+        "-",
+        "from scheme",
+        "no-slip rule of dummy particles (solid_model or "
+        "wall_model 'dummy'): 'adami' (the mirrored Shepard velocity 2 u_w - v~, Adami "
+        "et al. 2012) or 'mirror' (solids only, walls keep 'adami': 2 u_s - v_m with "
+        "v_m the fluid "
+        "velocity at the dummy's mirror point across the surface, by a linear "
+        "least-squares fit, u_s the body's at the surface; after Marrone et al. "
+        "2011)",
+    ),
+    "traction_correction": (
+        "-",
+        "from scheme",
+        "add to the server's closed surfaces the viscous "
+        "traction mu (grad v)^T n that the Morris term does not pass on "
+        "(sph_client.boundaries.traction.TractionCorrection); only with "
+        "'morris'",
+    ),
+    "midpoint_torque": (
+        "-",
+        "from scheme",
+        "with solid_model 'dummy' and the Morris term: the "
+        "viscous reaction of each dummy-fluid pair acts on the body at the "
+        "pair's midpoint, near the surface, instead of at the dummy (the pair "
+        "force is not central, so this changes the torque, not the force)",
+    ),
     "dt": ("s", None, "fluid time step; default: the stable step"),
     "threads": ("-", None, "numba threads; default: all"),
 }
@@ -152,15 +221,20 @@ class FluidConfig:
 
 
 _checks = FieldChecks(SetupError)
-_fail, _choice, _num, _vec, _points = (_checks.fail, _checks.choice, _checks.number,
-                                       _checks.vector, _checks.points)
+_fail, _choice, _num, _vec, _points = (
+    _checks.fail,
+    _checks.choice,
+    _checks.number,
+    _checks.vector,
+    _checks.points,
+)
 
 
 #: keys pruned from the fluid map (docs/sph.md, "Schemes"; their last numbers in
 #: docs/validation.md) -> what to use instead
 PRUNED = {
     "p_background": "the background pressure lost flow rate and lift; the transport velocity "
-                    "(p_transport, on in the accurate scheme) keeps the particles ordered",
+    "(p_transport, on in the accurate scheme) keeps the particles ordered",
     "density_diffusion": "it was never part of a set that won",
 }
 
@@ -168,8 +242,10 @@ PRUNED = {
 def _check_keys(d: Mapping, allowed, where: str):
     gone = sorted(k for k in set(d) & set(PRUNED) if not where)
     if gone:
-        raise SetupError(f"SETUP fluid key {gone[0]!r} was removed: {PRUNED[gone[0]]} "
-                         "(docs/sph.md, 'Schemes')", field=gone[0])
+        raise SetupError(
+            f"SETUP fluid key {gone[0]!r} was removed: {PRUNED[gone[0]]} (docs/sph.md, 'Schemes')",
+            field=gone[0],
+        )
     _checks.known_keys(d, allowed, where, MODEL)
 
 
@@ -196,8 +272,9 @@ def parse(fluid: Mapping) -> FluidConfig:
     if lo is None or hi is None or not (hi[0] > lo[0] and hi[1] > lo[1]):
         _fail("domain", dom, "lo and hi with hi > lo in x and y (m)")
     per = dom.get("periodic", [False, False])
-    if not (isinstance(per, list | tuple) and len(per) == 2
-            and all(isinstance(p, bool) for p in per)):
+    if not (
+        isinstance(per, list | tuple) and len(per) == 2 and all(isinstance(p, bool) for p in per)
+    ):
         _fail("domain.periodic", per, "[bool, bool]")
     cfg = FluidConfig(dx=dx, lo=lo, hi=hi, periodic=(per[0], per[1]))
     cfg.rho0 = _num(fluid, "rho0", 1000.0, positive=True, unit="kg/m^3")
@@ -208,8 +285,10 @@ def parse(fluid: Mapping) -> FluidConfig:
     c0 = _num(fluid, "c0", positive=True, unit="m/s")
     vref = _num(fluid, "v_ref", positive=True, unit="m/s")
     if c0 is None and vref is None:
-        raise SetupError("SETUP fluid needs 'c0' (m/s) or 'v_ref' (m/s, expected peak speed; "
-                         "c0 = 10 v_ref)", field="c0")
+        raise SetupError(
+            "SETUP fluid needs 'c0' (m/s) or 'v_ref' (m/s, expected peak speed; c0 = 10 v_ref)",
+            field="c0",
+        )
     cfg.c0 = c0 if c0 is not None else 10.0 * vref
     cfg.gravity = _vec(fluid, "gravity", [0.0, 0.0], unit="m/s^2")
     cfg.scheme = scheme
@@ -221,8 +300,12 @@ def parse(fluid: Mapping) -> FluidConfig:
     cfg.eta_over_h = _num(fluid, "eta_over_h", 0.01, positive=True)
     for d in range(2):
         if cfg.periodic[d] and hi[d] - lo[d] < 3 * 2 * cfg.h:
-            _fail("domain", dom, f"a periodic length in {'xy'[d]} of at least three kernel "
-                  f"supports ({6 * cfg.h:.6g} m)")
+            _fail(
+                "domain",
+                dom,
+                f"a periodic length in {'xy'[d]} of at least three kernel "
+                f"supports ({6 * cfg.h:.6g} m)",
+            )
     _regions(fluid, cfg)
     _walls(fluid, cfg)
     cfg.wall_gap = _num(fluid, "wall_gap", 0.5, positive=True, unit="dx")
@@ -232,8 +315,13 @@ def parse(fluid: Mapping) -> FluidConfig:
         _fail("force_field", ff, "a map {k, t, rc, rc_visc, frac, gauss}")
     _check_keys(ff, ("k", "t", "rc", "rc_visc", "frac", "gauss"), "force_field ")
     out = {}
-    for key, unit in (("k", "N/m^2"), ("t", "N s/m^3"), ("rc", "m"), ("rc_visc", "m"),
-                      ("frac", "-")):
+    for key, unit in (
+        ("k", "N/m^2"),
+        ("t", "N s/m^3"),
+        ("rc", "m"),
+        ("rc_visc", "m"),
+        ("frac", "-"),
+    ):
         v = _num(ff, key, positive=key not in ("k", "t"), nonneg=key in ("k", "t"), unit=unit)
         if v is not None:
             out[key] = v
@@ -250,13 +338,19 @@ def parse(fluid: Mapping) -> FluidConfig:
     if cfg.wall_model == "dummy":
         for w in cfg.walls:
             if not on_box_side(w, cfg):
-                _fail("wall_model", "dummy", f"'force_field' or 'auto': wall {w.name!r} does not "
-                      "lie on a non-periodic side of the domain box, where the dummy layers go")
+                _fail(
+                    "wall_model",
+                    "dummy",
+                    f"'force_field' or 'auto': wall {w.name!r} does not "
+                    "lie on a non-periodic side of the domain box, where the dummy layers go",
+                )
     if fluid.get("no_slip") == "morris":
-        raise SetupError("SETUP fluid no_slip 'morris' was removed: Morris's no-slip factor did "
-                         "worse than 'adami' on Table 1 (case 1 lift -35 % against -29 % at "
-                         "50 per width); use 'mirror' or 'adami' (docs/sph.md, 'Schemes')",
-                         field="no_slip")
+        raise SetupError(
+            "SETUP fluid no_slip 'morris' was removed: Morris's no-slip factor did "
+            "worse than 'adami' on Table 1 (case 1 lift -35 % against -29 % at "
+            "50 per width); use 'mirror' or 'adami' (docs/sph.md, 'Schemes')",
+            field="no_slip",
+        )
     cfg.no_slip = _choice(fluid, "no_slip", ("adami", "mirror"))
     tc = fluid.get("traction_correction", True)
     if not isinstance(tc, bool):
@@ -268,7 +362,7 @@ def parse(fluid: Mapping) -> FluidConfig:
     cfg.midpoint_torque = mt
     tp = preset.get("p_transport")
     if "p_transport" not in user and isinstance(tp, tuple) and tp[0] == TRANSPORT:
-        cfg.p_transport = tp[1] * cfg.rho0 * cfg.c0 ** 2 if confined(cfg) else 0.0
+        cfg.p_transport = tp[1] * cfg.rho0 * cfg.c0**2 if confined(cfg) else 0.0
     cfg.dt = _num(fluid, "dt", positive=True, unit="s")
     th = fluid.get("threads")
     if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):
@@ -311,9 +405,15 @@ def _regions(fluid: Mapping, cfg: FluidConfig) -> None:
             if ctr is None or rad is None:
                 _fail("exclude.circle", c, "{center: [x, y], radius: r} (m)")
             n = 256
-            cfg.exclude.append([(ctr[0] + rad * math.cos(2 * math.pi * i / n),
-                                 ctr[1] + rad * math.sin(2 * math.pi * i / n))
-                                for i in range(n)])
+            cfg.exclude.append(
+                [
+                    (
+                        ctr[0] + rad * math.cos(2 * math.pi * i / n),
+                        ctr[1] + rad * math.sin(2 * math.pi * i / n),
+                    )
+                    for i in range(n)
+                ]
+            )
         else:
             _fail("exclude", r, "{polygon: [[x, y], ...]} or {circle: {center, radius}}")
 
@@ -372,9 +472,11 @@ def on_box_side(wall: Wall, cfg: FluidConfig) -> bool:
     pts = list(wall.points) + ([wall.points[0]] if wall.closed else [])
     tol = _tol(cfg)
     for a, b in zip(pts[:-1], pts[1:], strict=True):
-        if not any(not cfg.periodic[k] and any(abs(a[k] - e) <= tol and abs(b[k] - e) <= tol
-                                               for e in (cfg.lo[k], cfg.hi[k]))
-                   for k in range(2)):
+        if not any(
+            not cfg.periodic[k]
+            and any(abs(a[k] - e) <= tol and abs(b[k] - e) <= tol for e in (cfg.lo[k], cfg.hi[k]))
+            for k in range(2)
+        ):
             return False
     return True
 

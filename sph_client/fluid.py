@@ -91,12 +91,12 @@ class FluidParams:
     def k_shift(self) -> float:
         """a_b = k_shift S_i (:func:`~sph_client.rates.fluid_rates`): -2 p_t / rho0^2,
         m^4/(kg s^2) in 2D."""
-        return -2.0 * self.p_transport / self.rho0 ** 2
+        return -2.0 * self.p_transport / self.rho0**2
 
     @property
     def B(self) -> float:
         """Tait stiffness rho0 c0^2 / gamma, Pa."""
-        return self.rho0 * self.c0 ** 2 / GAMMA
+        return self.rho0 * self.c0**2 / GAMMA
 
     @property
     def support(self) -> float:
@@ -137,8 +137,9 @@ def viscous_coefficient(p: FluidParams) -> float:
 # -- time step ---------------------------------------------------------------------------------
 
 
-def time_step(p: FluidParams, v_max: float = 0.0, a_max: float | None = None,
-              extra: dict | None = None) -> tuple[float, dict]:
+def time_step(
+    p: FluidParams, v_max: float = 0.0, a_max: float | None = None, extra: dict | None = None
+) -> tuple[float, dict]:
     """Largest stable explicit step (s) and the limits it is the minimum of.
 
     * acoustic (CFL): dt <= 0.25 h / (c0 + v_max)         (Monaghan 1994; Morris et al. 1997)
@@ -152,8 +153,11 @@ def time_step(p: FluidParams, v_max: float = 0.0, a_max: float | None = None,
     """
     limits = {
         "acoustic": CFL_ACOUSTIC * p.h / (p.c0 + v_max),
-        "viscous": (CFL_VISCOUS * p.h * p.h / (p.nu * (3.0 if p.viscosity == "monaghan" else 1.0))
-                    if p.mu > 0 else math.inf),
+        "viscous": (
+            CFL_VISCOUS * p.h * p.h / (p.nu * (3.0 if p.viscosity == "monaghan" else 1.0))
+            if p.mu > 0
+            else math.inf
+        ),
     }
     amax = float(np.hypot(*p.gravity)) if a_max is None else a_max
     limits["force"] = CFL_FORCE * math.sqrt(p.h / amax) if amax > 0 else math.inf

@@ -87,8 +87,30 @@ def _kick_drift(x, v, rho, a, drho, gs, ks, dt, px, py, lox, loy, lx, ly):
 
 
 @njit(cache=True, parallel=True)
-def _permute_predict(perm, x, v, rho, m, ids, a, drho, gs, hdt, rho0, B,
-                     x2, v2, rho2, m2, ids2, vp, rhop, irhop, pr2, gsp):
+def _permute_predict(
+    perm,
+    x,
+    v,
+    rho,
+    m,
+    ids,
+    a,
+    drho,
+    gs,
+    hdt,
+    rho0,
+    B,
+    x2,
+    v2,
+    rho2,
+    m2,
+    ids2,
+    vp,
+    rhop,
+    irhop,
+    pr2,
+    gsp,
+):
     for k in prange(perm.shape[0]):
         j = perm[k]
         gsp[0, k] = gs[0, j]
@@ -194,9 +216,23 @@ class Integrator:
         Moving surfaces (from the server), evaluated in the second part.
     """
 
-    def __init__(self, fluid: FluidParams, x, v, rho, m, lo, hi, periodic, dt: float,
-                 walls: Surfaces | None = None, surfaces: Surfaces | None = None,
-                 solids=None, guard: Surfaces | None = None, wall_dummies=None):
+    def __init__(
+        self,
+        fluid: FluidParams,
+        x,
+        v,
+        rho,
+        m,
+        lo,
+        hi,
+        periodic,
+        dt: float,
+        walls: Surfaces | None = None,
+        surfaces: Surfaces | None = None,
+        solids=None,
+        guard: Surfaces | None = None,
+        wall_dummies=None,
+    ):
         self.fluid = fluid
         self.solids = solids  # DummySolids (sph_client.boundaries.dummy_solids) or None
         self.guard = guard  # the dummy solids' surfaces: repulsion only (no penetration)
@@ -249,10 +285,30 @@ class Integrator:
         c = self.cells
         perm = c.build(self.x, bbox)
         f = self.fluid
-        _permute_predict(perm, self.x, self.v, self.rho, self.m, self.ids, self.a, self.drho,
-                         self.gs, hdt, f.rho0, f.B, self._x2, self._v2,
-                         self._rho2, self._m2, self._ids2, self.vp, self.rhop, self.irhop,
-                         self.pr2, self.gsp)
+        _permute_predict(
+            perm,
+            self.x,
+            self.v,
+            self.rho,
+            self.m,
+            self.ids,
+            self.a,
+            self.drho,
+            self.gs,
+            hdt,
+            f.rho0,
+            f.B,
+            self._x2,
+            self._v2,
+            self._rho2,
+            self._m2,
+            self._ids2,
+            self.vp,
+            self.rhop,
+            self.irhop,
+            self.pr2,
+            self.gsp,
+        )
         self.x, self._x2 = self._x2, self.x
         self.v, self._v2 = self._v2, self.v
         self.rho, self._rho2 = self._rho2, self.rho
@@ -265,20 +321,60 @@ class Integrator:
             # the shift of the drift just made, then S at the new positions, fused into the
             # rates pass (rates.fluid_rates with vt and gs)
             _shift_velocity(self.gsp, self.vp, 0.5 * self.dt * f.k_shift, self.dvs, self.vt)
-            fluid_rates(self.x, self.vp, self.rhop, self.irhop, self.pr2, self.m, f.h, self._cv,
-                        self._eta2, self._morris, f.gravity[0], f.gravity[1], self.a, self.drho,
-                        *self.cells.args(), self.vt, self.gs)
+            fluid_rates(
+                self.x,
+                self.vp,
+                self.rhop,
+                self.irhop,
+                self.pr2,
+                self.m,
+                f.h,
+                self._cv,
+                self._eta2,
+                self._morris,
+                f.gravity[0],
+                f.gravity[1],
+                self.a,
+                self.drho,
+                *self.cells.args(),
+                self.vt,
+                self.gs,
+            )
         else:
-            fluid_rates(self.x, self.vp, self.rhop, self.irhop, self.pr2, self.m, f.h, self._cv,
-                        self._eta2, self._morris, f.gravity[0], f.gravity[1], self.a, self.drho,
-                        *self.cells.args())
+            fluid_rates(
+                self.x,
+                self.vp,
+                self.rhop,
+                self.irhop,
+                self.pr2,
+                self.m,
+                f.h,
+                self._cv,
+                self._eta2,
+                self._morris,
+                f.gravity[0],
+                f.gravity[1],
+                self.a,
+                self.drho,
+                *self.cells.args(),
+            )
             self.gs[...] = 0.0
         self.fw[...] = 0.0
         if self.walls is not None:
             self.walls.apply(self.x, self.vp, self.cells, self.fw)
         if self.wall_dummies is not None:
-            self.wall_dummies.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells,
-                                    self.fw, self.drho, self.gs, self.dvs)
+            self.wall_dummies.apply(
+                self.x,
+                self.vp,
+                self.rhop,
+                self.pr2,
+                self.m,
+                self.cells,
+                self.fw,
+                self.drho,
+                self.gs,
+                self.dvs,
+            )
 
     def initialise(self) -> None:
         """Rates at the initial state (no motion): call once before the first step."""
@@ -293,16 +389,39 @@ class Integrator:
         if self.guard is not None:
             self.guard.apply(self.x, self.vp, self.cells, self.fw)
         if self.solids is not None:
-            self.solids.apply(self.x, self.vp, self.rhop, self.pr2, self.m, self.cells, self.fw,
-                              self.drho, self.gs, self.dvs)
+            self.solids.apply(
+                self.x,
+                self.vp,
+                self.rhop,
+                self.pr2,
+                self.m,
+                self.cells,
+                self.fw,
+                self.drho,
+                self.gs,
+                self.dvs,
+            )
 
     def first_half(self) -> None:
         """Fluid-only first part of the next step (kick, drift, sort, fluid rates, walls)."""
         t0 = time.perf_counter()
         c = self.cells
-        bbox = _kick_drift(self.x, self.v, self.rho, self.a, self.drho, self.gs,
-                           self.fluid.k_shift, self.dt, c.periodic[0], c.periodic[1], c.lo[0],
-                           c.lo[1], c.length[0], c.length[1])
+        bbox = _kick_drift(
+            self.x,
+            self.v,
+            self.rho,
+            self.a,
+            self.drho,
+            self.gs,
+            self.fluid.k_shift,
+            self.dt,
+            c.periodic[0],
+            c.periodic[1],
+            c.lo[0],
+            c.lo[1],
+            c.length[0],
+            c.length[1],
+        )
         self._sort_and_predict(0.5 * self.dt, bbox)
         self._fluid_and_walls()
         self._half_done = True
@@ -327,7 +446,8 @@ class Integrator:
             raise FloatingPointError(
                 f"a particle moves at {math.sqrt(self.v2max):.3g} m/s at t = {self.t:.6g} s, "
                 f"more than {V_BLOWUP:g} times the speed of sound (c0 = {self.fluid.c0:g} m/s): "
-                "the weakly compressible fluid has broken down")
+                "the weakly compressible fluid has broken down"
+            )
 
     def step(self) -> None:
         """One whole step (both parts)."""
@@ -347,18 +467,32 @@ class Integrator:
         the box).
         """
         if not self._half_done:
-            return {"x": self.x.copy(), "v": self.v.copy(), "a": self.a.copy(),
-                    "rho": self.rho.copy(), "drho": self.drho.copy(), "m": self.m.copy(),
-                    "ids": self.ids.copy(), "gs": self.gs.copy()}
+            return {
+                "x": self.x.copy(),
+                "v": self.v.copy(),
+                "a": self.a.copy(),
+                "rho": self.rho.copy(),
+                "drho": self.drho.copy(),
+                "m": self.m.copy(),
+                "ids": self.ids.copy(),
+                "gs": self.gs.copy(),
+            }
         dt = self.dt
         x = self.x - dt * (self.v + (0.5 * dt * self.fluid.k_shift) * self.gsp)
         c = self.cells
         for d in range(2):
             if c.periodic[d]:
                 x[d] = c.lo[d] + np.mod(x[d] - c.lo[d], c.length[d])
-        return {"x": x, "v": 2.0 * self.v - self.vp, "a": 2.0 * (self.vp - self.v) / dt,
-                "rho": 2.0 * self.rho - self.rhop, "drho": 2.0 * (self.rhop - self.rho) / dt,
-                "m": self.m.copy(), "ids": self.ids.copy(), "gs": self.gsp.copy()}
+        return {
+            "x": x,
+            "v": 2.0 * self.v - self.vp,
+            "a": 2.0 * (self.vp - self.v) / dt,
+            "rho": 2.0 * self.rho - self.rhop,
+            "drho": 2.0 * (self.rhop - self.rho) / dt,
+            "m": self.m.copy(),
+            "ids": self.ids.copy(),
+            "gs": self.gsp.copy(),
+        }
 
     def load_state(self, st: dict, t: float, steps: int) -> None:
         """Replace the state by ``st`` (as from :meth:`completed_state`) at time t."""
@@ -382,8 +516,13 @@ class Integrator:
         f = self.fluid
         rho = st["rho"][inv]
         s = rho / f.rho0
-        return {"x": st["x"][:, inv].T.copy(), "v": st["v"][:, inv].T.copy(), "rho": rho,
-                "p": f.B * (s ** 7 - 1.0), "m": st["m"][inv]}
+        return {
+            "x": st["x"][:, inv].T.copy(),
+            "v": st["v"][:, inv].T.copy(),
+            "rho": rho,
+            "p": f.B * (s**7 - 1.0),
+            "m": st["m"][inv],
+        }
 
     def momentum(self) -> np.ndarray:
         """Total particle momentum (kg m/s per unit depth)."""

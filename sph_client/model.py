@@ -28,6 +28,7 @@ from .setup import fill, hydrostatic_density, poiseuille
 
 log = logging.getLogger("sph_client.model")
 
+
 def inside_edges(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Even-odd rule over an unordered set of closed-curve edges a[k]-b[k] (M, 2)."""
     px, py = points[:, 0], points[:, 1]
@@ -97,30 +98,58 @@ class FluidModel:
         to start from instead of the lattice (a restart).
     """
 
-    def __init__(self, cfg: FluidConfig, surf_x=None, surf_v=None, segments=None,
-                 closed_segments=None, state: dict | None = None):
+    def __init__(
+        self,
+        cfg: FluidConfig,
+        surf_x=None,
+        surf_v=None,
+        segments=None,
+        closed_segments=None,
+        state: dict | None = None,
+    ):
         self.cfg = cfg
         self.threads = numba_setup.set_threads(cfg.threads)
         dx = cfg.dx
-        self.params = FluidParams(rho0=cfg.rho0, mu=cfg.mu, c0=cfg.c0, h=cfg.h,
-                                  gravity=cfg.gravity, viscosity=cfg.viscosity,
-                                  eta_over_h=cfg.eta_over_h, p_transport=cfg.p_transport)
-        ff = default_force_field(dx, cfg.h, cfg.c0, cfg.mu, cfg.rho0, cfg.wall_gap * dx,
-                                 cfg.viscosity, cfg.eta_over_h)
+        self.params = FluidParams(
+            rho0=cfg.rho0,
+            mu=cfg.mu,
+            c0=cfg.c0,
+            h=cfg.h,
+            gravity=cfg.gravity,
+            viscosity=cfg.viscosity,
+            eta_over_h=cfg.eta_over_h,
+            p_transport=cfg.p_transport,
+        )
+        ff = default_force_field(
+            dx, cfg.h, cfg.c0, cfg.mu, cfg.rho0, cfg.wall_gap * dx, cfg.viscosity, cfg.eta_over_h
+        )
         self.force_field: ForceField = dataclasses.replace(ff, **cfg.force_field)
         wx, wv, wseg = wall_polylines(cfg)
         sx = np.zeros((0, 2)) if surf_x is None else np.asarray(surf_x, float)
         sv = np.zeros_like(sx) if surf_v is None else np.asarray(surf_v, float)
-        sseg = (np.zeros((0, 2), np.int64) if segments is None
-                else np.asarray(segments, np.int64).reshape(-1, 2))
+        sseg = (
+            np.zeros((0, 2), np.int64)
+            if segments is None
+            else np.asarray(segments, np.int64).reshape(-1, 2)
+        )
         # -- particles
         seg_a = np.concatenate([wx[wseg[:, 0]], sx[sseg[:, 0]]])
         seg_b = np.concatenate([wx[wseg[:, 1]], sx[sseg[:, 1]]])
         if state is not None:
             pts = state["x"].T.copy()
         else:
-            pts = fill(dx, cfg.boxes, cfg.polygons, cfg.exclude, seg_a, seg_b,
-                       cfg.wall_gap * dx, cfg.lo, cfg.hi, cfg.periodic)
+            pts = fill(
+                dx,
+                cfg.boxes,
+                cfg.polygons,
+                cfg.exclude,
+                seg_a,
+                seg_b,
+                cfg.wall_gap * dx,
+                cfg.lo,
+                cfg.hi,
+                cfg.periodic,
+            )
         if state is None and closed_segments is not None and np.any(closed_segments):
             cs = np.asarray(closed_segments, bool)
             pts = pts[~inside_edges(pts, sx[sseg[cs, 0]], sx[sseg[cs, 1]])]
@@ -138,9 +167,13 @@ class FluidModel:
         if cfg.hydrostatic_level is not None:
             g = float(np.hypot(*cfg.gravity))
             if g > 0 and abs(cfg.gravity[0]) < 1e-12 * g:
-                rho = hydrostatic_density(pts[:, 1] * np.sign(-cfg.gravity[1]),
-                                          cfg.hydrostatic_level * np.sign(-cfg.gravity[1]),
-                                          cfg.rho0, self.params.B, g)
+                rho = hydrostatic_density(
+                    pts[:, 1] * np.sign(-cfg.gravity[1]),
+                    cfg.hydrostatic_level * np.sign(-cfg.gravity[1]),
+                    cfg.rho0,
+                    self.params.B,
+                    g,
+                )
         mass = np.full(n, cfg.rho0 * dx * dx)
         # -- boundaries
         self.wall_dummies = None
@@ -149,19 +182,22 @@ class FluidModel:
             base = 0
             for w in cfg.walls:
                 n_seg = len(w.points) - (0 if w.closed else 1)
-                box[base:base + n_seg] = on_box_side(w, cfg)
+                box[base : base + n_seg] = on_box_side(w, cfg)
                 base += n_seg
         ff_walls = []
         if box.any():
-            self.wall_dummies = DummyWalls(wx, wv, wseg[box], dx, self.params, cfg.lo, cfg.hi,
-                                           cfg.periodic)
+            self.wall_dummies = DummyWalls(
+                wx, wv, wseg[box], dx, self.params, cfg.lo, cfg.hi, cfg.periodic
+            )
             # repulsion only, as the guard of the dummy solids below
-            ff_walls.append(Surfaces(wx, wv, wseg[box],
-                                     dataclasses.replace(self.force_field, t=0.0)))
+            ff_walls.append(
+                Surfaces(wx, wv, wseg[box], dataclasses.replace(self.force_field, t=0.0))
+            )
         if (~box).any():
             ff_walls.append(Surfaces(wx, wv, wseg[~box], self.force_field))
-        self.walls = (None if not ff_walls else ff_walls[0] if len(ff_walls) == 1
-                      else SurfaceGroup(ff_walls))
+        self.walls = (
+            None if not ff_walls else ff_walls[0] if len(ff_walls) == 1 else SurfaceGroup(ff_walls)
+        )
         self.solids = None
         self.guard = None
         self.traction = None
@@ -170,44 +206,68 @@ class FluidModel:
             cs = np.asarray(closed_segments, bool)
             polys = closed_polygons(sseg[cs])
             if cfg.solid_model == "dummy":
-                self.solids = DummySolids(sx, sv, polys, dx, self.params, cfg.lo,
-                                          mirror=cfg.no_slip == "mirror",
-                                          midpoint_torque=cfg.midpoint_torque)
+                self.solids = DummySolids(
+                    sx,
+                    sv,
+                    polys,
+                    dx,
+                    self.params,
+                    cfg.lo,
+                    mirror=cfg.no_slip == "mirror",
+                    midpoint_torque=cfg.midpoint_torque,
+                )
                 ff_seg = sseg[~cs]
                 # the force fields' repulsion (no friction) keeps particles out of the
                 # dummies: without it a particle can be drawn into a body where the dummy
                 # pressure is negative, and the fluid blew up at 100 per width (case 1)
-                self.guard = Surfaces(sx, sv, sseg[cs],
-                                      dataclasses.replace(self.force_field, t=0.0))
+                self.guard = Surfaces(
+                    sx, sv, sseg[cs], dataclasses.replace(self.force_field, t=0.0)
+                )
             if cfg.traction_correction and cfg.viscosity == "morris":
                 self.traction = TractionCorrection(sx, polys, cfg.mu)
         # the moving surfaces with force fields (all, or the open ones beside dummy solids)
-        self.surfaces = (Surfaces(sx, sv, ff_seg, self.force_field) if len(ff_seg) else None)
+        self.surfaces = Surfaces(sx, sv, ff_seg, self.force_field) if len(ff_seg) else None
         # -- time step
         v_ref = cfg.c0 / 10.0
         friction = bool((~box).any()) or self.surfaces is not None
-        extra = wall_time_step(self.force_field if friction
-                               else dataclasses.replace(self.force_field, t=0.0),
-                               cfg.rho0 * dx * dx)
+        extra = wall_time_step(
+            self.force_field if friction else dataclasses.replace(self.force_field, t=0.0),
+            cfg.rho0 * dx * dx,
+        )
         _, lim = time_step(self.params, v_ref, extra=extra)
         if "wall_viscous" in lim and math.isfinite(lim["viscous"]):
             # a particle beside a wall feels the fluid's viscosity and the wall's friction at
             # once: their damping rates add. Taken one by one, both limits grow as dx^2 and
             # meet the acoustic one near 100 per width, where case 1 of Table 1 blew up at
             # step 1599 with the smallest of them; with the combined limit it runs through.
-            extra["viscous+wall_viscous"] = 1.0 / (1.0 / lim["viscous"]
-                                                   + 1.0 / lim["wall_viscous"])
+            extra["viscous+wall_viscous"] = 1.0 / (1.0 / lim["viscous"] + 1.0 / lim["wall_viscous"])
         self.dt_stable, self.dt_limits = time_step(self.params, v_ref, extra=extra)
         self.dt = cfg.dt if cfg.dt is not None else self.dt_stable
         if self.dt > self.dt_stable * (1 + 1e-9):
-            log.warning("fluid dt %.4g s exceeds the stable step %.4g s (limits: %s)", self.dt,
-                        self.dt_stable, self.dt_limits)
+            log.warning(
+                "fluid dt %.4g s exceeds the stable step %.4g s (limits: %s)",
+                self.dt,
+                self.dt_stable,
+                self.dt_limits,
+            )
         lo = list(cfg.lo)
         hi = list(cfg.hi)
-        self.integrator = Integrator(self.params, pts, vel, rho, mass, lo, hi, cfg.periodic,
-                                     self.dt, walls=self.walls, surfaces=self.surfaces,
-                                     solids=self.solids, guard=self.guard,
-                                     wall_dummies=self.wall_dummies)
+        self.integrator = Integrator(
+            self.params,
+            pts,
+            vel,
+            rho,
+            mass,
+            lo,
+            hi,
+            cfg.periodic,
+            self.dt,
+            walls=self.walls,
+            surfaces=self.surfaces,
+            solids=self.solids,
+            guard=self.guard,
+            wall_dummies=self.wall_dummies,
+        )
         if state is None:
             self.integrator.initialise()
         else:
@@ -220,13 +280,28 @@ class FluidModel:
     def info(self) -> dict:
         """A summary for logs and READY.info (SI units)."""
         ff = self.force_field
-        return {"model": "sph", "particles": self.n_particles, "dx": self.cfg.dx,
-                "h": self.cfg.h, "c0": self.cfg.c0, "viscosity": self.cfg.viscosity,
-                "scheme": self.cfg.scheme, "solid_model": self.cfg.solid_model,
-                "wall_model": self.cfg.wall_model, "no_slip": self.cfg.no_slip,
-                "p_transport": self.cfg.p_transport,
-                "dt": self.dt, "dt_limits": {k: float(v) for k, v in self.dt_limits.items()
-                                             if math.isfinite(v)},
-                "force_field": {"k": ff.k, "t": float(ff.t), "rc": ff.rc, "rc_visc": ff.rcv,
-                                "frac": ff.frac, "gauss": ff.gauss},
-                "threads": self.threads, "threading_layer": numba_setup.THREADING_LAYER}
+        return {
+            "model": "sph",
+            "particles": self.n_particles,
+            "dx": self.cfg.dx,
+            "h": self.cfg.h,
+            "c0": self.cfg.c0,
+            "viscosity": self.cfg.viscosity,
+            "scheme": self.cfg.scheme,
+            "solid_model": self.cfg.solid_model,
+            "wall_model": self.cfg.wall_model,
+            "no_slip": self.cfg.no_slip,
+            "p_transport": self.cfg.p_transport,
+            "dt": self.dt,
+            "dt_limits": {k: float(v) for k, v in self.dt_limits.items() if math.isfinite(v)},
+            "force_field": {
+                "k": ff.k,
+                "t": float(ff.t),
+                "rc": ff.rc,
+                "rc_visc": ff.rcv,
+                "frac": ff.frac,
+                "gauss": ff.gauss,
+            },
+            "threads": self.threads,
+            "threading_layer": numba_setup.THREADING_LAYER,
+        }

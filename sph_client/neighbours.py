@@ -102,8 +102,9 @@ def n_runs(kc: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def run(k: int, cy: int, xr, start, nx: int, ny: int, py: bool, lx: float, ly: float,
-        kc: int) -> tuple[int, int, float, float]:
+def run(
+    k: int, cy: int, xr, start, nx: int, ny: int, py: bool, lx: float, ly: float, kc: int
+) -> tuple[int, int, float, float]:
     """The k-th candidate run (0 <= k < :func:`n_runs`) of a point in cell row ``cy`` whose
     column runs are ``xr`` (:func:`x_runs`).
 
@@ -227,7 +228,8 @@ class CellList:
             if self.periodic[d] and self.length[d] < 3 * self.support:
                 raise ValueError(
                     f"periodic box length {self.length[d]:.6g} m in {'xy'[d]} is shorter than "
-                    f"three kernel supports (3 x {self.support:.6g} m)")
+                    f"three kernel supports (3 x {self.support:.6g} m)"
+                )
         self.n = int(n)
         self.cell = np.zeros(self.n, np.int64)
         self.cell_sorted = np.zeros(self.n, np.int64)
@@ -276,15 +278,35 @@ class CellList:
         of each slot and :attr:`start` the first slot of each cell (CSR offsets).
         ``bbox`` (xmin, xmax, ymin, ymax) saves a pass when the caller knows it."""
         self._geometry(x, bbox)
-        _counting_sort(x, self.origin[0], self.origin[1], 1.0 / self.cs[0], 1.0 / self.cs[1],
-                       self.nx, self.ny, self.cell, self.count, self.start, self.perm,
-                       self.cell_sorted)
+        _counting_sort(
+            x,
+            self.origin[0],
+            self.origin[1],
+            1.0 / self.cs[0],
+            1.0 / self.cs[1],
+            self.nx,
+            self.ny,
+            self.cell,
+            self.count,
+            self.start,
+            self.perm,
+            self.cell_sorted,
+        )
         return self.perm
 
     def args(self) -> tuple:
         """The arguments every pair loop takes, in this order."""
-        return (self.cell_sorted, self.start, self.nx, self.ny, self.periodic[0],
-                self.periodic[1], self.length[0], self.length[1], self.split)
+        return (
+            self.cell_sorted,
+            self.start,
+            self.nx,
+            self.ny,
+            self.periodic[0],
+            self.periodic[1],
+            self.length[0],
+            self.length[1],
+            self.split,
+        )
 
 
 # -- oracle-testable neighbour lists ---------------------------------------------------------

@@ -72,8 +72,18 @@ def periodic_distance_to_segments(points, a, b, lo, hi, periodic) -> np.ndarray:
     return d
 
 
-def fill(dx: float, boxes, polygons, exclude_polygons, segments_a, segments_b, gap: float,
-         lo, hi, periodic) -> np.ndarray:
+def fill(
+    dx: float,
+    boxes,
+    polygons,
+    exclude_polygons,
+    segments_a,
+    segments_b,
+    gap: float,
+    lo,
+    hi,
+    periodic,
+) -> np.ndarray:
     """Lattice points of the fluid region (P, 2), see the module docstring.
 
     Parameters
@@ -105,8 +115,9 @@ def fill(dx: float, boxes, polygons, exclude_polygons, segments_a, segments_b, g
     for poly in exclude_polygons:
         keep &= ~inside_polygon(p, np.asarray(poly, float))
     if len(segments_a):
-        d = periodic_distance_to_segments(p, np.asarray(segments_a, float),
-                                          np.asarray(segments_b, float), lo, hi, periodic)
+        d = periodic_distance_to_segments(
+            p, np.asarray(segments_a, float), np.asarray(segments_b, float), lo, hi, periodic
+        )
         keep &= d >= gap * (1.0 - 1e-9)
     return p[keep]
 
@@ -117,8 +128,7 @@ def poiseuille(y: np.ndarray, y0: float, y1: float, umax: float) -> np.ndarray:
     return 4.0 * umax * (y - y0) * (y1 - y) / (b * b)
 
 
-def hydrostatic_density(y: np.ndarray, level: float, rho0: float, B: float,
-                        g: float) -> np.ndarray:
+def hydrostatic_density(y: np.ndarray, level: float, rho0: float, B: float, g: float) -> np.ndarray:
     """Density whose Tait pressure is rho0 g (level - y) below ``level`` (kg/m^3)."""
     p = rho0 * g * np.clip(level - y, 0.0, None)
     return rho0 * (p / B + 1.0) ** (1.0 / 7.0)

@@ -68,9 +68,11 @@ class SnapshotWriter:
                 dims = f"{n} 2" if kind == "Vector" else f"{n}"
                 attrs.append(
                     f'        <Attribute Name="{k}" AttributeType="{kind}" '
-                    f'Center="Node">\n' + info +
-                    f'          <DataItem Dimensions="{dims}" NumberType="Float" Precision="8" '
-                    f'Format="HDF">{path}/{k}</DataItem>\n        </Attribute>')
+                    f'Center="Node">\n'
+                    + info
+                    + f'          <DataItem Dimensions="{dims}" NumberType="Float" Precision="8" '
+                    f'Format="HDF">{path}/{k}</DataItem>\n        </Attribute>'
+                )
             grids.append(
                 f'      <Grid Name="particles_{index:05d}" GridType="Uniform">\n'
                 f'        <Time Value="{t:.17g}"/>\n'
@@ -78,11 +80,16 @@ class SnapshotWriter:
                 f'        <Geometry GeometryType="XY">\n'
                 f'          <DataItem Dimensions="{n} 2" NumberType="Float" Precision="8" '
                 f'Format="HDF">{path}/x</DataItem>\n        </Geometry>\n'
-                + "\n".join(attrs) + "\n      </Grid>")
-        text = ('<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n'
-                '<Xdmf Version="2.0">\n  <Domain>\n'
-                '    <Grid Name="sph" GridType="Collection" CollectionType="Temporal">\n'
-                + "\n".join(grids) + "\n    </Grid>\n  </Domain>\n</Xdmf>\n")
+                + "\n".join(attrs)
+                + "\n      </Grid>"
+            )
+        text = (
+            '<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n'
+            '<Xdmf Version="2.0">\n  <Domain>\n'
+            '    <Grid Name="sph" GridType="Collection" CollectionType="Temporal">\n'
+            + "\n".join(grids)
+            + "\n    </Grid>\n  </Domain>\n</Xdmf>\n"
+        )
         tmp = self.xdmf + ".tmp"
         with open(tmp, "w") as fh:
             fh.write(text)

@@ -36,22 +36,23 @@ def parse_run(run: Mapping | None) -> dict:
     run = dict(run or {})
     unknown = sorted(set(run) - set(RUN_KEYS))
     if unknown:
-        raise SetupError(f"run key {unknown[0]!r} is not known (known: {', '.join(RUN_KEYS)})",
-                         field=unknown[0])
+        raise SetupError(
+            f"run key {unknown[0]!r} is not known (known: {', '.join(RUN_KEYS)})", field=unknown[0]
+        )
     out = {"t_end": None, "steps": None, "snapshot_every": 0, "log_every": 0}
     t_end = run.get("t_end")
     if t_end is not None:
         if not isinstance(t_end, int | float) or isinstance(t_end, bool) or t_end <= 0:
-            raise SetupError(f"run 't_end' is {t_end!r}, expected a number > 0 (s)",
-                             field="t_end")
+            raise SetupError(f"run 't_end' is {t_end!r}, expected a number > 0 (s)", field="t_end")
         out["t_end"] = float(t_end)
     for k in ("steps", "snapshot_every", "log_every"):
         v = run.get(k)
         if v is None:
             continue
         if not isinstance(v, int) or isinstance(v, bool) or v < (1 if k == "steps" else 0):
-            raise SetupError(f"run '{k}' is {v!r}, expected an integer >= "
-                             f"{1 if k == 'steps' else 0}", field=k)
+            raise SetupError(
+                f"run '{k}' is {v!r}, expected an integer >= {1 if k == 'steps' else 0}", field=k
+            )
         out[k] = v
     if out["steps"] is None and out["t_end"] is None:
         raise SetupError("run needs 't_end' (s) or 'steps'", field="t_end")
@@ -71,15 +72,15 @@ def load_case(path: str) -> tuple[config.FluidConfig, dict]:
     return config.parse(doc), run
 
 
-def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None,
-             echo=print) -> dict:
+def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None, echo=print) -> dict:
     """Run a fluid-only case; return the summary (also written to ``outdir/run.json``)."""
     t0 = time.perf_counter()
     model = FluidModel(cfg)
     t_build = time.perf_counter() - t0
     it = model.integrator
-    steps = run["steps"] if run["steps"] is not None else math.ceil(
-        run["t_end"] / it.dt * (1 - 1e-12))
+    steps = (
+        run["steps"] if run["steps"] is not None else math.ceil(run["t_end"] / it.dt * (1 - 1e-12))
+    )
     writer = SnapshotWriter(outdir) if outdir else None
     every = run["snapshot_every"]
     idx = 0
@@ -102,18 +103,24 @@ def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None,
         if every and s % every == 0 and s != steps:
             snap()
         if run["log_every"] and s % run["log_every"] == 0:
-            echo(f"  step {s}  t {it.t:.6g} s  |v|max {math.sqrt(it.v2max):.4g} m/s  "
-                 f"{it.n * s / t_loop:.3g} particle-steps/s")
+            echo(
+                f"  step {s}  t {it.t:.6g} s  |v|max {math.sqrt(it.v2max):.4g} m/s  "
+                f"{it.n * s / t_loop:.3g} particle-steps/s"
+            )
     snap()
-    summary = {"info": model.info(), "steps": steps, "t": it.t, "build_s": t_build,
-               "loop_s": t_loop,
-               "step_median_s": float(np.median(step_s)) if steps else 0.0,
-               "particle_steps_per_s": it.n * steps / t_loop if t_loop > 0 else None,
-               "v_max": float(np.sqrt(it.v2max))}
+    summary = {
+        "info": model.info(),
+        "steps": steps,
+        "t": it.t,
+        "build_s": t_build,
+        "loop_s": t_loop,
+        "step_median_s": float(np.median(step_s)) if steps else 0.0,
+        "particle_steps_per_s": it.n * steps / t_loop if t_loop > 0 else None,
+        "v_max": float(np.sqrt(it.v2max)),
+    }
     if outdir:
         os.makedirs(outdir, exist_ok=True)
         with open(os.path.join(outdir, "run.json"), "w") as fh:
             json.dump(summary, fh, indent=1)
-    echo(f"sph: done, t = {it.t:.6g} s, {summary['particle_steps_per_s']:.3g} "
-         f"particle-steps/s")
+    echo(f"sph: done, t = {it.t:.6g} s, {summary['particle_steps_per_s']:.3g} particle-steps/s")
     return summary

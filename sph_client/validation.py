@@ -30,8 +30,15 @@ def poiseuille_series(y, t: float, g: float, nu: float, b: float, terms: int = 4
     u = g / (2.0 * nu) * y * (b - y)
     for n in range(terms):
         k = 2 * n + 1
-        u = u - (4.0 * g * b * b / (nu * math.pi ** 3 * k ** 3) * np.sin(k * math.pi * y / b)
-                 * math.exp(-k * k * math.pi ** 2 * nu * t / (b * b)))
+        u = u - (
+            4.0
+            * g
+            * b
+            * b
+            / (nu * math.pi**3 * k**3)
+            * np.sin(k * math.pi * y / b)
+            * math.exp(-k * k * math.pi**2 * nu * t / (b * b))
+        )
     return u
 
 
@@ -40,14 +47,29 @@ def couette_series(y, t: float, U: float, nu: float, b: float, terms: int = 400)
     y = np.asarray(y, float)
     u = U * y / b
     for n in range(1, terms + 1):
-        u = u + (2.0 * U / (n * math.pi) * (-1) ** n * np.sin(n * math.pi * y / b)
-                 * math.exp(-nu * n * n * math.pi ** 2 * t / (b * b)))
+        u = u + (
+            2.0
+            * U
+            / (n * math.pi)
+            * (-1) ** n
+            * np.sin(n * math.pi * y / b)
+            * math.exp(-nu * n * n * math.pi**2 * t / (b * b))
+        )
     return u
 
 
-def channel_map(nres: int, b: float = 50e-6, length_dx: int = 12, umax: float = 0.3,
-                mu: float = 1e-3, rho0: float = 1000.0, g: float | None = None,
-                top_velocity: float = 0.0, initial: dict | None = None, **extra) -> dict:
+def channel_map(
+    nres: int,
+    b: float = 50e-6,
+    length_dx: int = 12,
+    umax: float = 0.3,
+    mu: float = 1e-3,
+    rho0: float = 1000.0,
+    g: float | None = None,
+    top_velocity: float = 0.0,
+    initial: dict | None = None,
+    **extra,
+) -> dict:
     """Fluid map of a channel of width b, periodic in x (length length_dx * dx), walls at
     y = 0 and y = b as force fields. g defaults to the body force of peak speed umax,
     g = 8 nu umax / b^2 (eq. 15 with v_mean = 2 umax / 3); c0 = 10 umax."""
@@ -56,12 +78,19 @@ def channel_map(nres: int, b: float = 50e-6, length_dx: int = 12, umax: float = 
     nu = mu / rho0
     if g is None:
         g = 8.0 * nu * umax / (b * b)
-    fm = {"model": "sph", "dx": dx, "rho0": rho0, "mu": mu, "v_ref": umax,
-          "gravity": [g, 0.0],
-          "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
-          "walls": [{"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
-                    {"name": "top", "points": [[0.0, b], [length, b]],
-                     "velocity": [top_velocity, 0.0]}]}
+    fm = {
+        "model": "sph",
+        "dx": dx,
+        "rho0": rho0,
+        "mu": mu,
+        "v_ref": umax,
+        "gravity": [g, 0.0],
+        "domain": {"lo": [0.0, 0.0], "hi": [length, b], "periodic": [True, False]},
+        "walls": [
+            {"name": "bottom", "points": [[0.0, 0.0], [length, 0.0]]},
+            {"name": "top", "points": [[0.0, b], [length, b]], "velocity": [top_velocity, 0.0]},
+        ],
+    }
     if initial:
         fm["initial"] = initial
     fm.update(extra)
@@ -73,15 +102,16 @@ def profile_error(y, u, u_exact, scale: float) -> float:
     return float(np.sqrt(np.mean((np.asarray(u) - np.asarray(u_exact)) ** 2)) / scale)
 
 
-def run_poiseuille(nres: int, times=(0.2, 0.5, 1.0, 5.0), umax: float = 0.3, b: float = 50e-6,
-                   **kw) -> dict:
+def run_poiseuille(
+    nres: int, times=(0.2, 0.5, 1.0, 5.0), umax: float = 0.3, b: float = 50e-6, **kw
+) -> dict:
     """Poiseuille start-up; L2 error (fraction of u_max) at each time (units b^2/(pi^2 nu))."""
     fm = channel_map(nres, b=b, umax=umax, **kw)
     model = FluidModel(config.parse(fm))
     it = model.integrator
     nu = fm["mu"] / fm["rho0"]
     g = fm["gravity"][0]
-    tv = b * b / (math.pi ** 2 * nu)
+    tv = b * b / (math.pi**2 * nu)
     errs, profiles = [], []
     for tt in times:
         n = int(round(tt * tv / it.dt))
@@ -91,25 +121,47 @@ def run_poiseuille(nres: int, times=(0.2, 0.5, 1.0, 5.0), umax: float = 0.3, b: 
         y = o["x"][:, 1]
         errs.append(profile_error(y, o["v"][:, 0], poiseuille_series(y, it.t, g, nu, b), umax))
         profiles.append((it.t, y, o["v"][:, 0]))
-    return {"times": list(times), "errors": errs, "steps": it.steps, "particles": it.n,
-            "dt": it.dt, "model": model, "profiles": profiles, "g": g, "nu": nu, "b": b}
+    return {
+        "times": list(times),
+        "errors": errs,
+        "steps": it.steps,
+        "particles": it.n,
+        "dt": it.dt,
+        "model": model,
+        "profiles": profiles,
+        "g": g,
+        "nu": nu,
+        "b": b,
+    }
 
 
-def run_hydrostatic(nres: int = 20, depth: float = 0.02, g: float = 9.81, mu: float = 1.0,
-                    steps: int = 3000) -> dict:
+def run_hydrostatic(
+    nres: int = 20, depth: float = 0.02, g: float = 9.81, mu: float = 1.0, steps: int = 3000
+) -> dict:
     """Fluid at rest in a closed box under gravity; returns the mean pressures per layer and
     the hydrostatic ones, and the largest particle speed at the end."""
     dx = depth / nres
     width = depth
     height = 1.25 * depth
     c0 = 10.0 * math.sqrt(g * depth)
-    fm = {"model": "sph", "dx": dx, "rho0": 1000.0, "mu": mu, "c0": c0,
-          "gravity": [0.0, -g],
-          "domain": {"lo": [0.0, 0.0], "hi": [width, height], "periodic": [False, False]},
-          "fill": [{"box": [[0.0, 0.0], [width, depth]]}],
-          "walls": [{"name": "box", "points": [[0.0, 0.0], [width, 0.0], [width, height],
-                                                [0.0, height]], "closed": True}],
-          "initial": {"hydrostatic_level": depth}}
+    fm = {
+        "model": "sph",
+        "dx": dx,
+        "rho0": 1000.0,
+        "mu": mu,
+        "c0": c0,
+        "gravity": [0.0, -g],
+        "domain": {"lo": [0.0, 0.0], "hi": [width, height], "periodic": [False, False]},
+        "fill": [{"box": [[0.0, 0.0], [width, depth]]}],
+        "walls": [
+            {
+                "name": "box",
+                "points": [[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]],
+                "closed": True,
+            }
+        ],
+        "initial": {"hydrostatic_level": depth},
+    }
     model = FluidModel(config.parse(fm))
     it = model.integrator
     for _ in range(steps):
@@ -120,14 +172,24 @@ def run_hydrostatic(nres: int = 20, depth: float = 0.02, g: float = 9.81, mu: fl
     ks = np.unique(layer)
     p_mean = np.array([o["p"][layer == k].mean() for k in ks])
     y_mean = np.array([y[layer == k].mean() for k in ks])
-    return {"y": y_mean, "p": p_mean, "p_exact": 1000.0 * g * (depth - y_mean),
-            "p_bottom": 1000.0 * g * depth, "v_max": float(np.abs(o["v"]).max()),
-            "y_min": float(y.min()), "x_min": float(o["x"][:, 0].min()),
-            "x_max": float(o["x"][:, 0].max()), "width": width, "dx": dx, "model": model}
+    return {
+        "y": y_mean,
+        "p": p_mean,
+        "p_exact": 1000.0 * g * (depth - y_mean),
+        "p_bottom": 1000.0 * g * depth,
+        "v_max": float(np.abs(o["v"]).max()),
+        "y_min": float(y.min()),
+        "x_min": float(o["x"][:, 0].min()),
+        "x_max": float(o["x"][:, 0].max()),
+        "width": width,
+        "dx": dx,
+        "model": model,
+    }
 
 
-def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.0, 5.0),
-                length_dx: int = 12) -> dict:
+def run_couette(
+    nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.0, 5.0), length_dx: int = 12
+) -> dict:
     """Couette start-up through the worker: the wall y = b is a moving surface (from SETUP
     and each STEP, velocity U in x), the wall y = 0 a static wall of the fluid map.
 
@@ -145,7 +207,7 @@ def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.
     ready = w.setup(setup_message(fm, xs, vs, [[0, 1]]))
     dt = ready["dt"]
     nu = fm["mu"] / fm["rho0"]
-    tv = b * b / (math.pi ** 2 * nu)
+    tv = b * b / (math.pi**2 * nu)
     it = w.model.integrator
     errs, step, f = [], 0, None
     for tt in times:
@@ -159,15 +221,27 @@ def run_couette(nres: int, U: float = 0.3, b: float = 50e-6, times=(0.2, 0.5, 1.
         y = o["x"][:, 1]
         errs.append(profile_error(y, o["v"][:, 0], couette_series(y, it.t, U, nu, b), U))
     # wall shear stress of the series at t: mu U / b (1 + 2 sum_n exp(-n^2 pi^2 nu t / b^2))
-    decay = sum(math.exp(-n * n * math.pi ** 2 * nu * it.t / (b * b)) for n in range(1, 400))
+    decay = sum(math.exp(-n * n * math.pi**2 * nu * it.t / (b * b)) for n in range(1, 400))
     tau = fm["mu"] * U / b * (1.0 + 2.0 * decay)
-    return {"times": list(times), "errors": errs, "steps": step, "particles": it.n,
-            "force": f.sum(axis=0), "force_exact": np.array([-tau * length, 0.0]),
-            "worker": w}
+    return {
+        "times": list(times),
+        "errors": errs,
+        "steps": step,
+        "particles": it.n,
+        "force": f.sum(axis=0),
+        "force_exact": np.array([-tau * length, 0.0]),
+        "worker": w,
+    }
 
 
-def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = True,
-                       t_end: float = 4.0e-4, t_avg: float = 1.0e-4, **fluid) -> float:
+def run_taylor_couette(
+    solid_model: str,
+    dx: float,
+    traction_correction: bool = True,
+    t_end: float = 4.0e-4,
+    t_avg: float = 1.0e-4,
+    **fluid,
+) -> float:
     """Inner cylinder R1 = 4 um (a server surface, 64 nodes) turning at 62800 rad/s inside a
     fixed force-field wall R2 = 12 um, through the worker. Returns the steady torque on the
     inner cylinder (mean over t > t_avg) divided by the exact 4 pi mu omega R1^2 R2^2 /
@@ -176,23 +250,30 @@ def run_taylor_couette(solid_model: str, dx: float, traction_correction: bool = 
     from .worker import SPHWorker
 
     R1, R2, w, mu = 4e-6, 12e-6, 62800.0, 1e-3
-    exact = 4 * math.pi * mu * w * R1 ** 2 * R2 ** 2 / (R2 ** 2 - R1 ** 2)
+    exact = 4 * math.pi * mu * w * R1**2 * R2**2 / (R2**2 - R1**2)
     a2 = 2 * np.pi * np.arange(256) / 256
     outer = (R2 * np.stack([np.cos(a2), np.sin(a2)], 1)).tolist()
     L = R2 + 4 * dx
-    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "solid_model": solid_model,
-          "traction_correction": traction_correction,
-          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
-          "fill": [{"polygon": outer}],
-          "walls": [{"name": "outer", "points": outer, "closed": True}]}
+    fm = {
+        "model": "sph",
+        "dx": dx,
+        "v_ref": 0.3,
+        "solid_model": solid_model,
+        "traction_correction": traction_correction,
+        "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [False, False]},
+        "fill": [{"polygon": outer}],
+        "walls": [{"name": "outer", "points": outer, "closed": True}],
+    }
     fm.update(fluid)
     nn = 64
     ang = 2 * np.pi * np.arange(nn) / nn
 
     def state(t):
         a = ang + w * t
-        return (R1 * np.stack([np.cos(a), np.sin(a)], 1),
-                w * R1 * np.stack([-np.sin(a), np.cos(a)], 1))
+        return (
+            R1 * np.stack([np.cos(a), np.sin(a)], 1),
+            w * R1 * np.stack([-np.sin(a), np.cos(a)], 1),
+        )
 
     seg = np.stack([np.arange(nn), (np.arange(nn) + 1) % nn], 1)
     wk = SPHWorker(None)

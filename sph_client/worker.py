@@ -111,10 +111,19 @@ class SPHWorker(WorkerHandler):
                 m.solids.set_state(x, v)
         info = m.info()
         info.update(substeps=self.n_sub, fluid_dt=self.dt / self.n_sub)
-        log.info("sph: %d particles, coupling dt %.3g s in %d sub-steps", m.n_particles,
-                 self.dt, self.n_sub)
-        return {"dt": self.dt, "dt_stable": m.dt_stable, "n_particles": m.n_particles,
-                "step": self.step_done, "info": info}
+        log.info(
+            "sph: %d particles, coupling dt %.3g s in %d sub-steps",
+            m.n_particles,
+            self.dt,
+            self.n_sub,
+        )
+        return {
+            "dt": self.dt,
+            "dt_stable": m.dt_stable,
+            "n_particles": m.n_particles,
+            "step": self.step_done,
+            "info": info,
+        }
 
     # -- stepping -----------------------------------------------------------------------------
     def prepare_step(self) -> None:
@@ -204,13 +213,19 @@ class SPHWorker(WorkerHandler):
         rows, cols, where, base = self._lin
         f = np.empty((nn, 2))
         blocks = base.copy() if lin else base[:0]
-        self._kernel(surf.f if surf is not None else _EMPTY2,
-                     surf.mom if surf is not None else _EMPTY2,
-                     where if where is not None else _EMPTYI,
-                     trc.a if trc is not None else _EMPTYI,
-                     trc.b if trc is not None else _EMPTYI,
-                     trc.coef if trc is not None else _EMPTY, V1, f, blocks, lin,
-                     surf is not None)
+        self._kernel(
+            surf.f if surf is not None else _EMPTY2,
+            surf.mom if surf is not None else _EMPTY2,
+            where if where is not None else _EMPTYI,
+            trc.a if trc is not None else _EMPTYI,
+            trc.b if trc is not None else _EMPTYI,
+            trc.coef if trc is not None else _EMPTY,
+            V1,
+            f,
+            blocks,
+            lin,
+            surf is not None,
+        )
         t_fsi = time.perf_counter() - t0
         t_fluid, self.t_fluid = self.t_fluid, 0.0
         self.X0, self.V0 = X1, V1
@@ -235,8 +250,9 @@ class SPHWorker(WorkerHandler):
             rows, cols, where, base = self._lin
             blocks = base.copy()
             if where is not None:
-                s = np.bincount(where, self.model.surfaces.linearization_scalars(mom),
-                                minlength=len(rows))
+                s = np.bincount(
+                    where, self.model.surfaces.linearization_scalars(mom), minlength=len(rows)
+                )
                 blocks[:, 0, 0] += s
                 blocks[:, 1, 1] += s
             return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
@@ -304,10 +320,23 @@ class SPHWorker(WorkerHandler):
         d = self.outdir or "."
         os.makedirs(d, exist_ok=True)
         path = os.path.abspath(os.path.join(d, f"sph_checkpoint_{msg['index']:05d}.npz"))
-        meta = {"step": self.step_done, "t": float(msg["t"]), "fluid_steps": it.steps,
-                "n": it.n, "dt": self.dt, "n_sub": self.n_sub}
-        np.savez(path, meta=json.dumps(meta), X0=self.X0, V0=self.V0, Xref=self.Xref,
-                 Vref=self.Vref, **st)
+        meta = {
+            "step": self.step_done,
+            "t": float(msg["t"]),
+            "fluid_steps": it.steps,
+            "n": it.n,
+            "dt": self.dt,
+            "n_sub": self.n_sub,
+        }
+        np.savez(
+            path,
+            meta=json.dumps(meta),
+            X0=self.X0,
+            V0=self.V0,
+            Xref=self.Xref,
+            Vref=self.Vref,
+            **st,
+        )
         return path, os.path.getsize(path)
 
     def _read_checkpoint(self, ref: str, n_nodes: int):
@@ -323,11 +352,15 @@ class SPHWorker(WorkerHandler):
                 # checkpoints before the reference was saved: the dummies are placed anew
                 Xr, Vr = (z["Xref"], z["Vref"]) if "Xref" in z else (X0, V0)
         except (OSError, ValueError, KeyError) as exc:
-            raise SetupError(f"SETUP 'restart' {ref!r} cannot be read: {exc}",
-                             field="restart") from None
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} cannot be read: {exc}", field="restart"
+            ) from None
         if len(X0) != n_nodes:
-            raise SetupError(f"SETUP 'restart' {ref!r} holds {len(X0)} surface nodes; this "
-                             f"case has {n_nodes}", ErrorCode.BAD_SETUP, field="restart")
+            raise SetupError(
+                f"SETUP 'restart' {ref!r} holds {len(X0)} surface nodes; this case has {n_nodes}",
+                ErrorCode.BAD_SETUP,
+                field="restart",
+            )
         st.update(t=meta["t"], steps=meta["fluid_steps"], step=int(meta["step"]))
         return st, X0, V0, Xr, Vr
 
@@ -360,9 +393,10 @@ def _merge_pattern(rows: list, cols: list, nn: int):
     and, for each input pattern, the index of each of its blocks among them."""
     if not rows:
         return np.zeros(0, np.int32), np.zeros(0, np.int32), []
-    key = np.concatenate([np.asarray(r, np.int64) * nn + c for r, c in zip(rows, cols,
-                                                                             strict=True)])
+    key = np.concatenate(
+        [np.asarray(r, np.int64) * nn + c for r, c in zip(rows, cols, strict=True)]
+    )
     uk, inv = np.unique(key, return_inverse=True)
     bounds = np.cumsum([0] + [len(r) for r in rows])
-    where = [inv[bounds[i]:bounds[i + 1]] for i in range(len(rows))]
+    where = [inv[bounds[i] : bounds[i + 1]] for i in range(len(rows))]
     return (uk // nn).astype(np.int32), (uk % nn).astype(np.int32), where

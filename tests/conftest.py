@@ -48,12 +48,15 @@ def write_case(tmp_path) -> Callable[..., Path]:
 
 def run_server(case: Path, out: Path, *extra: str, timeout: float = 300):
     """``mbs-server run CASE -o OUT -q EXTRA...`` with its local worker; the CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(out),
-                           "-q", *extra], capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(out), "-q", *extra],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.fixture
 def run_case() -> Callable[..., subprocess.CompletedProcess]:
     """``run_case(case_path, out_h5, *extra, timeout=300)``: :func:`run_server`."""
     return run_server
-

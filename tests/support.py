@@ -18,8 +18,9 @@ def last_words_then_exit(code: str, work_timeout: float = 300.0) -> str:
     for its exit: fails when the work does not finish in ``work_timeout`` s, when the process
     exits non-zero, or when it is still alive :data:`EXIT_DEADLINE_S` after that line (an
     exit hang). Event-based: how fast the machine does the work does not matter."""
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
         sel = selectors.DefaultSelector()
         sel.register(proc.stdout, selectors.EVENT_READ)
@@ -29,8 +30,10 @@ def last_words_then_exit(code: str, work_timeout: float = 300.0) -> str:
         try:
             rc = proc.wait(timeout=EXIT_DEADLINE_S)
         except subprocess.TimeoutExpired:
-            pytest.fail(f"the child was still alive {EXIT_DEADLINE_S:.0f} s after its work was "
-                        f"done (exit hang)")
+            pytest.fail(
+                f"the child was still alive {EXIT_DEADLINE_S:.0f} s after its work was "
+                f"done (exit hang)"
+            )
         assert rc == 0, proc.stderr.read()
         return line
     finally:

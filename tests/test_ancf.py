@@ -26,8 +26,7 @@ EI, EA = E * I, E * A
 
 def cantilever(n, load=None, dist=None, integration="full"):
     s = System()
-    b = s.add(ANCFBeam2D("beam", (0.0, 0.0), (L, 0.0), n, E, A, I, RHO,
-                         integration=integration))
+    b = s.add(ANCFBeam2D("beam", (0.0, 0.0), (L, 0.0), n, E, A, I, RHO, integration=integration))
     s.add(b.clamp("start"))
     if load is not None:
         s.add(GeneralizedLoad(b, b.tip_load(load)))
@@ -47,30 +46,46 @@ def elastica_tip(F, L=L, EI=EI, EA=EA):
     def rhs(X, y):
         th, M = y[2], y[3]
         e = (Fx * np.cos(th) + Fy * np.sin(th)) / EA
-        return np.array([(1 + e) * np.cos(th), (1 + e) * np.sin(th), M / EI,
-                         -(1 + e) * (Fy * np.cos(th) - Fx * np.sin(th))])
+        return np.array(
+            [
+                (1 + e) * np.cos(th),
+                (1 + e) * np.sin(th),
+                M / EI,
+                -(1 + e) * (Fy * np.cos(th) - Fx * np.sin(th)),
+            ]
+        )
 
     def shoot(M0):
-        sol = solve_ivp(rhs, (0, L), [0.0, 0.0, 0.0, M0], method="DOP853", rtol=1e-13,
-                        atol=1e-15 * max(1.0, abs(M0)))
+        sol = solve_ivp(
+            rhs,
+            (0, L),
+            [0.0, 0.0, 0.0, M0],
+            method="DOP853",
+            rtol=1e-13,
+            atol=1e-15 * max(1.0, abs(M0)),
+        )
         return sol.y[:, -1]
 
     P = np.hypot(Fx, Fy)
-    M0 = brentq(lambda m: shoot(m)[3], -1.01 * P * L, 1.01 * P * L, xtol=1e-15 * P * L,
-                rtol=1e-15)
+    M0 = brentq(lambda m: shoot(m)[3], -1.01 * P * L, 1.01 * P * L, xtol=1e-15 * P * L, rtol=1e-15)
     tip = shoot(M0)[:2]
     # independent check of the shooting solution with the collocation BVP solver
     X = np.linspace(0, L, 401)
-    bvp = solve_bvp(rhs, lambda ya, yb: np.array([ya[0], ya[1], ya[2], yb[3]]), X,
-                    np.vstack([X, 0 * X, 0 * X, Fy * (L - X)]), tol=1e-8, max_nodes=100000)
+    bvp = solve_bvp(
+        rhs,
+        lambda ya, yb: np.array([ya[0], ya[1], ya[2], yb[3]]),
+        X,
+        np.vstack([X, 0 * X, 0 * X, Fy * (L - X)]),
+        tol=1e-8,
+        max_nodes=100000,
+    )
     assert bvp.success and np.linalg.norm(bvp.sol(L)[:2] - tip) < 1e-7 * L
     return tip
 
 
 @pytest.mark.parametrize("integration", ["full", "reduced-4-2", "reduced-3-2"])
 def test_tangent_is_the_derivative_of_the_forces_and_forces_of_the_energy(integration):
-    b = ANCFBeam2D("b", (0.3, -0.1), (1.5, 0.8), 3, 1e7, 1e-2, 2e-6, 100.0,
-                   integration=integration)
+    b = ANCFBeam2D("b", (0.3, -0.1), (1.5, 0.8), 3, 1e7, 1e-2, 2e-6, 100.0, integration=integration)
     rng = np.random.default_rng(1)
     q = b.q0 + 0.05 * rng.standard_normal(b.ndof)  # a strongly deformed state
     f = b.internal_forces(q, None)
@@ -120,8 +135,9 @@ def test_small_distributed_load_gives_the_euler_bernoulli_deflection(n):
     assert b.point(res.q, (L, 0.0))[1] == pytest.approx(-qy * L**4 / (8 * EI), rel=1e-7)
     mid = b.point(res.q, (L / 2, 0.0))[1]
     x = L / 2
-    assert mid == pytest.approx(-qy * x**2 * (6 * L**2 - 4 * L * x + x**2) / (24 * EI),
-                                rel=1e-7 if n % 2 == 0 else 1e-3)
+    assert mid == pytest.approx(
+        -qy * x**2 * (6 * L**2 - 4 * L * x + x**2) / (24 * EI), rel=1e-7 if n % 2 == 0 else 1e-3
+    )
 
 
 def test_elastica_reference_reproduces_the_classical_inextensible_value():
@@ -196,8 +212,7 @@ def test_first_bending_frequency_from_a_dynamic_run():
 def pendulum(n=4):
     """Flexible bar pinned at the origin, released horizontally under gravity."""
     s = System(gravity=(0.0, -9.81))
-    b = s.add(ANCFBeam2D("bar", (0.0, 0.0), (1.0, 0.0), n, E=1e7, A=1e-3, I=1e-6,
-                         density=1000.0))
+    b = s.add(ANCFBeam2D("bar", (0.0, 0.0), (1.0, 0.0), n, E=1e7, A=1e-3, I=1e-6, density=1000.0))
     s.add(b.pin("start"))
     s.assemble()
     return s, b
@@ -245,8 +260,9 @@ def test_face_points_kinematics_match_finite_differences():
     s = b.outline_points(0.04, per_element=2)
     w = rng.standard_normal((len(s), 2))
     J = b.point_jacobian(q, s)
-    np.testing.assert_allclose(b.point_jacobian_sparse(q, s).toarray(),
-                               J.reshape(2 * len(s), -1), atol=1e-15)
+    np.testing.assert_allclose(
+        b.point_jacobian_sparse(q, s).toarray(), J.reshape(2 * len(s), -1), atol=1e-15
+    )
     h = 1e-6
     Jfd = np.zeros_like(J)
     Hfd = np.zeros((b.ndof, b.ndof))
@@ -255,12 +271,13 @@ def test_face_points_kinematics_match_finite_differences():
         dq = np.zeros(b.ndof)
         dq[i] = h
         Jfd[:, :, i] = (b.point(q + dq, s) - b.point(q - dq, s)) / (2 * h)
-        Hfd[:, i] = (np.einsum("nij,ni->j", b.point_jacobian(q + dq, s), w)
-                     - np.einsum("nij,ni->j", b.point_jacobian(q - dq, s), w)) / (2 * h)
+        Hfd[:, i] = (
+            np.einsum("nij,ni->j", b.point_jacobian(q + dq, s), w)
+            - np.einsum("nij,ni->j", b.point_jacobian(q - dq, s), w)
+        ) / (2 * h)
         Jvfd[:, :, i] = (b.point_velocity(q + dq, v, s) - b.point_velocity(q - dq, v, s)) / (2 * h)
     assert np.max(np.abs(J - Jfd)) < 1e-8
-    np.testing.assert_allclose(b.point_velocity(q, v, s), np.einsum("nij,j->ni", J, v),
-                               atol=1e-13)
+    np.testing.assert_allclose(b.point_velocity(q, v, s), np.einsum("nij,j->ni", J, v), atol=1e-13)
     Hs = b.point_hessian(q, s, w)
     assert sp.issparse(Hs) and np.max(np.abs(Hs.toarray() - Hfd)) < 1e-7
     assert np.max(np.abs(b.point_velocity_jacobian_q(q, v, s) - Jvfd)) < 1e-7
@@ -284,8 +301,11 @@ def test_dense_and_sparse_paths_agree_with_fluid_forces(monkeypatch):
         Dm = -0.3 * sp.identity(2 * nn, format="csr")
         v_ref = s.surface_velocities(s.q0(), s.v0())
         if s.dense:
-            blocks = (np.arange(nn), np.arange(nn), np.broadcast_to(-0.3 * np.eye(2),
-                                                                      (nn, 2, 2)).copy())
+            blocks = (
+                np.arange(nn),
+                np.arange(nn),
+                np.broadcast_to(-0.3 * np.eye(2), (nn, 2, 2)).copy(),
+            )
             s.fluid = FluidLoad(f0, v_ref=v_ref, blocks=blocks)
         else:
             s.fluid = FluidLoad(f0, Dm, v_ref)

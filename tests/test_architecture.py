@@ -63,15 +63,21 @@ def test_the_packages_are_the_ones_documented():
 
 
 def test_no_package_imports_another_packages_private_module():
-    bad = [f"{f}:{line}: {mod}" for f, line, _, _, mod in _edges()
-           if any(s.startswith("_") and not s.startswith("__") for s in mod.split("."))]
+    bad = [
+        f"{f}:{line}: {mod}"
+        for f, line, _, _, mod in _edges()
+        if any(s.startswith("_") and not s.startswith("__") for s in mod.split("."))
+    ]
     assert not bad, "private modules imported across packages:\n" + "\n".join(bad)
 
 
 @pytest.mark.slow
 def test_every_edge_between_packages_is_allowed():
-    bad = [f"{f}:{line}: {src} imports {mod}" for f, line, src, dst, mod in _edges()
-           if dst not in ALLOWED[src]]
+    bad = [
+        f"{f}:{line}: {src} imports {mod}"
+        for f, line, src, dst, mod in _edges()
+        if dst not in ALLOWED[src]
+    ]
     assert not bad, "imports against the layering:\n" + "\n".join(bad)
 
 
@@ -98,7 +104,8 @@ def test_the_allowed_layering_has_no_cycle():
     assert _cycle(ALLOWED) is None
 
 
-@pytest.mark.parametrize("graph, has_cycle", [({"a": {"b"}, "b": {"a"}}, True),
-                                              ({"a": {"b"}, "b": set()}, False)])
+@pytest.mark.parametrize(
+    "graph, has_cycle", [({"a": {"b"}, "b": {"a"}}, True), ({"a": {"b"}, "b": set()}, False)]
+)
 def test_the_cycle_finder_finds_cycles(graph, has_cycle):
     assert (_cycle(graph) is not None) is has_cycle

@@ -34,21 +34,28 @@ def test_defaults_are_filled():
     assert case["constraints"][0]["type"] == "lock"
 
 
-@pytest.mark.parametrize("edit, needles", [
-    (lambda c: c["bodies"][0].update(mass=-1.0), ["bodies[0].mass", "-1.0", "> 0", "kg/m"]),
-    (lambda c: c["bodies"][0].update(mas=1.0), ["bodies[0].mas", "unknown key", "mass"]),
-    (lambda c: c["time"].pop("end"), ["time.end", "missing", "s"]),
-    (lambda c: c["time"].update(dt="soon"), ["time.dt", "'soon'", "'auto'"]),
-    (lambda c: c["solver"].update(coupling="magic"), ["solver.coupling", "explicit"]),
-    (lambda c: c["constraints"][0].update(body="wheel"), ["constraints[0].body", "'wheel'",
-                                                          "disc"]),
-    (lambda c: c["constraints"][0].update(coordinate="z"), ["constraints[0].coordinate",
-                                                            "theta"]),
-    (lambda c: c["bodies"][0].update(type="elastic"), ["bodies[0].type", "rigid"]),
-    (lambda c: c["bodies"][0].update(position=[1.0]), ["bodies[0].position", "[x, y]"]),
-    (lambda c: c["fluid"].pop("model"), ["fluid.model", "missing"]),
-    (lambda c: c.update(bodies=[]), ["bodies", "at least 1"]),
-])
+@pytest.mark.parametrize(
+    "edit, needles",
+    [
+        (lambda c: c["bodies"][0].update(mass=-1.0), ["bodies[0].mass", "-1.0", "> 0", "kg/m"]),
+        (lambda c: c["bodies"][0].update(mas=1.0), ["bodies[0].mas", "unknown key", "mass"]),
+        (lambda c: c["time"].pop("end"), ["time.end", "missing", "s"]),
+        (lambda c: c["time"].update(dt="soon"), ["time.dt", "'soon'", "'auto'"]),
+        (lambda c: c["solver"].update(coupling="magic"), ["solver.coupling", "explicit"]),
+        (
+            lambda c: c["constraints"][0].update(body="wheel"),
+            ["constraints[0].body", "'wheel'", "disc"],
+        ),
+        (
+            lambda c: c["constraints"][0].update(coordinate="z"),
+            ["constraints[0].coordinate", "theta"],
+        ),
+        (lambda c: c["bodies"][0].update(type="elastic"), ["bodies[0].type", "rigid"]),
+        (lambda c: c["bodies"][0].update(position=[1.0]), ["bodies[0].position", "[x, y]"]),
+        (lambda c: c["fluid"].pop("model"), ["fluid.model", "missing"]),
+        (lambda c: c.update(bodies=[]), ["bodies", "at least 1"]),
+    ],
+)
 def test_bad_values_name_field_value_and_allowed(tmp_path, edit, needles, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")
     edit(c)
@@ -96,13 +103,17 @@ def test_mass_from_density_of_a_circle(tmp_path, shipped_case, write_case):
 def test_cli_validate_gives_one_line_and_status_2(tmp_path, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")
     c["bodies"][0]["mass"] = "heavy"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "validate",
-                        str(write_case(c))], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "validate", str(write_case(c))],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert r.stderr.count("\n") == 1 and "bodies[0].mass: 'heavy'" in r.stderr
-    ok = subprocess.run([sys.executable, "-m", "mbs_server", "validate", str(DEMO)],
-                        capture_output=True, text=True)
+    ok = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "validate", str(DEMO)], capture_output=True, text=True
+    )
     assert ok.returncode == 0 and "valid" in ok.stdout
 
 
@@ -111,7 +122,8 @@ def test_schema_doc_is_up_to_date():
     installed fluid model from its SCHEMA (so a key added to a SCHEMA shows up there)."""
     doc = (ROOT / "docs" / "case-schema.md").read_text()
     assert doc == schema_markdown(), (
-        "docs/case-schema.md is stale: run python -m mbs_server.case --write")
+        "docs/case-schema.md is stale: run python -m mbs_server.case --write"
+    )
     assert doc.startswith(to_markdown(CASE, "Case file schema"))
     for name, ep in fluid_models().items():
         assert f"## `fluid (model: {name})`" in doc
@@ -122,7 +134,8 @@ def test_schema_doc_is_up_to_date():
 
 def test_the_three_fluid_models_are_installed():
     assert {"sph", "lbm", "mock-drag"} <= set(fluid_models()), (
-        "entry points fsi_cosim.fluid_models missing: pip install -e . --no-deps")
+        "entry points fsi_cosim.fluid_models missing: pip install -e . --no-deps"
+    )
 
 
 SPH = ROOT / "cases" / "demo_cell_channel.yaml"
@@ -135,31 +148,57 @@ def _fluid_case(path, edit) -> dict:
     return c
 
 
-@pytest.mark.parametrize("case, edit, expected", [
-    (SPH, lambda f: f.update(dx=-2e-6), "fluid.dx: -2e-06 is not allowed: a number > 0 (m)"),
-    (SPH, lambda f: f.update(wall_model="foo"), "fluid.wall_model: 'foo' is not allowed: "
-     "'force_field' or 'dummy'"),
-    (SPH, lambda f: f.update(wal_model="dummy"), "fluid.wal_model: unknown key (did you mean "
-     "'wall_model'?); allowed: "),
-    (SPH, lambda f: f["domain"].update(periodc=[True, False]), "fluid.domain.periodc: unknown "
-     "key (did you mean 'periodic'?); allowed: hi, lo, periodic"),
-    (SPH, lambda f: f["domain"].update(periodic=[1, 0]), "fluid.domain.periodic: [1, 0] is not "
-     "allowed: [bool, bool]"),
-    (SPH, lambda f: f.update(force_field={"k": -1.0}), "fluid.force_field.k: -1.0 is not "
-     "allowed: a number >= 0 (N/m^2)"),
-    (SPH, lambda f: f["walls"][1]["points"].__setitem__(1, [1.0, "x"]), "fluid.walls[1].points[1]:"
-     " [1.0, 'x'] is not allowed: [x, y] (m)"),
-    (SPH, lambda f: f["walls"][1].update(colour="red"), "fluid.walls[1].colour: unknown key"),
-    (SPH, lambda f: f.pop("dx"), "fluid.dx: missing (lattice spacing, m)"),
-    (LBM, lambda f: f.update(dx=-2e-6), "fluid.dx: -2e-06 is not allowed: a number > 0 (m)"),
-    (LBM, lambda f: f.update(h_over_dx=1.5), "fluid.h_over_dx: unknown key (belongs to the sph "
-     "model"),
-    (LBM, lambda f: f.update(v_ref=100.0), "fluid.v_ref: 100.0 m/s is not allowed: with dx"),
-    (DEMO, lambda f: f.update(c=-1), "fluid.c: -1 is not allowed: a number >= 0 (N s/m^3)"),
-    (DEMO, lambda f: f.update(cc=1), "fluid.cc: unknown key (did you mean 'c'?)"),
-])
-def test_fluid_section_is_checked_by_the_installed_model(tmp_path, case, edit,
-                                                         expected, write_case):
+@pytest.mark.parametrize(
+    "case, edit, expected",
+    [
+        (SPH, lambda f: f.update(dx=-2e-6), "fluid.dx: -2e-06 is not allowed: a number > 0 (m)"),
+        (
+            SPH,
+            lambda f: f.update(wall_model="foo"),
+            "fluid.wall_model: 'foo' is not allowed: 'force_field' or 'dummy'",
+        ),
+        (
+            SPH,
+            lambda f: f.update(wal_model="dummy"),
+            "fluid.wal_model: unknown key (did you mean 'wall_model'?); allowed: ",
+        ),
+        (
+            SPH,
+            lambda f: f["domain"].update(periodc=[True, False]),
+            "fluid.domain.periodc: unknown "
+            "key (did you mean 'periodic'?); allowed: hi, lo, periodic",
+        ),
+        (
+            SPH,
+            lambda f: f["domain"].update(periodic=[1, 0]),
+            "fluid.domain.periodic: [1, 0] is not allowed: [bool, bool]",
+        ),
+        (
+            SPH,
+            lambda f: f.update(force_field={"k": -1.0}),
+            "fluid.force_field.k: -1.0 is not allowed: a number >= 0 (N/m^2)",
+        ),
+        (
+            SPH,
+            lambda f: f["walls"][1]["points"].__setitem__(1, [1.0, "x"]),
+            "fluid.walls[1].points[1]: [1.0, 'x'] is not allowed: [x, y] (m)",
+        ),
+        (SPH, lambda f: f["walls"][1].update(colour="red"), "fluid.walls[1].colour: unknown key"),
+        (SPH, lambda f: f.pop("dx"), "fluid.dx: missing (lattice spacing, m)"),
+        (LBM, lambda f: f.update(dx=-2e-6), "fluid.dx: -2e-06 is not allowed: a number > 0 (m)"),
+        (
+            LBM,
+            lambda f: f.update(h_over_dx=1.5),
+            "fluid.h_over_dx: unknown key (belongs to the sph model",
+        ),
+        (LBM, lambda f: f.update(v_ref=100.0), "fluid.v_ref: 100.0 m/s is not allowed: with dx"),
+        (DEMO, lambda f: f.update(c=-1), "fluid.c: -1 is not allowed: a number >= 0 (N s/m^3)"),
+        (DEMO, lambda f: f.update(cc=1), "fluid.cc: unknown key (did you mean 'c'?)"),
+    ],
+)
+def test_fluid_section_is_checked_by_the_installed_model(
+    tmp_path, case, edit, expected, write_case
+):
     with pytest.raises(CaseError) as ei:
         load_case(write_case(_fluid_case(case, edit)))
     msg = str(ei.value)
@@ -194,8 +233,12 @@ def test_mock_drag_schema_lists_the_keys_its_parse_accepts():
     assert mock_worker.parse({"model": "mock-drag", "c": 2})["c"] == 2.0
 
 
-REF = {"source": "Schoergenhumer et al. 2013, Table 1", "body": "disc", "fx": 1.5e-3,
-       "torque": -2e-9}
+REF = {
+    "source": "Schoergenhumer et al. 2013, Table 1",
+    "body": "disc",
+    "fx": 1.5e-3,
+    "torque": -2e-9,
+}
 
 
 def test_reference_is_validated_and_stored(tmp_path, shipped_case, write_case):
@@ -207,15 +250,18 @@ def test_reference_is_validated_and_stored(tmp_path, shipped_case, write_case):
     assert load_case(DEMO)["reference"] is None
 
 
-@pytest.mark.parametrize("ref, needles", [
-    ({**REF, "fz": 1.0}, ["reference.fz", "unknown key", "fx, fy, torque"]),
-    ({**REF, "body": "wheel"}, ["reference.body", "'wheel' is not a body", "disc"]),
-    ({"source": "x", "body": "disc"}, ["reference", "at least one of fx, fy, torque"]),
-    ({k: v for k, v in REF.items() if k != "source"}, ["reference.source", "missing"]),
-    ({k: v for k, v in REF.items() if k != "body"}, ["reference.body", "missing"]),
-    ({**REF, "fx": "big"}, ["reference.fx", "'big'", "a finite number", "N/m"]),
-    ("Table 1", ["reference", "expected a map"]),
-])
+@pytest.mark.parametrize(
+    "ref, needles",
+    [
+        ({**REF, "fz": 1.0}, ["reference.fz", "unknown key", "fx, fy, torque"]),
+        ({**REF, "body": "wheel"}, ["reference.body", "'wheel' is not a body", "disc"]),
+        ({"source": "x", "body": "disc"}, ["reference", "at least one of fx, fy, torque"]),
+        ({k: v for k, v in REF.items() if k != "source"}, ["reference.source", "missing"]),
+        ({k: v for k, v in REF.items() if k != "body"}, ["reference.body", "missing"]),
+        ({**REF, "fx": "big"}, ["reference.fx", "'big'", "a finite number", "N/m"]),
+        ("Table 1", ["reference", "expected a map"]),
+    ],
+)
 def test_bad_reference_is_named(tmp_path, ref, needles, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")
     c["reference"] = ref

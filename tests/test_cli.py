@@ -26,9 +26,20 @@ def run(*argv, timeout=120):
 
 @pytest.mark.slow
 def test_embedded_run_with_sph_worker_matches_the_analytic_fluid(tmp_path):
-    r = run("-m", "protocol.mock_server", "--embedded", "--steps", "40", "--linearization",
-            "--snapshot-every", "10", "--checkpoint-at", "20", "--worker-cmd",
-            f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}")
+    r = run(
+        "-m",
+        "protocol.mock_server",
+        "--embedded",
+        "--steps",
+        "40",
+        "--linearization",
+        "--snapshot-every",
+        "10",
+        "--checkpoint-at",
+        "20",
+        "--worker-cmd",
+        f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}",
+    )
     assert r.returncode == 0, r.stderr
     assert "40 steps with worker 'fsi-cosim sph-worker'" in r.stderr
     assert "all replies valid" in r.stderr and "max nodal error 0.00e+00" in r.stderr
@@ -43,9 +54,10 @@ def _one_line_error(stderr: str, prog: str, *needles: str) -> None:
     assert all(n in lines[-1] for n in needles), lines[-1]
 
 
-@pytest.mark.parametrize("addr, needle", [("udp://x:1", "only tcp"),
-                                          ("host:99999999", "invalid port"),
-                                          ("5555", "bare port")])
+@pytest.mark.parametrize(
+    "addr, needle",
+    [("udp://x:1", "only tcp"), ("host:99999999", "invalid port"), ("5555", "bare port")],
+)
 def test_worker_bad_address(addr, needle):
     """A malformed address is a usage error (status 2) naming --connect, before any socket."""
     r = run("-m", "sph_client", "--connect", addr)
@@ -54,8 +66,7 @@ def test_worker_bad_address(addr, needle):
 
 
 def test_worker_without_server_gives_up_cleanly():
-    r = run("-m", "sph_client", "--connect", f"127.0.0.1:{free_port()}",
-            "--connect-timeout", "0.5")
+    r = run("-m", "sph_client", "--connect", f"127.0.0.1:{free_port()}", "--connect-timeout", "0.5")
     assert r.returncode == 1
     _one_line_error(r.stderr, "sph-worker", "TIMEOUT", "WELCOME")
 
@@ -64,8 +75,15 @@ def test_worker_without_server_gives_up_cleanly():
 def test_unknown_fluid_model_is_refused_by_name(tmp_path):
     fluid = tmp_path / "fluid.yaml"
     fluid.write_text("model: lattice-gas\n")
-    r = run("-m", "protocol.mock_server", "--embedded", "--fluid", str(fluid), "--worker-cmd",
-            f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}")
+    r = run(
+        "-m",
+        "protocol.mock_server",
+        "--embedded",
+        "--fluid",
+        str(fluid),
+        "--worker-cmd",
+        f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}",
+    )
     assert r.returncode == 1
     _one_line_error(r.stderr, "mock-server", "UNSUPPORTED", "lattice-gas", "mock-drag")
 
@@ -76,8 +94,15 @@ def test_sph_worker_refuses_the_lbm_model_naming_its_worker(tmp_path):
     and the reason names the worker that serves lbm."""
     fluid = tmp_path / "fluid.yaml"
     fluid.write_text("model: lbm\n")
-    r = run("-m", "protocol.mock_server", "--embedded", "--fluid", str(fluid), "--worker-cmd",
-            f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}")
+    r = run(
+        "-m",
+        "protocol.mock_server",
+        "--embedded",
+        "--fluid",
+        str(fluid),
+        "--worker-cmd",
+        f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}",
+    )
     assert r.returncode == 1
     _one_line_error(r.stderr, "mock-server", "UNSUPPORTED", "'lbm'", "lbm-worker")
 
@@ -101,10 +126,11 @@ def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
     fluid = tmp_path / "slow.yaml"
     fluid.write_text("model: mock-drag\ndelay_s: 0.01\n")
-    server = PeerProcess("{python} -m protocol.mock_server --bind {endpoint} --steps 100000 "
-                         f"--fluid {fluid}", endpoint)
-    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
-                         endpoint)
+    server = PeerProcess(
+        f"{{python}} -m protocol.mock_server --bind {{endpoint}} --steps 100000 --fluid {fluid}",
+        endpoint,
+    )
+    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}", endpoint)
     try:
         time.sleep(2.0)
         assert worker.proc.poll() is None, worker.stderr
@@ -119,9 +145,14 @@ def test_sigterm_to_worker_ends_both_cleanly(tmp_path):
 
 
 @pytest.mark.parametrize("prog", ["sph_client", "lbm_worker"])
-@pytest.mark.parametrize("opt, value, needle", [
-    ("--cpus", "99999", "may not use"), ("--io-cpus", "99999", "may not use"),
-    ("--io-cpus", "x", "not of the form")])
+@pytest.mark.parametrize(
+    "opt, value, needle",
+    [
+        ("--cpus", "99999", "may not use"),
+        ("--io-cpus", "99999", "may not use"),
+        ("--io-cpus", "x", "not of the form"),
+    ],
+)
 def test_worker_bad_cpu_list_is_named(prog, opt, value, needle):
     r = run("-m", prog, opt, value, "--connect", "127.0.0.1:1", timeout=60)
     assert r.returncode == 2 and "Traceback" not in r.stderr
@@ -133,15 +164,23 @@ def test_layout_plans(monkeypatch):
 
     monkeypatch.setattr(cli.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
     split = cli.plan_layout("auto")
-    assert split == {"layout": "split", "server_cpus": (3,), "worker_cpus": (0, 1, 2),
-                     "io_cpus": (3,), "threads": 3, "overlap": True}
+    assert split == {
+        "layout": "split",
+        "server_cpus": (3,),
+        "worker_cpus": (0, 1, 2),
+        "io_cpus": (3,),
+        "threads": 3,
+        "overlap": True,
+    }
     assert cli.plan_layout("auto", custom_worker=True)["layout"] == "shared"
     cmd = cli.worker_command(cli.default_worker_cmd("out", split), "tcp://h:1", split)
     assert cmd[1:3] == ["-m", "sph_client"]
     assert cmd[-5:] == ["--overlap", "--cpus", "0-2", "--io-cpus", "3"]
     assert "tcp://h:1" in cmd
-    assert cli.local_worker_env(split)["NUMBA_NUM_THREADS"] in ("3", cli.os.environ.get(
-        "NUMBA_NUM_THREADS"))
+    assert cli.local_worker_env(split)["NUMBA_NUM_THREADS"] in (
+        "3",
+        cli.os.environ.get("NUMBA_NUM_THREADS"),
+    )
     shared = cli.plan_layout("shared")
     assert shared["worker_cpus"] is None and shared["threads"] == 3 and shared["overlap"]
     assert cli.worker_command("w {cpus} {io_cpus}", "e", shared) == ["w", "0-3", "0-3"]
@@ -191,14 +230,19 @@ def _bad_fluid_case(tmp_path, edit) -> Path:
     path.write_text(yaml.safe_dump(c))
     return path
 
+
 BAD_FLUIDS = [
     (lambda f: f.update(dx=-2e-6), "fluid.dx: -2e-06 is not allowed: a number > 0 (m)"),
     (lambda f: f.update(wall_model="foo"), "fluid.wall_model: 'foo' is not allowed: "),
     (lambda f: f.update(colour="blue"), "fluid.colour: unknown key; allowed: "),
-    (lambda f: f["domain"].update(periodc=[True, False]),
-     "fluid.domain.periodc: unknown key (did you mean 'periodic'?)"),
-    (lambda f: f.update(force_field={"k": -1.0}),
-     "fluid.force_field.k: -1.0 is not allowed: a number >= 0 (N/m^2)"),
+    (
+        lambda f: f["domain"].update(periodc=[True, False]),
+        "fluid.domain.periodc: unknown key (did you mean 'periodic'?)",
+    ),
+    (
+        lambda f: f.update(force_field={"k": -1.0}),
+        "fluid.force_field.k: -1.0 is not allowed: a number >= 0 (N/m^2)",
+    ),
 ]
 
 
@@ -222,8 +266,19 @@ def _marker_worker(marker) -> str:
 def test_run_refuses_a_bad_fluid_before_starting_a_worker(tmp_path, edit, expected):
     path = _bad_fluid_case(tmp_path, edit)
     marker = tmp_path / "worker_started"
-    r = run("-m", "mbs_server", "run", str(path), "-o", str(tmp_path / "x.h5"), "--worker-cmd",
-            _marker_worker(marker), "--wait", "30", timeout=60)
+    r = run(
+        "-m",
+        "mbs_server",
+        "run",
+        str(path),
+        "-o",
+        str(tmp_path / "x.h5"),
+        "--worker-cmd",
+        _marker_worker(marker),
+        "--wait",
+        "30",
+        timeout=60,
+    )
     assert r.returncode == 2
     _one_line_error(r.stderr, "mbs-server", expected)
     assert "listening on" not in r.stderr
@@ -234,16 +289,26 @@ def test_run_refuses_a_bad_fluid_before_starting_a_worker(tmp_path, edit, expect
 def test_run_starts_the_worker_of_a_valid_case(tmp_path):
     """The control of the test above: with a valid fluid the marker worker does start."""
     marker = tmp_path / "worker_started"
-    r = run("-m", "mbs_server", "run", CELL_CHANNEL, "-o", str(tmp_path / "x.h5"),
-            "--worker-cmd", _marker_worker(marker), "--wait", "30", timeout=60)
+    r = run(
+        "-m",
+        "mbs_server",
+        "run",
+        CELL_CHANNEL,
+        "-o",
+        str(tmp_path / "x.h5"),
+        "--worker-cmd",
+        _marker_worker(marker),
+        "--wait",
+        "30",
+        timeout=60,
+    )
     assert r.returncode == 1 and "listening on" in r.stderr
     assert marker.exists()
 
 
 @pytest.mark.slow
 def test_validate_warns_for_a_fluid_model_not_installed_here(tmp_path):
-    path = _bad_fluid_case(tmp_path, lambda f: (f.clear(), f.update(model="lattice-gas",
-                                                                       tau=0.7)))
+    path = _bad_fluid_case(tmp_path, lambda f: (f.clear(), f.update(model="lattice-gas", tau=0.7)))
     r = run("-m", "mbs_server", "validate", str(path), timeout=60)
     assert r.returncode == 0, r.stderr
     assert "valid" in r.stdout and "'lattice-gas' (not checked here)" in r.stdout

@@ -15,8 +15,15 @@ BIG = 1 << 30
 
 
 def _example_fields(spec) -> dict:
-    vals = {"int": 1, "float": 0.5, "str": "s", "bool": True, "map": {"k": 1}, "list": [],
-            "version": [1, 0]}
+    vals = {
+        "int": 1,
+        "float": 0.5,
+        "str": "s",
+        "bool": True,
+        "map": {"k": 1},
+        "list": [],
+        "version": [1, 0],
+    }
     out = {}
     for f in spec.fields:
         v = vals[f.type]
@@ -94,29 +101,50 @@ def _code(frames, limit=BIG):
     return ei.value
 
 
-@pytest.mark.parametrize("frames, code, field", [
-    ([b"\xc1"], ErrorCode.BAD_FRAME, None),
-    ([msgpack.packb(_h())[:-3]], ErrorCode.BAD_FRAME, None),
-    ([msgpack.packb([1, 2])], ErrorCode.BAD_FRAME, None),
-    ([msgpack.packb(_h(proto="HTTP"))], ErrorCode.BAD_PROTOCOL, "proto"),
-    ([msgpack.packb({"proto": "FSIC", "version": [1, 0], "type": "BYE"})],
-     ErrorCode.MISSING_FIELD, "seq"),
-    ([msgpack.packb(_h(version=[2, 0]))], ErrorCode.VERSION_MISMATCH, "version"),
-    ([msgpack.packb(_h(version="1.0"))], ErrorCode.BAD_FIELD, "version"),
-    ([msgpack.packb(_h(seq=-1))], ErrorCode.BAD_FIELD, "seq"),
-    ([msgpack.packb(_h(seq=True))], ErrorCode.BAD_FIELD, "seq"),
-    ([msgpack.packb(_h(type="NOPE"))], ErrorCode.UNKNOWN_TYPE, "type"),
-    ([msgpack.packb(_h(type="BYE", fields={}))], ErrorCode.MISSING_FIELD, "reason"),
-    ([msgpack.packb(_h(type="BYE", fields={"reason": 3}))], ErrorCode.BAD_FIELD, "reason"),
-    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1]}]))],
-     ErrorCode.BAD_FRAME, "arrays"),
-    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<c8", "shape": [1]}])), b"12345678"],
-     ErrorCode.BAD_DTYPE, "a"),
-    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [2]}])), b"12345678"],
-     ErrorCode.BAD_SHAPE, "a"),
-    ([msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1, 1, 1, 1, 1]}])),
-      b"12345678"], ErrorCode.BAD_SHAPE, "a"),
-])
+@pytest.mark.parametrize(
+    "frames, code, field",
+    [
+        ([b"\xc1"], ErrorCode.BAD_FRAME, None),
+        ([msgpack.packb(_h())[:-3]], ErrorCode.BAD_FRAME, None),
+        ([msgpack.packb([1, 2])], ErrorCode.BAD_FRAME, None),
+        ([msgpack.packb(_h(proto="HTTP"))], ErrorCode.BAD_PROTOCOL, "proto"),
+        (
+            [msgpack.packb({"proto": "FSIC", "version": [1, 0], "type": "BYE"})],
+            ErrorCode.MISSING_FIELD,
+            "seq",
+        ),
+        ([msgpack.packb(_h(version=[2, 0]))], ErrorCode.VERSION_MISMATCH, "version"),
+        ([msgpack.packb(_h(version="1.0"))], ErrorCode.BAD_FIELD, "version"),
+        ([msgpack.packb(_h(seq=-1))], ErrorCode.BAD_FIELD, "seq"),
+        ([msgpack.packb(_h(seq=True))], ErrorCode.BAD_FIELD, "seq"),
+        ([msgpack.packb(_h(type="NOPE"))], ErrorCode.UNKNOWN_TYPE, "type"),
+        ([msgpack.packb(_h(type="BYE", fields={}))], ErrorCode.MISSING_FIELD, "reason"),
+        ([msgpack.packb(_h(type="BYE", fields={"reason": 3}))], ErrorCode.BAD_FIELD, "reason"),
+        (
+            [msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1]}]))],
+            ErrorCode.BAD_FRAME,
+            "arrays",
+        ),
+        (
+            [msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<c8", "shape": [1]}])), b"12345678"],
+            ErrorCode.BAD_DTYPE,
+            "a",
+        ),
+        (
+            [msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [2]}])), b"12345678"],
+            ErrorCode.BAD_SHAPE,
+            "a",
+        ),
+        (
+            [
+                msgpack.packb(_h(arrays=[{"name": "a", "dtype": "<f8", "shape": [1, 1, 1, 1, 1]}])),
+                b"12345678",
+            ],
+            ErrorCode.BAD_SHAPE,
+            "a",
+        ),
+    ],
+)
 def test_violations_get_their_code(frames, code, field):
     err = _code(frames)
     assert err.code == code, str(err)
@@ -140,15 +168,16 @@ def test_schema_dtype_and_shape_rules():
 
 def test_field_rules():
     x = np.zeros((4, 2))
-    for fields, code in [({"step": 1, "t": float("nan"), "dt": 1.0}, ErrorCode.BAD_FIELD),
-                         ({"step": 0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
-                         ({"step": True, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
-                         ({"step": 1.0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD)]:
+    for fields, code in [
+        ({"step": 1, "t": float("nan"), "dt": 1.0}, ErrorCode.BAD_FIELD),
+        ({"step": 0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
+        ({"step": True, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
+        ({"step": 1.0, "t": 1.0, "dt": 1.0}, ErrorCode.BAD_FIELD),
+    ]:
         frames = encode("STEP", 0, fields, {"x": x, "v": x}, validate=False)
         assert _code(frames).code == code, fields
     setup3d = _example_fields(schema.MESSAGES["SETUP"]) | {"dim": 3}
-    frames = encode("SETUP", 0, setup3d, _example_arrays(schema.MESSAGES["SETUP"]),
-                    validate=False)
+    frames = encode("SETUP", 0, setup3d, _example_arrays(schema.MESSAGES["SETUP"]), validate=False)
     assert "allowed: [2]" in _code(frames).message
 
 
@@ -160,8 +189,12 @@ def test_size_limit_counts_every_frame_and_keeps_seq():
 
 
 def test_unknown_header_keys_fields_and_arrays_are_ignored():
-    h = _h(type="BYE", fields={"reason": "done", "future": 1}, colour="red",
-           arrays=[{"name": "later", "dtype": "<f8", "shape": [1]}])
+    h = _h(
+        type="BYE",
+        fields={"reason": "done", "future": 1},
+        colour="red",
+        arrays=[{"name": "later", "dtype": "<f8", "shape": [1]}],
+    )
     msg = decode([msgpack.packb(h), np.ones(1).tobytes()], BIG)
     assert msg["reason"] == "done" and "later" in msg.arrays
 
@@ -179,14 +212,18 @@ def test_a_known_layout_still_gets_every_check():
     x = np.zeros((4, 2))
     ok = {"step": 1, "t": 1.0, "dt": 1.0}
     decode(encode("STEP", 0, ok, {"x": x, "v": x}), BIG)  # the layout is now known
-    for fields, field in [({"step": 1, "t": float("inf"), "dt": 1.0}, "t"),
-                          ({"step": True, "t": 1.0, "dt": 1.0}, "step"),
-                          ({"t": 1.0, "dt": 1.0}, "step"),
-                          ({"step": 1, "t": 1.0, "dt": 0.0}, "dt")]:
+    for fields, field in [
+        ({"step": 1, "t": float("inf"), "dt": 1.0}, "t"),
+        ({"step": True, "t": 1.0, "dt": 1.0}, "step"),
+        ({"t": 1.0, "dt": 1.0}, "step"),
+        ({"step": 1, "t": 1.0, "dt": 0.0}, "dt"),
+    ]:
         err = _code(encode("STEP", 3, fields, {"x": x, "v": x}, validate=False))
-        assert (err.code, err.field, err.seq) == (ErrorCode.BAD_FIELD if fields.get("step")
-                                                  is not None else ErrorCode.MISSING_FIELD,
-                                                  field, 3)
+        assert (err.code, err.field, err.seq) == (
+            ErrorCode.BAD_FIELD if fields.get("step") is not None else ErrorCode.MISSING_FIELD,
+            field,
+            3,
+        )
     frames = encode("STEP", 5, ok, {"x": x, "v": x})
     short = [frames[0], frames[1], bytes(frames[2])[:-8]]  # same header, a short frame
     err = _code(short)
@@ -203,8 +240,9 @@ def test_a_known_layout_still_gets_every_check():
     assert (err.code, err.field) == (ErrorCode.BAD_SHAPE, "x")
     h["arrays"][0]["shape"] = [1, 2]
     h["version"] = [2, 0]
-    assert _code([msgpack.packb(h), one.tobytes(), one.tobytes()]).code == \
-        ErrorCode.VERSION_MISMATCH
+    assert (
+        _code([msgpack.packb(h), one.tobytes(), one.tobytes()]).code == ErrorCode.VERSION_MISMATCH
+    )
     # an array's name or dtype that is not a string (a list would not even hash) is a
     # protocol error, not a TypeError
     h["version"] = [1, 0]

@@ -38,15 +38,26 @@ def _compose_bin() -> str:
     return exe
 
 
-def _compose(*args: str,
-             files: tuple[Path, ...] = (COMPOSE_FILE,)) -> subprocess.CompletedProcess[str]:
+def _compose(
+    *args: str, files: tuple[Path, ...] = (COMPOSE_FILE,)
+) -> subprocess.CompletedProcess[str]:
     """Run ``docker-compose -f FILE... ARGS`` in the repository root, with none of the FSIC_
     variables that the compose files read set."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("FSIC_")}
     return subprocess.run(
-        [_compose_bin(), "--project-directory", str(ROOT),
-         *(a for f in files for a in ("-f", str(f))), *args],
-        cwd=ROOT, capture_output=True, text=True, timeout=60, check=False, env=env,
+        [
+            _compose_bin(),
+            "--project-directory",
+            str(ROOT),
+            *(a for f in files for a in ("-f", str(f))),
+            *args,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+        env=env,
     )
 
 
@@ -138,8 +149,10 @@ def test_results_volume() -> None:
     """Both services mount the shared results directory at /work/results."""
     config = _resolved()
     for name in SERVICES:
-        targets = [str(v).split(":")[1] if isinstance(v, str) else v.get("target")
-                   for v in config["services"][name].get("volumes", [])]
+        targets = [
+            str(v).split(":")[1] if isinstance(v, str) else v.get("target")
+            for v in config["services"][name].get("volumes", [])
+        ]
         assert "/work/results" in targets, f"{name} does not mount /work/results"
 
 
@@ -164,9 +177,10 @@ def test_dockerfile_installs_package() -> None:
     dests = {c[-1].rstrip("/") for c in copies if len(c) >= 2 and c[0] == "."}
     assert dests, "the repository is not copied in (COPY . DEST)"
     runs = " && ".join(args for word, args in instr if word == "RUN")
-    assert any(re.search(rf"pip install --no-cache-dir (--no-deps )?{re.escape(d)}( |$)", runs)
-               for d in dests | {"."}), \
-        f"the copied repository ({', '.join(sorted(dests))}) is not pip-installed"
+    assert any(
+        re.search(rf"pip install --no-cache-dir (--no-deps )?{re.escape(d)}( |$)", runs)
+        for d in dests | {"."}
+    ), f"the copied repository ({', '.join(sorted(dests))}) is not pip-installed"
     users = [args for word, args in instr if word == "USER"]
     assert users and users[-1].split(":")[0] not in {"root", "0"}, "the image runs as root"
     assert ("EXPOSE", "5555") in instr
@@ -230,23 +244,33 @@ def test_host_network_override() -> None:
     assert (whost, wport) == ("127.0.0.1", port)
     case = next(a for a in server_argv if a.endswith(".yaml"))
     assert case == "/work/cases-run/demo_cell_channel.yaml", case
-    mounts = {str(v).split(":")[1]: str(v).split(":")[0]
-              for v in services["server"].get("volumes", [])}
+    mounts = {
+        str(v).split(":")[1]: str(v).split(":")[0] for v in services["server"].get("volumes", [])
+    }
     assert Path(mounts["/work/cases-run"]).resolve() == ROOT / "cases"
     assert "/work/results" in mounts
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("FSIC_COMPOSE_RUN") != "1",
-                    reason="the two-container run needs root, apt and a few minutes: set "
-                           "FSIC_COMPOSE_RUN=1 (or run scripts/compose_run.sh; "
-                           "docs/containers.md)")
+@pytest.mark.skipif(
+    os.environ.get("FSIC_COMPOSE_RUN") != "1",
+    reason="the two-container run needs root, apt and a few minutes: set "
+    "FSIC_COMPOSE_RUN=1 (or run scripts/compose_run.sh; "
+    "docs/containers.md)",
+)
 def test_compose_run(tmp_path: Path) -> None:
     """scripts/compose_run.sh brings up the server and worker containers on the shortened demo
     and checks the results file they write to the mounted folder."""
     env = {**os.environ, "FSIC_COMPOSE_DIR": str(tmp_path / "compose-run")}
-    proc = subprocess.run(["bash", str(COMPOSE_RUN)], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=1500, check=False)
+    proc = subprocess.run(
+        ["bash", str(COMPOSE_RUN)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=1500,
+        check=False,
+    )
     tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-30:])
     assert proc.returncode == 0, f"scripts/compose_run.sh failed:\n{tail}"
     assert "demo_cell_channel.h5: complete, " in proc.stdout + proc.stderr, tail

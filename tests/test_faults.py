@@ -56,8 +56,9 @@ def _one_error_line(stderr: str) -> str:
     return lines[0]
 
 
-@pytest.mark.parametrize("how, says", [("kill", "was killed by SIGKILL"),
-                                       ("exit", "exited with status 3")])
+@pytest.mark.parametrize(
+    "how, says", [("kill", "was killed by SIGKILL"), ("exit", "exited with status 3")]
+)
 def test_local_worker_dying_at_step_0_is_reported(how, says, case, tmp_path, run_case):
     script = tmp_path / "dying.py"
     script.write_text(DYING_WORKER)
@@ -79,8 +80,13 @@ def test_local_worker_dying_before_hello_is_reported(case, tmp_path, run_case):
 
 @pytest.mark.parametrize("dt, steps", [(3e-3, 7), (1.0e-3, 20), (0.03, 1), (2.000125e-4, 100)])
 def test_run_lands_on_time_end(dt, steps, case, tmp_path, run_case):
-    r = run_case(case(dt=dt), tmp_path / "out.h5", "--worker-cmd",
-                 f"{shlex.quote(PY)} -m protocol.mock_worker --connect {{endpoint}}", timeout=120)
+    r = run_case(
+        case(dt=dt),
+        tmp_path / "out.h5",
+        "--worker-cmd",
+        f"{shlex.quote(PY)} -m protocol.mock_worker --connect {{endpoint}}",
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     fitted = abs(steps * dt - 0.02) > 1e-12
     assert ("does not divide time.end" in r.stderr) is fitted, r.stderr

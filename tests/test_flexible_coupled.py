@@ -23,12 +23,21 @@ CASE4 = ROOT / "cases" / "paper_case4_deformable_cell.yaml"
 BEAM = {
     "name": "beam_in_stream",
     "time": {"end": 6.0, "dt": 5.0e-3},
-    "bodies": [{
-        "type": "ancf_beam", "name": "beam", "start": [0.0, 0.0], "end": [0.0, 1.0],
-        "elements": 4, "E": 1.0e4, "A": 1.0e-2, "I": 1.0e-4, "density": 100.0,
-        "boundary": {"start": "clamped"},
-        "surface": {"type": "centreline", "per_element": 8},
-    }],
+    "bodies": [
+        {
+            "type": "ancf_beam",
+            "name": "beam",
+            "start": [0.0, 0.0],
+            "end": [0.0, 1.0],
+            "elements": 4,
+            "E": 1.0e4,
+            "A": 1.0e-2,
+            "I": 1.0e-4,
+            "density": 100.0,
+            "boundary": {"start": "clamped"},
+            "surface": {"type": "centreline", "per_element": 8},
+        }
+    ],
     "solver": {"rho_inf": 0.9, "coupling": "linearized"},
     "fluid": {"model": "mock-drag", "U": [0.016, 0.0], "c": 5.0, "dt": 5.0e-3},
     "output": {"every": 10},
@@ -37,11 +46,17 @@ BEAM = {
 DISC = {
     "name": "disc_in_stream",
     "time": {"end": 1.0, "dt": 1.0e-2},
-    "bodies": [{
-        "type": "plane_stress", "name": "disc", "element": "q9",
-        "mesh": {"type": "disc", "centre": [0.0, 0.0], "radius": 0.01, "divisions": 2},
-        "E": 1.0e5, "nu": 0.3, "density": 1000.0,
-    }],
+    "bodies": [
+        {
+            "type": "plane_stress",
+            "name": "disc",
+            "element": "q9",
+            "mesh": {"type": "disc", "centre": [0.0, 0.0], "radius": 0.01, "divisions": 2},
+            "E": 1.0e5,
+            "nu": 0.3,
+            "density": 1000.0,
+        }
+    ],
     # rtol 1e-8: one ulp of a position (up to 0.4 m here) changes the elastic forces by
     # E t ulp(x) ~ 5e-12 N/m, ~5e-10 of a node's drag: Newton's floor (docs/flexible.md)
     "solver": {"rho_inf": 0.9, "coupling": "linearized", "rtol": 1.0e-8},
@@ -59,20 +74,24 @@ def test_case4_builds_a_plane_stress_cell_like_the_rigid_one_of_case3():
     assert b.mass_matrix().sum() / 2 == pytest.approx(1000.0 * np.pi * r * r, rel=1e-5)
     x = s.surface_nodes(s.q0())
     np.testing.assert_allclose(np.linalg.norm(x - [42.5e-6, 6e-6], axis=1), r, rtol=1e-12)
-    np.testing.assert_allclose(s.surface_velocities(s.q0(), s.v0()),
-                               np.tile([0.4224, 0.0], (48, 1)))
+    np.testing.assert_allclose(
+        s.surface_velocities(s.q0(), s.v0()), np.tile([0.4224, 0.0], (48, 1))
+    )
     # gravity (the body force) acts on the cell: total 3200 m/s^2 times its mass
     assert s.Q_gravity[0::2].sum() == pytest.approx(3200.0 * 1000.0 * np.pi * r * r, rel=1e-5)
 
 
-@pytest.mark.parametrize("edit, needles", [
-    (lambda b: b.update(nu=0.5), ["bodies[0].nu", "0.5", "<= 0.4999"]),
-    (lambda b: b.update(E=-1.0), ["bodies[0].E", "> 0", "Pa"]),
-    (lambda b: b["mesh"].update(type="ellipse"), ["bodies[0].mesh.type", "disc, rectangle"]),
-    (lambda b: b["mesh"].pop("radius"), ["bodies[0].mesh.radius", "missing", "m"]),
-    (lambda b: b.update(element="q8"), ["bodies[0].element", "q4, q9"]),
-    (lambda b: b.update(clamped=["left"]), ["bodies[0].clamped", "rectangle"]),
-])
+@pytest.mark.parametrize(
+    "edit, needles",
+    [
+        (lambda b: b.update(nu=0.5), ["bodies[0].nu", "0.5", "<= 0.4999"]),
+        (lambda b: b.update(E=-1.0), ["bodies[0].E", "> 0", "Pa"]),
+        (lambda b: b["mesh"].update(type="ellipse"), ["bodies[0].mesh.type", "disc, rectangle"]),
+        (lambda b: b["mesh"].pop("radius"), ["bodies[0].mesh.radius", "missing", "m"]),
+        (lambda b: b.update(element="q8"), ["bodies[0].element", "q4, q9"]),
+        (lambda b: b.update(clamped=["left"]), ["bodies[0].clamped", "rectangle"]),
+    ],
+)
 def test_plane_stress_errors_name_the_field(tmp_path, edit, needles, write_case):
     c = yaml.safe_load(yaml.safe_dump(DISC))
     edit(c["bodies"][0])
@@ -82,16 +101,25 @@ def test_plane_stress_errors_name_the_field(tmp_path, edit, needles, write_case)
         assert n in str(ei.value), (n, str(ei.value))
 
 
-@pytest.mark.parametrize("edit, needles", [
-    (lambda c: c["bodies"][0]["boundary"].update(start="welded"),
-     ["bodies[0].boundary.start", "'welded'", "clamped"]),
-    (lambda c: c["bodies"][0].update(end=[0.0, 0.0]), ["bodies[0].end", "length"]),
-    (lambda c: c["bodies"][0].update(surface={"type": "faces"}),
-     ["bodies[0].surface.thickness", "missing"]),
-    (lambda c: c["bodies"][0].update(I=0.0), ["bodies[0].I", "> 0", "m^4"]),
-    (lambda c: c.update(constraints=[{"type": "lock", "body": "beam", "coordinate": "x"}]),
-     ["constraints[0].type", "'lock'", "flexible", "fixed"]),
-])
+@pytest.mark.parametrize(
+    "edit, needles",
+    [
+        (
+            lambda c: c["bodies"][0]["boundary"].update(start="welded"),
+            ["bodies[0].boundary.start", "'welded'", "clamped"],
+        ),
+        (lambda c: c["bodies"][0].update(end=[0.0, 0.0]), ["bodies[0].end", "length"]),
+        (
+            lambda c: c["bodies"][0].update(surface={"type": "faces"}),
+            ["bodies[0].surface.thickness", "missing"],
+        ),
+        (lambda c: c["bodies"][0].update(I=0.0), ["bodies[0].I", "> 0", "m^4"]),
+        (
+            lambda c: c.update(constraints=[{"type": "lock", "body": "beam", "coordinate": "x"}]),
+            ["constraints[0].type", "'lock'", "flexible", "fixed"],
+        ),
+    ],
+)
 def test_beam_errors_name_the_field(tmp_path, edit, needles, write_case):
     c = yaml.safe_load(yaml.safe_dump(BEAM))
     edit(c)
@@ -114,8 +142,9 @@ def test_case_loads_of_a_beam_match_euler_bernoulli(tmp_path, write_case):
 
 @pytest.mark.slow
 @pytest.mark.e2e
-def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(tmp_path,
-                                                                        run_case, write_case):
+def test_coupled_beam_in_a_drag_stream_settles_to_the_static_deflection(
+    tmp_path, run_case, write_case
+):
     """A clamped vertical beam in the mock stream: the run (dense path, 23 unknowns) must
     settle on the static solution under the same nodal drag forces (c U l_i), and that on
     Euler-Bernoulli's q L^4 / (8 EI) with q = c U."""

@@ -23,8 +23,11 @@ from protocol.errors import ProtocolError
 from protocol.schema import ErrorCode
 
 LIMIT = 1 << 30
-SETTINGS = settings(max_examples=300, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+SETTINGS = settings(
+    max_examples=300,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 
 
 def _check(frames, limit=LIMIT):
@@ -43,8 +46,15 @@ def _check(frames, limit=LIMIT):
 
 
 def _fields(spec) -> dict:
-    vals = {"int": 1, "float": 0.5, "str": "s", "bool": True, "map": {"k": 1}, "list": [],
-            "version": [1, 0]}
+    vals = {
+        "int": 1,
+        "float": 0.5,
+        "str": "s",
+        "bool": True,
+        "map": {"k": 1},
+        "list": [],
+        "version": [1, 0],
+    }
     out = {}
     for f in spec.fields:
         v = f.choices[0] if f.choices else vals[f.type]
@@ -56,12 +66,18 @@ def _fields(spec) -> dict:
 
 def _arrays(spec) -> dict:
     sizes = {"N": 3, "D": 2, "S1": 2, "M": 3, "K": 2, "P": 4}
-    return {a.name: np.zeros(tuple(sizes[s] if isinstance(s, str) else s for s in a.shape),
-                             dtype=a.dtypes[-1]) for a in spec.arrays}
+    return {
+        a.name: np.zeros(
+            tuple(sizes[s] if isinstance(s, str) else s for s in a.shape), dtype=a.dtypes[-1]
+        )
+        for a in spec.arrays
+    }
 
 
-VALID = [[bytes(f) for f in encode(t, 3, _fields(s), _arrays(s), re=2 if s.reply_to else None)]
-         for t, s in schema.MESSAGES.items()]
+VALID = [
+    [bytes(f) for f in encode(t, 3, _fields(s), _arrays(s), re=2 if s.reply_to else None)]
+    for t, s in schema.MESSAGES.items()
+]
 
 
 def test_the_valid_messages_decode():
@@ -71,21 +87,67 @@ def test_the_valid_messages_decode():
 
 # -- strategies ------------------------------------------------------------------------------
 
-INTS = st.sampled_from([0, 1, 2, 4, 5, -1, 2**31, 2**32, 2**62, 2**63 - 1, 2**63, 2**64 - 1,
-                        -2**63, 1 << 20, 1 << 30, (1 << 30) + 1])
+INTS = st.sampled_from(
+    [
+        0,
+        1,
+        2,
+        4,
+        5,
+        -1,
+        2**31,
+        2**32,
+        2**62,
+        2**63 - 1,
+        2**63,
+        2**64 - 1,
+        -(2**63),
+        1 << 20,
+        1 << 30,
+        (1 << 30) + 1,
+    ]
+)
 SCALARS = st.one_of(
-    INTS, st.integers(min_value=-2**63, max_value=2**64 - 1), st.booleans(), st.none(),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8), st.binary(max_size=8),
+    INTS,
+    st.integers(min_value=-(2**63), max_value=2**64 - 1),
+    st.booleans(),
+    st.none(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+    st.binary(max_size=8),
     st.sampled_from(["FSIC", "HELLO", "STEP", "FORCES", "<f8", "<i4", "|b1", "x", "f", ""]),
 )
-VALUES = st.recursive(SCALARS, lambda kids: st.one_of(
-    st.lists(kids, max_size=6), st.dictionaries(st.text(max_size=6), kids, max_size=6)),
-    max_leaves=20)
+VALUES = st.recursive(
+    SCALARS,
+    lambda kids: st.one_of(
+        st.lists(kids, max_size=6), st.dictionaries(st.text(max_size=6), kids, max_size=6)
+    ),
+    max_leaves=20,
+)
 SHAPES = st.one_of(
-    st.sampled_from([[0, 2**63], [2**62, 0, 2**62], [0, 2**64 - 1], [2**63, 0], [0, 0, 0, 0],
-                     [0, 2**31, 2**31, 2**31], [2**32, 2**32, 0], [-1], [0, -1], [True, 2],
-                     [1.5], [1, 1, 1, 1, 1], [0] * 5, [], [None], "shape", {"a": 1}]),
-    st.lists(INTS, max_size=5), st.lists(st.integers(-2**63, 2**64 - 1), max_size=5),
+    st.sampled_from(
+        [
+            [0, 2**63],
+            [2**62, 0, 2**62],
+            [0, 2**64 - 1],
+            [2**63, 0],
+            [0, 0, 0, 0],
+            [0, 2**31, 2**31, 2**31],
+            [2**32, 2**32, 0],
+            [-1],
+            [0, -1],
+            [True, 2],
+            [1.5],
+            [1, 1, 1, 1, 1],
+            [0] * 5,
+            [],
+            [None],
+            "shape",
+            {"a": 1},
+        ]
+    ),
+    st.lists(INTS, max_size=5),
+    st.lists(st.integers(-(2**63), 2**64 - 1), max_size=5),
 )
 
 
@@ -118,8 +180,9 @@ def mutated(draw):
     frames = list(draw(st.sampled_from(VALID)))
     header = msgpack.unpackb(frames[0])
     for _ in range(draw(st.integers(1, 3))):
-        op = draw(st.sampled_from(["set", "set", "shape", "shape", "delete", "add", "frames",
-                                   "bytes"]))
+        op = draw(
+            st.sampled_from(["set", "set", "shape", "shape", "delete", "add", "frames", "bytes"])
+        )
         paths = [p for p in _paths(header) if p]
         if op == "set" and paths:
             _set(header, draw(st.sampled_from(paths)), draw(VALUES))
@@ -133,8 +196,11 @@ def mutated(draw):
         elif op == "delete" and paths:
             _delete(header, draw(st.sampled_from(paths)))
         elif op == "add":
-            where = draw(st.sampled_from([p for p in _paths(header)
-                                          if isinstance(_get(header, p), dict | list)]))
+            where = draw(
+                st.sampled_from(
+                    [p for p in _paths(header) if isinstance(_get(header, p), dict | list)]
+                )
+            )
             target = _get(header, where)
             if isinstance(target, dict):
                 target[draw(st.text(max_size=6))] = draw(VALUES)
@@ -148,8 +214,11 @@ def mutated(draw):
             elif kind == "add":
                 frames.insert(max(i, 1), draw(st.binary(max_size=64)))
             elif i < len(frames) and i > 0:
-                frames[i] = (frames[i] + draw(st.binary(max_size=16)) if kind == "grow"
-                             else frames[i][:draw(st.integers(0, len(frames[i])))])
+                frames[i] = (
+                    frames[i] + draw(st.binary(max_size=16))
+                    if kind == "grow"
+                    else frames[i][: draw(st.integers(0, len(frames[i])))]
+                )
     head = msgpack.packb(header, use_bin_type=draw(st.booleans()))
     if draw(st.booleans()):  # flip bytes of the packed header
         head = bytearray(head)
@@ -183,9 +252,14 @@ def test_arbitrary_msgpack_headers_raise_only_protocol_errors(head, rest):
 
 @pytest.mark.slow
 @SETTINGS
-@given(st.dictionaries(st.sampled_from(["proto", "version", "type", "seq", "re", "fields",
-                                        "arrays", "x"]), VALUES, max_size=8),
-       st.lists(st.binary(max_size=64), max_size=4))
+@given(
+    st.dictionaries(
+        st.sampled_from(["proto", "version", "type", "seq", "re", "fields", "arrays", "x"]),
+        VALUES,
+        max_size=8,
+    ),
+    st.lists(st.binary(max_size=64), max_size=4),
+)
 def test_header_like_maps_raise_only_protocol_errors(head, rest):
     h = {"proto": "FSIC", "version": [1, 0], "type": "HEARTBEAT", "seq": 0}
     h.update(head)
@@ -201,8 +275,12 @@ def test_mutated_valid_messages_raise_only_protocol_errors(frames, limit):
 
 
 @SETTINGS
-@given(st.sampled_from(range(len(VALID))), SHAPES, st.sampled_from(schema.DTYPES),
-       st.sampled_from([b"", b"\0" * 8, b"\0" * 64]))
+@given(
+    st.sampled_from(range(len(VALID))),
+    SHAPES,
+    st.sampled_from(schema.DTYPES),
+    st.sampled_from([b"", b"\0" * 8, b"\0" * 64]),
+)
 def test_any_array_descriptor_is_checked_before_numpy_sees_it(i, shape, dtype, payload):
     header = msgpack.unpackb(VALID[i][0])
     header["arrays"].append({"name": "extra", "dtype": dtype, "shape": shape})
@@ -214,15 +292,19 @@ def test_any_array_descriptor_is_checked_before_numpy_sees_it(i, shape, dtype, p
 # -- the exact shapes that crashed peers (issue 20) -------------------------------------------
 
 
-@pytest.mark.parametrize("shape", [[0, 2**63], [2**62, 0, 2**62], [0, 2**64 - 1],
-                                   [0, 1 << 28], [1 << 20, 0, 1 << 20]])
+@pytest.mark.parametrize(
+    "shape", [[0, 2**63], [2**62, 0, 2**62], [0, 2**64 - 1], [0, 1 << 28], [1 << 20, 0, 1 << 20]]
+)
 @pytest.mark.parametrize("mtype", ["HELLO", "WELCOME", "STEP"])
 def test_an_empty_array_with_huge_dimensions_is_bad_shape(mtype, shape):
     spec = schema.MESSAGES[mtype]
-    header = msgpack.unpackb(encode(mtype, 0, _fields(spec), _arrays(spec),
-                                    re=0 if spec.reply_to else None)[0])
-    frames = [bytes(f) for f in encode(mtype, 0, _fields(spec), _arrays(spec),
-                                       re=0 if spec.reply_to else None)]
+    header = msgpack.unpackb(
+        encode(mtype, 0, _fields(spec), _arrays(spec), re=0 if spec.reply_to else None)[0]
+    )
+    frames = [
+        bytes(f)
+        for f in encode(mtype, 0, _fields(spec), _arrays(spec), re=0 if spec.reply_to else None)
+    ]
     header["arrays"].append({"name": "pad", "dtype": "<f8", "shape": shape})
     frames = [msgpack.packb(header), *frames[1:], b""]
     for _ in range(2):  # the second time through the cache of known layouts
@@ -235,8 +317,13 @@ def test_an_empty_array_with_huge_dimensions_is_bad_shape(mtype, shape):
 def test_empty_array_dimensions_are_bounded_by_the_limit_in_force():
     """[0, 2**27] of <f8 fits 1 GiB with its zero taken as 1, not 1 MiB; the cache of known
     layouts, filled at the larger limit, must not let it through at the smaller."""
-    h = {"proto": "FSIC", "version": [1, 0], "type": "HEARTBEAT", "seq": 0,
-         "arrays": [{"name": "e", "dtype": "<f8", "shape": [0, 1 << 27]}]}
+    h = {
+        "proto": "FSIC",
+        "version": [1, 0],
+        "type": "HEARTBEAT",
+        "seq": 0,
+        "arrays": [{"name": "e", "dtype": "<f8", "shape": [0, 1 << 27]}],
+    }
     frames = [msgpack.packb(h), b""]
     assert decode(frames, LIMIT).arrays["e"].shape == (0, 1 << 27)
     with pytest.raises(ProtocolError) as ei:
@@ -273,8 +360,9 @@ def test_wire_fuzzer_finds_no_crash_or_hang_in_a_ci_budget(tmp_path):
     fuzz = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(fuzz)
     out = tmp_path / "fuzz.json"
-    rc = fuzz.main(["--listen", "800", "--sessions", "2", "--workers", "6", "--seed", "7",
-                    "--json", str(out)])
+    rc = fuzz.main(
+        ["--listen", "800", "--sessions", "2", "--workers", "6", "--seed", "7", "--json", str(out)]
+    )
     result = json.loads(out.read_text())
     for name, n in (("listen", 800), ("session", 2), ("worker", 6)):
         r = result[name]

@@ -50,29 +50,73 @@ def _refused(path, *needles) -> str:
 # --------------------------------------------------------------------------------------------
 
 
-def test_an_absurd_node_count_is_a_named_error_not_a_memory_error(tmp_path,
-                                                                  shipped_case, write_case):
+def test_an_absurd_node_count_is_a_named_error_not_a_memory_error(
+    tmp_path, shipped_case, write_case
+):
     c = shipped_case("demo_spring_disc")
     c["bodies"][0]["surface"]["nodes"] = 100_000_000_000
-    _refused(write_case(c), "bodies[0].surface.nodes", "100000000000",
-             f"<= {MAX_NODES}")
+    _refused(write_case(c), "bodies[0].surface.nodes", "100000000000", f"<= {MAX_NODES}")
 
 
-@pytest.mark.parametrize("body, needles", [
-    ({"type": "ancf_beam", "name": "beam", "start": [0, 0], "end": [1, 0], "E": 1e6, "A": 0.01,
-      "I": 1e-6, "density": 1000, "elements": 1000,
-      "surface": {"type": "centreline", "per_element": 1001}},
-     ["bodies[1].surface", "1001001 surface nodes", f"limit of {MAX_NODES}"]),
-    ({"type": "plane_stress", "name": "plate", "E": 1e6, "nu": 0.3, "density": 1000,
-      "mesh": {"type": "rectangle", "origin": [0, 0], "size": [1, 1], "nx": 1000, "ny": 1000}},
-     ["bodies[1].mesh", "1000000 elements", f"limit of {MAX_ELEMENTS} per body"]),
-    ({"type": "plane_stress", "name": "plate", "E": 1e6, "nu": 0.3, "density": 1000,
-      "mesh": {"type": "disc", "centre": [0, 0], "radius": 1, "divisions": 300}},
-     ["bodies[1].mesh", "270000 elements", f"limit of {MAX_ELEMENTS}"]),
-    ({"type": "rigid", "name": "other", "mass": 1, "inertia": 1, "position": [1, 0],
-      "surface": {"type": "circle", "radius": 0.1, "nodes": MAX_NODES}},
-     ["bodies:", f"{MAX_NODES + 64} surface nodes in all", f"limit of {MAX_NODES}"]),
-])
+@pytest.mark.parametrize(
+    "body, needles",
+    [
+        (
+            {
+                "type": "ancf_beam",
+                "name": "beam",
+                "start": [0, 0],
+                "end": [1, 0],
+                "E": 1e6,
+                "A": 0.01,
+                "I": 1e-6,
+                "density": 1000,
+                "elements": 1000,
+                "surface": {"type": "centreline", "per_element": 1001},
+            },
+            ["bodies[1].surface", "1001001 surface nodes", f"limit of {MAX_NODES}"],
+        ),
+        (
+            {
+                "type": "plane_stress",
+                "name": "plate",
+                "E": 1e6,
+                "nu": 0.3,
+                "density": 1000,
+                "mesh": {
+                    "type": "rectangle",
+                    "origin": [0, 0],
+                    "size": [1, 1],
+                    "nx": 1000,
+                    "ny": 1000,
+                },
+            },
+            ["bodies[1].mesh", "1000000 elements", f"limit of {MAX_ELEMENTS} per body"],
+        ),
+        (
+            {
+                "type": "plane_stress",
+                "name": "plate",
+                "E": 1e6,
+                "nu": 0.3,
+                "density": 1000,
+                "mesh": {"type": "disc", "centre": [0, 0], "radius": 1, "divisions": 300},
+            },
+            ["bodies[1].mesh", "270000 elements", f"limit of {MAX_ELEMENTS}"],
+        ),
+        (
+            {
+                "type": "rigid",
+                "name": "other",
+                "mass": 1,
+                "inertia": 1,
+                "position": [1, 0],
+                "surface": {"type": "circle", "radius": 0.1, "nodes": MAX_NODES},
+            },
+            ["bodies:", f"{MAX_NODES + 64} surface nodes in all", f"limit of {MAX_NODES}"],
+        ),
+    ],
+)
 def test_element_and_node_counts_are_bounded(tmp_path, body, needles, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")
     c["bodies"].append(body)
@@ -92,21 +136,38 @@ def test_list_and_points_sizes_are_bounded():
 def test_too_many_steps_is_a_named_error_at_validate(tmp_path, shipped_case, write_case):
     c = shipped_case("demo_spring_disc")
     c["time"].update(end=1e12, dt=2e-6)
-    _refused(write_case(c), "time.end / time.dt = 1e12 s / 2e-6 s = 5e17 steps",
-             "exceeds the limit of 1e9", "time.dt")
+    _refused(
+        write_case(c),
+        "time.end / time.dt = 1e12 s / 2e-6 s = 5e17 steps",
+        "exceeds the limit of 1e9",
+        "time.dt",
+    )
     c["time"].update(end=MAX_STEPS * 1e-3, dt=1e-3)  # at the limit: valid
     assert load_case(write_case(c))["time"]["end"] == MAX_STEPS * 1e-3
 
 
-@pytest.mark.parametrize("text, value", [("5e-2", 0.05), ("1e-3", 1e-3), ("1.0e-3", 1e-3),
-                                         ("1.0e5", 1e5), (".5e1", 5.0), ("2E-3", 2e-3),
-                                         ("1.5e+1", 15.0)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("5e-2", 0.05),
+        ("1e-3", 1e-3),
+        ("1.0e-3", 1e-3),
+        ("1.0e5", 1e5),
+        (".5e1", 5.0),
+        ("2E-3", 2e-3),
+        ("1.5e+1", 15.0),
+    ],
+)
 def test_yaml_12_floats_are_numbers(tmp_path, text, value, write_case):
     raw = DEMO.read_text().replace("end: 0.5 ", f"end: {text} ")
     case = load_case(write_case(raw))
     assert case["time"]["end"] == value and isinstance(case["time"]["end"], float)
     assert parse_yaml(f"a: {text}\nb: '{text}'\nc: 12\nd: 1_000\n") == {
-        "a": value, "b": text, "c": 12, "d": 1000}
+        "a": value,
+        "b": text,
+        "c": 12,
+        "d": 1000,
+    }
 
 
 @pytest.mark.parametrize("text", ["1e400", "-1.0e+999"])
@@ -134,33 +195,51 @@ def _bomb(levels: int, width: int = 10) -> str:
     lines = ["  l0: &a0 [" + ", ".join(["lol"] * width) + "]"]
     for i in range(1, levels):
         lines.append(f"  l{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * width) + "]")
-    return DEMO.read_text().replace("  model: mock-drag\n",
-                                    "  model: mock-drag\n" + "\n".join(lines) + "\n")
+    return DEMO.read_text().replace(
+        "  model: mock-drag\n", "  model: mock-drag\n" + "\n".join(lines) + "\n"
+    )
 
 
-@pytest.mark.parametrize("levels, needles", [
-    (5, ["YAML aliases expand the document to 123551 nodes from 111 written",
-         "write the values out"]),
-    (7, ["the YAML document expands to 1.23e7 nodes", "the limit is 10000000"]),
-])
+@pytest.mark.parametrize(
+    "levels, needles",
+    [
+        (
+            5,
+            [
+                "YAML aliases expand the document to 123551 nodes from 111 written",
+                "write the values out",
+            ],
+        ),
+        (7, ["the YAML document expands to 1.23e7 nodes", "the limit is 10000000"]),
+    ],
+)
 def test_a_yaml_alias_bomb_is_refused(tmp_path, levels, needles, write_case):
     _refused(write_case(_bomb(levels)), *needles)
 
 
 def test_modest_aliases_are_fine(tmp_path, write_case):
-    raw = DEMO.read_text().replace("surface: {type: circle, radius: 0.01, nodes: 64}",
-                                   "surface: &s {type: circle, radius: 0.01, nodes: 64}")
-    raw = raw.replace("constraints:", "  - {type: rigid, name: twin, mass: 0.05, inertia: 2.5e-6,"
-                      " position: [1.0, 0.0], surface: *s}\nconstraints:")
+    raw = DEMO.read_text().replace(
+        "surface: {type: circle, radius: 0.01, nodes: 64}",
+        "surface: &s {type: circle, radius: 0.01, nodes: 64}",
+    )
+    raw = raw.replace(
+        "constraints:",
+        "  - {type: rigid, name: twin, mass: 0.05, inertia: 2.5e-6,"
+        " position: [1.0, 0.0], surface: *s}\nconstraints:",
+    )
     case = load_case(write_case(raw))
     assert case["bodies"][1]["surface"]["radius"] == 0.01
 
 
 def test_recursive_aliases_and_deep_nesting_are_refused(tmp_path, write_case):
-    _refused(write_case("name: x\nfluid: &f {model: mock-drag, self: *f}\n"),
-             "line 2: a YAML alias refers to a node that contains it")
-    _refused(write_case("name: " + "[" * 20000 + "]" * 20000 + "\n"),
-             "not valid YAML (nested too deeply)")
+    _refused(
+        write_case("name: x\nfluid: &f {model: mock-drag, self: *f}\n"),
+        "line 2: a YAML alias refers to a node that contains it",
+    )
+    _refused(
+        write_case("name: " + "[" * 20000 + "]" * 20000 + "\n"),
+        "not valid YAML (nested too deeply)",
+    )
 
 
 def test_too_many_aliases(tmp_path, monkeypatch, write_case):
@@ -228,9 +307,12 @@ def test_a_non_finite_state_is_named_without_bounds():
     it.initialize()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        with pytest.raises(DivergenceError, match=r"step \d+ at t = .*: the (state is|forces "
-                           r"are) not finite: body 'disc' (velocity of )?x( force)? = "
-                           r"(inf|-inf|nan)"):
+        with pytest.raises(
+            DivergenceError,
+            match=r"step \d+ at t = .*: the (state is|forces "
+            r"are) not finite: body 'disc' (velocity of )?x( force)? = "
+            r"(inf|-inf|nan)",
+        ):
             for _ in range(100_000):
                 it.step(1e-3)
     assert np.all(np.isfinite(it.state.q))
@@ -244,12 +326,17 @@ def test_non_finite_forces_are_named():
     it = GeneralizedAlpha(s)
     it.initialize()
     load.force = (TimeFunction(0.0), TimeFunction(float("nan")))
-    with pytest.raises(DivergenceError, match=r"step 1 at t = 1.0+e-03 s: the forces are not "
-                       r"finite: body 'disc' [xy] force = nan \(Newton iteration 1"):
+    with pytest.raises(
+        DivergenceError,
+        match=r"step 1 at t = 1.0+e-03 s: the forces are not "
+        r"finite: body 'disc' [xy] force = nan \(Newton iteration 1",
+    ):
         it.step(1e-3)
     assert it.steps == 0 and it.state.t == 0.0
-    with pytest.raises(DivergenceError, match="the initial state at t = 0.0+e.00 s: the forces "
-                       "are not finite: body 'disc'"):
+    with pytest.raises(
+        DivergenceError,
+        match="the initial state at t = 0.0+e.00 s: the forces are not finite: body 'disc'",
+    ):
         it.initialize()
 
 
@@ -268,12 +355,17 @@ def _light_disc(shipped_case, write_case, **output) -> Path:
 @pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.parametrize("every", [1, 7])
-def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(tmp_path, every,
-                                                                          shipped_case, write_case):
+def test_a_diverging_run_fails_in_one_line_with_the_file_at_the_last_good_step(
+    tmp_path, every, shipped_case, write_case
+):
     out = tmp_path / "light.h5"
     case = _light_disc(shipped_case, write_case, every=every)
-    r = subprocess.run([PY, "-m", "mbs_server", "run", str(case),
-                        "-o", str(out), "-q"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [PY, "-m", "mbs_server", "run", str(case), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.startswith("mbs-server")]
     assert len(lines) == 1, r.stderr
@@ -297,13 +389,18 @@ def test_a_worker_step_giving_too_many_steps_is_named(tmp_path, shipped_case, wr
     c["time"]["dt"] = "auto"
     c["fluid"]["dt"] = 1e-12
     c["output"] = {"snapshot_interval": 0.0}
-    r = subprocess.run([PY, "-m", "mbs_server", "run", str(write_case(c)), "-o",
-                        str(tmp_path / "x.h5"), "-q"], capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [PY, "-m", "mbs_server", "run", str(write_case(c)), "-o", str(tmp_path / "x.h5"), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1, r.stderr
     line = [ln for ln in r.stderr.splitlines() if ln.startswith("mbs-server")][-1]
-    assert "BAD_SETUP: time.end / READY.dt = 0.5 s / 1e-12 s = 5e11 steps exceeds the " \
-           "limit of 1e9" in line, line
+    assert (
+        "BAD_SETUP: time.end / READY.dt = 0.5 s / 1e-12 s = 5e11 steps exceeds the "
+        "limit of 1e9" in line
+    ), line
     assert "Traceback" not in r.stderr, r.stderr
 
 
@@ -323,15 +420,24 @@ def _usage_error(r, *needles):
         assert n in r.stderr, f"{n!r} not in: {r.stderr}"
 
 
-WORKERS = [("sph_client", "--connect"), ("lbm_worker", "--connect"),
-           ("protocol.mock_worker", "--connect")]
+WORKERS = [
+    ("sph_client", "--connect"),
+    ("lbm_worker", "--connect"),
+    ("protocol.mock_worker", "--connect"),
+]
 
 
 @pytest.mark.e2e
 @pytest.mark.parametrize("prog, _", WORKERS)
-@pytest.mark.parametrize("opt, value, needle", [
-    ("--heartbeat-ms", "1", "10<=x<=60000"), ("--heartbeat-ms", "100000", "10<=x<=60000"),
-    ("--timeout-ms", "5", "10<=x<="), ("--timeout-ms", "99999999999", "10<=x<=2147483647")])
+@pytest.mark.parametrize(
+    "opt, value, needle",
+    [
+        ("--heartbeat-ms", "1", "10<=x<=60000"),
+        ("--heartbeat-ms", "100000", "10<=x<=60000"),
+        ("--timeout-ms", "5", "10<=x<="),
+        ("--timeout-ms", "99999999999", "10<=x<=2147483647"),
+    ],
+)
 def test_worker_liveness_options_are_bounded_by_the_protocol(prog, _, opt, value, needle):
     r = _cli("-m", prog, opt, value, "--connect", "127.0.0.1:1", "--connect-timeout", "0.2")
     _usage_error(r, opt, needle)
@@ -339,25 +445,36 @@ def test_worker_liveness_options_are_bounded_by_the_protocol(prog, _, opt, value
 
 @pytest.mark.e2e
 @pytest.mark.parametrize("prog, opt", WORKERS)
-@pytest.mark.parametrize("value, needles", [
-    ("5555", ["'5555' is a bare port", "127.0.0.1:5555"]),
-    ("udp://x:1", ["only tcp"]), ("host:99999999", ["invalid port"]),
-    ("tcp://*:5555", ["'*' is only valid for --bind"])])
+@pytest.mark.parametrize(
+    "value, needles",
+    [
+        ("5555", ["'5555' is a bare port", "127.0.0.1:5555"]),
+        ("udp://x:1", ["only tcp"]),
+        ("host:99999999", ["invalid port"]),
+        ("tcp://*:5555", ["'*' is only valid for --bind"]),
+    ],
+)
 def test_worker_addresses_are_usage_errors(prog, opt, value, needles):
     _usage_error(_cli("-m", prog, opt, value, "--connect-timeout", "0.2"), opt, *needles)
 
 
 @pytest.mark.slow
 @pytest.mark.e2e
-@pytest.mark.parametrize("argv, needles", [
-    (["--bind", "5555"], ["--bind", "'5555' is a bare port", "tcp://127.0.0.1:5555",
-                          "tcp://*:5555"]),
-    (["--bind", "udp://x:1"], ["--bind", "only tcp"]),
-    (["--heartbeat-ms", "100000"], ["--heartbeat-ms", "10<=x<=60000"]),
-    (["--timeout-ms", "99999999999"], ["--timeout-ms", "2147483647"]),
-])
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (
+            ["--bind", "5555"],
+            ["--bind", "'5555' is a bare port", "tcp://127.0.0.1:5555", "tcp://*:5555"],
+        ),
+        (["--bind", "udp://x:1"], ["--bind", "only tcp"]),
+        (["--heartbeat-ms", "100000"], ["--heartbeat-ms", "10<=x<=60000"]),
+        (["--timeout-ms", "99999999999"], ["--timeout-ms", "2147483647"]),
+    ],
+)
 def test_server_options_are_usage_errors(tmp_path, argv, needles):
-    r = _cli("-m", "mbs_server", "run", str(DEMO), "-o", str(tmp_path / "x.h5"), *argv,
-             "--wait", "1")
+    r = _cli(
+        "-m", "mbs_server", "run", str(DEMO), "-o", str(tmp_path / "x.h5"), *argv, "--wait", "1"
+    )
     _usage_error(r, *needles)
     assert "listening" not in r.stderr and not (tmp_path / "x.h5").exists()

@@ -30,19 +30,22 @@ def test_dt_instead_of_tau():
     assert "both 'tau'" in _err(fm).message
 
 
-@pytest.mark.parametrize("change, field, needle", [
-    ({"model": "sph"}, "model", "'lbm'"),
-    ({"dx": -1.0}, "dx", "> 0"),
-    ({"dx": 3e-6}, "domain", "whole multiple"),
-    ({"tau": 0.5}, "tau", "[0.501, 10]"),
-    ({"mu": 0.0}, "mu", "> 0"),
-    ({"gravity": [1.0]}, "gravity", "[x, y]"),
-    ({"psc_weighting": "foo"}, "psc_weighting", "'nt' or 'linear'"),
-    ({"solid_subsamples": -2}, "solid_subsamples", "[0, 64]"),
-    ({"h_over_dx": 1.5}, "h_over_dx", "belongs to the sph model"),
-    ({"colour": "red"}, "colour", "not known to the lbm model"),
-    ({"threads": 0}, "threads", ">= 1"),
-])
+@pytest.mark.parametrize(
+    "change, field, needle",
+    [
+        ({"model": "sph"}, "model", "'lbm'"),
+        ({"dx": -1.0}, "dx", "> 0"),
+        ({"dx": 3e-6}, "domain", "whole multiple"),
+        ({"tau": 0.5}, "tau", "[0.501, 10]"),
+        ({"mu": 0.0}, "mu", "> 0"),
+        ({"gravity": [1.0]}, "gravity", "[x, y]"),
+        ({"psc_weighting": "foo"}, "psc_weighting", "'nt' or 'linear'"),
+        ({"solid_subsamples": -2}, "solid_subsamples", "[0, 64]"),
+        ({"h_over_dx": 1.5}, "h_over_dx", "belongs to the sph model"),
+        ({"colour": "red"}, "colour", "not known to the lbm model"),
+        ({"threads": 0}, "threads", ">= 1"),
+    ],
+)
 def test_bad_values_name_the_field(change, field, needle):
     fm = channel_fluid(25)
     fm.update(change)
@@ -54,8 +57,7 @@ def test_walls_must_lie_on_a_non_periodic_side():
     fm = channel_fluid(25, walls=[{"name": "mid", "points": [[0.0, 1e-5], [2.5e-4, 1e-5]]}])
     e = _err(fm)
     assert e.field == "walls.points" and "non-periodic side" in e.message
-    fm["walls"] = [{"name": "top", "points": [[0.0, 5e-5], [2.5e-4, 5e-5]],
-                    "velocity": [0.1, 0.0]}]
+    fm["walls"] = [{"name": "top", "points": [[0.0, 5e-5], [2.5e-4, 5e-5]], "velocity": [0.1, 0.0]}]
     assert config.parse(fm).wall_velocity("top") == (0.1, 0.0)
     fm["walls"][0]["velocity"] = [0.0, 0.1]
     assert "tangential" in _err(fm).message

@@ -18,7 +18,7 @@ def test_exact_overlap_sums_to_the_polygon_area(centre):
     x, _ = circle(centre, 4e-6, 0.0, 0.3, nodes=64)
     j, i, eps, xc = lat.solid_cells(x)
     area, _ = polygon_area_centroid(x)
-    assert np.sum(eps) * lat.dx ** 2 == pytest.approx(area, rel=1e-12)
+    assert np.sum(eps) * lat.dx**2 == pytest.approx(area, rel=1e-12)
     assert np.all((eps > 0) & (eps <= 1)) and np.all((i >= 0) & (i < lat.nx))
     assert len(set(zip(j.tolist(), i.tolist(), strict=True))) == len(j)
 

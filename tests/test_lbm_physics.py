@@ -24,12 +24,17 @@ def test_couette_moving_wall():
     """Steady Couette flow: the top wall moving at U (Ladd's moving bounce-back) gives the
     linear profile u = U y / b exactly, and the wall shear stress mu U / b."""
     U = 0.05
-    fm = channel_fluid(20, vbar=0.0, length=4 * B_CHANNEL / 20,
-                       walls=[{"name": "top", "points": [[0.0, B_CHANNEL], [1e-5, B_CHANNEL]],
-                               "velocity": [U, 0.0]}])
+    fm = channel_fluid(
+        20,
+        vbar=0.0,
+        length=4 * B_CHANNEL / 20,
+        walls=[
+            {"name": "top", "points": [[0.0, B_CHANNEL], [1e-5, B_CHANNEL]], "velocity": [U, 0.0]}
+        ],
+    )
     cfg = config.parse(fm)
     lat = Lattice(cfg, cfg.dt_max)
-    for _ in range(int(round(3 * B_CHANNEL ** 2 / NU / lat.dt))):
+    for _ in range(int(round(3 * B_CHANNEL**2 / NU / lat.dt))):
         lat.step()
     _, ux, _ = lat.fields()
     _, y = lat.cell_centres()
@@ -90,7 +95,7 @@ def test_archimedes_and_no_body_force_share(weighting, tol):
     w = LBMWorker(None)
     x, v = circle((25e-6, 25e-6), 4e-6, 0.0, 0.0)
     dt = w.setup(setup_message(fm, x, v))["dt"]
-    n = int(round(2 * B_CHANNEL ** 2 / NU / dt))
+    n = int(round(2 * B_CHANNEL**2 / NU / dt))
     f = None
     for k in range(1, n + 1):
         f = w.step(step_message(k, k * dt, dt, x, v))["f"]

@@ -19,8 +19,7 @@ CENTRE = (75e-6, 20e-6)
 def _worker(cells=25, substeps=1, dt=0.0, omega=30000.0, vel=(0.05, 0.01), **extra):
     w = LBMWorker(None)
     x, v = circle(CENTRE, 4e-6, omega, 0.0, vel=vel)
-    ready = w.setup(setup_message(channel_fluid(cells, **extra), x, v, dt=dt,
-                                  substeps=substeps))
+    ready = w.setup(setup_message(channel_fluid(cells, **extra), x, v, dt=dt, substeps=substeps))
     return w, ready
 
 
@@ -67,7 +66,7 @@ def test_linearisation_equals_finite_differences():
     n = len(x)
     D = np.zeros((2 * n, 2 * n))
     for r, c, blk in zip(out["dfdv_rows"], out["dfdv_cols"], out["dfdv"], strict=True):
-        D[2 * r:2 * r + 2, 2 * c:2 * c + 2] += blk
+        D[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] += blk
     h = 1e-3  # m/s; the force is affine in the velocities within a step
     for j in (0, 17, 40):
         for b in range(2):
@@ -77,8 +76,7 @@ def test_linearisation_equals_finite_differences():
             fp = copy.deepcopy(base).step(step_message(21, t, dt, x, vp))["f"]
             fm = copy.deepcopy(base).step(step_message(21, t, dt, x, vm))["f"]
             fd = ((fp - fm) / (2 * h)).ravel()
-            assert np.allclose(D[:, 2 * j + b], fd, rtol=1e-6,
-                               atol=1e-7 * np.abs(D).max()), (j, b)
+            assert np.allclose(D[:, 2 * j + b], fd, rtol=1e-6, atol=1e-7 * np.abs(D).max()), (j, b)
     assert np.all(np.linalg.eigvalsh(0.5 * (D + D.T)) <= 1e-12 * np.abs(D).max())
 
 
@@ -86,6 +84,7 @@ def test_linearisation_with_subcycling_follows_the_spec():
     """With k sub-steps dfdv is (1/k) sum_j (j/k) d f_j / d v_j (SPEC 6.5), each sub-step's
     derivative with the populations it started from: for a resting cell (geometry fixed),
     (k + 1) / (2 k) times the single-step blocks."""
+
     def blocks(k):
         w, r = _worker(substeps=k, omega=0.0, vel=(0.0, 0.0), even_substeps=False)
         x, v = circle(CENTRE, 4e-6, 0.0, 0.0)
@@ -118,8 +117,11 @@ def test_checkpoint_restart_is_exact(tmp_path):
     dt = ready["dt"]
     w.outdir = str(tmp_path)
     _advance(w, dt, 10)
-    ref, size = w.checkpoint(step_message(0, 0, 0, [[0, 0]], [[0, 0]]).__class__(
-        "CHECKPOINT", 1, (1, 0), fields={"index": 0, "step": 10, "t": 10 * dt}))
+    ref, size = w.checkpoint(
+        step_message(0, 0, 0, [[0, 0]], [[0, 0]]).__class__(
+            "CHECKPOINT", 1, (1, 0), fields={"index": 0, "step": 10, "t": 10 * dt}
+        )
+    )
     assert os.path.getsize(ref) == size
     a, _, _ = _advance(w, dt, 5, t0=10 * dt, k0=10)
     w2 = LBMWorker(str(tmp_path))
@@ -146,9 +148,14 @@ def test_snapshot_fields(tmp_path):
     _advance(w, ready["dt"], 3)
     from protocol.codec import Msg
 
-    files, arrays = w.snapshot(Msg("SNAPSHOT", 1, (1, 0), fields={"index": 0, "step": 3,
-                                                                 "t": 3 * ready["dt"],
-                                                                 "inline": True}))
+    files, arrays = w.snapshot(
+        Msg(
+            "SNAPSHOT",
+            1,
+            (1, 0),
+            fields={"index": 0, "step": 3, "t": 3 * ready["dt"], "inline": True},
+        )
+    )
     import h5py
 
     with h5py.File(files[0]) as h:
@@ -176,8 +183,12 @@ def test_mbs_server_runs_the_lbm_case(tmp_path):
     path = tmp_path / "c2.yaml"
     path.write_text(yaml.safe_dump(case))
     out = tmp_path / "c2.h5"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out),
-                        "-q"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     ref = table1(2, 25, t_end=100 * dt)["history"][-1]
     with open_results(out) as h:
@@ -204,8 +215,12 @@ def _free_cell(tmp_path, name, **fluid):
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(case))
     out = tmp_path / f"{name}.h5"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out),
-                        "-q"], capture_output=True, text=True, timeout=180)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     with open_results(out) as h:
         q = h["bodies/cell/q"][:]
         v = h["bodies/cell/v"][:]

@@ -35,8 +35,11 @@ def oscillator(k: float = 50.0, m: float = 2.0, x0: float = 0.1) -> tuple[System
     b = s.add(RigidBody2D("mass", m, 1.0, q0=(x0, 0.0, 0.0)))
     s.add(CoordinateConstraint(b, 1))
     s.add(CoordinateConstraint(b, 2))
-    s.add(SpringDamper(Marker(b, (0.0, 0.0)), Marker(None, (0.0, 0.0)), k, rest_length=0.0,
-                       name="spring"))
+    s.add(
+        SpringDamper(
+            Marker(b, (0.0, 0.0)), Marker(None, (0.0, 0.0)), k, rest_length=0.0, name="spring"
+        )
+    )
     s.assemble()
     return s, b
 
@@ -78,8 +81,9 @@ def test_run_samples_every_and_continues_from_the_integrator():
 def test_point_sensor_follows_a_pendulum_tip_on_its_circle():
     s = pendulum(np.pi / 3)
     bar = s.body("bar")
-    rec = s.run(1.0, 1e-3, sensors=[PointSensor(bar, (0.0, -0.5), name="tip"),
-                                    BodySensor(bar, "com")])
+    rec = s.run(
+        1.0, 1e-3, sensors=[PointSensor(bar, (0.0, -0.5), name="tip"), BodySensor(bar, "com")]
+    )
     r = np.linalg.norm(rec["tip"], axis=1)
     np.testing.assert_allclose(r, 1.0, atol=1e-10)  # the tip stays at the bar's length
     np.testing.assert_allclose(np.linalg.norm(rec["bar.com"], axis=1), 0.5, atol=1e-10)
@@ -130,8 +134,9 @@ BA, BI = BH * BH, BH**4 / 12
 
 def cantilever(n: int, tip, integration: str = "full"):
     s = System()
-    b = s.add(ANCFBeam2D("beam", (0.0, 0.0), (BL, 0.0), n, BE, BA, BI, RHO,
-                         integration=integration))
+    b = s.add(
+        ANCFBeam2D("beam", (0.0, 0.0), (BL, 0.0), n, BE, BA, BI, RHO, integration=integration)
+    )
     s.add(b.clamp("start"))
     s.add(GeneralizedLoad(b, b.tip_load(tip), name="tip"))
     s.assemble()
@@ -222,12 +227,10 @@ def test_a_switched_off_spring_stores_no_energy():
 def test_integration_rules_have_the_points_their_names_say():
     assert INTEGRATION == {"full": (5, 3), "reduced-4-2": (4, 2), "reduced-3-2": (3, 2)}
     for name, (na, nb) in INTEGRATION.items():
-        b = ANCFBeam2D("b", (0.0, 0.0), (1.0, 0.0), 2, 1e7, 1e-2, 2e-6, 100.0,
-                       integration=name)
+        b = ANCFBeam2D("b", (0.0, 0.0), (1.0, 0.0), 2, 1e7, 1e-2, 2e-6, 100.0, integration=name)
         assert (len(b._xa), len(b._xb)) == (na, nb)
     with pytest.raises(ValueError, match="ambiguous.*reduced-3-2.*reduced-4-2"):
-        ANCFBeam2D("b", (0.0, 0.0), (1.0, 0.0), 2, 1e7, 1e-2, 2e-6, 100.0,
-                   integration="reduced")
+        ANCFBeam2D("b", (0.0, 0.0), (1.0, 0.0), 2, 1e7, 1e-2, 2e-6, 100.0, integration="reduced")
 
 
 def test_the_rules_agree_in_the_linear_regime_and_4_2_is_nearer_full_when_deformed():
@@ -235,8 +238,10 @@ def test_the_rules_agree_in_the_linear_regime_and_4_2_is_nearer_full_when_deform
     give one stiffness. Large deformation: the axial term is no polynomial of low degree and
     4 axial points come closer to the 5 of 'full' than 3 do."""
     rng = np.random.default_rng(1)
-    beams = {k: ANCFBeam2D("b", (0.3, -0.1), (1.5, 0.8), 3, 1e7, 1e-2, 2e-6, 100.0,
-                           integration=k) for k in INTEGRATION}
+    beams = {
+        k: ANCFBeam2D("b", (0.3, -0.1), (1.5, 0.8), 3, 1e7, 1e-2, 2e-6, 100.0, integration=k)
+        for k in INTEGRATION
+    }
     q0 = beams["full"].q0
     dq = 1e-6 * rng.standard_normal(len(q0))
     K = {k: b.internal_tangents(q0, None)[0].toarray() for k, b in beams.items()}
@@ -257,18 +262,34 @@ def test_case_integration_names(tmp_path):
     from mbs_server.case import load_case
     from mbs_server.schema import CaseError
 
-    case = {"name": "beam", "time": {"end": 0.01, "dt": 1e-3},
-            "bodies": [{"type": "ancf_beam", "name": "b", "start": [0.0, 0.0],
-                        "end": [1.0, 0.0], "elements": 2, "E": 1e7, "A": 1e-2, "I": 2e-6,
-                        "density": 100.0, "integration": "reduced-4-2"}],
-            "fluid": {"model": "mock-drag"}}
+    case = {
+        "name": "beam",
+        "time": {"end": 0.01, "dt": 1e-3},
+        "bodies": [
+            {
+                "type": "ancf_beam",
+                "name": "b",
+                "start": [0.0, 0.0],
+                "end": [1.0, 0.0],
+                "elements": 2,
+                "E": 1e7,
+                "A": 1e-2,
+                "I": 2e-6,
+                "density": 100.0,
+                "integration": "reduced-4-2",
+            }
+        ],
+        "fluid": {"model": "mock-drag"},
+    }
     p = tmp_path / "beam.yaml"
     p.write_text(yaml.safe_dump(case))
     assert load_case(p, check_fluid_section=False)["bodies"][0]["integration"] == "reduced-4-2"
     case["bodies"][0]["integration"] = "reduced"
     p.write_text(yaml.safe_dump(case))
-    with pytest.raises(CaseError, match="integration: 'reduced' is not allowed: one of full, "
-                                        "reduced-4-2, reduced-3-2"):
+    with pytest.raises(
+        CaseError,
+        match="integration: 'reduced' is not allowed: one of full, reduced-4-2, reduced-3-2",
+    ):
         load_case(p, check_fluid_section=False)
 
 

@@ -42,16 +42,26 @@ def _case(tmp_path: Path, name="case.yaml", **edits) -> Path:
 def oscillator_reference(t, m, k=20.0, c=5.0, U=0.5, r=0.01, n=64):
     """m x'' + c P x' + k x = c P U: the demo's exact solution (P: polygon perimeter)."""
     P = 2 * n * r * np.sin(np.pi / n)
-    sol = solve_ivp(lambda _, y: [y[1], (-k * y[0] + c * P * (U - y[1])) / m], (0, t[-1]),
-                    [0.0, 0.0], rtol=1e-12, atol=1e-15, dense_output=True)
+    sol = solve_ivp(
+        lambda _, y: [y[1], (-k * y[0] + c * P * (U - y[1])) / m],
+        (0, t[-1]),
+        [0.0, 0.0],
+        rtol=1e-12,
+        atol=1e-15,
+        dense_output=True,
+    )
     return sol.sol(t)[0], c * P * U / k
 
 
 @pytest.mark.slow
 def test_demo_case_matches_the_damped_oscillator(tmp_path):
     out = tmp_path / "demo.h5"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o", str(out)],
-                       capture_output=True, text=True, timeout=300)  # not quiet: the summary
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(DEMO), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )  # not quiet: the summary
     assert r.returncode == 0, r.stderr
     m = re.search(r"(\d+) steps to .* in ([0-9.]+) s \(.*median step ([0-9.]+) ms\)", r.stderr)
     assert m, r.stderr
@@ -86,8 +96,11 @@ def test_explicit_coupling_of_a_light_disc_diverges_linearized_is_accurate(tmp_p
         if scheme == "explicit":  # the server's guard stops the run where it runs away
             assert r.returncode == 1 and "runs away" in r.stderr, r.stderr
             # one line from the server (the worker adds its own), no numpy warnings
-            assert [ln.startswith("mbs-server: error") for ln in r.stderr.splitlines()
-                    if ln.startswith("mbs-server")] == [True], r.stderr
+            assert [
+                ln.startswith("mbs-server: error")
+                for ln in r.stderr.splitlines()
+                if ln.startswith("mbs-server")
+            ] == [True], r.stderr
             assert "Warning" not in r.stderr, r.stderr
         else:
             assert r.returncode == 0, r.stderr
@@ -126,10 +139,11 @@ def test_results_survive_kill9(tmp_path, victim):
     case = _case(tmp_path, time__end=1000.0, output__flush_every=20)
     out = tmp_path / "long.h5"
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    server = PeerProcess(f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint} "
-                         "--timeout-ms 5000", endpoint)
-    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
-                         endpoint)
+    server = PeerProcess(
+        f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint} --timeout-ms 5000",
+        endpoint,
+    )
+    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}", endpoint)
     try:
         _wait_for_records(out, 60, 60)
         (server if victim == "server" else worker).kill(signal.SIGKILL)
@@ -142,8 +156,11 @@ def test_results_survive_kill9(tmp_path, victim):
             assert n >= 60 and np.all(np.diff(t) > 0) and np.all(np.isfinite(q))
             assert len(f["bodies/disc/fsi_force"]) == n
             assert not f.attrs["complete"]
-        r = subprocess.run([sys.executable, "-m", "mbs_server", "recover", str(out)],
-                           capture_output=True, text=True)
+        r = subprocess.run(
+            [sys.executable, "-m", "mbs_server", "recover", str(out)],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 0 and f"{n} records" in r.stdout, r.stderr
         with h5py.File(out, "r") as f:  # a plain open works again
             assert f["time"].shape[0] == n
@@ -157,10 +174,10 @@ def test_ctrl_c_stops_cleanly_and_tells_the_worker(tmp_path):
     case = _case(tmp_path, time__end=1000.0)
     out = tmp_path / "int.h5"
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    server = PeerProcess(f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint}",
-                         endpoint)
-    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}",
-                         endpoint)
+    server = PeerProcess(
+        f"{{python}} -m mbs_server run {case} -o {out} -q --bind {endpoint}", endpoint
+    )
+    worker = PeerProcess("{python} -m sph_client --connect {endpoint} --outdir {tmpdir}", endpoint)
     try:
         _wait_for_records(out, 150, 60)
         server.kill(signal.SIGINT)
@@ -179,8 +196,9 @@ def test_plot_writes_the_standard_figures(tmp_path, run_case):
     out = tmp_path / "demo.h5"
     case = _case(tmp_path, time__end=0.05, output__snapshot_interval=0.02)
     assert run_case(case, out).returncode == 0
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "plot", str(out)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "plot", str(out)], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
     pngs = [Path(p) for p in r.stdout.split()]
     assert {p.name for p in pngs} >= {"demo_forces.png", "demo_trajectory.png"}
@@ -211,8 +229,12 @@ def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path, ru
 def test_substeps_with_a_worker_that_cannot_subcycle_is_a_clean_error(tmp_path, run_case):
     case = _case(tmp_path, time__substeps=2)
     out = tmp_path / "x.h5"
-    r = run_case(case, out, "--worker-cmd",
-             f"{sys.executable} -m protocol.conformance.peer --connect {{endpoint}}")
+    r = run_case(
+        case,
+        out,
+        "--worker-cmd",
+        f"{sys.executable} -m protocol.conformance.peer --connect {{endpoint}}",
+    )
     assert r.returncode == 1
     assert "Traceback" not in r.stderr
     assert "UNSUPPORTED" in r.stderr and "substeps = 2" in r.stderr
@@ -224,9 +246,12 @@ def test_worker_without_overlap_gives_the_same_results(tmp_path, run_case):
     q = []
     for flag in ("--overlap", "--no-overlap"):
         out = tmp_path / f"{flag}.h5"
-        r = run_case(DEMO, out, "--worker-cmd",
-                 f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp_path} "
-                 f"{flag}")
+        r = run_case(
+            DEMO,
+            out,
+            "--worker-cmd",
+            f"{sys.executable} -m sph_client --connect {{endpoint}} --outdir {tmp_path} {flag}",
+        )
         assert r.returncode == 0, r.stderr
         with h5py.File(out, "r") as f:
             q.append(f["bodies/disc/q"][:])
@@ -247,13 +272,28 @@ def test_split_layout_binds_the_processes_and_gives_the_same_results(tmp_path):
     res = []
     for layout in ("split", "shared"):
         out = tmp_path / f"{layout}.h5"
-        r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(case), "-o",
-                            str(out), "--layout", layout], capture_output=True, text=True,
-                           timeout=300)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "mbs_server",
+                "run",
+                str(case),
+                "-o",
+                str(out),
+                "--layout",
+                layout,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr
         cpus = sorted(os.sched_getaffinity(0))
-        line = (f"layout split: the fluid on CPUs {format_cpus(cpus[:-1])}, the server and "
-                f"the messages on {cpus[-1]}")
+        line = (
+            f"layout split: the fluid on CPUs {format_cpus(cpus[:-1])}, the server and "
+            f"the messages on {cpus[-1]}"
+        )
         assert (line in r.stderr) == (layout == "split")
         with h5py.File(out, "r") as f:
             res.append((f["bodies/cell/fsi_force"][:], f["bodies/cell/fsi_torque"][:]))

@@ -31,8 +31,14 @@ def pendulum(theta0: float) -> System:
 
 def pendulum_reference(theta0: float, T: float):
     JO = J + M * (L / 2) ** 2
-    return solve_ivp(lambda t, y: [y[1], -M * G * (L / 2) / JO * np.sin(y[0])], (0, T),
-                     [theta0, 0.0], rtol=1e-12, atol=1e-12, dense_output=True)
+    return solve_ivp(
+        lambda t, y: [y[1], -M * G * (L / 2) / JO * np.sin(y[0])],
+        (0, T),
+        [theta0, 0.0],
+        rtol=1e-12,
+        atol=1e-12,
+        dense_output=True,
+    )
 
 
 def test_alpha_parameters_from_rho():
@@ -143,8 +149,11 @@ def test_prismatic_joint_slide_under_gravity():
     alpha = np.deg2rad(30)
     s = System(gravity=(0.0, -G))
     b = s.add(RigidBody2D("block", 2.0, 0.1, q0=(0.0, 0.0, 0.0)))
-    s.add(PrismaticJoint(Marker(None, (0.0, 0.0)), Marker(b, (0.0, 0.0)),
-                         axis=(np.cos(alpha), -np.sin(alpha))))
+    s.add(
+        PrismaticJoint(
+            Marker(None, (0.0, 0.0)), Marker(b, (0.0, 0.0)), axis=(np.cos(alpha), -np.sin(alpha))
+        )
+    )
     s.assemble()
     it = GeneralizedAlpha(s)
     it.initialize()
@@ -164,8 +173,7 @@ def test_prescribed_rotation_and_spring_oscillator():
     b = s.add(RigidBody2D("mass", m, 0.01, q0=(x0, 0.0, 0.0)))
     s.add(CoordinateConstraint(b, 1))
     s.add(CoordinateConstraint(b, 2, TimeFunction(rate=7.0)))
-    s.add(SpringDamper(Marker(b, (0.0, 0.0)), Marker(None, (-1.0, 0.0)), k, 0.0,
-                       rest_length=1.0))
+    s.add(SpringDamper(Marker(b, (0.0, 0.0)), Marker(None, (-1.0, 0.0)), k, 0.0, rest_length=1.0))
     s.assemble()
     it = GeneralizedAlpha(s, rho_inf=0.9)
     it.initialize()
@@ -179,8 +187,7 @@ def test_prescribed_rotation_and_spring_oscillator():
 def test_load_and_initial_inconsistency_are_reported():
     s = System()
     b = s.add(RigidBody2D("b", 1.0, 1.0, q0=(0.0, 0.0, 0.0)))
-    s.add(Load(Marker(b, (0.0, 0.0)), (TimeFunction(2.0), TimeFunction(0.0)),
-               TimeFunction(0.5)))
+    s.add(Load(Marker(b, (0.0, 0.0)), (TimeFunction(2.0), TimeFunction(0.0)), TimeFunction(0.5)))
     s.add(PointConstraint(Marker(b, (1.0, 0.0)), Marker(None, (0.5, 0.0)), name="bad pin"))
     s.assemble()
     with pytest.raises(ValueError, match="violates constraint 'bad pin'"):
@@ -231,9 +238,13 @@ def test_fluid_load_dense_path_matches_sparse_and_finite_differences(as_blocks):
         D = None if as_blocks else _blocks_matrix(rows, cols, blk, n)
         s.fluid = FluidLoad(f0, D=D, v_ref=vref, blocks=(rows, cols, blk) if as_blocks else None)
         K, Dm = s.fluid_tangents(q, v)
-        out.append((s.fluid_generalized(q, v), np.asarray(K.todense() if hasattr(K, "todense")
-                                                           else K),
-                    np.asarray(Dm.todense() if hasattr(Dm, "todense") else Dm)))
+        out.append(
+            (
+                s.fluid_generalized(q, v),
+                np.asarray(K.todense() if hasattr(K, "todense") else K),
+                np.asarray(Dm.todense() if hasattr(Dm, "todense") else Dm),
+            )
+        )
     for a, b in zip(out[0], out[1], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     Q, K, Dm = out[0]

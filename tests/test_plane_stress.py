@@ -82,8 +82,11 @@ def test_patch_test_under_a_large_dead_traction_matches_uniaxial_svk(element):
     anchor = left[np.argmin(m.nodes[left, 1])]
     s = System()
     s.add(b)
-    s.add(LinearConstraint(b, select_rows(b.ndof, np.concatenate([2 * left, [2 * anchor + 1]])),
-                           name="rollers"))
+    s.add(
+        LinearConstraint(
+            b, select_rows(b.ndof, np.concatenate([2 * left, [2 * anchor + 1]])), name="rollers"
+        )
+    )
     tr = 0.1 * E
     s.add(GeneralizedLoad(b, b.edge_load(m.sets["right"], (tr, 0.0))))
     s.assemble()
@@ -118,8 +121,9 @@ def test_rigid_rotation_of_the_disc_has_zero_strain_energy(element):
     qr = ((qd.reshape(-1, 2) - c) @ R90.T + c).ravel()
     assert b.strain_energy(qr) == pytest.approx(b.strain_energy(qd), rel=1e-9)
     fr = b.internal_forces(qr, None).reshape(-1, 2)
-    np.testing.assert_allclose(fr, b.internal_forces(qd, None).reshape(-1, 2) @ R90.T,
-                               atol=1e-9 * np.max(np.abs(fr)))
+    np.testing.assert_allclose(
+        fr, b.internal_forces(qd, None).reshape(-1, 2) @ R90.T, atol=1e-9 * np.max(np.abs(fr))
+    )
 
 
 def test_disc_mesh_converges_to_the_circle_and_measures_simple_shear():
@@ -179,8 +183,9 @@ def test_cantilever_plate_matches_timoshenko_and_q4_locks():
 def test_kelvin_voigt_tangents_are_derivatives_and_rigid_motion_dissipates_nothing(element):
     """S = C (E + beta dE/dt): d f / d q and d f / d v match central differences, and a rigid
     rotation velocity on a deformed, rotated body adds no force (objectivity)."""
-    b = PlaneStress2D("p", distorted_rectangle(element), E, NU, density=1.0, thickness=0.1,
-                      damping=0.05)
+    b = PlaneStress2D(
+        "p", distorted_rectangle(element), E, NU, density=1.0, thickness=0.1, damping=0.05
+    )
     rng = np.random.default_rng(3)
     q = b.q0 + 0.05 * rng.standard_normal(b.ndof)
     v = rng.standard_normal(b.ndof)
@@ -197,8 +202,9 @@ def test_kelvin_voigt_tangents_are_derivatives_and_rigid_motion_dissipates_nothi
     assert b.dissipation(q, v) > 0
     x = q.reshape(-1, 2)
     vr = (3.0 * np.column_stack([-(x[:, 1] - 0.4), x[:, 0] - 1.1]) + [0.2, -0.7]).ravel()
-    elastic = PlaneStress2D("e", distorted_rectangle(element), E, NU, density=1.0,
-                            thickness=0.1).internal_forces(q, None)
+    elastic = PlaneStress2D(
+        "e", distorted_rectangle(element), E, NU, density=1.0, thickness=0.1
+    ).internal_forces(q, None)
     f = b.internal_forces(q, vr)
     assert np.max(np.abs(f - elastic)) < 1e-12 * np.max(np.abs(elastic))
     assert abs(b.dissipation(q, vr)) < 1e-12 * b.dissipation(q, v)

@@ -48,8 +48,9 @@ OUTSIDE = [
 def _tracked() -> list[Path]:
     if shutil.which("git") is None or not (ROOT / ".git").exists():
         pytest.skip("not a git checkout")
-    out = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
-                         check=True).stdout
+    out = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
+    ).stdout
     return [ROOT / p for p in out.decode().split("\0") if p]
 
 
@@ -70,18 +71,36 @@ def _text(path: Path) -> str | None:
 def outside_references(text: str) -> list[tuple[int, str]]:
     """(line number, line) of each line of ``text`` that cites a document outside the
     repository."""
-    return [(n, line.strip()) for n, line in enumerate(text.splitlines(), 1)
-            if any(p.search(line) for p in OUTSIDE)]
+    return [
+        (n, line.strip())
+        for n, line in enumerate(text.splitlines(), 1)
+        if any(p.search(line) for p in OUTSIDE)
+    ]
 
 
 def test_patterns():
     """The patterns catch the citations seen before and pass the repository's own docs."""
-    bad = ["see ../shared/PHYSICS.md section 2", "(../shared PHYSICS.md section 2)",
-           "the peers' deck (../shared/peers)", "as PHYSICS.md reads it", "(PEERS.md: 160)",
-           "STYLE.md says", "see ARCHITECTURE.md", "shared/PEERS.md", "notes/PHYSICS.md",
-           'PEERS = ROOT.parent / "shared" / "peers"']
-    good = ["docs/physics.md, section 2", "docs/peers.md", "docs/PHYSICS.md", "physics.md",
-            "a shared/ folder", "shared memory", "sph_client/physics.py"]
+    bad = [
+        "see ../shared/PHYSICS.md section 2",
+        "(../shared PHYSICS.md section 2)",
+        "the peers' deck (../shared/peers)",
+        "as PHYSICS.md reads it",
+        "(PEERS.md: 160)",
+        "STYLE.md says",
+        "see ARCHITECTURE.md",
+        "shared/PEERS.md",
+        "notes/PHYSICS.md",
+        'PEERS = ROOT.parent / "shared" / "peers"',
+    ]
+    good = [
+        "docs/physics.md, section 2",
+        "docs/peers.md",
+        "docs/PHYSICS.md",
+        "physics.md",
+        "a shared/ folder",
+        "shared memory",
+        "sph_client/physics.py",
+    ]
     assert [s for s in bad if not outside_references(s)] == []
     assert [s for s in good if outside_references(s)] == []
 
@@ -94,8 +113,10 @@ def test_no_references_outside_the_repository():
         if text is None:
             continue
         offences += [f"{rel}:{n}: {line[:120]}" for n, line in outside_references(text)]
-    assert not offences, ("documents outside the repository cited (point at docs/physics.md "
-                          "or docs/peers.md instead):\n" + "\n".join(offences))
+    assert not offences, (
+        "documents outside the repository cited (point at docs/physics.md "
+        "or docs/peers.md instead):\n" + "\n".join(offences)
+    )
 
 
 def test_python_modules_stay_small():

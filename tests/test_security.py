@@ -60,14 +60,38 @@ def _session(case, keys_server, worker_args, tmp_path, wait="8"):
     """mbs-server with --keys on a loopback port, and a mock worker with ``worker_args``;
     (server, worker) CompletedProcess-like pairs (returncode, stderr)."""
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    server = subprocess.Popen([PY, "-m", "mbs_server", "run", str(case), "--bind", endpoint,
-                               "--keys", str(keys_server), "--wait", wait, "-q",
-                               "-o", str(tmp_path / "out.h5")],
-                              stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen(
+        [
+            PY,
+            "-m",
+            "mbs_server",
+            "run",
+            str(case),
+            "--bind",
+            endpoint,
+            "--keys",
+            str(keys_server),
+            "--wait",
+            wait,
+            "-q",
+            "-o",
+            str(tmp_path / "out.h5"),
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         t0 = time.monotonic()
-        worker = _run("-m", "protocol.mock_worker", "--connect", endpoint,
-                      "--connect-timeout", "20", *worker_args, timeout=60)
+        worker = _run(
+            "-m",
+            "protocol.mock_worker",
+            "--connect",
+            endpoint,
+            "--connect-timeout",
+            "20",
+            *worker_args,
+            timeout=60,
+        )
         worker_s = time.monotonic() - t0
         _, server_err = server.communicate(timeout=60)
     finally:
@@ -88,8 +112,9 @@ def test_keygen_writes_both_folders_with_private_secrets(keys):
 
 
 def test_worker_with_the_right_keys_runs_a_session(keys, short_case, tmp_path):
-    rc, err, worker, _ = _session(short_case, keys / "a" / "server",
-                                  ["--keys", str(keys / "a" / "worker")], tmp_path)
+    rc, err, worker, _ = _session(
+        short_case, keys / "a" / "server", ["--keys", str(keys / "a" / "worker")], tmp_path
+    )
     assert worker.returncode == 0, worker.stderr
     assert rc == 0, err
 
@@ -106,8 +131,9 @@ def test_unauthenticated_or_wrong_key_worker_is_refused(who, keys, short_case, t
         shutil.copytree(keys / "b" / "worker", d)
         shutil.copy(keys / "a" / "worker" / "server.key", d / "server.key")
         args = ["--keys", str(d)]
-    rc, err, worker, worker_s = _session(short_case, keys / "a" / "server", args, tmp_path,
-                                         wait="4")
+    rc, err, worker, worker_s = _session(
+        short_case, keys / "a" / "server", args, tmp_path, wait="4"
+    )
     # the worker stops at once with one clear line, not after its 20 s connect time-out
     assert worker.returncode == 1 and worker_s < 15, worker.stderr
     lines = worker.stderr.strip().splitlines()
@@ -138,8 +164,17 @@ def test_insecure_bind_warns_loudly(short_case):
     with socket.socket() as taken:
         taken.bind(("0.0.0.0", 0))
         port = taken.getsockname()[1]
-        r = _run("-m", "mbs_server", "run", str(short_case), "--bind", f"tcp://*:{port}",
-                 "--insecure", "--wait", "1")
+        r = _run(
+            "-m",
+            "mbs_server",
+            "run",
+            str(short_case),
+            "--bind",
+            f"tcp://*:{port}",
+            "--insecure",
+            "--wait",
+            "1",
+        )
     assert "WARNING" in r.stderr and "WITHOUT authentication" in r.stderr
     assert "cannot bind" in r.stderr  # it went on to bind (the port was taken)
 
@@ -153,12 +188,21 @@ def test_worker_connecting_off_loopback_without_keys_is_refused(prog):
 
 
 def test_bad_key_folder_is_one_line(tmp_path, short_case):
-    r = _run("-m", "mbs_server", "run", str(short_case), "--bind", "tcp://127.0.0.1:1",
-             "--keys", str(tmp_path / "none"))
+    r = _run(
+        "-m",
+        "mbs_server",
+        "run",
+        str(short_case),
+        "--bind",
+        "tcp://127.0.0.1:1",
+        "--keys",
+        str(tmp_path / "none"),
+    )
     assert r.returncode == 2 and "does not exist" in r.stderr and "keygen" in r.stderr
     (tmp_path / "empty").mkdir()
-    r = _run("-m", "protocol.mock_worker", "--connect", "127.0.0.1:1", "--keys",
-             str(tmp_path / "empty"))
+    r = _run(
+        "-m", "protocol.mock_worker", "--connect", "127.0.0.1:1", "--keys", str(tmp_path / "empty")
+    )
     assert r.returncode == 2 and "worker key" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -167,11 +211,22 @@ def test_keys_on_an_embedded_run_are_a_usage_error(short_case, keys):
     assert r.returncode == 2 and "--bind" in r.stderr
 
 
-@pytest.mark.parametrize("endpoint, local", [
-    ("tcp://127.0.0.1:5555", True), ("tcp://127.3.4.5:1", True), ("tcp://[::1]:5555", True),
-    ("tcp://localhost:5555", True), ("ipc:///tmp/x", True), ("inproc://x", True),
-    ("tcp://*:5555", False), ("tcp://0.0.0.0:5555", False), ("tcp://[::]:1", False),
-    ("tcp://10.0.0.1:5555", False), ("tcp://server:5555", False)])
+@pytest.mark.parametrize(
+    "endpoint, local",
+    [
+        ("tcp://127.0.0.1:5555", True),
+        ("tcp://127.3.4.5:1", True),
+        ("tcp://[::1]:5555", True),
+        ("tcp://localhost:5555", True),
+        ("ipc:///tmp/x", True),
+        ("inproc://x", True),
+        ("tcp://*:5555", False),
+        ("tcp://0.0.0.0:5555", False),
+        ("tcp://[::]:1", False),
+        ("tcp://10.0.0.1:5555", False),
+        ("tcp://server:5555", False),
+    ],
+)
 def test_which_endpoints_need_keys(endpoint, local):
     assert is_local(endpoint) is local
     if local:
@@ -185,11 +240,22 @@ def test_which_endpoints_need_keys(endpoint, local):
 @pytest.mark.slow
 def test_worker_with_keys_against_a_keyless_server_stops_with_one_line(keys, tmp_path):
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    server = subprocess.Popen([PY, "-m", "protocol.mock_server", "--bind", endpoint, "--wait",
-                               "4", "-q"], stderr=subprocess.PIPE, text=True)
+    server = subprocess.Popen(
+        [PY, "-m", "protocol.mock_server", "--bind", endpoint, "--wait", "4", "-q"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
-        worker = _run("-m", "protocol.mock_worker", "--connect", endpoint, "--connect-timeout",
-                      "20", "--keys", str(keys / "a" / "worker"))
+        worker = _run(
+            "-m",
+            "protocol.mock_worker",
+            "--connect",
+            endpoint,
+            "--connect-timeout",
+            "20",
+            "--keys",
+            str(keys / "a" / "worker"),
+        )
         server.communicate(timeout=30)
     finally:
         server.kill()

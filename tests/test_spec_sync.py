@@ -47,7 +47,7 @@ def split_generated(text: str) -> tuple[str, str, str]:
     )
     b, e = begins[0], ends[0]
     assert b < e, "the BEGIN marker must come before the END marker"
-    return "\n".join(lines[:b]), "\n".join(lines[b + 1:e]), "\n".join(lines[e + 1:])
+    return "\n".join(lines[:b]), "\n".join(lines[b + 1 : e]), "\n".join(lines[e + 1 :])
 
 
 def prose() -> str:
@@ -71,8 +71,11 @@ def json_blocks(text: str) -> list[tuple[int, dict]]:
 def fsic_headers(text: str, span: tuple[int, int] | None = None) -> list[tuple[int, dict]]:
     """The ```json blocks that are FSIC headers, optionally only those within ``span``."""
     lo, hi = span or (0, len(text))
-    return [(pos, h) for pos, h in json_blocks(text)
-            if lo <= pos < hi and isinstance(h, dict) and h.get("proto") == schema.PROTOCOL_NAME]
+    return [
+        (pos, h)
+        for pos, h in json_blocks(text)
+        if lo <= pos < hi and isinstance(h, dict) and h.get("proto") == schema.PROTOCOL_NAME
+    ]
 
 
 def frames_for(header: dict) -> list[bytes]:
@@ -137,8 +140,7 @@ def test_prose_mentions_message_type(mtype):
 @pytest.mark.parametrize("name", [c.name for c in schema.ErrorCode])
 def test_prose_mentions_error_code(name):
     assert _mentioned(name, prose()), (
-        f"error code {name} is not mentioned in the prose of SPEC.md (outside the generated "
-        "block)"
+        f"error code {name} is not mentioned in the prose of SPEC.md (outside the generated block)"
     )
 
 
@@ -168,8 +170,7 @@ def test_example_headers_decode():
             msg = codec.decode(frames_for(header), 1 << 30)
         except Exception as exc:  # ProtocolError, or a descriptor the helper cannot size
             raise AssertionError(
-                f"SPEC.md line {line}: example {header.get('type')} is not a valid message: "
-                f"{exc}"
+                f"SPEC.md line {line}: example {header.get('type')} is not a valid message: {exc}"
             ) from None
         assert msg.type == header["type"]
         assert msg.seq == header["seq"]

@@ -38,8 +38,9 @@ def _reference(p, a, b, v_rel, ff):
     out = np.zeros(2)
     for k in range(2):
         for kind in ("rep", "visc"):
-            out[k] += quad(comp, 0.0, 1.0, args=(k, kind), limit=400, epsabs=0, epsrel=1e-12,
-                           points=[0.5])[0]
+            out[k] += quad(
+                comp, 0.0, 1.0, args=(k, kind), limit=400, epsabs=0, epsrel=1e-12, points=[0.5]
+            )[0]
     return out
 
 
@@ -51,8 +52,9 @@ def test_quadrature_matches_adaptive_integration(d_over_rc):
     n = np.array([-0.4, 2.0]) / math.hypot(0.4, 2.0)
     p = a + 0.35 * (b - a) + d_over_rc * n
     v_rel = np.array([0.3, -0.2])  # node velocities zero: v_rel = particle velocity
-    fx, fy, gx, gy, p0, p1, p2 = segment_integrals(p[0] - a[0], p[1] - a[1], *(b - a), ff.k,
-                                                   ff.rc, ff.rcv, ff.frac, glx, glw)
+    fx, fy, gx, gy, p0, p1, p2 = segment_integrals(
+        p[0] - a[0], p[1] - a[1], *(b - a), ff.k, ff.rc, ff.rcv, ff.frac, glx, glw
+    )
     got = np.array([fx, fy]) - ff.t * p0 * v_rel
     ref = _reference(p, a, b, v_rel, ff)
     assert np.allclose(got, ref, rtol=2e-4, atol=1e-6 * np.abs(ref).max())
@@ -63,14 +65,19 @@ def _random_setup(periodic=(False, False), seed=0, k=3.0, t=2.0):
     ff = ForceField(k=k, t=t, rc=0.5, rc_visc=0.9)
     # a wavy closed polyline (a deformed body) and an open one (a fibre)
     phi = np.linspace(0, 2 * np.pi, 23, endpoint=False)
-    body = np.stack([5 + 2 * np.cos(phi) * (1 + 0.1 * np.sin(3 * phi)),
-                     4 + 1.5 * np.sin(phi)], axis=1)
+    body = np.stack(
+        [5 + 2 * np.cos(phi) * (1 + 0.1 * np.sin(3 * phi)), 4 + 1.5 * np.sin(phi)], axis=1
+    )
     fibre = np.stack([np.linspace(0.2, 9.8, 9), 7.5 + 0.3 * np.sin(np.arange(9))], axis=1)
     X = np.concatenate([body, fibre])
     V = rng.normal(size=X.shape)
     nb = len(body)
-    seg = np.concatenate([np.stack([np.arange(nb), (np.arange(nb) + 1) % nb], 1),
-                          nb + np.stack([np.arange(8), np.arange(1, 9)], 1)])
+    seg = np.concatenate(
+        [
+            np.stack([np.arange(nb), (np.arange(nb) + 1) % nb], 1),
+            nb + np.stack([np.arange(8), np.arange(1, 9)], 1),
+        ]
+    )
     surf = Surfaces(X, V, seg, ff)
     x = rng.uniform((0, 0), (10, 9), size=(3000, 2)).T.copy()
     v = rng.normal(size=x.shape)
@@ -118,8 +125,9 @@ def test_segments_found_through_cells_equal_all_pairs():
         for i in range(x.shape[1]):
             w = x[:, i] - xa
             w -= L * np.round(w / L)  # nearest image of the particle (segments are short)
-            fx, fy, gx, gy, p0, p1, p2 = segment_integrals(w[0], w[1], *(xb - xa), ff.k, ff.rc,
-                                                           ff.rcv, ff.frac, glx, glw)
+            fx, fy, gx, gy, p0, p1, p2 = segment_integrals(
+                w[0], w[1], *(xb - xa), ff.k, ff.rc, ff.rcv, ff.frac, glx, glw
+            )
             rv = v[:, i] - surf.V[:, a]
             dv = surf.V[:, b] - surf.V[:, a]
             ref[:, i] += np.array([fx, fy]) - ff.t * (p0 * rv - p1 * dv)
@@ -157,7 +165,7 @@ def test_dfdv_is_the_exact_derivative_of_the_nodal_forces():
     nn = surf.n_nodes
     B = np.zeros((2 * nn, 2 * nn))
     for r, c, blk in zip(rows, cols, blocks, strict=True):
-        B[2 * r:2 * r + 2, 2 * c:2 * c + 2] += blk
+        B[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] += blk
     V0 = surf.V.T.copy()
     X0 = surf.X.T.copy()
     eps = 1e-3

@@ -32,9 +32,21 @@ FX, FY, M = 2.1053e-3, 4.6014e-4, -1.4831e-9  # N/m, N/m, N m/m (docs/validation
 @pytest.mark.slow
 def test_demo_cell_channel_coupled_with_sph(tmp_path):
     out = tmp_path / "demo.h5"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run",
-                        str(ROOT / "cases" / "demo_cell_channel.yaml"), "-o", str(out), "-q"],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mbs_server",
+            "run",
+            str(ROOT / "cases" / "demo_cell_channel.yaml"),
+            "-o",
+            str(out),
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     with h5py.File(out, "r") as f:
         assert f.attrs["complete"] and f.attrs["worker"].startswith("fsi-cosim sph-worker")
@@ -50,7 +62,10 @@ def test_demo_cell_channel_coupled_with_sph(tmp_path):
     assert np.all(np.isfinite(F)) and np.all(np.isfinite(T))
     rows = {r["quantity"]: r for r in comparison(out)}  # the case's reference section
     assert (rows["fx"]["reference"], rows["fy"]["reference"], rows["torque"]["reference"]) == (
-        FX, FY, M)
+        FX,
+        FY,
+        M,
+    )
     assert abs(rows["fx"]["error"]) < 0.10, rows["fx"]
     assert abs(rows["fy"]["error"]) < 0.20, rows["fy"]
     assert abs(rows["torque"]["error"]) < 0.15, rows["torque"]
@@ -68,6 +83,7 @@ def test_demo_cell_channel_coupled_with_sph(tmp_path):
     assert {p.name for p in written} >= {"demo_snapshot.png", "demo_reference.txt"}
     assert "drag fx" in (tmp_path / "demo_reference.txt").read_text()
     nodes, seg = _outlines(out, None)[0]
-    np.testing.assert_allclose(np.hypot(nodes[:, 0] - 75e-6, nodes[:, 1] - 12.5e-6), 4e-6,
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        np.hypot(nodes[:, 0] - 75e-6, nodes[:, 1] - 12.5e-6), 4e-6, rtol=1e-12
+    )
     assert seg.shape == (64, 2)

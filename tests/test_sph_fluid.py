@@ -26,8 +26,9 @@ def _shear_wave(viscosity: str, nres: int = 20, h_over_dx: float = 1.5, periods:
     v[:, 0] = U * np.sin(k * x[:, 1])
     dt, _ = time_step(fp, U)
     n = len(x)
-    it = Integrator(fp, x, v, np.full(n, rho0), np.full(n, rho0 * dx * dx), (0, 0), (L, L),
-                    (True, True), dt)
+    it = Integrator(
+        fp, x, v, np.full(n, rho0), np.full(n, rho0 * dx * dx), (0, 0), (L, L), (True, True), dt
+    )
     it.initialise()
     p0 = it.momentum()
     for _ in range(int(periods / (fp.nu * k * k) / dt)):
@@ -38,9 +39,9 @@ def _shear_wave(viscosity: str, nres: int = 20, h_over_dx: float = 1.5, periods:
 
 
 def test_tait_pressure():
-    rho0, B = 1000.0, 1000.0 * 3.0 ** 2 / 7
+    rho0, B = 1000.0, 1000.0 * 3.0**2 / 7
     assert tait_pressure(rho0, rho0, B) == 0.0
-    assert tait_pressure(1.01 * rho0, rho0, B) == pytest.approx(B * (1.01 ** 7 - 1))
+    assert tait_pressure(1.01 * rho0, rho0, B) == pytest.approx(B * (1.01**7 - 1))
 
 
 @pytest.mark.slow
@@ -69,7 +70,7 @@ def test_time_step_limits():
     p = FluidParams(rho0=1000.0, mu=1e-3, c0=3.0, h=0.75e-6, gravity=(960.0, 0.0))
     dt, lim = time_step(p, v_max=0.3)
     assert lim["acoustic"] == pytest.approx(0.25 * 0.75e-6 / 3.3)
-    assert lim["viscous"] == pytest.approx(0.125 * 0.75e-6 ** 2 / 1e-6)
+    assert lim["viscous"] == pytest.approx(0.125 * 0.75e-6**2 / 1e-6)
     assert lim["force"] == pytest.approx(0.25 * math.sqrt(0.75e-6 / 960.0))
     assert dt == min(lim.values())
     pm = FluidParams(rho0=1000.0, mu=1e-3, c0=3.0, h=0.75e-6, viscosity="monaghan")
@@ -83,8 +84,14 @@ def test_free_surface_blob_falls_freely_and_stays_whole():
     from sph_client import config
     from sph_client.model import FluidModel
 
-    fm = {"model": "sph", "dx": 1e-3, "c0": 2.0, "mu": 1e-3, "gravity": [0.0, -9.81],
-          "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.02], "periodic": [False, False]}}
+    fm = {
+        "model": "sph",
+        "dx": 1e-3,
+        "c0": 2.0,
+        "mu": 1e-3,
+        "gravity": [0.0, -9.81],
+        "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.02], "periodic": [False, False]},
+    }
     it = FluidModel(config.parse(fm)).integrator
     for _ in range(300):
         it.step()
@@ -101,12 +108,20 @@ def test_a_particle_faster_than_ten_sound_speeds_stops_the_run():
     fp = FluidParams(rho0=1000.0, mu=1e-3, c0=1.0, h=1.5 * dx)
     v = np.zeros_like(x)
     v[7, 0] = 11.0  # m/s: 11 c0
-    it = Integrator(fp, x, v, np.full(n, 1000.0), np.full(n, 1000.0 * dx * dx), (0, 0), (L, L),
-                    (True, True), 1e-10)
+    it = Integrator(
+        fp,
+        x,
+        v,
+        np.full(n, 1000.0),
+        np.full(n, 1000.0 * dx * dx),
+        (0, 0),
+        (L, L),
+        (True, True),
+        1e-10,
+    )
     it.initialise()
     with pytest.raises(FloatingPointError, match="times the speed of sound"):
         it.step()
-
 
 
 def _summation_density(x, m, h, L):
@@ -116,7 +131,7 @@ def _summation_density(x, m, h, L):
     d = x[:, None, :] - x[None, :, :]
     d -= L * np.round(d / L)
     q = np.hypot(d[..., 0], d[..., 1]) / h
-    w = SIGMA_2D / h ** 2 * np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
+    w = SIGMA_2D / h**2 * np.where(q < 2, (1 - q / 2) ** 4 * (1 + 2 * q), 0.0)
     return (w * m[None, :]).sum(axis=1)
 
 
@@ -154,7 +169,7 @@ def test_transport_velocity_evens_out_a_jittered_lattice_and_the_density_follows
     assert s1.std() < 0.9 * s0.std(), (s0.std(), s1.std())  # 0.81 measured
     change = s1 - s0[it.ids]
     miss = (it.rho - 1000.0) - change
-    assert np.sqrt(np.mean(miss ** 2)) < 0.1 * np.sqrt(np.mean(change ** 2))
+    assert np.sqrt(np.mean(miss**2)) < 0.1 * np.sqrt(np.mean(change**2))
     # without it nothing moves at all
     it0, _ = _jittered_box(0.0)
     x0 = it0.ordered()["x"]
@@ -162,6 +177,7 @@ def test_transport_velocity_evens_out_a_jittered_lattice_and_the_density_follows
         it0.step()
     np.testing.assert_array_equal(it0.ordered()["x"], x0)
     assert np.all(it0.v == 0.0)
+
 
 def test_step_end_state_is_recovered_after_the_first_part_with_the_transport_velocity():
     it, L = _jittered_box(450.0, shear=0.2)
@@ -172,8 +188,9 @@ def test_step_end_state_is_recovered_after_the_first_part_with_the_transport_vel
     after = it.completed_state()
     ob, oa = np.argsort(before["ids"]), np.argsort(after["ids"])
     for k in ("x", "v", "a", "gs"):
-        np.testing.assert_allclose(after[k][:, oa], before[k][:, ob], rtol=1e-9,
-                                   atol=1e-12 * np.abs(before[k]).max())
+        np.testing.assert_allclose(
+            after[k][:, oa], before[k][:, ob], rtol=1e-9, atol=1e-12 * np.abs(before[k]).max()
+        )
     np.testing.assert_allclose(after["rho"][oa], before["rho"][ob], rtol=1e-12)
 
 
@@ -191,8 +208,9 @@ def test_fused_shift_sums_equal_the_separate_pass_with_dummy_walls(viscosity):
     from sph_client.rates import fluid_rates, shift_sums
     from sph_client.validation import channel_map
 
-    fm = channel_map(16, wall_model="dummy", p_transport=4000.0, viscosity=viscosity,
-                     length_dx=13)  # 13 columns: cells with odd counts too
+    fm = channel_map(
+        16, wall_model="dummy", p_transport=4000.0, viscosity=viscosity, length_dx=13
+    )  # 13 columns: cells with odd counts too
     dx = fm["dx"]
     it = FluidModel(config.parse(fm)).integrator
     rng = np.random.default_rng(5)
@@ -205,8 +223,23 @@ def test_fused_shift_sums_equal_the_separate_pass_with_dummy_walls(viscosity):
     f = it.fluid
     n = it.n
     a, drho, gs, fw = np.zeros((2, n)), np.zeros(n), np.zeros((2, n)), np.zeros((2, n))
-    fluid_rates(it.x, it.vp, it.rhop, it.irhop, it.pr2, it.m, f.h, it._cv, it._eta2,
-                it._morris, f.gravity[0], f.gravity[1], a, drho, *it.cells.args())
+    fluid_rates(
+        it.x,
+        it.vp,
+        it.rhop,
+        it.irhop,
+        it.pr2,
+        it.m,
+        f.h,
+        it._cv,
+        it._eta2,
+        it._morris,
+        f.gravity[0],
+        f.gravity[1],
+        a,
+        drho,
+        *it.cells.args(),
+    )
     shift_sums(it.x, it.m, f.h, it.dvs, gs, drho, *it.cells.args())
     if it.walls is not None:  # the walls' repulsion (no penetration)
         it.walls.apply(it.x, it.vp, it.cells, fw)
@@ -220,10 +253,35 @@ def test_fused_shift_sums_equal_the_separate_pass_with_dummy_walls(viscosity):
     np.testing.assert_array_equal(it.fw, fw)
     # the shift's share of the continuity equation is far above that round-off
     plain = np.zeros(n)
-    fluid_rates(it.x, it.vp, it.rhop, it.irhop, it.pr2, it.m, f.h, it._cv, it._eta2,
-                it._morris, f.gravity[0], f.gravity[1], a, plain, *it.cells.args())
-    it.wall_dummies.apply(it.x, it.vp, it.rhop, it.pr2, it.m, it.cells, np.zeros((2, n)),
-                          plain, np.zeros((2, n)), it.dvs)
+    fluid_rates(
+        it.x,
+        it.vp,
+        it.rhop,
+        it.irhop,
+        it.pr2,
+        it.m,
+        f.h,
+        it._cv,
+        it._eta2,
+        it._morris,
+        f.gravity[0],
+        f.gravity[1],
+        a,
+        plain,
+        *it.cells.args(),
+    )
+    it.wall_dummies.apply(
+        it.x,
+        it.vp,
+        it.rhop,
+        it.pr2,
+        it.m,
+        it.cells,
+        np.zeros((2, n)),
+        plain,
+        np.zeros((2, n)),
+        it.dvs,
+    )
     assert np.abs(drho - plain).max() > 1e6 * 1e-12 * s_scale * v_scale
 
 
@@ -247,8 +305,17 @@ def test_cell_list_split_follows_h_over_dx_and_leaves_the_rates(monkeypatch):
     out = {}
     for split in (None, 2):
         monkeypatch.setattr(integrator, "CELL_SPLIT", split)
-        it = Integrator(fp, x, v, rho, np.full(n, rho0 * dx * dx), (0, 0), (L, L),
-                        (True, True), time_step(fp, 0.3)[0])
+        it = Integrator(
+            fp,
+            x,
+            v,
+            rho,
+            np.full(n, rho0 * dx * dx),
+            (0, 0),
+            (L, L),
+            (True, True),
+            time_step(fp, 0.3)[0],
+        )
         it.initialise()
         it.step()
         it.first_half()

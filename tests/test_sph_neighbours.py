@@ -15,7 +15,7 @@ def _pairs(x, lo, hi, periodic, radius, split=2):
     off, nbr = neighbour_lists(xs, cells, radius)
     got = set()
     for i in range(x.shape[1]):
-        for j in nbr[off[i]:off[i + 1]]:
+        for j in nbr[off[i] : off[i + 1]]:
             got.add((int(perm[i]), int(perm[j])))
     return got, cells
 
@@ -30,8 +30,9 @@ def test_cell_list_finds_exactly_the_brute_force_pairs(periodic, radius, split):
     n = 1500
     x = rng.uniform(lo, hi, size=(n, 2)).T.copy()
     # particles on the edges and corners of the box, where periodic images matter
-    x[:, :6] = np.array([[0, -1], [10 - 1e-12, 6 - 1e-12], [0, 6 - 1e-9], [5, -1],
-                         [10 - 1e-9, 2.5], [0.0, 2.5]]).T
+    x[:, :6] = np.array(
+        [[0, -1], [10 - 1e-12, 6 - 1e-12], [0, 6 - 1e-9], [5, -1], [10 - 1e-9, 2.5], [0.0, 2.5]]
+    ).T
     got, _ = _pairs(x, lo, hi, periodic, radius, split)
     assert got == brute_force_pairs(x, radius, lo, hi, periodic)
 
@@ -68,6 +69,6 @@ def test_counting_sort_is_a_stable_permutation_by_cell():
     c = cells.cell_sorted
     assert np.all(np.diff(c) >= 0)
     for k in range(cells.nx * cells.ny):
-        seg = perm[cells.start[k]:cells.start[k + 1]]
+        seg = perm[cells.start[k] : cells.start[k + 1]]
         assert np.all(np.diff(seg) > 0)  # stable: original order within a cell
-        assert np.all(c[cells.start[k]:cells.start[k + 1]] == k)
+        assert np.all(c[cells.start[k] : cells.start[k + 1]] == k)

@@ -35,8 +35,7 @@ def test_the_transport_pressure_scales_with_rho0_c0_squared():
 
 def test_the_paper_scheme_is_the_force_field_model():
     cfg = config.parse(_table1_channel(scheme="paper"))
-    assert (cfg.solid_model, cfg.wall_model, cfg.no_slip) == ("force_field", "force_field",
-                                                               "adami")
+    assert (cfg.solid_model, cfg.wall_model, cfg.no_slip) == ("force_field", "force_field", "adami")
     assert not cfg.midpoint_torque and not cfg.traction_correction
     assert cfg.p_transport == 0.0
 
@@ -51,8 +50,12 @@ def test_single_keys_override_a_preset():
 
 def test_no_transport_velocity_with_a_free_surface():
     # the conformance blob: a non-periodic box with no walls, a free surface all round
-    blob = {"model": "sph", "dx": 2.5e-4, "v_ref": 0.1,
-            "domain": {"lo": [-3e-3, -3e-3], "hi": [3e-3, 3e-3], "periodic": [False, False]}}
+    blob = {
+        "model": "sph",
+        "dx": 2.5e-4,
+        "v_ref": 0.1,
+        "domain": {"lo": [-3e-3, -3e-3], "hi": [3e-3, 3e-3], "periodic": [False, False]},
+    }
     assert config.parse(blob).p_transport == 0.0
     # the channel with its top wall missing over part of its length
     fm = _table1_channel()

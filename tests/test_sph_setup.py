@@ -14,8 +14,12 @@ DX = 1e-3
 
 
 def _model(**extra):
-    fm = {"model": "sph", "dx": DX, "c0": 1.0,
-          "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.01], "periodic": [True, False]}}
+    fm = {
+        "model": "sph",
+        "dx": DX,
+        "c0": 1.0,
+        "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.01], "periodic": [True, False]},
+    }
     fm.update(extra)
     return FluidModel(config.parse(fm))
 
@@ -35,8 +39,9 @@ def test_box_fill_mass_and_density():
 
 def test_exclusion_by_circle_polygon_and_wall_gap():
     walls = [{"points": [[0.0, 0.004], [0.02, 0.004]]}]  # a wall through a lattice row gap
-    m = _model(exclude=[{"circle": {"center": [0.01, 0.007], "radius": 0.002}}], walls=walls,
-               wall_gap=0.6)
+    m = _model(
+        exclude=[{"circle": {"center": [0.01, 0.007], "radius": 0.002}}], walls=walls, wall_gap=0.6
+    )
     x = m.integrator.ordered()["x"]
     assert np.all(np.hypot(x[:, 0] - 0.01, x[:, 1] - 0.007) > 0.002)
     assert np.all(np.abs(x[:, 1] - 0.004) >= 0.6 * DX * (1 - 1e-9))
@@ -52,9 +57,13 @@ def test_polygon_fill_keeps_the_global_lattice():
 
 
 def test_poiseuille_initial_velocity_and_hydrostatic_density():
-    m = _model(gravity=[0.0, -9.81],
-               initial={"velocity": {"type": "poiseuille", "umax": 0.1, "y0": 0.0, "y1": 0.01},
-                        "hydrostatic_level": 0.01})
+    m = _model(
+        gravity=[0.0, -9.81],
+        initial={
+            "velocity": {"type": "poiseuille", "umax": 0.1, "y0": 0.0, "y1": 0.01},
+            "hydrostatic_level": 0.01,
+        },
+    )
     o = m.integrator.ordered()
     y = o["x"][:, 1]
     assert np.allclose(o["v"][:, 0], 0.4 * y * (0.01 - y) / 1e-4 * 1.0)
@@ -62,17 +71,30 @@ def test_poiseuille_initial_velocity_and_hydrostatic_density():
 
 
 def test_distance_to_segments():
-    d = distance_to_segments(np.array([[0.5, 1.0], [2.0, 0.0]]), np.array([[0.0, 0.0]]),
-                             np.array([[1.0, 0.0]]))
+    d = distance_to_segments(
+        np.array([[0.5, 1.0], [2.0, 0.0]]), np.array([[0.0, 0.0]]), np.array([[1.0, 0.0]])
+    )
     assert np.allclose(d, [1.0, 1.0])
 
 
-@pytest.mark.parametrize("bad", [{"fill": [{"box": [[0, 0]]}]}, {"exclude": [{"circle": {}}]},
-                                 {"walls": [{"points": [[0, 0]]}]},
-                                 {"initial": {"velocity": {"type": "vortex"}}},
-                                 {"force_field": {"rc": -1.0}}, {"h_over_dx": 9.0}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"fill": [{"box": [[0, 0]]}]},
+        {"exclude": [{"circle": {}}]},
+        {"walls": [{"points": [[0, 0]]}]},
+        {"initial": {"velocity": {"type": "vortex"}}},
+        {"force_field": {"rc": -1.0}},
+        {"h_over_dx": 9.0},
+    ],
+)
 def test_bad_regions_are_refused(bad):
-    fm = {"model": "sph", "dx": DX, "c0": 1.0,
-          "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.01], "periodic": [True, False]}, **bad}
+    fm = {
+        "model": "sph",
+        "dx": DX,
+        "c0": 1.0,
+        "domain": {"lo": [0.0, 0.0], "hi": [0.02, 0.01], "periodic": [True, False]},
+        **bad,
+    }
     with pytest.raises(SetupError):
         config.parse(fm)

@@ -48,7 +48,7 @@ def test_dummy_points_fill_a_shell_of_the_given_depth():
     # lattice aligned with the fluid's (cell-centred from the origin)
     np.testing.assert_allclose((p / dx - 0.5) - np.round(p / dx - 0.5), 0.0, atol=1e-9)
     # every lattice point of the shell is there (area check within one lattice ring)
-    area = math.pi * (R ** 2 - (R - 3 * dx) ** 2)
+    area = math.pi * (R**2 - (R - 3 * dx) ** 2)
     assert abs(len(p) * dx * dx / area - 1.0) < 0.15
 
 
@@ -64,10 +64,16 @@ def _fluid(dx, **kw):
     L = 12.0 * dx + 2 * R
     # the dummy-particle model as it was before the presets (no mirror rule, no midpoint
     # torque, no transport velocity), so that each test below switches on what it tests
-    fm = {"model": "sph", "dx": dx, "v_ref": 0.3, "scheme": "paper", "solid_model": "dummy",
-          "traction_correction": True,
-          "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [True, True]},
-          "initial": {"velocity": {"type": "uniform", "value": [0.2, 0.05]}}}
+    fm = {
+        "model": "sph",
+        "dx": dx,
+        "v_ref": 0.3,
+        "scheme": "paper",
+        "solid_model": "dummy",
+        "traction_correction": True,
+        "domain": {"lo": [-L, -L], "hi": [L, L], "periodic": [True, True]},
+        "initial": {"velocity": {"type": "uniform", "value": [0.2, 0.05]}},
+    }
     fm.update(kw)
     return fm
 
@@ -146,8 +152,9 @@ def test_particle_and_body_momentum_balance():
     np.testing.assert_allclose(dp + J, 0.0, atol=1e-10 * np.abs(p0).max())
 
 
-@pytest.mark.parametrize("no_slip, midpoint", [("adami", False), ("mirror", False),
-                                               ("adami", True), ("mirror", True)])
+@pytest.mark.parametrize(
+    "no_slip, midpoint", [("adami", False), ("mirror", False), ("adami", True), ("mirror", True)]
+)
 def test_linearization_matches_finite_differences(no_slip, midpoint):
     """dfdv of FORCES = d f / d V (node velocities) at fixed particle state; the pressure's
     acceleration term is not part of it, so the check uses the first step (no acceleration).
@@ -165,7 +172,7 @@ def test_linearization_matches_finite_differences(no_slip, midpoint):
     n = len(X)
     D = np.zeros((2 * n, 2 * n))
     for r, c, b in zip(base["dfdv_rows"], base["dfdv_cols"], base["dfdv"], strict=True):
-        D[2 * r:2 * r + 2, 2 * c:2 * c + 2] += b
+        D[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] += b
     eps = 1e-4
     for j in (0, 5, 11):
         for comp in range(2):
@@ -180,8 +187,9 @@ def test_linearization_matches_finite_differences(no_slip, midpoint):
                 w2.model.solids._first = True  # no acceleration from the perturbation
                 outs.append(w2.step(step_message(1, dt, dt, X, Vp))["f"].ravel())
             fd_col = (outs[0] - outs[1]) / (2 * eps)
-            np.testing.assert_allclose(D[:, 2 * j + comp], fd_col, rtol=1e-6,
-                                       atol=1e-9 * np.abs(D).max())
+            np.testing.assert_allclose(
+                D[:, 2 * j + comp], fd_col, rtol=1e-6, atol=1e-9 * np.abs(D).max()
+            )
     if no_slip == "mirror" or midpoint:
         return  # u_s and u_d, or the couple's arms, weigh the nodes differently
     # added damping: symmetric negative semi-definite
@@ -224,8 +232,7 @@ def test_traction_correction_has_no_net_force_and_the_missing_rigid_body_torque(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("model, dx, bound", [("dummy", 5e-7, 0.10),
-                                              ("force_field", 1e-6, 0.30)])
+@pytest.mark.parametrize("model, dx, bound", [("dummy", 5e-7, 0.10), ("force_field", 1e-6, 0.30)])
 def test_taylor_couette_torque(model, dx, bound):
     """Inner cylinder (R1 = 4 um) turning in a fixed outer one (R2 = 3 R1): the steady torque
     against 4 pi mu omega R1^2 R2^2 / (R2^2 - R1^2). Seen: benchmarks/taylor_couette.py,
@@ -317,7 +324,6 @@ def test_bad_no_slip_rule_is_refused():
         config.parse(_fluid(1e-6, no_slip="free"))
 
 
-
 def test_mirror_rule_reflects_a_linear_flow_through_the_surface():
     """no_slip 'mirror': each dummy carries 2 u_s - v(x_m), with x_m its mirror point across
     the nearest surface point and v(x_m) a linear least-squares fit, which is exact for a
@@ -330,8 +336,9 @@ def test_mirror_rule_reflects_a_linear_flow_through_the_surface():
     c = np.array([0.02, -0.01])
     v = (A @ it.x) + c[:, None]
     z = np.zeros_like(it.x)
-    sol.apply(it.x, v, it.rhop, it.pr2, it.m, it.cells, z.copy(), np.zeros(it.n), z.copy(),
-              z.copy())
+    sol.apply(
+        it.x, v, it.rhop, it.pr2, it.m, it.cells, z.copy(), np.zeros(it.n), z.copy(), z.copy()
+    )
     xd = sol.xd.T
     # mirror points, independently: nearest point of the polygon
     a, b = X, np.roll(X, -1, axis=0)
@@ -349,8 +356,9 @@ def test_mirror_rule_reflects_a_linear_flow_through_the_surface():
     tie = d2s[:, 1] - d2s[:, 0] < 1e-9 * d2s[:, 0]
     near = sol.active & (np.hypot(xd[:, 0], xd[:, 1]) > R - 2 * dx) & ~tie
     assert near.sum() > 30
-    np.testing.assert_allclose(sol.vvd[:, near], expect[:, near], rtol=0,
-                               atol=1e-9 * np.abs(v).max())
+    np.testing.assert_allclose(
+        sol.vvd[:, near], expect[:, near], rtol=0, atol=1e-9 * np.abs(v).max()
+    )
 
 
 def test_midpoint_torque_moves_the_viscous_reactions_to_the_pair_midpoints():

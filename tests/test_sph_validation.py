@@ -62,9 +62,12 @@ def test_hydrostatic_pressure_in_a_closed_box():
 def test_no_particle_crosses_a_wall_in_a_long_channel_run():
     """10,000 steps of channel flow at Re = 50 (peak 1 m/s, b = 50 um, nu = 1e-6)."""
     b = 50e-6
-    fm = channel_map(20, b=b, umax=1.0,
-                     initial={"velocity": {"type": "poiseuille", "umax": 1.0, "y0": 0.0,
-                                           "y1": b}})
+    fm = channel_map(
+        20,
+        b=b,
+        umax=1.0,
+        initial={"velocity": {"type": "poiseuille", "umax": 1.0, "y0": 0.0, "y1": b}},
+    )
     it = FluidModel(config.parse(fm)).integrator
     ylo, yhi = np.inf, -np.inf
     for _ in range(10_000):
@@ -75,7 +78,7 @@ def test_no_particle_crosses_a_wall_in_a_long_channel_run():
     o = it.ordered()
     u = o["v"][:, 0]
     y = o["x"][:, 1]
-    exact = 4 * y * (b - y) / b ** 2
+    exact = 4 * y * (b - y) / b**2
     assert np.sqrt(np.mean((u - exact) ** 2)) < 0.01  # still the Poiseuille profile
 
 
@@ -83,8 +86,13 @@ def test_momentum_of_particles_and_nodes_is_conserved():
     """A free blob with a moving, turning disc (no static walls, no gravity): the particles'
     momentum changes by exactly minus the impulse of the nodal forces (KDK: trapezoidal in
     the force samples), to round-off."""
-    fm = {"model": "sph", "dx": 2.5e-4, "v_ref": 0.1, "scheme": "paper",  # force fields
-          "domain": {"lo": [-3e-3, -3e-3], "hi": [3e-3, 3e-3], "periodic": [False, False]}}
+    fm = {
+        "model": "sph",
+        "dx": 2.5e-4,
+        "v_ref": 0.1,
+        "scheme": "paper",  # force fields
+        "domain": {"lo": [-3e-3, -3e-3], "hi": [3e-3, 3e-3], "periodic": [False, False]},
+    }
     n = 24
     phi = 2 * np.pi * np.arange(n) / n
     R, V, om = 1e-3, np.array([0.05, -0.02]), 3.0

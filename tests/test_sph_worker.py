@@ -109,7 +109,7 @@ def test_step_returns_forces_and_exact_linearization(tmp_path):
     def dense(o):
         D = np.zeros((32, 32))
         for r, c, b in zip(o["dfdv_rows"], o["dfdv_cols"], o["dfdv"], strict=True):
-            D[2 * r:2 * r + 2, 2 * c:2 * c + 2] += b
+            D[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] += b
         return D
 
     r, c, b = tc.linearization()
@@ -128,9 +128,16 @@ def test_one_sub_step_path_is_the_general_one_bit_for_bit(tmp_path, traction):
         w = SPHWorker(str(tmp_path / str(fused)))
         x, v = _disc(0.0)
         seg = np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1)
-        w.setup(setup_message(_fluid() | {"scheme": "paper",
-                                            "traction_correction": traction}, x, v, seg,
-                                 closed=True, dt=0.0))
+        w.setup(
+            setup_message(
+                _fluid() | {"scheme": "paper", "traction_correction": traction},
+                x,
+                v,
+                seg,
+                closed=True,
+                dt=0.0,
+            )
+        )
         assert w.n_sub == 1 and w.model.solids is None
         assert (w.model.traction is not None) == traction
         w.fused = fused
@@ -178,8 +185,11 @@ def test_snapshot_after_prepare_describes_the_completed_step(tmp_path):
     assert "Polyvertex" in text and 'GeometryType="XY"' in text and "00000/rho" in text
 
 
-@pytest.mark.parametrize("extra", [{}, {"p_transport": 50.0}, {"solid_model": "dummy"}],
-                         ids=["default", "transport-velocity", "dummy-solid"])
+@pytest.mark.parametrize(
+    "extra",
+    [{}, {"p_transport": 50.0}, {"solid_model": "dummy"}],
+    ids=["default", "transport-velocity", "dummy-solid"],
+)
 def test_checkpoint_and_restart_continue_the_run(tmp_path, extra):
     """The restarted worker's next step equals the uninterrupted one, also with the transport
     velocity, whose shift sums the checkpoint must carry."""
@@ -191,16 +201,22 @@ def test_checkpoint_and_restart_continue_the_run(tmp_path, extra):
         w.prepare_step()
         w.step(step_message(k, k * dt, dt, *_disc(k * dt)))
     w.prepare_step()
-    ref, nbytes = w.checkpoint(Msg("CHECKPOINT", 5, (1, 0), fields={"index": 0, "step": 2,
-                                                                    "t": 2 * dt}))
+    ref, nbytes = w.checkpoint(
+        Msg("CHECKPOINT", 5, (1, 0), fields={"index": 0, "step": 2, "t": 2 * dt})
+    )
     assert nbytes > 0
     f3 = w.step(step_message(3, 3 * dt, dt, *_disc(3 * dt)))["f"]
     # a new worker restarting from the checkpoint gives the same step 3
     w2 = SPHWorker(str(tmp_path))
     x, v = _disc(2 * dt)
-    msg = setup_message(dict(_fluid(), **extra), x, v,
-                           np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1), closed=True,
-                           dt=dt)
+    msg = setup_message(
+        dict(_fluid(), **extra),
+        x,
+        v,
+        np.stack([np.arange(16), (np.arange(16) + 1) % 16], 1),
+        closed=True,
+        dt=dt,
+    )
     msg.fields["restart"] = ref
     assert w2.setup(msg)["step"] == 2
     w2.prepare_step()
@@ -209,12 +225,15 @@ def test_checkpoint_and_restart_continue_the_run(tmp_path, extra):
     assert np.allclose(g3, f3, rtol=1e-8, atol=1e-10 * np.abs(f3).max()), err
 
 
-@pytest.mark.parametrize("bad, needle", [
-    ({"dx": -1.0}, "'dx' is -1.0"),
-    ({"bogus": 1}, "'bogus' is not known"),
-    ({"viscosity": "laminar"}, "'viscosity'"),
-    ({"domain": {"lo": [0, 0], "hi": [1e-3, 1e-3], "periodic": [True, False]}}, "periodic"),
-])
+@pytest.mark.parametrize(
+    "bad, needle",
+    [
+        ({"dx": -1.0}, "'dx' is -1.0"),
+        ({"bogus": 1}, "'bogus' is not known"),
+        ({"viscosity": "laminar"}, "'viscosity'"),
+        ({"domain": {"lo": [0, 0], "hi": [1e-3, 1e-3], "periodic": [True, False]}}, "periodic"),
+    ],
+)
 def test_bad_fluid_map_names_the_key(tmp_path, bad, needle):
     fluid = dict(_fluid(), **bad)
     w = SPHWorker(str(tmp_path))
@@ -229,10 +248,29 @@ def test_embedded_run_with_the_mock_server(tmp_path):
     """The real two-process path: mock server, sph-worker, linearisation, snapshots and a
     checkpoint; every reply validated by the server role."""
     r = subprocess.run(
-        [PY, "-m", "protocol.mock_server", "--embedded", "--steps", "12", "--nodes", "16",
-         "--linearization", "--snapshot-every", "4", "--checkpoint-at", "6", "--fluid",
-         str(CASE), "--worker-cmd", f"{PY} -m sph_client --connect {{endpoint}} --outdir "
-         f"{tmp_path}"], capture_output=True, text=True, timeout=300)
+        [
+            PY,
+            "-m",
+            "protocol.mock_server",
+            "--embedded",
+            "--steps",
+            "12",
+            "--nodes",
+            "16",
+            "--linearization",
+            "--snapshot-every",
+            "4",
+            "--checkpoint-at",
+            "6",
+            "--fluid",
+            str(CASE),
+            "--worker-cmd",
+            f"{PY} -m sph_client --connect {{endpoint}} --outdir {tmp_path}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "12 steps with worker 'fsi-cosim sph-worker'" in r.stderr
     assert "all replies valid" in r.stderr and "3 snapshots, 1 checkpoints" in r.stderr
@@ -247,8 +285,12 @@ def test_standalone_run_subcommand(tmp_path):
     path = tmp_path / "blob.yaml"
     path.write_text(yaml.safe_dump(case))
     out = tmp_path / "out"
-    r = subprocess.run([PY, "-m", "sph_client", "run", str(path), "-o", str(out)],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [PY, "-m", "sph_client", "run", str(path), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "particle-steps/s" in r.stderr
     with h5py.File(out / "sph_fields.h5") as f:
@@ -258,7 +300,8 @@ def test_standalone_run_subcommand(tmp_path):
     assert 0 < 20 * summary["step_median_s"] <= 2 * summary["loop_s"]
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(dict(case, run={"stepz": 3})))
-    r = subprocess.run([PY, "-m", "sph_client", "run", str(bad)], capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [PY, "-m", "sph_client", "run", str(bad)], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode != 0 and "'stepz' is not known" in r.stderr
     assert "Traceback" not in r.stderr

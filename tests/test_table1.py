@@ -24,8 +24,11 @@ pytestmark = [pytest.mark.e2e]
 
 CASES = Path(__file__).resolve().parents[1] / "cases"
 #: shipped case files that must carry the converged reference of a Table 1 case
-WITH_REFERENCE = {"paper_case1_rotating_cell.yaml": 1, "paper_case2_fixed_cell.yaml": 2,
-                  "demo_cell_channel.yaml": 2}
+WITH_REFERENCE = {
+    "paper_case1_rotating_cell.yaml": 1,
+    "paper_case2_fixed_cell.yaml": 2,
+    "demo_cell_channel.yaml": 2,
+}
 
 
 def _table1_case(path: Path, ref: dict) -> int | None:
@@ -57,8 +60,12 @@ def _run(tmp_path, case, ppw, fluid):
     yml = tmp_path / f"case{case}.yaml"
     yml.write_text(yaml.safe_dump(d))
     out = tmp_path / f"case{case}.h5"
-    r = subprocess.run([sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(out),
-                        "-q"], capture_output=True, text=True, timeout=1800)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(yml), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     assert r.returncode == 0, r.stderr
     vals = table1.table_values(out)
     return {q: vals[q].rel(REFERENCE[case][k]) for k, q in enumerate(QUANTITIES)}
@@ -86,8 +93,13 @@ def test_case2_fixed_cell_at_25_per_width(tmp_path):
     assert abs(e["m"]) < 0.55, e
 
 
-BEST = {"solid_model": "dummy", "wall_model": "dummy", "traction_correction": True,
-        "midpoint_torque": True, "p_transport": 4000.0}
+BEST = {
+    "solid_model": "dummy",
+    "wall_model": "dummy",
+    "traction_correction": True,
+    "midpoint_torque": True,
+    "p_transport": 4000.0,
+}
 
 
 @pytest.mark.slow

@@ -30,23 +30,32 @@ from protocol.transport import (
 )
 
 
-@pytest.mark.parametrize("addr, bind, expected", [
-    ("server", False, "tcp://server:5555"),
-    ("server:6000", False, "tcp://server:6000"),
-    ("tcp://10.0.0.2:7", False, "tcp://10.0.0.2:7"),
-    ("tcp://*:5555", True, "tcp://*:5555"),
-    ("127.0.0.1:*", True, "tcp://127.0.0.1:*"),
-    ("ipc:///tmp/x", False, "ipc:///tmp/x"),
-    ("[::1]:5000", False, "tcp://[::1]:5000"),
-])
+@pytest.mark.parametrize(
+    "addr, bind, expected",
+    [
+        ("server", False, "tcp://server:5555"),
+        ("server:6000", False, "tcp://server:6000"),
+        ("tcp://10.0.0.2:7", False, "tcp://10.0.0.2:7"),
+        ("tcp://*:5555", True, "tcp://*:5555"),
+        ("127.0.0.1:*", True, "tcp://127.0.0.1:*"),
+        ("ipc:///tmp/x", False, "ipc:///tmp/x"),
+        ("[::1]:5000", False, "tcp://[::1]:5000"),
+    ],
+)
 def test_normalize_endpoint(addr, bind, expected):
     assert normalize_endpoint(addr, bind=bind) == expected
 
 
-@pytest.mark.parametrize("addr, bind, match", [
-    ("", False, "empty"), ("udp://h:1", False, "only tcp"), ("tcp://*:5", False, "--bind"),
-    ("h:notaport", False, "invalid port"), ("h:*", False, "wildcard"),
-])
+@pytest.mark.parametrize(
+    "addr, bind, match",
+    [
+        ("", False, "empty"),
+        ("udp://h:1", False, "only tcp"),
+        ("tcp://*:5", False, "--bind"),
+        ("h:notaport", False, "invalid port"),
+        ("h:*", False, "wildcard"),
+    ],
+)
 def test_normalize_endpoint_errors(addr, bind, match):
     with pytest.raises(ValueError, match=match):
         normalize_endpoint(addr, bind=bind)
@@ -104,8 +113,11 @@ def test_io_cpus_put_the_sockets_io_thread_on_those_cpus():
         deadline = time.monotonic() + 5.0  # each thread names and binds itself as it starts
         while True:
             new = {t: c for t, c in _io_threads().items() if t not in before}
-            if (len(new) == 2 and all(c == {cpu} for c in new.values())
-                    or time.monotonic() > deadline):
+            if (
+                len(new) == 2
+                and all(c == {cpu} for c in new.values())
+                or time.monotonic() > deadline
+            ):
                 break
             time.sleep(0.01)
         assert len(new) == 2 and all(c == {cpu} for c in new.values()), new
@@ -120,18 +132,30 @@ def test_io_cpus_put_the_sockets_io_thread_on_those_cpus():
 
 
 def test_negotiation_rules():
-    s = {"version": [1, 3], "heartbeat_ms": 500, "timeout_ms": 2000,
-         "max_message_bytes": 1 << 24, "capabilities": ["linearization", "snapshot"]}
-    w = {"version": [1, 1], "heartbeat_ms": 800, "timeout_ms": 1000,
-         "max_message_bytes": 1 << 22, "capabilities": ["snapshot", "teleport"]}
+    s = {
+        "version": [1, 3],
+        "heartbeat_ms": 500,
+        "timeout_ms": 2000,
+        "max_message_bytes": 1 << 24,
+        "capabilities": ["linearization", "snapshot"],
+    }
+    w = {
+        "version": [1, 1],
+        "heartbeat_ms": 800,
+        "timeout_ms": 1000,
+        "max_message_bytes": 1 << 22,
+        "capabilities": ["snapshot", "teleport"],
+    }
     n = negotiate(s, w)
     assert n["version"] == [1, 1]  # the lower minor wins
     assert n["heartbeat_ms"] == 800  # the longer interval wins
     assert n["timeout_ms"] == max(2000, MIN_TIMEOUT_FACTOR * 800)
     assert n["max_message_bytes"] == 1 << 22  # the smaller limit wins
     assert n["capabilities"] == ["snapshot"]  # both must name it
-    assert negotiate(dict(s, heartbeat_ms=1), dict(w, heartbeat_ms=1))["heartbeat_ms"] == \
-        MIN_HEARTBEAT_MS
+    assert (
+        negotiate(dict(s, heartbeat_ms=1), dict(w, heartbeat_ms=1))["heartbeat_ms"]
+        == MIN_HEARTBEAT_MS
+    )
     assert negotiate(dict(s, heartbeat_ms=10**9), w)["heartbeat_ms"] == MAX_HEARTBEAT_MS
 
 
@@ -140,8 +164,16 @@ def pair():
     srv = ServerSocket("tcp://127.0.0.1:*")
     wrk = WorkerSocket(srv.endpoint)
     wch = wrk.channel()
-    wch.send("HELLO", {"name": "t", "capabilities": [], "heartbeat_ms": 50,
-                       "timeout_ms": 400, "max_message_bytes": 1 << 20})
+    wch.send(
+        "HELLO",
+        {
+            "name": "t",
+            "capabilities": [],
+            "heartbeat_ms": 50,
+            "timeout_ms": 400,
+            "max_message_bytes": 1 << 20,
+        },
+    )
     ident, frames = srv.wait_first(5)
     sch = srv.channel(ident)
     sch.recv_seq = 1
@@ -256,13 +288,17 @@ PEER_TIMEOUT = 60.0
 #: the shapes that made mbs-server exit with "INTERNAL: ValueError: Maximum allowed dimension
 #: exceeded" and a worker print a traceback: an empty frame matches them
 HUGE_EMPTY_SHAPES = [[0, 2**63], [2**62, 0, 2**62]]
-HELLO = {"name": "hostile", "capabilities": [], "heartbeat_ms": 200, "timeout_ms": 5000,
-         "max_message_bytes": 1 << 30}
+HELLO = {
+    "name": "hostile",
+    "capabilities": [],
+    "heartbeat_ms": 200,
+    "timeout_ms": 5000,
+    "max_message_bytes": 1 << 30,
+}
 
 
 def _with_empty_array(h: dict, shape) -> dict:
-    return dict(h, arrays=[*h.get("arrays", []), {"name": "pad", "dtype": "<f8",
-                                                  "shape": shape}])
+    return dict(h, arrays=[*h.get("arrays", []), {"name": "pad", "dtype": "<f8", "shape": shape}])
 
 
 @pytest.mark.e2e
@@ -293,18 +329,27 @@ def test_a_listening_server_answers_huge_empty_shapes_and_keeps_listening(server
 @pytest.mark.e2e
 @pytest.mark.parametrize("worker", ["mock-worker", "sph-worker"])
 @pytest.mark.parametrize("shape", HUGE_EMPTY_SHAPES, ids=["0,2^63", "2^62,0,2^62"])
-def test_a_worker_answers_a_huge_empty_shape_in_place_of_welcome_with_error(worker, shape,
-                                                                          fsic_targets):
+def test_a_worker_answers_a_huge_empty_shape_in_place_of_welcome_with_error(
+    worker, shape, fsic_targets
+):
     srv = FakeServer()
-    proc = PeerProcess(fsic_targets["workers"][worker], srv.endpoint, heartbeat_ms=200,
-                       timeout_ms=5000)
+    proc = PeerProcess(
+        fsic_targets["workers"][worker], srv.endpoint, heartbeat_ms=200, timeout_ms=5000
+    )
     try:
         ident, frames = srv.first_message(PEER_TIMEOUT)
         assert decode(frames, 1 << 30).type == "HELLO"
-        welcome = {"session": "hostile", "version": [1, 0], "capabilities": [],
-                   "heartbeat_ms": 200, "timeout_ms": 5000, "max_message_bytes": 1 << 30}
-        srv.sock.send_to(ident, raw(_with_empty_array(header("WELCOME", 0, welcome, re=0),
-                                                       shape), b""))
+        welcome = {
+            "session": "hostile",
+            "version": [1, 0],
+            "capabilities": [],
+            "heartbeat_ms": 200,
+            "timeout_ms": 5000,
+            "max_message_bytes": 1 << 30,
+        }
+        srv.sock.send_to(
+            ident, raw(_with_empty_array(header("WELCOME", 0, welcome, re=0), shape), b"")
+        )
         got = srv.sock.wait_first(PEER_TIMEOUT)
         assert got is not None, f"{worker} sent no ERROR; stderr: {proc.stderr}"
         err = decode(got[1], 1 << 30)
@@ -359,8 +404,7 @@ def test_a_decoder_defect_does_not_end_a_listening_server(monkeypatch):
             s.close()
 
 
-def test_an_unexpected_failure_in_a_worker_session_is_an_internal_error_to_the_server(
-        monkeypatch):
+def test_an_unexpected_failure_in_a_worker_session_is_an_internal_error_to_the_server(monkeypatch):
     from protocol.worker_session import WorkerHandler, WorkerSession
 
     srv = ServerSocket("tcp://127.0.0.1:*")
@@ -383,8 +427,14 @@ def test_an_unexpected_failure_in_a_worker_session_is_an_internal_error_to_the_s
     t.start()
     try:
         ident, frames = srv.wait_first(10)
-        welcome = {"session": "s", "version": [1, 0], "capabilities": [], "heartbeat_ms": 200,
-                   "timeout_ms": 5000, "max_message_bytes": 1 << 30}
+        welcome = {
+            "session": "s",
+            "version": [1, 0],
+            "capabilities": [],
+            "heartbeat_ms": 200,
+            "timeout_ms": 5000,
+            "max_message_bytes": 1 << 30,
+        }
         srv.send_to(ident, encode("WELCOME", 0, welcome, re=0))
         got = srv.wait_first(10)
         assert got is not None
@@ -406,8 +456,9 @@ def test_a_frame_above_the_local_limit_drops_the_connection_before_it_is_buffere
     big, good = WorkerSocket(srv.endpoint), WorkerSocket(srv.endpoint)
     try:
         ch = big.channel()
-        h = header("HELLO", 0, HELLO, arrays=[{"name": "pad", "dtype": "|u1",
-                                               "shape": [limit + 1]}])
+        h = header(
+            "HELLO", 0, HELLO, arrays=[{"name": "pad", "dtype": "|u1", "shape": [limit + 1]}]
+        )
         ch.send_frames(raw(h, bytes(limit + 1)))
         t0 = time.monotonic()
         with pytest.raises(PeerGone, match="lost"):
@@ -447,8 +498,10 @@ def test_protocol_errors_are_the_only_decode_failures_in_a_channel(pair):
 
 
 def _pads(n: int, size: int) -> tuple[list, list[bytes]]:
-    return ([{"name": f"p{i}", "dtype": "|u1", "shape": [size]} for i in range(n)],
-            [bytes(size)] * n)
+    return (
+        [{"name": f"p{i}", "dtype": "|u1", "shape": [size]} for i in range(n)],
+        [bytes(size)] * n,
+    )
 
 
 def test_a_message_over_the_limit_is_cut_as_its_frames_arrive():

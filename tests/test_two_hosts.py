@@ -45,8 +45,9 @@ class Hosts:
 
 def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     """Run ``ip ARGS``; raise with ip's message when ``check`` and it fails."""
-    proc = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=IP_TIMEOUT_S,
-                          check=False)
+    proc = subprocess.run(
+        ["ip", *args], capture_output=True, text=True, timeout=IP_TIMEOUT_S, check=False
+    )
     if check and proc.returncode != 0:
         raise RuntimeError(f"ip {' '.join(args)} failed: {proc.stderr.strip()}")
     return proc
@@ -71,12 +72,25 @@ def hosts() -> Iterator[Hosts]:
         for ns in (h.a, h.b):
             proc = _ip("netns", "add", ns, check=False)
             if proc.returncode != 0:
-                pytest.skip(f"'ip netns add' failed (unprivileged container?): "
-                            f"{proc.stderr.strip()}")
+                pytest.skip(
+                    f"'ip netns add' failed (unprivileged container?): {proc.stderr.strip()}"
+                )
             made.append(ns)
         # Create the pair inside A with its peer directly in B: nothing in the root namespace.
-        _ip("-n", h.a, "link", "add", h.veth_a, "type", "veth", "peer", "name", h.veth_b,
-            "netns", h.b)
+        _ip(
+            "-n",
+            h.a,
+            "link",
+            "add",
+            h.veth_a,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            h.veth_b,
+            "netns",
+            h.b,
+        )
         for ns, dev, addr in ((h.a, h.veth_a, SERVER_ADDR), (h.b, h.veth_b, WORKER_ADDR)):
             _ip("-n", ns, "addr", "add", f"{addr}/{PREFIX}", "dev", dev)
             _ip("-n", ns, "link", "set", "lo", "up")
@@ -111,38 +125,73 @@ def test_mock_run_across_veth(hosts: Hosts, tmp_path: Path) -> None:
     """A 50-step mock run between namespaces A and B succeeds, every reply valid."""
     # The server's address exists only in A: the root namespace neither lists nor can bind it.
     for addr in (SERVER_ADDR, WORKER_ADDR):
-        assert f" {addr}/" not in _root_addresses(), \
+        assert f" {addr}/" not in _root_addresses(), (
             f"{addr} exists in the root namespace; the test would not prove anything"
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s, \
-            pytest.raises(OSError) as bind_err:
+        )
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s, pytest.raises(OSError) as bind_err:
         s.bind((SERVER_ADDR, 0))
     assert bind_err.value.errno == errno.EADDRNOTAVAIL
     assert f" {SERVER_ADDR}/{PREFIX}" in _ip("-n", hosts.a, "-o", "addr", "show").stdout
     assert f" {WORKER_ADDR}/{PREFIX}" in _ip("-n", hosts.b, "-o", "addr", "show").stdout
 
     if shutil.which("ping") is not None:
-        ping = subprocess.run(["ip", "netns", "exec", hosts.a, "ping", "-c1", "-W1", WORKER_ADDR],
-                              capture_output=True, text=True, timeout=IP_TIMEOUT_S, check=False)
+        ping = subprocess.run(
+            ["ip", "netns", "exec", hosts.a, "ping", "-c1", "-W1", WORKER_ADDR],
+            capture_output=True,
+            text=True,
+            timeout=IP_TIMEOUT_S,
+            check=False,
+        )
         assert ping.returncode == 0, f"A cannot ping B over the veth:\n{ping.stdout}"
 
     # a link off the host needs keys (README, "Security"): CURVE across the veth
     keys = tmp_path / "keys"
-    made = subprocess.run([sys.executable, "-m", "mbs_server", "keygen", str(keys)], cwd=ROOT,
-                          capture_output=True, text=True, timeout=60, check=False)
+    made = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "keygen", str(keys)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert made.returncode == 0, made.stderr
     endpoint = f"tcp://{SERVER_ADDR}:{PORT}"
     server = subprocess.Popen(
-        _netns_python(hosts.a, "protocol.mock_server", "--bind", endpoint,
-                      "--keys", str(keys / "server"),
-                      "--steps", str(STEPS), "--wait", str(RUN_TIMEOUT_S / 2)),
-        cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        _netns_python(
+            hosts.a,
+            "protocol.mock_server",
+            "--bind",
+            endpoint,
+            "--keys",
+            str(keys / "server"),
+            "--steps",
+            str(STEPS),
+            "--wait",
+            str(RUN_TIMEOUT_S / 2),
+        ),
+        cwd=ROOT,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         worker = subprocess.run(
-            _netns_python(hosts.b, "protocol.mock_worker", "--connect", endpoint,
-                          "--keys", str(keys / "worker"),
-                          "--connect-timeout", str(RUN_TIMEOUT_S / 2)),
-            cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=RUN_TIMEOUT_S,
+            _netns_python(
+                hosts.b,
+                "protocol.mock_worker",
+                "--connect",
+                endpoint,
+                "--keys",
+                str(keys / "worker"),
+                "--connect-timeout",
+                str(RUN_TIMEOUT_S / 2),
+            ),
+            cwd=ROOT,
+            env=_env(),
+            capture_output=True,
+            text=True,
+            timeout=RUN_TIMEOUT_S,
             check=False,
         )
         _, server_err = server.communicate(timeout=RUN_TIMEOUT_S)

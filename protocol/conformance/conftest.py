@@ -15,8 +15,9 @@ TIMEOUT = 60.0
 
 @pytest.fixture
 def worker_fluid(request, worker_cmd) -> dict:
-    path = (request.config.getoption("--worker-fluid")
-            or default_targets(request.config)["fluids"].get(worker_cmd))
+    path = request.config.getoption("--worker-fluid") or default_targets(request.config)[
+        "fluids"
+    ].get(worker_cmd)
     if path is None:
         return Script().fluid
     with open(path) as fh:
@@ -33,8 +34,14 @@ def start_worker(worker_cmd):
         # with worker_liveness the fake server's own (so that a time-out test takes the
         # fake server's short time-out, not the larger of the two)
         srv = FakeServer(**server_kw)
-        live = ({"heartbeat_ms": server_kw.get("heartbeat_ms", 200),
-                 "timeout_ms": server_kw.get("timeout_ms", 5000)} if worker_liveness else {})
+        live = (
+            {
+                "heartbeat_ms": server_kw.get("heartbeat_ms", 200),
+                "timeout_ms": server_kw.get("timeout_ms", 5000),
+            }
+            if worker_liveness
+            else {}
+        )
         proc = PeerProcess(worker_cmd, srv.endpoint, **live)
         made.append((srv, proc))
         return srv, proc
@@ -52,8 +59,9 @@ def start_server(server_cmd):
 
     def start(server_heartbeat_ms=200, server_timeout_ms=10000, connect=True, **worker_kw):
         endpoint = f"tcp://127.0.0.1:{free_port()}"
-        proc = PeerProcess(server_cmd, endpoint, heartbeat_ms=server_heartbeat_ms,
-                           timeout_ms=server_timeout_ms)
+        proc = PeerProcess(
+            server_cmd, endpoint, heartbeat_ms=server_heartbeat_ms, timeout_ms=server_timeout_ms
+        )
         fw = FakeWorker(endpoint, **worker_kw) if connect else None
         made.append((fw, proc))
         return fw, proc, endpoint

@@ -43,26 +43,33 @@ class PeerProcess:
     ``{timeout_ms}`` by the protocol's defaults unless given).
     """
 
-    def __init__(self, template: str, endpoint: str, extra_env: Mapping | None = None,
-                 **placeholders):
+    def __init__(
+        self, template: str, endpoint: str, extra_env: Mapping | None = None, **placeholders
+    ):
         placeholders.setdefault("heartbeat_ms", DEFAULT_HEARTBEAT_MS)
         placeholders.setdefault("timeout_ms", DEFAULT_TIMEOUT_MS)
         self.tmpdir = tempfile.mkdtemp(prefix="fsic-peer-")
-        cmd = (template.replace("{endpoint}", endpoint).replace("{python}", PY)
-               .replace("{tmpdir}", shlex.quote(self.tmpdir)))
+        cmd = (
+            template.replace("{endpoint}", endpoint)
+            .replace("{python}", PY)
+            .replace("{tmpdir}", shlex.quote(self.tmpdir))
+        )
         for k, v in placeholders.items():
             cmd = cmd.replace("{" + k + "}", str(v))
         env = dict(os.environ, PYTHONUNBUFFERED="1", **(extra_env or {}))
         self.argv = shlex.split(cmd)
-        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     env=env, text=True)
+        self.proc = subprocess.Popen(
+            self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True
+        )
         self.stdout_lines: list[str] = []
         self.stderr_lines: list[str] = []
         self._readers = [
-            threading.Thread(target=self._pump, args=(self.proc.stdout, self.stdout_lines),
-                             daemon=True),
-            threading.Thread(target=self._pump, args=(self.proc.stderr, self.stderr_lines),
-                             daemon=True),
+            threading.Thread(
+                target=self._pump, args=(self.proc.stdout, self.stdout_lines), daemon=True
+            ),
+            threading.Thread(
+                target=self._pump, args=(self.proc.stderr, self.stderr_lines), daemon=True
+            ),
         ]
         for t in self._readers:
             t.start()
@@ -115,8 +122,7 @@ class PeerProcess:
         assert "Traceback" not in err, f"peer printed a traceback:\n{err}"
         assert err.strip(), "peer exited non-zero without a reason on stderr"
         if needles:
-            assert any(n in err for n in needles), (
-                f"stderr does not name any of {needles}:\n{err}")
+            assert any(n in err for n in needles), f"stderr does not name any of {needles}:\n{err}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -124,10 +130,24 @@ class PeerProcess:
 # --------------------------------------------------------------------------------------------
 
 
-def header(mtype: str, seq: int, fields: Mapping | None = None, *, version=VERSION,
-           re: int | None = None, arrays: list | None = None, **extra) -> dict:
-    h = {"proto": PROTOCOL_NAME, "version": list(version), "type": mtype, "seq": seq,
-         "fields": dict(fields or {}), "arrays": list(arrays or [])}
+def header(
+    mtype: str,
+    seq: int,
+    fields: Mapping | None = None,
+    *,
+    version=VERSION,
+    re: int | None = None,
+    arrays: list | None = None,
+    **extra,
+) -> dict:
+    h = {
+        "proto": PROTOCOL_NAME,
+        "version": list(version),
+        "type": mtype,
+        "seq": seq,
+        "fields": dict(fields or {}),
+        "arrays": list(arrays or []),
+    }
     if re is not None:
         h["re"] = re
     h.update(extra)
@@ -143,10 +163,16 @@ def desc(name: str, a: np.ndarray) -> dict:
     return {"name": name, "dtype": a.dtype.str, "shape": list(a.shape)}
 
 
-def step_frames(seq: int, step: int, t: float, dt: float, x: np.ndarray, v: np.ndarray,
-                **fields) -> list:
-    return encode("STEP", seq, dict({"step": step, "t": t, "dt": dt}, **fields),
-                  {"x": x, "v": v}, validate=False)
+def step_frames(
+    seq: int, step: int, t: float, dt: float, x: np.ndarray, v: np.ndarray, **fields
+) -> list:
+    return encode(
+        "STEP",
+        seq,
+        dict({"step": step, "t": t, "dt": dt}, **fields),
+        {"x": x, "v": v},
+        validate=False,
+    )
 
 
 class _RawPeer:
@@ -199,14 +225,23 @@ class FakeServer(_RawPeer):
 
     peer = "worker"
 
-    def __init__(self, heartbeat_ms: int = 200, timeout_ms: int = 5000,
-                 max_message_bytes: int = 1 << 30):
-        self.sock = ServerSocket("tcp://127.0.0.1:*", heartbeat_ms=heartbeat_ms,
-                                 timeout_ms=timeout_ms, max_message_bytes=max_message_bytes)
+    def __init__(
+        self, heartbeat_ms: int = 200, timeout_ms: int = 5000, max_message_bytes: int = 1 << 30
+    ):
+        self.sock = ServerSocket(
+            "tcp://127.0.0.1:*",
+            heartbeat_ms=heartbeat_ms,
+            timeout_ms=timeout_ms,
+            max_message_bytes=max_message_bytes,
+        )
         self.endpoint = self.sock.endpoint
-        self.session = ServerSession(self.sock, name="fsi-cosim conformance",
-                                     heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                                     max_message_bytes=max_message_bytes)
+        self.session = ServerSession(
+            self.sock,
+            name="fsi-cosim conformance",
+            heartbeat_ms=heartbeat_ms,
+            timeout_ms=timeout_ms,
+            max_message_bytes=max_message_bytes,
+        )
 
     @property
     def chan(self):
@@ -245,19 +280,35 @@ class FakeWorker(_RawPeer):
 
     peer = "server"
 
-    def __init__(self, endpoint: str, heartbeat_ms: int = 200, timeout_ms: int = 5000,
-                 max_message_bytes: int = 1 << 30):
-        self.sock = WorkerSocket(endpoint, heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms,
-                                 max_message_bytes=max_message_bytes)
+    def __init__(
+        self,
+        endpoint: str,
+        heartbeat_ms: int = 200,
+        timeout_ms: int = 5000,
+        max_message_bytes: int = 1 << 30,
+    ):
+        self.sock = WorkerSocket(
+            endpoint,
+            heartbeat_ms=heartbeat_ms,
+            timeout_ms=timeout_ms,
+            max_message_bytes=max_message_bytes,
+        )
         self.chan = self.sock.channel()
-        self.proposal = {"heartbeat_ms": heartbeat_ms, "timeout_ms": timeout_ms,
-                         "max_message_bytes": max_message_bytes}
+        self.proposal = {
+            "heartbeat_ms": heartbeat_ms,
+            "timeout_ms": timeout_ms,
+            "max_message_bytes": max_message_bytes,
+        }
         self.welcome: Msg | None = None
         self.setup: Msg | None = None
 
     def hello_fields(self, **over) -> dict:
-        f = dict(self.proposal, name="fsi-cosim conformance worker",
-                 capabilities=["linearization"], impl_version="1.0")
+        f = dict(
+            self.proposal,
+            name="fsi-cosim conformance worker",
+            capabilities=["linearization"],
+            impl_version="1.0",
+        )
         f.update(over)
         return f
 
@@ -266,8 +317,9 @@ class FakeWorker(_RawPeer):
         msg = self.recv(timeout_s)
         assert msg.type == "WELCOME", f"expected WELCOME, got {msg.type}: {msg.fields}"
         self.welcome = msg
-        self.chan.negotiated(msg["version"], msg["heartbeat_ms"], msg["timeout_ms"],
-                             msg["max_message_bytes"])
+        self.chan.negotiated(
+            msg["version"], msg["heartbeat_ms"], msg["timeout_ms"], msg["max_message_bytes"]
+        )
         return msg
 
     def recv(self, timeout_s: float) -> Msg:
@@ -285,8 +337,9 @@ class FakeWorker(_RawPeer):
         return msg
 
     def reference_forces(self, step_msg: Msg) -> tuple[np.ndarray, np.ndarray]:
-        return reference_forces(self.setup["fluid"], step_msg["x"], step_msg["v"],
-                                self.setup["segments"])
+        return reference_forces(
+            self.setup["fluid"], step_msg["x"], step_msg["v"], self.setup["segments"]
+        )
 
     def forces_arrays(self, step_msg: Msg, f: np.ndarray | None = None) -> dict:
         """FORCES arrays answering STEP: :func:`reference_forces` (or ``f``), with the
@@ -295,8 +348,7 @@ class FakeWorker(_RawPeer):
         arrays = {"f": ref if f is None else f}
         if step_msg.get("linearization"):
             idx = np.arange(len(ref), dtype=np.int32)
-            arrays.update(dfdv_rows=idx, dfdv_cols=idx,
-                          dfdv=diag[:, None, None] * np.eye(2)[None])
+            arrays.update(dfdv_rows=idx, dfdv_cols=idx, dfdv=diag[:, None, None] * np.eye(2)[None])
         return arrays
 
     def forces(self, step_msg: Msg, f: np.ndarray | None = None) -> None:

@@ -38,8 +38,10 @@ import pytest
 _LIVENESS = " --heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
 #: the protocol's mock peers, always among the default targets: name -> command template
 MOCK_WORKERS = {"mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}" + _LIVENESS}
-MOCK_SERVERS = {"mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 "
-                "--wait 30 -q" + _LIVENESS}
+MOCK_SERVERS = {
+    "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 "
+    "--wait 30 -q" + _LIVENESS
+}
 
 _TARGETS = pytest.StashKey[dict]()
 
@@ -63,18 +65,33 @@ def pytest_addhooks(pluginmanager):
 
 def pytest_configure(config):
     # every test of the suite carries this marker (``-m conformance`` / ``-m "not conformance"``)
-    config.addinivalue_line("markers", "conformance: the protocol conformance suite against "
-                                       "a worker or server program")
+    config.addinivalue_line(
+        "markers", "conformance: the protocol conformance suite against a worker or server program"
+    )
 
 
 def pytest_addoption(parser):
     g = parser.getgroup("fsic-conformance", "fsi-cosim protocol conformance")
-    g.addoption("--worker-cmd", action="append", default=[], metavar="CMD",
-                help="worker under test; {endpoint} is replaced")
-    g.addoption("--worker-fluid", default=None, metavar="FILE",
-                help="YAML SETUP fluid map for the workers under test")
-    g.addoption("--server-cmd", action="append", default=[], metavar="CMD",
-                help="server under test; it must bind {endpoint}")
+    g.addoption(
+        "--worker-cmd",
+        action="append",
+        default=[],
+        metavar="CMD",
+        help="worker under test; {endpoint} is replaced",
+    )
+    g.addoption(
+        "--worker-fluid",
+        default=None,
+        metavar="FILE",
+        help="YAML SETUP fluid map for the workers under test",
+    )
+    g.addoption(
+        "--server-cmd",
+        action="append",
+        default=[],
+        metavar="CMD",
+        help="server under test; it must bind {endpoint}",
+    )
 
 
 def default_targets(config) -> dict:
@@ -87,8 +104,11 @@ def default_targets(config) -> dict:
             out["workers"].update(answer.get("workers", {}))
             out["servers"].update(answer.get("servers", {}))
             fluids.update(answer.get("fluids", {}))
-        out["fluids"] = {out["workers"][name]: str(path) for name, path in fluids.items()
-                         if name in out["workers"]}
+        out["fluids"] = {
+            out["workers"][name]: str(path)
+            for name, path in fluids.items()
+            if name in out["workers"]
+        }
         config.stash[_TARGETS] = out
     return config.stash[_TARGETS]
 
@@ -108,12 +128,17 @@ def _targets(config, opt: str, role: str) -> dict:
 
 
 def pytest_generate_tests(metafunc):
-    for fixture, opt, role in (("worker_cmd", "--worker-cmd", "workers"),
-                               ("server_cmd", "--server-cmd", "servers")):
+    for fixture, opt, role in (
+        ("worker_cmd", "--worker-cmd", "workers"),
+        ("server_cmd", "--server-cmd", "servers"),
+    ):
         if fixture in metafunc.fixturenames:
             targets = _targets(metafunc.config, opt, role)
             if targets:
                 metafunc.parametrize(fixture, list(targets.values()), ids=list(targets))
             else:
-                metafunc.parametrize(fixture, [pytest.param(None, marks=pytest.mark.skip(
-                    reason=f"no {opt} given"))], ids=["none"])
+                metafunc.parametrize(
+                    fixture,
+                    [pytest.param(None, marks=pytest.mark.skip(reason=f"no {opt} given"))],
+                    ids=["none"],
+                )

@@ -44,11 +44,13 @@ def _run_to_bye(fw: FakeWorker, setup, msg, done: int = 0) -> int:
             t_prev, done = msg["t"], done + 1
             fw.forces(msg)
         elif msg.type == "SNAPSHOT":
-            fw.chan.send("SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"], "files": []},
-                         re=msg.seq)
+            fw.chan.send(
+                "SNAPSHOT_DATA", {"index": msg["index"], "t": msg["t"], "files": []}, re=msg.seq
+            )
         elif msg.type == "CHECKPOINT":
-            fw.chan.send("CHECKPOINT_DONE", {"index": msg["index"], "ref": "x", "bytes": 0},
-                         re=msg.seq)
+            fw.chan.send(
+                "CHECKPOINT_DONE", {"index": msg["index"], "ref": "x", "bytes": 0}, re=msg.seq
+            )
         else:
             raise AssertionError(f"unexpected {msg.type} from the server: {msg.fields}")
         msg = fw.recv(TIMEOUT)
@@ -83,8 +85,13 @@ def test_full_session_then_clean_exit(start_server):
 
 def test_negotiation_rules(start_server):
     fw, proc, _ = start_server()
-    w = fw.handshake(TIMEOUT, heartbeat_ms=333, timeout_ms=4444,
-                     max_message_bytes=3 << 20, capabilities=["linearization", "frobnicate"])
+    w = fw.handshake(
+        TIMEOUT,
+        heartbeat_ms=333,
+        timeout_ms=4444,
+        max_message_bytes=3 << 20,
+        capabilities=["linearization", "frobnicate"],
+    )
     assert w["version"][0] == VERSION[0] and w["version"][1] <= VERSION[1]
     assert w["heartbeat_ms"] >= 333
     assert w["timeout_ms"] >= 4444 and w["timeout_ms"] >= MIN_TIMEOUT_FACTOR * w["heartbeat_ms"]
@@ -160,9 +167,19 @@ def test_unknown_keys_are_ignored(start_server):
     fw, proc, _ = start_server()
     setup, step = _to_first_step(fw)
     arrays = dict(fw.forces_arrays(step), extra=np.ones(3))
-    fw.send_raw(raw(header("FORCES", fw.chan.send_seq, {"step": 1, "t": step["t"], "mood": 1},
-                           re=step.seq, arrays=[desc(k, a) for k, a in arrays.items()],
-                           x_vendor=[1, 2]), *(a.tobytes() for a in arrays.values())))
+    fw.send_raw(
+        raw(
+            header(
+                "FORCES",
+                fw.chan.send_seq,
+                {"step": 1, "t": step["t"], "mood": 1},
+                re=step.seq,
+                arrays=[desc(k, a) for k, a in arrays.items()],
+                x_vendor=[1, 2],
+            ),
+            *(a.tobytes() for a in arrays.values()),
+        )
+    )
     nxt = fw.recv(TIMEOUT)
     assert nxt.type in ("STEP", "SNAPSHOT", "CHECKPOINT", "BYE")
     _run_to_bye(fw, setup, nxt, done=1)
@@ -189,8 +206,7 @@ def test_truncated_frame(start_server):
     fw, proc, _ = start_server()
     _, step = _to_first_step(fw)
     f = np.zeros_like(step["x"])
-    frames = encode("FORCES", fw.chan.send_seq, {"step": 1, "t": step["t"]}, {"f": f},
-                    re=step.seq)
+    frames = encode("FORCES", fw.chan.send_seq, {"step": 1, "t": step["t"]}, {"f": f}, re=step.seq)
     fw.send_raw([bytes(frames[0])[:-7]])
     _expect_fatal(fw, proc, ErrorCode.BAD_FRAME)
 
@@ -200,8 +216,12 @@ def test_disallowed_dtype(start_server, dtype):
     fw, proc, _ = start_server()
     _, step = _to_first_step(fw)
     f = np.zeros(step["x"].shape, dtype=dtype)
-    fw.send_raw(raw(_forces_header(fw, step, [{"name": "f", "dtype": dtype,
-                                               "shape": list(f.shape)}]), f.tobytes()))
+    fw.send_raw(
+        raw(
+            _forces_header(fw, step, [{"name": "f", "dtype": dtype, "shape": list(f.shape)}]),
+            f.tobytes(),
+        )
+    )
     _expect_fatal(fw, proc, ErrorCode.BAD_DTYPE, "f")
 
 
@@ -284,24 +304,37 @@ def test_oversize_message(start_server):
     assert fw.welcome["max_message_bytes"] == 1 << 20
     f = np.zeros_like(step["x"])
     pad = np.zeros(300_000)
-    fw.send_raw(raw(_forces_header(fw, step, [desc("f", f), desc("padding", pad)]),
-                    f.tobytes(), pad.tobytes()))
+    fw.send_raw(
+        raw(
+            _forces_header(fw, step, [desc("f", f), desc("padding", pad)]),
+            f.tobytes(),
+            pad.tobytes(),
+        )
+    )
     _expect_fatal(fw, proc, ErrorCode.TOO_LARGE)
 
 
 def test_fatal_error_from_worker_ends_server(start_server):
     fw, proc, _ = start_server()
     _to_first_step(fw)
-    fw.chan.send("ERROR", {"code": int(ErrorCode.SOLVER_FAILURE), "name": "SOLVER_FAILURE",
-                           "message": "conformance: SPH diverged at step 1", "fatal": True})
+    fw.chan.send(
+        "ERROR",
+        {
+            "code": int(ErrorCode.SOLVER_FAILURE),
+            "name": "SOLVER_FAILURE",
+            "message": "conformance: SPH diverged at step 1",
+            "fatal": True,
+        },
+    )
     proc.assert_clean_failure(proc.wait(TIMEOUT), "SOLVER_FAILURE")
 
 
 def test_bye_from_worker_mid_run_ends_server(start_server):
     fw, proc, _ = start_server()
     _to_first_step(fw)
-    fw.chan.send("BYE", {"reason": "interrupted: received SIGTERM",
-                         "code": int(ErrorCode.INTERRUPTED)})
+    fw.chan.send(
+        "BYE", {"reason": "interrupted: received SIGTERM", "code": int(ErrorCode.INTERRUPTED)}
+    )
     msg = fw.recv(TIMEOUT)
     assert msg.type == "BYE", "server must answer BYE with BYE"
     proc.assert_clean_failure(proc.wait(TIMEOUT), "INTERRUPTED", "ended the session")
@@ -313,8 +346,9 @@ def test_bye_from_worker_mid_run_ends_server(start_server):
 def test_silent_worker_times_out(start_server, server_cmd):
     if "{timeout_ms}" not in server_cmd:
         pytest.skip("server command has no {timeout_ms} placeholder")
-    fw, proc, _ = start_server(server_heartbeat_ms=50, server_timeout_ms=400,
-                               heartbeat_ms=50, timeout_ms=400)
+    fw, proc, _ = start_server(
+        server_heartbeat_ms=50, server_timeout_ms=400, heartbeat_ms=50, timeout_ms=400
+    )
     _to_first_step(fw)
     timeout_s = fw.welcome["timeout_ms"] / 1000
     fw.go_silent()
@@ -327,11 +361,13 @@ def test_silent_worker_times_out(start_server, server_cmd):
 
 def test_worker_process_killed_mid_run(start_server):
     _, proc, endpoint = start_server(connect=False)
-    worker = PeerProcess("{python} -m protocol.conformance.peer --connect {endpoint} "
-                         "--delay-s 0.05", endpoint)
+    worker = PeerProcess(
+        "{python} -m protocol.conformance.peer --connect {endpoint} --delay-s 0.05", endpoint
+    )
     try:
         assert worker.wait_for_stdout("step 2", TIMEOUT), (
-            f"worker never reached step 2:\n{worker.stderr}\nserver:\n{proc.stderr}")
+            f"worker never reached step 2:\n{worker.stderr}\nserver:\n{proc.stderr}"
+        )
         worker.kill()  # SIGKILL: no BYE, no ERROR
         t0 = time.monotonic()
         rc = proc.wait(TIMEOUT)

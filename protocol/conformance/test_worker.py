@@ -28,10 +28,20 @@ def _setup(srv, fluid, nodes=NODES) -> Script:
     script = Script(nodes=nodes, fluid=fluid)
     x0, v0 = script.state(0.0)
     srv.session.setup(
-        {"dim": 2, "t0": 0.0, "dt": script.dt, "substeps": 1, "fluid": fluid,
-         "surfaces": [{"name": "disc", "body": "disc", "closed": True}]},
-        {"x": x0, "v": v0, "node_offsets": np.array([0, nodes], np.int64),
-         "segments": script.segments()},
+        {
+            "dim": 2,
+            "t0": 0.0,
+            "dt": script.dt,
+            "substeps": 1,
+            "fluid": fluid,
+            "surfaces": [{"name": "disc", "body": "disc", "closed": True}],
+        },
+        {
+            "x": x0,
+            "v": v0,
+            "node_offsets": np.array([0, nodes], np.int64),
+            "segments": script.segments(),
+        },
         timeout_s=TIMEOUT,
     )
     return script
@@ -44,7 +54,8 @@ def _expect_fatal(srv, proc, code: ErrorCode, field: str | None = None):
     assert err["fatal"] is True
     if field is not None:
         assert err.get("field") == field or field in err["message"], (
-            f"ERROR does not name '{field}': {err.fields}")
+            f"ERROR does not name '{field}': {err.fields}"
+        )
     proc.assert_clean_failure(proc.wait(TIMEOUT), code.name)
     return err
 
@@ -65,8 +76,14 @@ def test_hello_is_first_and_valid(start_worker):
 def test_full_scripted_run_then_bye(start_worker, worker_fluid):
     srv, proc = start_worker()
     srv.session.accept(timeout_s=TIMEOUT)
-    script = Script(nodes=NODES, steps=12, fluid=worker_fluid, linearization=True,
-                    snapshot_every=5, checkpoint_at=6)
+    script = Script(
+        nodes=NODES,
+        steps=12,
+        fluid=worker_fluid,
+        linearization=True,
+        snapshot_every=5,
+        checkpoint_at=6,
+    )
     rep = drive(srv.session, script, ready_timeout_s=TIMEOUT)
     assert rep.steps == 12
     srv.session.bye("conformance run complete")
@@ -81,11 +98,18 @@ def test_negotiated_minor_version_is_used(start_worker, worker_fluid):
     assert srv.session.welcome["version"] == [VERSION[0], hello.version[1]]
     x0, v0 = Script(nodes=NODES).state(0.0)
     script = Script(nodes=NODES)
-    srv.chan.send("SETUP", {"dim": 2, "t0": 0.0, "dt": 1e-3, "substeps": 1,
-                            "fluid": worker_fluid,
-                            "surfaces": [{"name": "s", "body": "b", "closed": True}]},
-                  {"x": x0, "v": v0, "node_offsets": np.array([0, NODES]),
-                   "segments": script.segments()})
+    srv.chan.send(
+        "SETUP",
+        {
+            "dim": 2,
+            "t0": 0.0,
+            "dt": 1e-3,
+            "substeps": 1,
+            "fluid": worker_fluid,
+            "surfaces": [{"name": "s", "body": "b", "closed": True}],
+        },
+        {"x": x0, "v": v0, "node_offsets": np.array([0, NODES]), "segments": script.segments()},
+    )
     ready = srv.recv_raw(TIMEOUT)  # HEARTBEATs may come first while the worker sets up
     assert ready.type == "READY"
     assert list(ready.version) == srv.session.welcome["version"]
@@ -116,9 +140,13 @@ def test_unknown_header_keys_and_fields_are_ignored(start_worker, worker_fluid):
     srv, proc = start_worker()
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": script.dt, "dt": script.dt,
-                                       "colour": "red"},
-               arrays=[desc("x", x), desc("v", v)], x_vendor_extension={"a": 1})
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": script.dt, "dt": script.dt, "colour": "red"},
+        arrays=[desc("x", x), desc("v", v)],
+        x_vendor_extension={"a": 1},
+    )
     srv.send_raw(raw(h, x.tobytes(), v.tobytes()))
     msg = srv.recv_raw(TIMEOUT)
     assert msg.type == "FORCES" and msg["step"] == 1
@@ -147,19 +175,39 @@ def test_unknown_type_gets_nonfatal_error_and_session_goes_on(start_worker, work
 def test_reject_makes_worker_exit_nonzero(start_worker):
     srv, proc = start_worker()
     ident, _ = srv.first_message(TIMEOUT)
-    srv.sock.send_to(ident, encode("REJECT", 0, {
-        "code": int(ErrorCode.VERSION_MISMATCH), "message": "conformance: we speak 9.0 only",
-        "versions": [[9, 0]]}, re=0))
+    srv.sock.send_to(
+        ident,
+        encode(
+            "REJECT",
+            0,
+            {
+                "code": int(ErrorCode.VERSION_MISMATCH),
+                "message": "conformance: we speak 9.0 only",
+                "versions": [[9, 0]],
+            },
+            re=0,
+        ),
+    )
     proc.assert_clean_failure(proc.wait(TIMEOUT), "VERSION_MISMATCH", "reject")
 
 
 def test_welcome_with_wrong_major_is_refused(start_worker):
     srv, proc = start_worker()
     ident, _ = srv.first_message(TIMEOUT)
-    h = header("WELCOME", 0, {"session": "x", "version": [VERSION[0] + 1, 0],
-                              "capabilities": [], "heartbeat_ms": DEFAULT_HEARTBEAT_MS,
-                              "timeout_ms": 30000, "max_message_bytes": 1 << 30},
-               version=(VERSION[0] + 1, 0), re=0)
+    h = header(
+        "WELCOME",
+        0,
+        {
+            "session": "x",
+            "version": [VERSION[0] + 1, 0],
+            "capabilities": [],
+            "heartbeat_ms": DEFAULT_HEARTBEAT_MS,
+            "timeout_ms": 30000,
+            "max_message_bytes": 1 << 30,
+        },
+        version=(VERSION[0] + 1, 0),
+        re=0,
+    )
     srv.sock.send_to(ident, raw(h))
     proc.assert_clean_failure(proc.wait(TIMEOUT), "VERSION_MISMATCH")
 
@@ -198,8 +246,12 @@ def test_disallowed_dtype(start_worker, worker_fluid, dtype):
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
     xb = x.astype(">f8").tobytes() if dtype == ">f8" else x.tobytes()
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": script.dt, "dt": script.dt},
-               arrays=[{"name": "x", "dtype": dtype, "shape": list(x.shape)}, desc("v", v)])
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": script.dt, "dt": script.dt},
+        arrays=[{"name": "x", "dtype": dtype, "shape": list(x.shape)}, desc("v", v)],
+    )
     srv.send_raw(raw(h, xb, v.tobytes()))
     _expect_fatal(srv, proc, ErrorCode.BAD_DTYPE, "x")
 
@@ -209,8 +261,12 @@ def test_allowed_dtype_not_allowed_for_this_array(start_worker, worker_fluid):
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
     x4 = x.astype("<f4")
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": script.dt, "dt": script.dt},
-               arrays=[desc("x", x4), desc("v", v)])
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": script.dt, "dt": script.dt},
+        arrays=[desc("x", x4), desc("v", v)],
+    )
     srv.send_raw(raw(h, x4.tobytes(), v.tobytes()))
     _expect_fatal(srv, proc, ErrorCode.BAD_DTYPE, "x")
 
@@ -219,8 +275,12 @@ def test_shape_disagrees_with_byte_length(start_worker, worker_fluid):
     srv, proc = start_worker()
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": script.dt, "dt": script.dt},
-               arrays=[desc("x", x), desc("v", v)])
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": script.dt, "dt": script.dt},
+        arrays=[desc("x", x), desc("v", v)],
+    )
     srv.send_raw(raw(h, x.tobytes()[:-8], v.tobytes()))
     _expect_fatal(srv, proc, ErrorCode.BAD_SHAPE, "x")
 
@@ -237,8 +297,9 @@ def test_missing_field(start_worker, worker_fluid):
     srv, proc = start_worker()
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
-    h = header("STEP", srv.next_seq(), {"step": 1, "dt": script.dt},
-               arrays=[desc("x", x), desc("v", v)])
+    h = header(
+        "STEP", srv.next_seq(), {"step": 1, "dt": script.dt}, arrays=[desc("x", x), desc("v", v)]
+    )
     srv.send_raw(raw(h, x.tobytes(), v.tobytes()))
     err = _expect_fatal(srv, proc, ErrorCode.MISSING_FIELD, "t")
     assert "'t'" in err["message"]
@@ -248,8 +309,12 @@ def test_bad_field_value(start_worker, worker_fluid):
     srv, proc = start_worker()
     script = _setup(srv, worker_fluid)
     x, v = script.state(script.dt)
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": "soon", "dt": script.dt},
-               arrays=[desc("x", x), desc("v", v)])
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": "soon", "dt": script.dt},
+        arrays=[desc("x", x), desc("v", v)],
+    )
     srv.send_raw(raw(h, x.tobytes(), v.tobytes()))
     _expect_fatal(srv, proc, ErrorCode.BAD_FIELD, "t")
 
@@ -277,8 +342,12 @@ def test_oversize_message(start_worker, worker_fluid):
     assert srv.session.welcome["max_message_bytes"] == 1 << 20
     x, v = script.state(script.dt)
     pad = np.zeros(300_000)  # 2.4 MB
-    h = header("STEP", srv.next_seq(), {"step": 1, "t": script.dt, "dt": script.dt},
-               arrays=[desc("x", x), desc("v", v), desc("padding", pad)])
+    h = header(
+        "STEP",
+        srv.next_seq(),
+        {"step": 1, "t": script.dt, "dt": script.dt},
+        arrays=[desc("x", x), desc("v", v), desc("padding", pad)],
+    )
     srv.send_raw(raw(h, x.tobytes(), v.tobytes(), pad.tobytes()))
     _expect_fatal(srv, proc, ErrorCode.TOO_LARGE)
 
@@ -286,8 +355,15 @@ def test_oversize_message(start_worker, worker_fluid):
 def test_fatal_error_from_server_ends_worker(start_worker, worker_fluid):
     srv, proc = start_worker()
     _setup(srv, worker_fluid)
-    srv.chan.send("ERROR", {"code": int(ErrorCode.SOLVER_FAILURE), "name": "SOLVER_FAILURE",
-                            "message": "conformance: Newton diverged", "fatal": True})
+    srv.chan.send(
+        "ERROR",
+        {
+            "code": int(ErrorCode.SOLVER_FAILURE),
+            "name": "SOLVER_FAILURE",
+            "message": "conformance: Newton diverged",
+            "fatal": True,
+        },
+    )
     proc.assert_clean_failure(proc.wait(TIMEOUT), "SOLVER_FAILURE")
 
 
@@ -310,8 +386,11 @@ def test_server_process_killed_mid_run(worker_cmd, worker_fluid, tmp_path):
     fluid_file = tmp_path / "fluid.yaml"
     fluid_file.write_text(__import__("yaml").safe_dump(worker_fluid))
     endpoint = f"tcp://127.0.0.1:{free_port()}"
-    server = PeerProcess("{python} -m protocol.mock_server --bind {endpoint} --steps 10000000 "
-                         f"--nodes {NODES} --fluid {fluid_file} --wait {TIMEOUT:g}", endpoint)
+    server = PeerProcess(
+        "{python} -m protocol.mock_server --bind {endpoint} --steps 10000000 "
+        f"--nodes {NODES} --fluid {fluid_file} --wait {TIMEOUT:g}",
+        endpoint,
+    )
     worker = PeerProcess(worker_cmd, endpoint)
     try:
         _wait_running(server, worker)

@@ -39,15 +39,46 @@ from .mirror import mirror_velocity
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def _extrapolate(xd, ud, ad, active, pd, rhod, vvd, x, v, rho, pr2, h, gx, gy, rho0, B,
-                 ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+def _extrapolate(
+    xd,
+    ud,
+    ad,
+    active,
+    pd,
+    rhod,
+    vvd,
+    x,
+    v,
+    rho,
+    pr2,
+    h,
+    gx,
+    gy,
+    rho0,
+    B,
+    ox,
+    oy,
+    csx,
+    csy,
+    start,
+    nx,
+    ny,
+    px,
+    py,
+    lox,
+    loy,
+    lx,
+    ly,
+    kc,
+):
     """Adami's dummy pressure, density and no-slip velocity (gather over the fluid)."""
     hinv = 1.0 / h
     sig = SIGMA_2D / (h * h)
     r_cut2 = 4.0 * h * h
     for d in prange(xd.shape[1]):
-        xw, yw, cx, cy = cell_of_point(xd[0, d], xd[1, d], ox, oy, csx, csy, nx, ny, px, py,
-                                       lox, loy, lx, ly)
+        xw, yw, cx, cy = cell_of_point(
+            xd[0, d], xd[1, d], ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx, ly
+        )
         xr = x_runs(cx, nx, px, kc)
         sw = 0.0
         sp = 0.0
@@ -93,9 +124,47 @@ def _extrapolate(xd, ud, ad, active, pd, rhod, vvd, x, v, rho, pr2, h, gx, gy, r
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2, morris,
-              fw, drho, gs, dvs, fd, fdp, cd, md, cmd, ox, oy, csx, csy, start, nx, ny, px, py,
-              lox, loy, lx, ly, kc):
+def _interact(
+    xd,
+    ud,
+    active,
+    pd,
+    rhod,
+    vvd,
+    vol,
+    x,
+    v,
+    rho,
+    pr2,
+    m,
+    h,
+    cv,
+    eta2,
+    morris,
+    fw,
+    drho,
+    gs,
+    dvs,
+    fd,
+    fdp,
+    cd,
+    md,
+    cmd,
+    ox,
+    oy,
+    csx,
+    csy,
+    start,
+    nx,
+    ny,
+    px,
+    py,
+    lox,
+    loy,
+    lx,
+    ly,
+    kc,
+):
     """Pair terms between each dummy and its fluid neighbours (serial: the dummies are few, and
     the fluid entries are scattered without races).
 
@@ -130,8 +199,9 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
         cmd[d, 1] = 0.0
         if not active[d]:
             continue
-        xw, yw, cx, cy = cell_of_point(xd[0, d], xd[1, d], ox, oy, csx, csy, nx, ny, px, py,
-                                       lox, loy, lx, ly)
+        xw, yw, cx, cy = cell_of_point(
+            xd[0, d], xd[1, d], ox, oy, csx, csy, nx, ny, px, py, lox, loy, lx, ly
+        )
         xr = x_runs(cx, nx, px, kc)
         rw = rhod[d]
         irw = 1.0 / rw
@@ -159,8 +229,9 @@ def _interact(xd, ud, active, pd, rhod, vvd, vol, x, v, rho, pr2, m, h, cv, eta2
                 gs[0, i] += mf * rx
                 gs[1, i] += mf * ry
                 # continuity with the body velocity
-                drho[i] += mf * ((v[0, i] + dvs[0, i] - uwx) * rx
-                                 + (v[1, i] + dvs[1, i] - uwy) * ry)
+                drho[i] += mf * (
+                    (v[0, i] + dvs[0, i] - uwx) * rx + (v[1, i] + dvs[1, i] - uwy) * ry
+                )
                 # pressure
                 c = mf * (pr2[i] + prw)
                 fx = -c * rx
@@ -204,13 +275,85 @@ def apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho, gs, dvs) -> None:
     :class:`DummySolids` or :class:`DummyWalls`)."""
     fl = d.fluid
     c = cells
-    geo = (c.origin[0], c.origin[1], c.cs[0], c.cs[1], c.start, c.nx, c.ny, c.periodic[0],
-           c.periodic[1], c.lo[0], c.lo[1], c.length[0] if c.periodic[0] else 1.0,
-           c.length[1] if c.periodic[1] else 1.0, c.split)
-    _extrapolate(d.xd, d.ud, d.ad, d.active, d.pd, d.rhod, d.vvd, x, v, rho, pr2, fl.h,
-                 fl.gravity[0], fl.gravity[1], fl.rho0, fl.B, *geo)
+    geo = (
+        c.origin[0],
+        c.origin[1],
+        c.cs[0],
+        c.cs[1],
+        c.start,
+        c.nx,
+        c.ny,
+        c.periodic[0],
+        c.periodic[1],
+        c.lo[0],
+        c.lo[1],
+        c.length[0] if c.periodic[0] else 1.0,
+        c.length[1] if c.periodic[1] else 1.0,
+        c.split,
+    )
+    _extrapolate(
+        d.xd,
+        d.ud,
+        d.ad,
+        d.active,
+        d.pd,
+        d.rhod,
+        d.vvd,
+        x,
+        v,
+        rho,
+        pr2,
+        fl.h,
+        fl.gravity[0],
+        fl.gravity[1],
+        fl.rho0,
+        fl.B,
+        *geo,
+    )
     if d.mirror:
-        mirror_velocity(d.xd, d.active, d.vvd, d._ws, x, v, rho, m, fl.h, d._sx, d._sv, d._sa,
-                         d._sb, d._sstart, d._body_of, *geo)
-    _interact(d.xd, d.ud, d.active, d.pd, d.rhod, d.vvd, d.vol, x, v, rho, pr2, m, fl.h, d._cv,
-              d._eta2, d._morris, fw, drho, gs, dvs, d.fd, d.fdp, d.cd, d.md, d.cmd, *geo)
+        mirror_velocity(
+            d.xd,
+            d.active,
+            d.vvd,
+            d._ws,
+            x,
+            v,
+            rho,
+            m,
+            fl.h,
+            d._sx,
+            d._sv,
+            d._sa,
+            d._sb,
+            d._sstart,
+            d._body_of,
+            *geo,
+        )
+    _interact(
+        d.xd,
+        d.ud,
+        d.active,
+        d.pd,
+        d.rhod,
+        d.vvd,
+        d.vol,
+        x,
+        v,
+        rho,
+        pr2,
+        m,
+        fl.h,
+        d._cv,
+        d._eta2,
+        d._morris,
+        fw,
+        drho,
+        gs,
+        dvs,
+        d.fd,
+        d.fdp,
+        d.cd,
+        d.md,
+        d.cmd,
+        *geo,
+    )

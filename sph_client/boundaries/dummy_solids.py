@@ -89,8 +89,17 @@ class DummySolids:
         at the dummies (:func:`_interact`'s ``md``): a couple per body, spread over its nodes.
     """
 
-    def __init__(self, X, V, polygons, dx: float, fluid: FluidParams, origin,
-                 mirror: bool = False, midpoint_torque: bool = False):
+    def __init__(
+        self,
+        X,
+        V,
+        polygons,
+        dx: float,
+        fluid: FluidParams,
+        origin,
+        mirror: bool = False,
+        midpoint_torque: bool = False,
+    ):
         X = np.asarray(X, float)
         V = np.asarray(V, float)
         self.fluid = fluid
@@ -105,8 +114,9 @@ class DummySolids:
             poly = X[nodes]
             p = dummy_points(poly, dx, origin, depth)
             if len(p) == 0:
-                raise ValueError(f"closed surface {b} holds no dummy particle (smaller than "
-                                 f"dx = {dx:.3g} m?)")
+                raise ValueError(
+                    f"closed surface {b} holds no dummy particle (smaller than dx = {dx:.3g} m?)"
+                )
             lam = mean_value_coordinates(p, poly)
             rows.append(np.repeat(np.arange(n, n + len(p)), len(nodes)))
             cols.append(np.tile(nodes, len(p)))
@@ -118,9 +128,10 @@ class DummySolids:
 
         self.n = n
         #: (dummies x nodes) mean value weights: x_d = L X
-        self.L = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
-                                                      np.concatenate(cols))),
-                               shape=(n, self.n_nodes))
+        self.L = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(n, self.n_nodes),
+        )
         self.LT = self.L.T.tocsr()
         self._Ld = self.L.toarray()  # dense copy for the damping blocks (dummies x nodes)
         self.x0 = np.concatenate(pts)
@@ -215,7 +226,8 @@ class DummySolids:
                 for a in range(2):
                     for c in range(2):
                         out[2 * rows[:, None] + a, np.arange(nn)[None, :] * 2 + c] += (
-                            e[:, a][:, None] * G[c][None, :])
+                            e[:, a][:, None] * G[c][None, :]
+                        )
         return out
 
     def linearization(self, scale: float = 1.0):

@@ -14,8 +14,9 @@ from .common import segment_distance
 from .dummy import apply_dummies
 
 
-def wall_dummy_points(wx: np.ndarray, wseg: np.ndarray, dx: float, lo, hi, periodic,
-                      depth: float) -> tuple[np.ndarray, np.ndarray]:
+def wall_dummy_points(
+    wx: np.ndarray, wseg: np.ndarray, dx: float, lo, hi, periodic, depth: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Lattice points (cell-centred from ``lo``, as the fluid's) within ``depth`` of a wall
     segment and outside the fluid box [lo, hi] in a non-periodic direction: the wall's
     dummy layers. Returns the points (P, 2) and, for each, the index of its nearest segment."""
@@ -39,8 +40,9 @@ def wall_dummy_points(wx: np.ndarray, wseg: np.ndarray, dx: float, lo, hi, perio
         if per[k]:
             out &= (p[:, k] >= lo[k]) & (p[:, k] < hi[k])
     p = p[out]
-    dist = np.stack([segment_distance(p, a[j:j + 1], b[j:j + 1]) for j in range(len(a))],
-                    axis=1)
+    dist = np.stack(
+        [segment_distance(p, a[j : j + 1], b[j : j + 1]) for j in range(len(a))], axis=1
+    )
     near = dist.argmin(axis=1)
     keep = dist[np.arange(len(p)), near] <= depth
     return p[keep], near[keep]
@@ -67,8 +69,10 @@ class DummyWalls:
         self.vol = dx * dx
         p, near = wall_dummy_points(wx, wseg, dx, lo, hi, periodic, fluid.support + 0.5 * dx)
         if len(p) == 0:
-            raise ValueError("wall_model 'dummy': no wall lies on a non-periodic side of the "
-                             "domain (the dummy layers go outside the box [lo, hi])")
+            raise ValueError(
+                "wall_model 'dummy': no wall lies on a non-periodic side of the "
+                "domain (the dummy layers go outside the box [lo, hi])"
+            )
         n = self.n = len(p)
         self.xd = np.ascontiguousarray(p.T)
         # each layer point moves with the mean velocity of its nearest segment's two nodes

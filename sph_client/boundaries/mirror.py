@@ -53,8 +53,37 @@ def _nearest_on_body(qx, qy, sx, sa, sb, s0, s1, lx, px):
 
 
 @njit(cache=True, parallel=True)
-def mirror_velocity(xd, active, vvd, ws, x, v, rho, m, h, sx, sv, sa, sb, seg_start, body_of,
-                     ox, oy, csx, csy, start, nx, ny, px, py, lox, loy, lx, ly, kc):
+def mirror_velocity(
+    xd,
+    active,
+    vvd,
+    ws,
+    x,
+    v,
+    rho,
+    m,
+    h,
+    sx,
+    sv,
+    sa,
+    sb,
+    seg_start,
+    body_of,
+    ox,
+    oy,
+    csx,
+    csy,
+    start,
+    nx,
+    ny,
+    px,
+    py,
+    lox,
+    loy,
+    lx,
+    ly,
+    kc,
+):
     """No slip by the mirror point (``no_slip: mirror``; the fixed ghost points of Marrone et
     al. 2011, Comput. Methods Appl. Mech. Engrg. 200, with a dummy's own mirror point): for a
     dummy at depth delta below its nearest surface point x_s (outward normal n), the fluid
@@ -72,8 +101,9 @@ def mirror_velocity(xd, active, vvd, ws, x, v, rho, m, h, sx, sv, sa, sb, seg_st
         qx = xd[0, d]
         qy = xd[1, d]
         b = body_of[d]
-        _, bk, bt, bdx, bdy = _nearest_on_body(qx, qy, sx, sa, sb, seg_start[b],
-                                               seg_start[b + 1], lx, px)
+        _, bk, bt, bdx, bdy = _nearest_on_body(
+            qx, qy, sx, sa, sb, seg_start[b], seg_start[b + 1], lx, px
+        )
         ws[0, d] = bt
         ws[1, d] = bk
         # mirror point: x_m = x_d - 2 (x_d - x_s)

@@ -112,5 +112,8 @@ class TractionCorrection:
                 rows.append(node)
                 cols.append(other)
                 blocks.append(0.5 * sgn * self.coef[:, None, None] * J[None])
-        return (np.concatenate(rows).astype(np.int32), np.concatenate(cols).astype(np.int32),
-                np.concatenate(blocks))
+        return (
+            np.concatenate(rows).astype(np.int32),
+            np.concatenate(cols).astype(np.int32),
+            np.concatenate(blocks),
+        )
