@@ -8,7 +8,7 @@ import numpy as np
 from . import mesh
 from .ancf import ANCFBeam2D
 from .bodies import Marker, RigidBody2D
-from .case import COORDS, FLEXIBLE
+from .case_schema import COORDS, FLEXIBLE
 from .constraints import CoordinateConstraint, PointConstraint, PrismaticJoint
 from .fem import GeneralizedLoad
 from .loads import Load, SpringDamper

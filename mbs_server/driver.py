@@ -28,7 +28,8 @@ from protocol.schema import ErrorCode
 from protocol.server_session import ServerSession
 
 from .assembly import blocks_matrix
-from .case import MAX_STEPS, case_scales, check_steps
+from .case import case_scales, check_steps
+from .case_schema import MAX_STEPS
 from .integrator import ConvergenceError, GeneralizedAlpha, runaway_bounds
 from .output import ResultsWriter
 from .schema import CaseError

@@ -136,8 +136,9 @@ def _outlines(path: Path, t: float | None) -> list[tuple[np.ndarray, np.ndarray]
     """[(nodes (n, 2), segments (m, 2))] of the case's surfaces at the record nearest to
     ``t`` (the last record without it), rebuilt from the case stored in the results file;
     [] where it cannot be rebuilt here (e.g. a mesh file not on this host)."""
-    from .case import CASE, _cross_check
+    from .case import _cross_check
     from .case_build import build_system
+    from .case_schema import CASE
     from .case_yaml import parse_yaml
     from .schema import validate
 

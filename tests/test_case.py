@@ -10,9 +10,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from mbs_server.case import CASE, load_case, packaged_case, schema_markdown
+from mbs_server.case import load_case, packaged_case, schema_markdown
 from mbs_server.case_build import build_system
 from mbs_server.case_fluid import check_fluid, fluid_models
+from mbs_server.case_schema import CASE
 from mbs_server.schema import CaseError, to_markdown
 
 ROOT = Path(__file__).resolve().parents[1]

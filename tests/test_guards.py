@@ -12,15 +12,10 @@ import h5py
 import numpy as np
 import pytest
 
-from mbs_server import case as case_mod
-from mbs_server import case_yaml
+from mbs_server import case_schema, case_yaml
 from mbs_server.bodies import Marker, RigidBody2D
-from mbs_server.case import (
-    MAX_ELEMENTS,
-    MAX_NODES,
-    MAX_STEPS,
-    load_case,
-)
+from mbs_server.case import load_case
+from mbs_server.case_schema import MAX_ELEMENTS, MAX_NODES, MAX_STEPS
 from mbs_server.case_yaml import parse_yaml
 from mbs_server.driver import STEP_S_INITIAL, RunSummary
 from mbs_server.integrator import DivergenceError, GeneralizedAlpha, runaway_bounds
@@ -130,7 +125,7 @@ def test_list_and_points_sizes_are_bounded():
     assert "p: 4 entries exceed the limit of 3" in str(ei.value)
     assert "l: 3 entries exceed the limit of 2" in str(ei.value)
     assert validate(spec, {"p": [[0, 0]] * 3, "l": [1, 2]})["l"] == [1, 2]
-    assert case_mod._surface.variants["polyline"].keys["points"].max_items == MAX_NODES
+    assert case_schema._surface.variants["polyline"].keys["points"].max_items == MAX_NODES
 
 
 def test_too_many_steps_is_a_named_error_at_validate(tmp_path, shipped_case, write_case):
