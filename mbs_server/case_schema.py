@@ -229,8 +229,8 @@ _body = OneOf(
                                 choices=BEAM_ENDS,
                             ),
                         },
-                        "clamped: position and slope direction held (3 equations); pinned: position held "
-                        "(2 equations); free.",
+                        "clamped: position and slope direction held (3 equations); pinned: "
+                        "position held (2 equations); free.",
                     ),
                     "end conditions",
                     default={},
@@ -416,9 +416,9 @@ CASE = Map(
                     "end": Key("float", "end time", "s", minimum=0, exclusive=True),
                     "dt": Key(
                         "float_or_auto",
-                        "coupling step; 'auto': the worker's step (READY.dt). A dt "
-                        "that does not divide end is shortened to end/ceil(end/dt), so that the run "
-                        "ends on end; with 'auto' the run ends at the first multiple of the worker's "
+                        "coupling step; 'auto': the worker's step (READY.dt). A dt that does "
+                        "not divide end is shortened to end/ceil(end/dt), so that the run ends "
+                        "on end; with 'auto' the run ends at the first multiple of the worker's "
                         "step at or after end",
                         "s",
                         default="auto",
