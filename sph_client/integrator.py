@@ -40,7 +40,7 @@ from numba import njit, prange
 
 from fsi_common.numba_setup import FASTMATH
 
-from .boundaries.force_fields import Surfaces
+from .boundaries.surfaces import Surfaces
 from .fluid import FluidParams, tait_pressure, viscous_coefficient
 from .neighbours import CellList
 from .rates import fluid_rates

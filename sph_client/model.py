@@ -18,8 +18,9 @@ from fsi_common import numba_setup
 
 from .boundaries.dummy_solids import DummySolids
 from .boundaries.dummy_walls import DummyWalls
-from .boundaries.force_fields import ForceField, Surfaces, default_force_field, wall_time_step
+from .boundaries.force_fields import ForceField, default_force_field, wall_time_step
 from .boundaries.group import SurfaceGroup
+from .boundaries.surfaces import Surfaces
 from .boundaries.traction import TractionCorrection
 from .config import FluidConfig, on_box_side
 from .fluid import FluidParams, time_step

@@ -11,12 +11,12 @@ from scipy.integrate import quad
 
 from sph_client.boundaries.force_fields import (
     ForceField,
-    Surfaces,
     default_force_field,
     gauss_legendre_01,
     ghost_shear_forces,
     segment_integrals,
 )
+from sph_client.boundaries.surfaces import Surfaces
 from sph_client.neighbours import CellList
 
 
