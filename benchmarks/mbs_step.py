@@ -6,7 +6,7 @@ For each case below the server's part of a coupling step is timed: the generaliz
 (``GeneralizedAlpha.step``) and the surface node positions and velocities that go into STEP.
 The fluid load is that of a FORCES message of the force-field model: random nodal forces and 4
 isotropic dfdv blocks per segment (what
-``sph_client.boundaries.force_fields.Surfaces.linearization`` sends), so the iteration matrix
+``sph_client.boundaries.surfaces.Surfaces.linearization`` sends), so the iteration matrix
 and the Newton iterations are those of a coupled run. A new FluidLoad is set every step, as the
 driver does. Median over ``repeat`` batches of ``steps`` steps, after 100 warm-up steps.
 Nothing fails on a slow machine.

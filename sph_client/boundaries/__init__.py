@@ -2,6 +2,8 @@
 
 * :mod:`.force_fields` -- surface force fields on polylines, the paper's eq. 7-8 (scheme
   ``paper``; the open surfaces, and walls not on a side of the box, in every scheme).
+* :mod:`.surfaces` -- the force-field surfaces as the fluid sees them: binning, the
+  particle-surface interaction, the nodal forces and their linearisation.
 * :mod:`.dummy` -- dummy particles (Adami, Hu & Adams 2012): their pressure, density and
   no-slip velocity from the fluid, and the dummy-fluid pair terms; used by
   :mod:`.dummy_solids` (``solid_model: dummy``: the server's closed bodies) and
