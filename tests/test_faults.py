@@ -2,7 +2,10 @@
 
 - a local worker that dies (before HELLO, or killed at step 0): the server's one error line
   says how the child ended (its exit status or signal) and where its output went;
-- a time.dt that does not divide time.end: the run lands on time.end (mock-drag fluid).
+- a time.dt that does not divide time.end: the run lands on time.end (mock-drag fluid);
+- SIGSTOP of the worker or of the server mid-run (benchmarks/fault_detection.py, which
+  also measures the times of docs/reliability.md): the other side reports TIMEOUT after about
+  the negotiated time-out, in one line, and the results flushed before the fault stay intact.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+
+from benchmarks.fault_detection import problems, run_fault
 
 pytestmark = [pytest.mark.e2e]
 
@@ -99,3 +104,10 @@ def test_run_lands_on_time_end(dt, steps, case, tmp_path, run_case):
     else:
         assert t[-1] == pytest.approx(0.02, rel=1e-14)
     np.testing.assert_allclose(np.diff(t), 0.02 / steps, rtol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", ["worker", "server"])
+def test_sigstop_is_reported_within_the_time_out(victim, tmp_path):
+    o = run_fault(f"stop-{victim}", tmp_path, heartbeat_ms=100, timeout_ms=500)
+    assert not problems(o), "\n".join(problems(o))
