@@ -36,7 +36,6 @@ import os
 import shutil
 import signal
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -75,6 +74,7 @@ class Peer:
     argv: list[str]
     proc: subprocess.Popen = field(init=False)
     lines: list[tuple[float, str]] = field(default_factory=list)
+    t_exit: float | None = None  # when it exited (monotonic)
 
     def __post_init__(self):
         env = dict(os.environ, PYTHONUNBUFFERED="1")
@@ -93,6 +93,8 @@ class Peer:
     def _pump(self) -> None:
         for ln in self.proc.stderr:
             self.lines.append((time.monotonic(), ln.rstrip("\n")))
+        self.proc.wait()
+        self.t_exit = time.monotonic()
 
     def signal(self, sig: int) -> None:
         if self.proc.poll() is None:
@@ -269,6 +271,11 @@ class Outcome:
         lines = self.peers[side].error_lines()
         return lines[0][0] - self.t_fault if lines else None
 
+    def exit_s(self, side: str) -> float | None:
+        """Seconds from the fault to ``side``'s exit (None: it did not exit by itself)."""
+        t = self.peers[side].t_exit
+        return None if t is None or self.status[side] is None else t - self.t_fault
+
     def line(self, side: str) -> str:
         lines = self.peers[side].error_lines()
         return lines[0][1] if lines else ""
@@ -286,17 +293,33 @@ DETECTORS = {
 }
 
 
+def negotiated(server: tuple[int, int], worker: tuple[int, int]) -> tuple[int, int]:
+    """The (heartbeat_ms, timeout_ms) that WELCOME carries for these two sides' options."""
+    from protocol.session import negotiate
+
+    side = {"version": [1, 0], "max_message_bytes": 1, "capabilities": []}
+    w = negotiate(
+        {**side, "heartbeat_ms": server[0], "timeout_ms": server[1]},
+        {**side, "heartbeat_ms": worker[0], "timeout_ms": worker[1]},
+    )
+    return w["heartbeat_ms"], w["timeout_ms"]
+
+
 def run_fault(
     fault: str, folder: Path, heartbeat_ms: int = 100, timeout_ms: int = 500,
-    hosts: Hosts | None = None,
+    hosts: Hosts | None = None, worker_timing: tuple[int, int] | None = None,
 ) -> Outcome:
     """Run the demo between a server and a worker, inject ``fault`` once RECORDS_BEFORE
     records are flushed, wait for both sides to end; never hangs (a peer still running
-    after a generous bound is killed and has status None)."""
+    after a generous bound is killed and has status None). ``heartbeat_ms``,
+    ``timeout_ms``: both sides' options, or the server's where ``worker_timing`` gives the
+    worker's; the Outcome holds the negotiated values."""
     if fault in NET_FAULTS and hosts is None:
         raise ValueError(f"{fault} needs two hosts")
     case, out = long_case(folder)
+    w_hb, w_to = worker_timing or (heartbeat_ms, timeout_ms)
     timing = ["--heartbeat-ms", str(heartbeat_ms), "--timeout-ms", str(timeout_ms)]
+    w_timing = ["--heartbeat-ms", str(w_hb), "--timeout-ms", str(w_to)]
     if hosts is None:
         endpoint = f"tcp://127.0.0.1:{free_port()}"
         s_pre = w_pre = []
@@ -311,7 +334,7 @@ def run_fault(
     server = Peer("server", [*s_pre, PY, "-m", "mbs_server", "run", str(case), "-o", str(out),
                              "-q", "--bind", endpoint, "--wait", "60", *timing, *s_sec])
     worker = Peer("worker", [*w_pre, PY, "-m", "protocol.mock_worker", "--connect", endpoint,
-                             "--connect-timeout", "60", *timing, *w_sec])
+                             "--connect-timeout", "60", *w_timing, *w_sec])
     peers = {"server": server, "worker": worker}
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -338,8 +361,8 @@ def run_fault(
             status[side] = peers[side].wait(bound)
         for side in peers:
             status.setdefault(side, peers[side].wait(1))
-        return Outcome(fault, how, heartbeat_ms, timeout_ms, t_fault, peers, status,
-                       check_results(out, before))
+        hb, to = negotiated((heartbeat_ms, timeout_ms), (w_hb, w_to))
+        return Outcome(fault, how, hb, to, t_fault, peers, status, check_results(out, before))
     finally:
         for p in peers.values():
             p.stop()
@@ -357,7 +380,8 @@ def problems(o: Outcome) -> list[str]:
     time-outs, naming TIMEOUT (or PEER_GONE for a kill), not before the peer can have gone
     silent (half a time-out); the results file intact to its last flush."""
     out = []
-    for side, peer in o.peers.items():
+    for side in DETECTORS[o.fault]:  # a killed side says nothing
+        peer = o.peers[side]
         if o.status[side] != 1:
             out.append(f"{side} ended with status {o.status[side]}:\n{peer.stderr}")
         if "Traceback" in peer.stderr or len(peer.error_lines()) != 1:
@@ -373,9 +397,9 @@ def problems(o: Outcome) -> list[str]:
             out.append(f"{side} reported it after {took:.2f} s")
         elif says == "TIMEOUT" and took < 0.5 * timeout_s:
             out.append(f"{side} reported TIMEOUT after only {took:.3f} s")
-    if o.fault.startswith("stop-"):  # the stopped side, continued, learns of the end too
-        victim = o.fault.split("-")[1]
-        if not any(w in o.line(victim) for w in ("TIMEOUT", "PEER_GONE")):
+    if o.fault.startswith("stop-"):  # the stopped side, continued, learns of the end from
+        victim = o.fault.split("-")[1]  # the peer's ERROR or the lost link, blames no one
+        if not any(w in o.line(victim) for w in ("peer reports TIMEOUT", "PEER_GONE")):
             out.append(f"the continued {victim} said {o.line(victim)!r}")
     if o.results is not None:
         out.append(f"results: {o.results}")
@@ -383,20 +407,33 @@ def problems(o: Outcome) -> list[str]:
 
 
 # -- the table -------------------------------------------------------------------------------
+def _span(xs: list[float | None]) -> str:
+    xs = [x for x in xs if x is not None]
+    if not xs:
+        return "none"
+    return f"{xs[0]:.3f}" if len(xs) == 1 else f"{min(xs):.3f} - {max(xs):.3f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--heartbeat-ms", type=int, default=100)
-    ap.add_argument("--timeout-ms", type=int, default=500)
+    ap.add_argument("--heartbeat-ms", type=int, default=100, help="both sides' (server's)")
+    ap.add_argument("--timeout-ms", type=int, default=500, help="both sides' (server's)")
+    ap.add_argument("--worker-heartbeat-ms", type=int, default=None, help="default: the same")
+    ap.add_argument("--worker-timeout-ms", type=int, default=None, help="default: the same")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--faults", default=",".join(FAULTS))
     args = ap.parse_args(argv)
     faults = [f.strip() for f in args.faults.split(",") if f.strip()]
+    server = (args.heartbeat_ms, args.timeout_ms)
+    worker = (args.worker_heartbeat_ms or server[0], args.worker_timeout_ms or server[1])
+    hb, to = negotiated(server, worker)
     bad = 0
-    print(f"heartbeat_ms {args.heartbeat_ms}, timeout_ms {args.timeout_ms}, "
-          f"{args.repeat} run(s) each; detection: fault -> the side's error line, seconds\n")
-    print("| fault | injected by | detected by | detection (s) | its line | other side | "
-          "results | checks |")
-    print("|---|---|---|---|---|---|---|---|")
+    print(f"Options: server --heartbeat-ms {server[0]} --timeout-ms {server[1]}, worker "
+          f"--heartbeat-ms {worker[0]} --timeout-ms {worker[1]}; negotiated heartbeat_ms {hb}, "
+          f"timeout_ms {to}. {args.repeat} run(s) each (min - max); times in s from the fault.\n")
+    print("| fault | injected by | detected by | its line | detection | exit | other side "
+          "| results | checks |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for fault in faults:
         runs: list[Outcome] = []
         for _ in range(args.repeat):
@@ -404,35 +441,28 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     if fault in NET_FAULTS:
                         with two_hosts() as hosts:
-                            runs.append(run_fault(fault, Path(tmp), args.heartbeat_ms,
-                                                  args.timeout_ms, hosts))
+                            runs.append(run_fault(fault, Path(tmp), *server, hosts, worker))
                     else:
-                        runs.append(run_fault(fault, Path(tmp), args.heartbeat_ms,
-                                              args.timeout_ms))
+                        runs.append(run_fault(fault, Path(tmp), *server, None, worker))
                 except Unavailable as exc:
-                    print(f"| {fault} | skipped: {exc} | | | | | | |")
+                    print(f"| {fault} | skipped: {exc} | | | | | | | |")
                     break
         if not runs:
             continue
         first, *rest = DETECTORS[fault]
-        det = [o.detection_s(first) for o in runs]
         wrong = [p for o in runs for p in problems(o)]
         bad += bool(wrong)
         for p in wrong:
             sys.stderr.write(f"{fault}: {p}\n")
-        times = [d for d in det if d is not None]
-        span = (f"{min(times):.3f} - {max(times):.3f}" if len(times) > 1
-                else f"{times[0]:.3f}" if times else "NOT DETECTED")
         other = "; ".join(
-            f"{s}: {runs[0].line(s) or 'no line'}"
-            + (f" ({runs[0].detection_s(s):.3f} s)" if runs[0].detection_s(s) is not None
-               else "")
+            f"{s}{' (continued)' if fault.startswith('stop-') else ''}: "
+            f"`{runs[0].line(s) or 'no line'}`, at {_span([o.detection_s(s) for o in runs])}"
             for s in rest
         ) or "-"
-        print(f"| {fault} | {runs[0].how} | {first} | {span} | `{runs[0].line(first)}` | "
-              f"{other} | {runs[0].results or 'intact'} | {'FAILED' if wrong else 'ok'} |")
-        if len(times) > 1:
-            sys.stderr.write(f"{fault}: median {statistics.median(times):.3f} s\n")
+        print(f"| {fault} | {runs[0].how} | {first} | `{runs[0].line(first)}` | "
+              f"{_span([o.detection_s(first) for o in runs])} | "
+              f"{_span([o.exit_s(first) for o in runs])} | {other} | "
+              f"{runs[0].results or 'intact'} | {'FAILED' if wrong else 'ok'} |")
     return 1 if bad else 0
 
 

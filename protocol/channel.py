@@ -41,6 +41,7 @@ log = logging.getLogger("fsic.transport")
 _PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
 _PROBE_EVERY_S = 0.02
 _LAST_WORDS_MS = 200  # after a disconnect event, how long a last message may still arrive
+_STALL_S = 0.2  # a poll that returns this much later than asked: this process stood still
 _ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
 # the frames of a small message go straight to pyzmq's compiled send (the Python layer of
 # zmq.Socket.send only routes a copying send of a buffer there), flags as plain ints
@@ -341,6 +342,7 @@ class Channel:
                     self._probe()
                     waits.append(_PROBE_EVERY_S)
                 wait = max(0.0, min(waits)) if waits else None
+                polled = time.monotonic()
                 events = dict(self._poller.poll(None if wait is None else poll_ms(wait)))
                 if self.monitor is not None and self.monitor in events:
                     self._drain_monitor()
@@ -363,6 +365,12 @@ class Channel:
                 now = time.monotonic()
                 if self.heartbeats_enabled:
                     if now - self.last_recv >= self.timeout_s:
+                        if now - polled > wait + _STALL_S and self._poller.poll(_LAST_WORDS_MS):
+                            # this process stood still past the time-out (stopped, suspended,
+                            # starved): what the peer sent meanwhile (its ERROR, the lost
+                            # connection) may still be on its way through libzmq's I/O
+                            # thread; read it before blaming the peer (SPEC.md, section 7.2)
+                            continue
                         raise PeerTimeout(
                             f"peer silent for {now - self.last_recv:.1f} s "
                             f"(time-out {self.timeout_s * 1000:.0f} ms)"

@@ -109,5 +109,28 @@ def test_run_lands_on_time_end(dt, steps, case, tmp_path, run_case):
 @pytest.mark.slow
 @pytest.mark.parametrize("victim", ["worker", "server"])
 def test_sigstop_is_reported_within_the_time_out(victim, tmp_path):
+    """The other side: TIMEOUT after about 500 ms, one line; the stopped side, continued: the
+    peer's ERROR or the lost link, in one line; the results intact (problems())."""
     o = run_fault(f"stop-{victim}", tmp_path, heartbeat_ms=100, timeout_ms=500)
     assert not problems(o), "\n".join(problems(o))
+
+
+@pytest.mark.slow
+def test_a_continued_worker_reads_the_servers_error_before_timing_out(tmp_path):
+    """A worker stopped for 3 s (1 s heartbeats) wakes past its own time-out: it must first
+    read what arrived meanwhile, the server's ERROR TIMEOUT, not blame the server (its poll
+    returned before libzmq's I/O thread had delivered it: 2 of 3 runs before the fix)."""
+    o = run_fault("stop-worker", tmp_path, heartbeat_ms=1000, timeout_ms=3000)
+    assert not problems(o), "\n".join(problems(o))
+    assert "peer reports TIMEOUT" in o.line("worker"), o.line("worker")
+
+
+@pytest.mark.slow
+def test_sigstop_is_found_by_the_negotiated_time_out(tmp_path):
+    """The server asks for 100/500 ms, the worker 50/1000 ms: WELCOME says 100/1000 ms, and
+    the server times the stopped worker out by that, not by its own 500 ms."""
+    o = run_fault("stop-worker", tmp_path, 100, 500, worker_timing=(50, 1000))
+    assert (o.heartbeat_ms, o.timeout_ms) == (100, 1000)
+    assert not problems(o), "\n".join(problems(o))
+    assert "(time-out 1000 ms)" in o.line("server"), o.line("server")
+    assert o.detection_s("server") > 0.6, o.detection_s("server")  # not the local 500 ms
