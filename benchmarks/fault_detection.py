@@ -145,8 +145,21 @@ class Hosts:
 
     def has_netem(self) -> bool:
         """Whether the kernel has the netem qdisc (tried on A's end, then removed)."""
-        ok = self.tc(self.a, "qdisc", "add", "dev", self.veth_a, "root", "netem", "delay",
-                     "1ms", check=False).returncode == 0
+        ok = (
+            self.tc(
+                self.a,
+                "qdisc",
+                "add",
+                "dev",
+                self.veth_a,
+                "root",
+                "netem",
+                "delay",
+                "1ms",
+                check=False,
+            ).returncode
+            == 0
+        )
         if ok:
             self.tc(self.a, "qdisc", "del", "dev", self.veth_a, "root", check=False)
         return ok
@@ -169,8 +182,20 @@ def two_hosts() -> Iterator[Hosts]:
             if proc.returncode != 0:
                 raise Unavailable(f"'ip netns add' failed: {proc.stderr.strip()}")
             made.append(ns)
-        h.ip("-n", h.a, "link", "add", h.veth_a, "type", "veth", "peer", "name", h.veth_b,
-             "netns", h.b)
+        h.ip(
+            "-n",
+            h.a,
+            "link",
+            "add",
+            h.veth_a,
+            "type",
+            "veth",
+            "peer",
+            "name",
+            h.veth_b,
+            "netns",
+            h.b,
+        )
         for ns, dev, addr in ((h.a, h.veth_a, SERVER_ADDR), (h.b, h.veth_b, WORKER_ADDR)):
             h.ip("-n", ns, "addr", "add", f"{addr}/24", "dev", dev)
             h.ip("-n", ns, "link", "set", "lo", "up")
@@ -306,8 +331,12 @@ def negotiated(server: tuple[int, int], worker: tuple[int, int]) -> tuple[int, i
 
 
 def run_fault(
-    fault: str, folder: Path, heartbeat_ms: int = 100, timeout_ms: int = 500,
-    hosts: Hosts | None = None, worker_timing: tuple[int, int] | None = None,
+    fault: str,
+    folder: Path,
+    heartbeat_ms: int = 100,
+    timeout_ms: int = 500,
+    hosts: Hosts | None = None,
+    worker_timing: tuple[int, int] | None = None,
 ) -> Outcome:
     """Run the demo between a server and a worker, inject ``fault`` once RECORDS_BEFORE
     records are flushed, wait for both sides to end; never hangs (a peer still running
@@ -327,14 +356,50 @@ def run_fault(
     else:
         endpoint = f"tcp://{SERVER_ADDR}:{PORT}"
         keys = folder / "keys"
-        subprocess.run([PY, "-m", "mbs_server", "keygen", str(keys)], cwd=ROOT, check=True,
-                       capture_output=True, timeout=60)
+        subprocess.run(
+            [PY, "-m", "mbs_server", "keygen", str(keys)],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+            timeout=60,
+        )
         s_pre, w_pre = ["ip", "netns", "exec", hosts.a], ["ip", "netns", "exec", hosts.b]
         s_sec, w_sec = ["--keys", str(keys / "server")], ["--keys", str(keys / "worker")]
-    server = Peer("server", [*s_pre, PY, "-m", "mbs_server", "run", str(case), "-o", str(out),
-                             "-q", "--bind", endpoint, "--wait", "60", *timing, *s_sec])
-    worker = Peer("worker", [*w_pre, PY, "-m", "protocol.mock_worker", "--connect", endpoint,
-                             "--connect-timeout", "60", *w_timing, *w_sec])
+    server = Peer(
+        "server",
+        [
+            *s_pre,
+            PY,
+            "-m",
+            "mbs_server",
+            "run",
+            str(case),
+            "-o",
+            str(out),
+            "-q",
+            "--bind",
+            endpoint,
+            "--wait",
+            "60",
+            *timing,
+            *s_sec,
+        ],
+    )
+    worker = Peer(
+        "worker",
+        [
+            *w_pre,
+            PY,
+            "-m",
+            "protocol.mock_worker",
+            "--connect",
+            endpoint,
+            "--connect-timeout",
+            "60",
+            *w_timing,
+            *w_sec,
+        ],
+    )
     peers = {"server": server, "worker": worker}
     try:
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -428,11 +493,15 @@ def main(argv: list[str] | None = None) -> int:
     worker = (args.worker_heartbeat_ms or server[0], args.worker_timeout_ms or server[1])
     hb, to = negotiated(server, worker)
     bad = 0
-    print(f"Options: server --heartbeat-ms {server[0]} --timeout-ms {server[1]}, worker "
-          f"--heartbeat-ms {worker[0]} --timeout-ms {worker[1]}; negotiated heartbeat_ms {hb}, "
-          f"timeout_ms {to}. {args.repeat} run(s) each (min - max); times in s from the fault.\n")
-    print("| fault | injected by | detected by | its line | detection | exit | other side "
-          "| results | checks |")
+    print(
+        f"Options: server --heartbeat-ms {server[0]} --timeout-ms {server[1]}, worker "
+        f"--heartbeat-ms {worker[0]} --timeout-ms {worker[1]}; negotiated heartbeat_ms {hb}, "
+        f"timeout_ms {to}. {args.repeat} run(s) each (min - max); times in s from the fault.\n"
+    )
+    print(
+        "| fault | injected by | detected by | its line | detection | exit | other side "
+        "| results | checks |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for fault in faults:
         runs: list[Outcome] = []
@@ -454,15 +523,20 @@ def main(argv: list[str] | None = None) -> int:
         bad += bool(wrong)
         for p in wrong:
             sys.stderr.write(f"{fault}: {p}\n")
-        other = "; ".join(
-            f"{s}{' (continued)' if fault.startswith('stop-') else ''}: "
-            f"`{runs[0].line(s) or 'no line'}`, at {_span([o.detection_s(s) for o in runs])}"
-            for s in rest
-        ) or "-"
-        print(f"| {fault} | {runs[0].how} | {first} | `{runs[0].line(first)}` | "
-              f"{_span([o.detection_s(first) for o in runs])} | "
-              f"{_span([o.exit_s(first) for o in runs])} | {other} | "
-              f"{runs[0].results or 'intact'} | {'FAILED' if wrong else 'ok'} |")
+        other = (
+            "; ".join(
+                f"{s}{' (continued)' if fault.startswith('stop-') else ''}: "
+                f"`{runs[0].line(s) or 'no line'}`, at {_span([o.detection_s(s) for o in runs])}"
+                for s in rest
+            )
+            or "-"
+        )
+        print(
+            f"| {fault} | {runs[0].how} | {first} | `{runs[0].line(first)}` | "
+            f"{_span([o.detection_s(first) for o in runs])} | "
+            f"{_span([o.exit_s(first) for o in runs])} | {other} | "
+            f"{runs[0].results or 'intact'} | {'FAILED' if wrong else 'ok'} |"
+        )
     return 1 if bad else 0
 
 
