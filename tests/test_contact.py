@@ -390,6 +390,7 @@ def test_bad_contact_keys_are_named(write_case, edit, needles):
 
 
 @pytest.mark.e2e
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 def test_coupled_run_disc_held_by_a_contact_wall(tmp_path, shipped_case, write_case, run_case):
     """The demo's disc on a spring, dragged by the mock fluid towards x_eq = c P U / k =
     7.9 mm, meets a contact wall at x = 14 mm (the disc's edge at 4 mm): a coupled

@@ -66,6 +66,7 @@ def _fibre(name, y, angle):
 
 
 @pytest.mark.e2e
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 def test_figures_of_a_two_fibre_run(tmp_path, run_case, write_case):
     case = {
         "name": "two_fibres",

@@ -178,6 +178,7 @@ def _period(tmp_path, model, **kw):
 
 
 @pytest.mark.e2e
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 def test_lbm_ellipse_turns_with_jefferys_period(tmp_path):
     """The LBM case at a very coarse resolution (b / dx = 3, a gap of 3 L, periodic length
     2 L, Re = 1, 1.1 T): the period from the half-period passes after the shear's start-up

@@ -145,6 +145,7 @@ def test_unauthenticated_or_wrong_key_worker_is_refused(who, keys, short_case, t
     assert rc == 1 and "no worker" in err and "Traceback" not in err, err
 
 
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 def test_bind_off_loopback_without_keys_is_refused_before_binding(short_case):
     # the port is taken: a refusal that came after binding would say "cannot bind"
     with socket.socket() as taken:

@@ -138,6 +138,7 @@ def test_standalone_run_counts_the_particles(tmp_path):
     assert s["particle_counts"] == [n] * 5
 
 
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 def test_still_tank_is_hydrostatic_and_at_rest():
     """Coarse still tank (10 particles per depth, h = 2 dx, alpha = 0.02): after the
     transient (t >= 16 sqrt(H/g)) every row deeper than 3 h is within 1 % of the weight of
