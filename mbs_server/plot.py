@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .animate import read_frame, snapshot_frames
 from .orientation import plot_orientation
 from .output import open_results
 from .scene import Scene, draw_bodies
@@ -36,6 +37,28 @@ def _mpl():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+#: more bodies than this: one colour per body, and its legend beside the axes
+FEW_BODIES = 6
+
+
+def _legend(fig, ax, names: list[str]) -> None:
+    """A legend of the bodies: in the axes for a few, beside them (small, in columns) for many
+    (a case of 20 fibres would otherwise cover its own curves)."""
+    if len(names) <= FEW_BODIES:
+        ax.legend()
+        return
+    lines = ax.get_lines()[: len(names)]
+    ncol = 1 + (len(names) - 1) // 24
+    fig.legend(lines, names, loc="center right", fontsize="x-small", ncol=ncol, frameon=False)
+    fig.subplots_adjust(right=1.0 - 0.09 * ncol)
+
+
+def _sci(ax) -> None:
+    """Axis numbers in scientific notation with a shared exponent (micro-scale cases would
+    otherwise print 0.000025 at every tick)."""
+    ax.ticklabel_format(style="sci", axis="both", scilimits=(-2, 3), useMathText=True)
 
 
 def plot_results(
@@ -51,7 +74,8 @@ def plot_results(
     with open_results(path) as f:
         t = f["time"][:]
         names = list(f["bodies"])
-        fig, ax = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+        many = len(names) > FEW_BODIES
+        fig, ax = plt.subplots(3, 1, figsize=(8.5 if many else 7, 8), sharex=True)
         for n in names:
             F = f[f"bodies/{n}/fsi_force"][:]
             T = f[f"bodies/{n}/fsi_torque"][:]
@@ -61,30 +85,41 @@ def plot_results(
         for a, lab in zip(ax, ("f_x (N/m)", "f_y (N/m)", "torque (N m/m)"), strict=True):
             a.set_ylabel(lab)
             a.grid(alpha=0.3)
-        ax[0].legend()
+            _sci(a)
         ax[-1].set_xlabel("t (s)")
         fig.suptitle(f"{f.attrs['case_name']}: fluid forces")
         fig.tight_layout()
+        _legend(fig, ax[0], names)
         written.append(outdir / f"{path.stem}_forces.png")
         fig.savefig(written[-1], dpi=120)
         plt.close(fig)
 
-        fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+        fig, ax = plt.subplots(1, 2, figsize=(12.5 if many else 11, 4.5))
         for n in names:
             c, what = _centres(f[f"bodies/{n}"])
-            ax[0].plot(t, c[:, 0], label=f"{n} x{what}")
-            ax[0].plot(t, c[:, 1], label=f"{n} y{what}")
-            ax[1].plot(c[:, 0], c[:, 1], label=n)
+            if many:  # one colour per body: x solid, y dashed
+                (line,) = ax[0].plot(t, c[:, 0], lw=1.0)
+                ax[0].plot(t, c[:, 1], lw=1.0, ls="--", color=line.get_color())
+                ax[1].plot(c[:, 0], c[:, 1], lw=1.0, color=line.get_color(), label=n)
+            else:
+                ax[0].plot(t, c[:, 0], label=f"{n} x{what}")
+                ax[0].plot(t, c[:, 1], label=f"{n} y{what}")
+                ax[1].plot(c[:, 0], c[:, 1], label=n)
         ax[0].set_xlabel("t (s)")
-        ax[0].set_ylabel("m")
+        ax[0].set_ylabel("x solid, y dashed (m)" if many else "m")
         ax[1].set_xlabel("x (m)")
         ax[1].set_ylabel("y (m)")
         ax[1].set_aspect("equal", adjustable="datalim")
         for a in ax:
             a.grid(alpha=0.3)
-            a.legend()
+            _sci(a)
+        if not many:
+            for a in ax:
+                a.legend()
         fig.suptitle(f"{f.attrs['case_name']}: body trajectories")
         fig.tight_layout()
+        if many:
+            _legend(fig, ax[1], names)
         written.append(outdir / f"{path.stem}_trajectory.png")
         fig.savefig(written[-1], dpi=120)
         plt.close(fig)
@@ -97,23 +132,24 @@ def plot_results(
         orient = plot_orientation(scene, outdir / f"{path.stem}_orientation.png")
         if orient is not None:
             written += [orient, orient.with_suffix(".csv")]
-    snap = last_snapshot(path)
-    if snap is not None:
-        grid = _read_grid(snap) if snap.suffix == ".h5" else None
-        x, v = (None, None) if grid is not None else _read_snapshot(snap)
-        if grid is not None or (x is not None and len(x)):
+    frames = snapshot_frames(path)
+    if frames:
+        # the last snapshot the results file lists, not the last one in the fluid's file: in a
+        # run still going (or one that ended on a fault) the fluid's file can be ahead of the
+        # records, and the bodies would be drawn at an older time than the fluid
+        t_snap, snap, index = frames[-1]
+        frame = read_frame(snap, index)
+        if frame[0] == "grid" or len(frame[1]):
             fig, ax = plt.subplots(figsize=(9, 3.5))
-            if grid is not None:  # a lattice snapshot (the lattice Boltzmann worker)
-                im = ax.pcolormesh(*grid, cmap="viridis", shading="auto", rasterized=True)
+            if frame[0] == "grid":  # a lattice snapshot (the lattice Boltzmann worker)
+                im = ax.pcolormesh(*frame[1:], cmap="viridis", shading="auto", rasterized=True)
             else:
-                im = ax.scatter(x[:, 0], x[:, 1], c=np.linalg.norm(v, axis=1), s=2, cmap="viridis")
+                im = ax.scatter(frame[1][:, 0], frame[1][:, 1], c=frame[2], s=2, cmap="viridis")
             fig.colorbar(im, ax=ax, label="|v| (m/s)")
-            t_snap = _snapshot_time(snap)
             if scene is not None:
                 draw_bodies(ax, scene.outlines(scene.record(t_snap)))
             ax.set_aspect("equal")
-            when = f", t = {t_snap:.4g} s" if t_snap is not None else ""
-            ax.set_title(f"fluid velocity magnitude: {snap.name}{when}")
+            ax.set_title(f"fluid velocity magnitude: {snap.name}, t = {t_snap:.4g} s")
             fig.tight_layout()
             written.append(outdir / f"{path.stem}_snapshot.png")
             fig.savefig(written[-1], dpi=120)
@@ -162,20 +198,6 @@ def _plot_contacts(path: Path, out: Path) -> Path | None:
     return out
 
 
-def _snapshot_time(p: Path) -> float | None:
-    """Simulated time (s) of the last snapshot in an SPH snapshot file, if it says."""
-    if p.suffix != ".h5":
-        return None
-    import h5py
-
-    with h5py.File(p, "r") as f:
-        if "snapshots" in f and len(f["snapshots"]):
-            t = f["snapshots"][sorted(f["snapshots"])[-1]].attrs.get("t")
-            return None if t is None else float(t)
-        t = f.attrs.get("t")
-        return None if t is None else float(t)
-
-
 def _outlines(path: Path, t: float | None) -> list[tuple[np.ndarray, np.ndarray]]:
     """[(nodes (n, 2), segments (m, 2))] of the case's surfaces at the record nearest to
     ``t`` (the last record without it), rebuilt from the case stored in the results file;
@@ -213,16 +235,6 @@ def _centres(group) -> tuple[np.ndarray, str]:
             [q[:, 0::4].mean(axis=1), q[:, 1::4].mean(axis=1)], axis=1
         ), " (mean of the nodes)"
     return q[:, :2], ""
-
-
-def _read_grid(p: Path):
-    """(x, y, |v|) of a lattice snapshot (datasets x, y 1-D, ux, uy 2-D), or None."""
-    import h5py
-
-    with h5py.File(p, "r") as f:
-        if all(k in f for k in ("x", "y", "ux", "uy")) and f["ux"].ndim == 2:
-            return f["x"][:], f["y"][:], np.hypot(f["ux"][:], f["uy"][:])
-    return None
 
 
 def _read_snapshot(p: Path):

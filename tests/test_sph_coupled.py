@@ -30,7 +30,7 @@ FX, FY, M = 2.1053e-3, 4.6014e-4, -1.4831e-9  # N/m, N/m, N m/m (docs/validation
 
 
 @pytest.mark.slow
-def test_demo_cell_channel_coupled_with_sph(tmp_path):
+def test_demo_cell_channel_coupled_with_sph(tmp_path, monkeypatch):
     out = tmp_path / "demo.h5"
     r = subprocess.run(
         [
@@ -87,3 +87,16 @@ def test_demo_cell_channel_coupled_with_sph(tmp_path):
         np.hypot(nodes[:, 0] - 75e-6, nodes[:, 1] - 12.5e-6), 4e-6, rtol=1e-12
     )
     assert seg.shape == (64, 2)
+    # a fluid file ahead of the records (a run still going, or one cut by a fault): the still
+    # shows the last snapshot the results file lists, which its bodies' records match
+    import mbs_server.plot as plot
+
+    fluid = Path(files[-1].split(";")[0])
+    with h5py.File(fluid, "a") as f:
+        f.copy(f["snapshots"][sorted(f["snapshots"])[-1]], "snapshots/99999")
+        f["snapshots/99999"].attrs["t"] = 1.0
+    read, real = [], plot.read_frame
+    monkeypatch.setattr(plot, "read_frame", lambda p, i: read.append(i) or real(p, i))
+    plot_results(out)
+    with h5py.File(out, "r") as f:
+        assert read == [int(f["fluid/snapshot_index"][-1])] and read != [99999]
