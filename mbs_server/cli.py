@@ -443,12 +443,20 @@ def keygen(folder):
     is_flag=True,
     help="also an animation of every fluid snapshot with the bodies (<stem>_fluid.gif)",
 )
-def plot(results, outdir, animate):
+@click.option(
+    "--at",
+    "at",
+    type=click.FloatRange(min=0.0),
+    default=None,
+    metavar="T",
+    help="the fluid still at the snapshot nearest to T s [default: the last snapshot]",
+)
+def plot(results, outdir, animate, at):
     """Draw the standard figures of a results file as PNG (and a GIF with --animate)."""
     from .plot import plot_results
 
     try:
-        for p in plot_results(results, outdir, animation=animate):
+        for p in plot_results(results, outdir, animation=animate, at=at):
             click.echo(str(p))
             if p.name.endswith("_reference.txt"):
                 click.echo(p.read_text().rstrip())

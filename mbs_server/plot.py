@@ -62,10 +62,14 @@ def _sci(ax) -> None:
 
 
 def plot_results(
-    path: str | Path, outdir: str | Path | None = None, animation: bool = False
+    path: str | Path,
+    outdir: str | Path | None = None,
+    animation: bool = False,
+    at: float | None = None,
 ) -> list[Path]:
     """Write the standard figures of a results file (module docstring); with ``animation``
-    also ``<stem>_fluid.gif`` (:mod:`mbs_server.animate`). Returns the paths written."""
+    also ``<stem>_fluid.gif`` (:mod:`mbs_server.animate`); the fluid still is of the
+    snapshot nearest to ``at`` (s), or of the last one. Returns the paths written."""
     path = Path(path)
     outdir = Path(outdir) if outdir else path.parent
     outdir.mkdir(parents=True, exist_ok=True)
@@ -137,15 +141,23 @@ def plot_results(
         # the last snapshot the results file lists, not the last one in the fluid's file: in a
         # run still going (or one that ended on a fault) the fluid's file can be ahead of the
         # records, and the bodies would be drawn at an older time than the fluid
-        t_snap, snap, index = frames[-1]
+        pick = -1 if at is None else int(np.argmin([abs(fr[0] - at) for fr in frames]))
+        t_snap, snap, index = frames[pick]
         frame = read_frame(snap, index)
         if frame[0] == "grid" or len(frame[1]):
-            fig, ax = plt.subplots(figsize=(9, 3.5))
             if frame[0] == "grid":  # a lattice snapshot (the lattice Boltzmann worker)
+                span = np.ptp(frame[1]), np.ptp(frame[2])
+            else:
+                span = np.ptp(frame[1][:, 0]), np.ptp(frame[1][:, 1])
+            # the figure takes the fluid's shape (a long channel is not drawn in a square)
+            aspect = min(max(span[1] / span[0], 0.15), 1.5) if span[0] > 0 else 0.4
+            fig, ax = plt.subplots(figsize=(9, 1.4 + 7.2 * aspect))
+            if frame[0] == "grid":
                 im = ax.pcolormesh(*frame[1:], cmap="viridis", shading="auto", rasterized=True)
             else:
                 im = ax.scatter(frame[1][:, 0], frame[1][:, 1], c=frame[2], s=2, cmap="viridis")
-            fig.colorbar(im, ax=ax, label="|v| (m/s)")
+            fig.colorbar(im, ax=ax, label="|v| (m/s)", shrink=min(1.0, 0.4 + aspect))
+            _sci(ax)
             if scene is not None:
                 draw_bodies(ax, scene.outlines(scene.record(t_snap)))
             ax.set_aspect("equal")

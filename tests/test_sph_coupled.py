@@ -98,5 +98,8 @@ def test_demo_cell_channel_coupled_with_sph(tmp_path, monkeypatch):
     read, real = [], plot.read_frame
     monkeypatch.setattr(plot, "read_frame", lambda p, i: read.append(i) or real(p, i))
     plot_results(out)
+    plot_results(out, at=0.6e-3)  # mbs-server plot --at: the snapshot nearest to it
     with h5py.File(out, "r") as f:
-        assert read == [int(f["fluid/snapshot_index"][-1])] and read != [99999]
+        index, times = f["fluid/snapshot_index"][:], f["fluid/snapshot_time"][:]
+    assert read == [int(index[-1]), int(index[np.argmin(abs(times - 0.6e-3))])]
+    assert 99999 not in read and abs(times[index == read[1]][0] - 0.5e-3) < 1e-9
