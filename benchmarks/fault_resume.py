@@ -220,7 +220,7 @@ class Layout:
             s_sec, w_sec = ["--keys", str(keys / "server")], ["--keys", str(keys / "worker")]
         argv = [*s_pre, *head, "run", str(case), *where, "-q", *_timing(self.timing)]
         server = Peer("server", [*argv, "--bind", endpoint, "--wait", "60", *s_sec])
-        outdir = self.folder / "worker_fluid"  # on the worker's host: found again on resume
+        outdir = out.parent / f"{out.stem}_fluid"  # as a local worker's: either resumes
         worker = Peer(
             "worker",
             [
@@ -438,12 +438,18 @@ def _end(fault: str, server: Peer, worker: Peer | None, wpid: int) -> dict[str, 
 
 
 def fault_and_resume(
-    fault: str, layout: Layout, case: dict, lead_steps: int | None = None, inspect=None
+    fault: str,
+    layout: Layout,
+    case: dict,
+    lead_steps: int | None = None,
+    inspect=None,
+    resume_in: Layout | None = None,
 ) -> Faulted:
     """Run ``case``, inject ``fault`` once its second checkpoint is listed and a step
     ``lead_steps`` after it recorded (default: 50 where every step is recorded, else 0), or
     in the writing of its third (:data:`IN_CHECKPOINT`); wait for both sides to end, call
-    ``inspect(results)``, restore a cut link, then resume the run (the same layout). Never
+    ``inspect(results)``, restore a cut link, then resume the run (in ``resume_in``, by
+    default the same layout). Never
     hangs: each wait is bounded by :data:`BOUND_S` (TimeoutError), and every process it
     started is killed at the end."""
     if lead_steps is None:
@@ -480,7 +486,7 @@ def fault_and_resume(
             inspect(out)
         if fault in ("link-down", "loss", "delay"):
             restore(layout.hosts, fault)
-        server, worker = layout.start(case_path, out, resume=True)
+        server, worker = (resume_in or layout).start(case_path, out, resume=True)
         peers += [server, worker]
         o.resume_rc = server.wait(BOUND_S)
         if worker is not None:
