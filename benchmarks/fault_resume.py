@@ -444,14 +444,14 @@ def fault_and_resume(
     lead_steps: int | None = None,
     inspect=None,
     resume_in: Layout | None = None,
+    during=None,
 ) -> Faulted:
     """Run ``case``, inject ``fault`` once its second checkpoint is listed and a step
     ``lead_steps`` after it recorded (default: 50 where every step is recorded, else 0), or
-    in the writing of its third (:data:`IN_CHECKPOINT`); wait for both sides to end, call
-    ``inspect(results)``, restore a cut link, then resume the run (in ``resume_in``, by
-    default the same layout). Never
-    hangs: each wait is bounded by :data:`BOUND_S` (TimeoutError), and every process it
-    started is killed at the end."""
+    in the writing of its third (:data:`IN_CHECKPOINT`), call ``during(results)``; wait for
+    both sides to end, call ``inspect(results)``, restore a cut link, then resume the run
+    (in ``resume_in``, by default the same layout). Never hangs: each wait is bounded by
+    :data:`BOUND_S` (TimeoutError), and every process it started is killed at the end."""
     if lead_steps is None:
         lead_steps = 50 if case["output"].get("every", 1) == 1 else 0
     folder = layout.folder
@@ -478,6 +478,8 @@ def fault_and_resume(
             before = progress(out)[0]
             o.t_fault = time.monotonic()
             o.how = _inject(fault, server, worker, wpid, layout.hosts)
+        if during is not None:
+            during(out)
         o.status = _end(fault, server, worker, wpid)
         o.lines = _split(server, worker)
         o.results = intact(out, before)

@@ -275,6 +275,13 @@ class CoupledRun:
             dt=dt, worker=sess.hello["name"], output=str(self.output)
         )
         ck = self.resume
+        # a run that can be resumed marks its results as being written (restart.hold)
+        self._lock = None
+        if self.case["output"]["checkpoint_interval"] and "checkpoint" in sess.capabilities:
+            try:
+                self._lock = restart.hold(self.output)
+            except restart.RestartError as exc:
+                raise CosimError(str(exc), ErrorCode.BAD_SETUP) from None
         writer = self.writer = ResultsWriter(
             self.output,
             self.case,
@@ -334,6 +341,7 @@ class CoupledRun:
             self.progress.update(st.t, summary.steps, force=True)
             self.progress.done()
             writer.close(complete)
+            restart.release(self._lock)
             summary.wall_s = time.monotonic() - t_start
             summary.final_q = {
                 b.name: st.q[b.offset : b.offset + b.ndof].tolist() for b in s.bodies

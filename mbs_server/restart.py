@@ -21,11 +21,18 @@ Layout of ``<results stem>_checkpoints/mbs_<index:05d>.h5`` (SI units)::
 
 The version follows the protocol's rules: a reader opens its own major version and every
 minor version up to its own; a newer minor may add datasets it ignores.
+
+While a run with checkpoints writes its results, its server holds an exclusive lock on
+``<stem>_checkpoints/writer.lock`` (:func:`hold`; the kernel's ``flock``, so that it ends
+with the process however it ends, a SIGKILL too). :func:`latest` refuses to resume a run
+whose server still lives: a stopped one (SIGSTOP) would otherwise go on, once continued,
+writing the same checkpoint and field files as the resumed run.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,6 +41,13 @@ import numpy as np
 
 FORMAT = "fsic-mbs-checkpoint"
 VERSION = (1, 0)
+#: the file in a run's checkpoint folder its server holds locked while it runs
+LOCK_NAME = "writer.lock"
+
+if sys.platform != "win32":
+    import fcntl
+else:  # pragma: no cover - no flock: no guard against a live writer
+    fcntl = None
 
 
 class RestartError(ValueError):
@@ -69,6 +83,58 @@ def checkpoint_dir(results: str | Path) -> Path:
     """Where the server's checkpoints of a results file go: ``<stem>_checkpoints/``."""
     results = Path(results)
     return results.parent / f"{results.stem}_checkpoints"
+
+
+def hold(results: str | Path) -> int | None:
+    """Mark ``results`` as being written by this process until it closes the returned
+    descriptor or ends (:func:`release`): an exclusive lock on its checkpoint folder's
+    :data:`LOCK_NAME`, which holds the pid. :class:`RestartError` where a live process holds
+    it already."""
+    if fcntl is None:
+        return None
+    d = checkpoint_dir(results)
+    d.mkdir(parents=True, exist_ok=True)
+    fd = os.open(d / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise RestartError(_busy(results, writer_pid(results))) from None
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return fd
+
+
+def release(fd: int | None) -> None:
+    """End :func:`hold` (closing the descriptor drops the lock)."""
+    if fd is not None:
+        os.close(fd)
+
+
+def writer_pid(results: str | Path) -> int | None:
+    """The pid of the live process that holds ``results`` (:func:`hold`), or None: nobody
+    (a server that ended, however, leaves the file unlocked)."""
+    path = checkpoint_dir(results) / LOCK_NAME
+    if fcntl is None or not path.exists():
+        return None
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            text = os.read(fd, 32).decode(errors="replace").strip()
+            return int(text) if text.isdigit() else -1
+        return None
+    finally:
+        os.close(fd)
+
+
+def _busy(results, pid: int | None) -> str:
+    who = "another process" if pid in (None, -1) else f"process {pid}"
+    return (
+        f"{results}: its run is still going ({who} writes it; a stopped server goes on "
+        "when continued): end it first, then resume"
+    )
 
 
 def save(path: str | Path, ck: Checkpoint) -> Path:
@@ -168,8 +234,13 @@ def _quote(lines: list[str], i: int) -> str:
 
 
 def latest(results: str | Path) -> Checkpoint:
-    """The last checkpoint listed in a results file whose server file exists."""
+    """The last checkpoint listed in a results file whose server file exists; refused
+    while the server that writes the file still lives (:func:`writer_pid`)."""
     from .output import open_results
+
+    pid = writer_pid(results)
+    if pid is not None:
+        raise RestartError(_busy(results, pid))
 
     try:
         with open_results(results) as f:

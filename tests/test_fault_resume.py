@@ -14,6 +14,8 @@ worker too. The network cuts are in tests/test_netfaults.py.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import h5py
@@ -28,6 +30,7 @@ from benchmarks.fault_resume import (
     differences,
     fault_and_resume,
     problems,
+    progress,
     reference,
 )
 from mbs_server import restart
@@ -94,7 +97,7 @@ def test_a_kill_while_a_checkpoint_is_written_leaves_the_previous_one(
         ck = restart.latest(out)
         seen["latest"] = ck.index, ck.step
         folder = restart.checkpoint_dir(out)
-        seen["server_files"] = sorted(p.name for p in folder.iterdir())
+        seen["server_files"] = sorted(p.name for p in folder.glob("mbs_*"))
         seen["worker_files"] = {
             p.name: p.stat().st_size for p in (out.parent / "run_fluid").glob("mock_checkpoint_*")
         }
@@ -131,3 +134,31 @@ def test_an_sph_worker_killed_or_stopped_resumes_bit_for_bit(fault, sph_referenc
         for k in a["snapshots"]:
             for field in ("x", "v", "rho", "p"):
                 assert np.array_equal(a["snapshots"][k][field][:], b["snapshots"][k][field][:])
+
+
+def test_no_resume_while_the_stopped_server_lives(mock_reference, tmp_path):
+    """A resume while the server of the run is stopped is refused in one line, the file
+    untouched (the stopped server, continued, would write the same checkpoints); once it has
+    been continued and has ended, the resume finishes the run."""
+    tried = {}
+
+    def during(out: Path) -> None:
+        tried["records"] = progress(out)[0]
+        tried["pid"] = restart.writer_pid(out)
+        r = subprocess.run(
+            [sys.executable, "-m", "mbs_server", "run", str(tmp_path / "case.yaml")]
+            + ["--resume", str(out), "-q"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        tried["rc"], tried["stderr"] = r.returncode, r.stderr
+        tried["after"] = progress(out)[0]
+
+    layout = Layout("local", "mock-drag", tmp_path, TIMING)
+    o = fault_and_resume("stop-server", layout, MOCK_CASE, during=during)
+    assert tried["rc"] == 2, tried
+    assert "cannot resume" in tried["stderr"] and "still going" in tried["stderr"], tried
+    assert f"process {tried['pid']}" in tried["stderr"] and "Traceback" not in tried["stderr"]
+    assert tried["after"] == tried["records"]
+    assert_resumed_bit_for_bit(o, mock_reference, tmp_path / "run.h5")

@@ -4,6 +4,7 @@ interrupted, bit for bit; checkpoints that do not belong to the run are refused 
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -247,3 +248,22 @@ def test_a_run_without_checkpoints_cannot_resume(tmp_path, write_case):
         f.create_dataset("checkpoints/file", data=np.zeros(0, "S8"), maxshape=(None,))
     with pytest.raises(restart.RestartError, match="wrote no checkpoint"):
         restart.latest(tmp_path / "r.h5")
+
+
+def test_a_results_file_being_written_is_held_and_cannot_be_resumed(tmp_path):
+    """restart.hold marks a results file as written by a live process (the lock goes with
+    the descriptor, or the process); latest() refuses it by name meanwhile."""
+    out = tmp_path / "run.h5"
+    assert restart.writer_pid(out) is None
+    fd = restart.hold(out)
+    try:
+        assert restart.writer_pid(out) == os.getpid()
+        with pytest.raises(restart.RestartError, match=rf"still going \(process {os.getpid()}"):
+            restart.latest(out)
+        with pytest.raises(restart.RestartError, match="still going"):
+            restart.hold(out)  # a second writer
+    finally:
+        restart.release(fd)
+    assert restart.writer_pid(out) is None
+    with pytest.raises(restart.RestartError, match="not a readable results file"):
+        restart.latest(out)  # no longer held: the file itself is looked at
