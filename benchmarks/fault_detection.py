@@ -486,9 +486,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--worker-heartbeat-ms", type=int, default=None, help="default: the same")
     ap.add_argument("--worker-timeout-ms", type=int, default=None, help="default: the same")
     ap.add_argument("--repeat", type=int, default=1)
-    ap.add_argument("--faults", default=",".join(FAULTS))
+    ap.add_argument("--faults", default=None, help="default: every fault")
+    ap.add_argument(
+        "--resume",
+        action="store_true",
+        help="after each fault resume the run (checkpoints every 200 steps) and compare it "
+        "with the run without a fault (benchmarks/fault_resume.py); also the kills in a "
+        "checkpoint",
+    )
+    ap.add_argument(
+        "--layout",
+        choices=("local", "bind"),
+        default="local",
+        help="with --resume: the server starts its worker, or an external one (the "
+        "network faults are always bind, on two hosts)",
+    )
     args = ap.parse_args(argv)
-    faults = [f.strip() for f in args.faults.split(",") if f.strip()]
+    if args.resume:
+        return _resume_table(args)
+    faults = [f.strip() for f in (args.faults or ",".join(FAULTS)).split(",") if f.strip()]
     server = (args.heartbeat_ms, args.timeout_ms)
     worker = (args.worker_heartbeat_ms or server[0], args.worker_timeout_ms or server[1])
     hb, to = negotiated(server, worker)
@@ -537,6 +553,23 @@ def main(argv: list[str] | None = None) -> int:
             f"{_span([o.exit_s(first) for o in runs])} | {other} | "
             f"{runs[0].results or 'intact'} | {'FAILED' if wrong else 'ok'} |"
         )
+    return 1 if bad else 0
+
+
+def _resume_table(args) -> int:
+    from benchmarks.fault_resume import IN_CHECKPOINT, table
+
+    every = ",".join((*FAULTS[:4], *IN_CHECKPOINT, *NET_FAULTS))
+    faults = [f.strip() for f in (args.faults or every).split(",") if f.strip()]
+    timing = (args.heartbeat_ms, args.timeout_ms)
+    print(
+        f"Restart after a fault: both sides --heartbeat-ms {timing[0]} --timeout-ms "
+        f"{timing[1]}; {args.repeat} run(s) each; detection in s from the fault to the "
+        "first side's line; the difference is over every dataset but the wall times and "
+        "file names.\n"
+    )
+    rows, bad = table(faults, args.layout, timing, args.repeat)
+    print("\n".join(rows))
     return 1 if bad else 0
 
 

@@ -27,6 +27,7 @@ import os
 import shlex
 import signal
 import subprocess
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,11 +195,11 @@ class Layout:
         head = [PY, "-m", "mbs_server"]
         if fault == "kill-server-in-checkpoint":
             head = [PY, "-c", DYING_IN_CHECKPOINT_SERVER]
+        script = None
+        if fault == "kill-worker-in-checkpoint":
+            script = self.folder / "dying_worker.py"
+            script.write_text(DYING_IN_CHECKPOINT_WORKER)
         if self.kind == "local":
-            script = None
-            if fault == "kill-worker-in-checkpoint":
-                script = self.folder / "dying_worker.py"
-                script.write_text(DYING_IN_CHECKPOINT_WORKER)
             wcmd = worker_cmd(self.model, out.parent / f"{out.stem}_fluid", self.timing, script)
             argv = [*head, "run", str(case), *where, "-q", *_timing(self.timing)]
             return Peer("server", [*argv, "--worker-cmd", wcmd]), None
@@ -226,8 +227,7 @@ class Layout:
             [
                 *w_pre,
                 PY,
-                "-m",
-                "protocol.mock_worker",
+                *(["-m", "protocol.mock_worker"] if script is None else [str(script)]),
                 "--connect",
                 endpoint,
                 "--connect-timeout",
@@ -567,3 +567,75 @@ def problems(o: Faulted, timeout_ms: int) -> list[str]:
     if "Traceback" in o.resume_stderr:
         out.append(o.resume_stderr)
     return out
+
+
+# -- the table of docs/reliability.md ----------------------------------------------------------
+def table(faults, kind: str, timing: tuple[int, int], repeat: int = 1) -> tuple[list[str], int]:
+    """Each fault ``repeat`` times in layout ``kind`` (network faults: ``bind`` on two
+    hosts), resumed and compared with one run without a fault: Markdown rows, and how many
+    faults had problems (:func:`problems`, or a difference)."""
+    import tempfile
+
+    from benchmarks.fault_detection import NET_FAULTS, Unavailable, two_hosts
+
+    rows = [
+        "| fault | layout | injected by | first line | detection (s) | other side "
+        "| resumed from step | resume | datasets compared | max abs difference | checks |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    bad = 0
+    with tempfile.TemporaryDirectory(prefix="fsif-ref-") as tmp:
+        ref = reference(Layout("local", "mock-drag", Path(tmp), timing), MOCK_CASE)
+        for fault in faults:
+            runs = []
+            for _ in range(repeat):
+                with tempfile.TemporaryDirectory(prefix="fsif-") as d:
+                    d = Path(d)
+                    try:
+                        if fault in NET_FAULTS:
+                            with two_hosts() as hosts:
+                                lay = Layout("bind", "mock-drag", d, timing, hosts)
+                                o = fault_and_resume(fault, lay, MOCK_CASE)
+                            where = "bind, two hosts"
+                        else:
+                            o = fault_and_resume(
+                                fault, Layout(kind, "mock-drag", d, timing), MOCK_CASE
+                            )
+                            where = kind
+                    except Unavailable as exc:
+                        rows.append(f"| {fault} | skipped: {exc} | | | | | | | | | |")
+                        break
+                    runs.append((o, differences(ref, d / "run.h5"), where))
+            if not runs:
+                continue
+            wrong = [p for o, _, _ in runs for p in problems(o, timing[1])]
+            wrong += [f"differs: {b}" for _, (_, _, b), _ in runs if b]
+            bad += bool(wrong)
+            for p in wrong:
+                sys.stderr.write(f"{fault}: {p}\n")
+            o, (n, _, _), where = runs[0]
+            first = EXPECTED[fault][0]
+            dets = [r[0].detection_s(first) for r in runs]
+            dets = [x for x in dets if x is not None]
+            det = (
+                "none"
+                if not dets
+                else f"{min(dets):.3f}" + (f" - {max(dets):.3f}" if len(dets) > 1 else "")
+            )
+            worst = max(w for _, (_, w, _), _ in runs)
+            ok = sum(r[0].resume_rc == 0 for r in runs)
+            rows.append(
+                f"| {fault} | {where} | {o.how} | `{o.line(first)}` | {det} | {_other(o, first)} | "
+                f"{', '.join(sorted({str(r[0].resumed_from) for r in runs}))} | "
+                f"{ok}/{len(runs)} exit 0 | {n} | {worst:g} | {'FAILED' if wrong else 'ok'} |"
+            )
+    return rows, bad
+
+
+def _other(o: Faulted, first: str) -> str:
+    side = "worker" if first == "server" else "server"
+    if "kill-" + side in o.fault:
+        return "(killed)"
+    if not o.line(side):
+        return "(stopped, killed by its server)" if o.fault == "stop-worker" else "no line"
+    return f"`{o.line(side)}`, at {o.detection_s(side):.3f}"
