@@ -120,12 +120,13 @@ def test_a_kill_while_a_checkpoint_is_written_leaves_the_previous_one(
         assert list(f["checkpoints/index"][:]) == [0, 1, 2, 3, 4]
 
 
-@pytest.mark.parametrize("fault", ["kill-worker", "stop-worker"])
-def test_an_sph_worker_killed_or_stopped_resumes_bit_for_bit(fault, sph_reference, tmp_path):
+def test_a_killed_sph_worker_resumes_bit_for_bit(sph_reference, tmp_path):
     """The SPH worker killed in the middle of a step (it spends nearly all its time in
-    them) or stopped: the server started a new one, which restores its particles from its
-    own checkpoint; the snapshots of its field file match too."""
-    o = fault_and_resume(fault, Layout("local", "sph", tmp_path, TIMING), SPH_CASE)
+    them): the server starts a new one, which restores its particles from its own
+    checkpoint; the snapshots of its field file match too. (A stopped SPH worker ends the
+    same way, killed by its server: about 20 s more.)"""
+    o = fault_and_resume("kill-worker", Layout("local", "sph", tmp_path, TIMING), SPH_CASE)
+    assert "was killed by SIGKILL" in o.line("server"), o.line("server")
     assert_resumed_bit_for_bit(o, sph_reference, tmp_path / "run.h5", at_least=6)
     fa = sph_reference.parent / "reference_fluid" / "sph_fields.h5"
     fb = tmp_path / "run_fluid" / "sph_fields.h5"
