@@ -27,6 +27,12 @@ docs/reliability.md)::
 
 tests/test_faults.py and tests/test_netfaults.py run the same scenarios (:func:`run_fault`)
 and assert only event-based bounds.
+
+With ``--resume`` each fault hits a run with checkpoints instead, which ``mbs-server run
+--resume`` then finishes; the table gives the difference from the run without the fault
+(benchmarks/fault_resume.py; ``--layout local``, the default, or ``bind``)::
+
+    python benchmarks/fault_detection.py --resume --repeat 2
 """
 
 from __future__ import annotations

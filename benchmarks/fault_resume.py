@@ -222,22 +222,9 @@ class Layout:
         argv = [*s_pre, *head, "run", str(case), *where, "-q", *_timing(self.timing)]
         server = Peer("server", [*argv, "--bind", endpoint, "--wait", "60", *s_sec])
         outdir = out.parent / f"{out.stem}_fluid"  # as a local worker's: either resumes
-        worker = Peer(
-            "worker",
-            [
-                *w_pre,
-                PY,
-                *(["-m", "protocol.mock_worker"] if script is None else [str(script)]),
-                "--connect",
-                endpoint,
-                "--connect-timeout",
-                "60",
-                "--outdir",
-                str(outdir),
-                *_timing(self.timing),
-                *w_sec,
-            ],
-        )
+        mod = ["-m", "protocol.mock_worker"] if script is None else [str(script)]
+        opts = ["--connect", endpoint, "--connect-timeout", "60", "--outdir", str(outdir)]
+        worker = Peer("worker", [*w_pre, PY, *mod, *opts, *_timing(self.timing), *w_sec])
         return server, worker
 
 
