@@ -15,6 +15,7 @@ import h5py
 import numpy as np
 import pytest
 
+from benchmarks.fault_resume import differences
 from mbs_server import restart
 from mbs_server.case import load_case
 from mbs_server.case_build import build_system
@@ -72,9 +73,6 @@ SPH = {
     "output": {"every": 5, "checkpoint_interval": 3.0e-5, "snapshot_interval": 2.0e-5},
 }
 
-#: datasets that name files (paths differ between the two runs) or wall times
-_NOT_COMPARED = ("timing/", "checkpoints/file", "fluid/snapshot_file")
-
 
 def _server(case: Path, out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
@@ -107,21 +105,11 @@ def _kill_after_checkpoints(case: Path, out: Path, n: int, timeout: float = 240.
 
 
 def _same_results(a: Path, b: Path) -> int:
-    """Assert every dataset of ``a`` equals ``b``'s bit for bit; returns how many."""
-    checked = []
-    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
-
-        def visit(name, obj):
-            if not isinstance(obj, h5py.Dataset) or name.startswith(_NOT_COMPARED):
-                return
-            x, y = obj[()], fb[name][()]
-            assert x.shape == y.shape, f"{name}: {x.shape} != {y.shape}"
-            assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), f"{name} differs"
-            checked.append(name)
-
-        fa.visititems(visit)
-        assert fb.attrs["complete"] and fa.attrs["complete"]
-    return len(checked)
+    """Assert every dataset of ``a`` equals ``b``'s bit for bit (but the wall times and
+    file names: benchmarks.fault_resume.differences); returns how many."""
+    n, worst, bad = differences(a, b)
+    assert not bad, f"{bad} differ (max abs difference {worst})"
+    return n
 
 
 @pytest.mark.e2e
