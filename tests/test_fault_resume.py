@@ -9,11 +9,14 @@ once its worker has timed out: it must exit with one line, not hang), SIGKILL of
 server, and a kill in the middle of writing a checkpoint, of the worker's half or of the
 server's (the previous checkpoint must stay usable). The server starts its worker (the main
 path) or, for the stopped side being continued, it is an external one (``--bind``); the SPH
-worker too. The network cuts are in tests/test_netfaults.py.
+worker too; and a resumed run faulted again and resumed again. The network cuts are in
+tests/test_netfaults.py.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -29,9 +32,13 @@ from benchmarks.fault_resume import (
     Layout,
     differences,
     fault_and_resume,
+    gone,
     problems,
     progress,
     reference,
+    wait_until,
+    worker_of,
+    write_case,
 )
 from mbs_server import restart
 
@@ -163,3 +170,38 @@ def test_no_resume_while_the_stopped_server_lives(mock_reference, tmp_path):
     assert f"process {tried['pid']}" in tried["stderr"] and "Traceback" not in tried["stderr"]
     assert tried["after"] == tried["records"]
     assert_resumed_bit_for_bit(o, mock_reference, tmp_path / "run.h5")
+
+
+def test_a_resumed_run_faulted_again_resumes_again(mock_reference, tmp_path):
+    """The worker killed after the second checkpoint; the resumed run's server stopped
+    after the fourth (continued once its worker timed out); a second resume finishes it."""
+    layout = Layout("local", "mock-drag", tmp_path, TIMING)
+    case, out = write_case(MOCK_CASE, tmp_path), tmp_path / "run.h5"
+    server, _ = layout.start(case, out)
+    try:
+        worker = worker_of(server)
+        wait_until(lambda: progress(out)[2] >= 2 and progress(out)[1] > 450, "2 checkpoints")
+        os.kill(worker, signal.SIGKILL)
+        assert server.wait(60) == 1 and "PEER_GONE" in server.stderr, server.stderr
+    finally:
+        server.stop()
+    server, _ = layout.start(case, out, resume=True)
+    try:
+        worker = worker_of(server)
+        wait_until(lambda: progress(out)[2] >= 4 and progress(out)[1] > 850, "4 checkpoints")
+        server.signal(signal.SIGSTOP)
+        wait_until(lambda: gone(worker), "the worker of the stopped server exits")
+        server.signal(signal.SIGCONT)
+        assert server.wait(60) == 1 and "PEER_GONE" in server.stderr, server.stderr
+    finally:
+        server.stop()
+    server, _ = layout.start(case, out, resume=True)
+    try:
+        assert server.wait(60) == 0, server.stderr
+    finally:
+        server.stop()
+    n, worst, bad = differences(mock_reference, out)
+    assert not bad and worst == 0.0 and n >= 8, (bad, worst)
+    with h5py.File(out, "r") as f:
+        assert f.attrs["resumed_from_step"] == 800
+        assert list(f["checkpoints/index"][:]) == [0, 1, 2, 3, 4]
