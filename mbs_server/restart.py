@@ -133,7 +133,7 @@ def _busy(results, pid: int | None) -> str:
     who = "another process" if pid in (None, -1) else f"process {pid}"
     return (
         f"{results}: its run is still going ({who} writes it; a stopped server goes on "
-        "when continued): end it first, then resume"
+        "when continued): end it first"
     )
 
 
