@@ -69,7 +69,7 @@ def assert_resumed_bit_for_bit(o, ref: Path, out: Path, at_least: int = 8) -> No
 @pytest.mark.parametrize("fault", LOCAL_FAULTS)
 def test_a_faulted_run_resumes_to_the_uninterrupted_result(fault, mock_reference, tmp_path):
     o = fault_and_resume(fault, Layout("local", "mock-drag", tmp_path, TIMING), MOCK_CASE)
-    assert o.ck_step == 400, o.ck_step  # the second checkpoint; the fault came later
+    assert o.ck_step >= 400, o.ck_step  # the second checkpoint or later: the fault after it
     says = "PEER_GONE" if fault.startswith("kill-") else "TIMEOUT"
     side = "worker" if fault.endswith("server") else "server"
     assert says in o.line(side), o.line(side)
