@@ -459,7 +459,8 @@ def fault_and_resume(
                 _, last, k, step = progress(out)
                 if server.proc.poll() is not None:
                     raise RuntimeError(f"the run ended before the fault:\n{server.stderr}")
-                return k >= AFTER_CHECKPOINTS and last >= step + lead_steps
+                # (records may be sparser than steps: lead_steps 0 is "at once")
+                return k >= AFTER_CHECKPOINTS and (not lead_steps or last >= step + lead_steps)
 
             wait_until(due, f"{AFTER_CHECKPOINTS} checkpoints")
             before = progress(out)[0]

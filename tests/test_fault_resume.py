@@ -134,6 +134,8 @@ def test_a_killed_sph_worker_resumes_bit_for_bit(sph_reference, tmp_path):
     same way, killed by its server: about 20 s more.)"""
     o = fault_and_resume("kill-worker", Layout("local", "sph", tmp_path, TIMING), SPH_CASE)
     assert "was killed by SIGKILL" in o.line("server"), o.line("server")
+    # checkpoints at steps 106, 212, 317 and 423 (the end): killed after the second
+    assert o.ck_step in (212, 317), o.ck_step
     assert_resumed_bit_for_bit(o, sph_reference, tmp_path / "run.h5", at_least=6)
     fa = sph_reference.parent / "reference_fluid" / "sph_fields.h5"
     fb = tmp_path / "run_fluid" / "sph_fields.h5"
