@@ -112,6 +112,7 @@ def _same_results(a: Path, b: Path) -> int:
     return n
 
 
+@pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 @pytest.mark.e2e
 def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path, write_case):
     case = write_case(DISC)
