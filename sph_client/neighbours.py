@@ -31,26 +31,39 @@ clamped pair is still in adjacent cells) for particles far from the rest.
 
 The arrays are allocated once and grown only when the grid needs more cells than ever before.
 
-**The traversal.** The pair loops of the solver (the shift sums, the dummy particles' passes,
-the mirror-point fit, the neighbour lists below) visit the candidates of a point the same way,
-written once here: :func:`x_runs` cuts the columns around the point's cell into runs,
-:func:`n_runs` is their number and :func:`run` the k-th, as a slot range with the shift its
-particles are seen with. A pair loop reads
+**The traversal.** Every pair loop of the solver (the rates pass, the shift sums, the density
+diffusion, the dummy particles' passes, the mirror-point fit, the implicit viscous operator,
+the neighbour lists below) visits the candidates of a point the same way, written once here,
+in two levels: the rows of cells around the point's own (:func:`n_rows`, :func:`row_at`: the
+row's first cell and its shift in y), then the one or two runs of a row (:func:`row_run`: a
+slot range and its shift in x; :func:`n_row_runs` of them), the second run holding the
+columns beyond a periodic seam in x, with :func:`x_runs` the columns' cut, once per point. A
+pair loop reads
 
     xr = x_runs(cx, nx, px, kc)
-    for k in range(n_runs(kc)):
-        j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-        for j in range(j0, j1):
-            ... the pair (xi - sx - x[0, j], yi - sy - x[1, j]) ...
+    for ir in range(n_rows(kc)):
+        row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+        if row0 < 0:
+            continue
+        for ip in range(MAX_ROW_RUNS):
+            if ip == n_row_runs(xr):
+                break
+            j0, j1, sx = row_run(ip, row0, xr, start, lx)
+            for j in range(j0, j1):
+                ... the pair (xi - sx - x[0, j], yi - sy - x[1, j]) ...
 
 (:func:`cell_of_point` gives ``cx, cy`` of a point that is not a fluid particle). The helpers
 are inlined by numba (``inline="always"``) into the kernel, which is compiled as if the loops
-were written out in it. The fluid's rates pass (:func:`sph_client.rates.fluid_rates`), the
-step's hottest loop, walks the same runs written out by hand (rows, then the one or two runs
-of a row): with :func:`run` it ran 2-4 % slower (docs/benchmarks.md, "One neighbour
-traversal"). numba's cache (``cache=True``) keys a kernel on its own file only: after a change
-of an inlined helper here, delete the callers' cache files (``__pycache__/*.nbi``, ``*.nbc``)
-or they keep the old helper.
+were written out in it. The shape is the fast one, measured: the two levels let a loop do
+its per-row work once per row (the y shift of the point, or of the two points the rates
+pass takes at once), and the inner loop's fixed trip count ``MAX_ROW_RUNS`` (a compile-time
+constant) lets LLVM unroll it, the absent second run of a row costing one comparison; a
+flat loop over all 4 kc + 2 runs made the rates pass 2-4 % slower (docs/benchmarks.md, "One
+neighbour traversal"). The unrolled shape also sums in the same order, to the last bit, as
+the hand-written walk it replaced (with ``range(n_row_runs(xr))`` instead, fast-math
+re-association changed the rates in the last bits). numba's cache (``cache=True``) keys a
+kernel on its own file only: after a change of an inlined helper here, delete the callers'
+cache files (``__pycache__/*.nbi``, ``*.nbc``) or they keep the old helper.
 """
 
 from __future__ import annotations
@@ -94,34 +107,47 @@ def y_row(cy: int, dy: int, ny: int, periodic_y: bool) -> tuple[int, float]:
     return jy, 0.0
 
 
-@njit(cache=True, inline="always")
-def n_runs(kc: int) -> int:
-    """Number of candidate runs of a point: two per row of the 2 kc + 1 rows (the second
-    holds the columns beyond a periodic seam in x, and is mostly empty)."""
-    return 4 * kc + 2
+#: the most candidate runs in a row of cells (:func:`row_run`): the columns, and those beyond
+#: a periodic seam in x
+MAX_ROW_RUNS = 2
 
 
 @njit(cache=True, inline="always")
-def run(
-    k: int, cy: int, xr, start, nx: int, ny: int, py: bool, lx: float, ly: float, kc: int
-) -> tuple[int, int, float, float]:
-    """The k-th candidate run (0 <= k < :func:`n_runs`) of a point in cell row ``cy`` whose
-    column runs are ``xr`` (:func:`x_runs`).
+def n_rows(kc: int) -> int:
+    """Number of rows of cells a point's candidates lie in: the 2 kc + 1 around its own."""
+    return 2 * kc + 1
 
-    Returns ``(j0, j1, sx, sy)``: the candidates are the (cell-ordered) slots j0..j1-1 (none
-    when j1 <= j0), seen shifted by (sx, sy) m, i.e. a point at (x, y) meets them at
-    (x - sx, y - sy).
-    """
-    a0, a1, b0, b1, sb = xr
-    jy, syc = y_row(cy, k // 2 - kc, ny, py)
+
+@njit(cache=True, inline="always")
+def row_at(r: int, cy: int, nx: int, ny: int, py: bool, ly: float, kc: int) -> tuple[int, float]:
+    """The r-th row (0 <= r < :func:`n_rows`) around cell row ``cy``: its first cell
+    (row index times ``nx``) and the shift in y (m) its particles are seen with; first cell
+    -1 when there is no such row (beyond a wall-bounded edge of the grid)."""
+    jy, syc = y_row(cy, r - kc, ny, py)
     if jy < 0:
-        return 0, 0, 0.0, 0.0
-    row = jy * nx
-    if k % 2 == 0:
-        return start[row + a0], start[row + a1 + 1], 0.0, syc * ly
-    if b1 < b0:
-        return 0, 0, 0.0, 0.0
-    return start[row + b0], start[row + b1 + 1], sb * lx, syc * ly
+        return -1, 0.0
+    return jy * nx, syc * ly
+
+
+@njit(cache=True, inline="always")
+def n_row_runs(xr) -> int:
+    """Number of candidate runs in each row of a point whose column runs are ``xr``
+    (:func:`x_runs`): 2 (:data:`MAX_ROW_RUNS`) where a periodic seam in x cuts the columns,
+    else 1."""
+    if xr[3] < xr[2]:
+        return 1
+    return 2
+
+
+@njit(cache=True, inline="always")
+def row_run(p: int, row0: int, xr, start, lx: float) -> tuple[int, int, float]:
+    """The p-th candidate run (0 <= p < :func:`n_row_runs`) of the row whose first cell is
+    ``row0`` (:func:`row_at`): the (cell-ordered) slots j0..j1-1 (none when j1 <= j0) and the
+    shift in x (m) they are seen with."""
+    a0, a1, b0, b1, sb = xr
+    if p == 0:
+        return start[row0 + a0], start[row0 + a1 + 1], 0.0
+    return start[row0 + b0], start[row0 + b1 + 1], sb * lx
 
 
 @njit(cache=True, inline="always")
@@ -326,15 +352,21 @@ def count_neighbours(x, radius, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
         yi = x[1, i]
         xr = x_runs(cx, nx, px, kc)
         k = 0
-        for r in range(n_runs(kc)):
-            j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
-            ox = xi - sx
-            oy = yi - sy
-            for j in range(j0, j1):
-                ddx = ox - x[0, j]
-                ddy = oy - x[1, j]
-                if ddx * ddx + ddy * ddy < r2max:
-                    k += 1
+        for ir in range(n_rows(kc)):
+            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if row0 < 0:
+                continue
+            for ip in range(MAX_ROW_RUNS):
+                if ip == n_row_runs(xr):
+                    break
+                j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                ox = xi - sx
+                oy = yi - sy
+                for j in range(j0, j1):
+                    ddx = ox - x[0, j]
+                    ddy = oy - x[1, j]
+                    if ddx * ddx + ddy * ddy < r2max:
+                        k += 1
         out[i] = k
     return out
 
@@ -352,16 +384,22 @@ def fill_neighbours(x, radius, offsets, nbr, cell_sorted, start, nx, ny, px, py,
         yi = x[1, i]
         xr = x_runs(cx, nx, px, kc)
         k = offsets[i]
-        for r in range(n_runs(kc)):
-            j0, j1, sx, sy = run(r, cy, xr, start, nx, ny, py, lx, ly, kc)
-            ox = xi - sx
-            oy = yi - sy
-            for j in range(j0, j1):
-                ddx = ox - x[0, j]
-                ddy = oy - x[1, j]
-                if ddx * ddx + ddy * ddy < r2max:
-                    nbr[k] = j
-                    k += 1
+        for ir in range(n_rows(kc)):
+            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if row0 < 0:
+                continue
+            for ip in range(MAX_ROW_RUNS):
+                if ip == n_row_runs(xr):
+                    break
+                j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                ox = xi - sx
+                oy = yi - sy
+                for j in range(j0, j1):
+                    ddx = ox - x[0, j]
+                    ddy = oy - x[1, j]
+                    if ddx * ddx + ddy * ddy < r2max:
+                        nbr[k] = j
+                        k += 1
 
 
 def neighbour_lists(x: np.ndarray, cells: CellList, radius: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,10 +1,12 @@
 """The SPH continuity and momentum equations: the passes over the fluid (gather form).
 
 :func:`fluid_rates` evaluates, in one pass over the neighbours (the candidate runs of
-:mod:`sph_client.neighbours`), the density rate and acceleration of every particle, eq. 5-6
-with the viscous term of :class:`~sph_client.fluid.FluidParams` (the equations and their
-references are in :mod:`sph_client.fluid`), and with the transport velocity its shift sums;
-:func:`shift_sums` is the shift sums' separate pass (the tests' reference).
+:mod:`sph_client.neighbours`, the traversal every pair loop shares), the density rate and
+acceleration of every particle, eq. 5-6 with the viscous term of
+:class:`~sph_client.fluid.FluidParams` (the equations and their references are in
+:mod:`sph_client.fluid`), and with the transport velocity its shift sums; :func:`shift_sums`
+is the shift sums' separate pass (the tests' reference), :func:`density_diffusion` the
+density diffusion's.
 
 The candidates of a run are summed by the hand-blocked kernels of :mod:`sph_client.pair_runs`
 (inlined into the pass).
@@ -19,7 +21,7 @@ from numba import njit, prange, uint64
 from fsi_common.numba_setup import FASTMATH
 
 from .kernels import GRAD_2D
-from .neighbours import n_runs, run, x_runs, y_row
+from .neighbours import MAX_ROW_RUNS, n_row_runs, n_rows, row_at, row_run, x_runs
 from .pair_runs import (
     _run2_monaghan,
     _run2_monaghan_tv,
@@ -63,13 +65,9 @@ def fluid_rates(
     """Density rate and acceleration of every particle (gather form, one pass), and with
     ``vt`` and ``gs`` the transport velocity's shift sums in the same pass.
 
-    Parallel over the cells; the particles of a cell share their candidate runs and are
-    taken two at a time (an odd one alone). Each particle writes only its own entries.
-
-    The one pair loop that walks the candidate runs by hand (rows, then the one or two runs
-    of a row) instead of with :func:`sph_client.neighbours.run`: the same walk, but written
-    with :func:`~sph_client.neighbours.run` this hottest loop of the step ran 2-4 % slower
-    (docs/benchmarks.md, "One neighbour traversal").
+    Parallel over the cells; the particles of a cell share their candidate runs (the
+    traversal of :mod:`sph_client.neighbours`) and are taken two at a time (an odd one
+    alone). Each particle writes only its own entries.
 
     Parameters
     ----------
@@ -114,7 +112,7 @@ def fluid_rates(
             continue
         cx = c % nx
         cy = c // nx
-        a0, a1, b0, b1, sb = x_runs(cx, nx, px, kc)
+        xr = x_runs(cx, nx, px, kc)
         for ia in range(s0, s1 - 1, 2):
             ib = ia + 1
             xa = x[0, ia]
@@ -144,24 +142,16 @@ def fluid_rates(
                 tya = vt[1, ia]
                 txb = vt[0, ib]
                 tyb = vt[1, ib]
-            for dyc in range(-kc, kc + 1):
-                jy, sy = y_row(cy, dyc, ny, py)
-                if jy < 0:
+            for ir in range(n_rows(kc)):
+                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if row0 < 0:
                     continue
-                row = jy * nx
-                oya = ya - sy * ly
-                oyb = yb - sy * ly
-                for part in range(2):
-                    if part == 0:
-                        j0 = start[row + a0]
-                        j1 = start[row + a1 + 1]
-                        sx = 0.0
-                    else:
-                        if b1 < b0:
-                            break
-                        j0 = start[row + b0]
-                        j1 = start[row + b1 + 1]
-                        sx = sb * lx
+                oya = ya - sy
+                oyb = yb - sy
+                for ip in range(MAX_ROW_RUNS):
+                    if ip == n_row_runs(xr):
+                        break
+                    j0, j1, sx = row_run(ip, row0, xr, start, lx)
                     if gs is None:
                         if morris:
                             q = _run2_morris(
@@ -311,23 +301,15 @@ def fluid_rates(
             if gs is not None:
                 txi = vt[0, i]
                 tyi = vt[1, i]
-            for dyc in range(-kc, kc + 1):
-                jy, sy = y_row(cy, dyc, ny, py)
-                if jy < 0:
+            for ir in range(n_rows(kc)):
+                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if row0 < 0:
                     continue
-                row = jy * nx
-                oy = yi - sy * ly
-                for part in range(2):
-                    if part == 0:
-                        j0 = start[row + a0]
-                        j1 = start[row + a1 + 1]
-                        sx = 0.0
-                    else:
-                        if b1 < b0:
-                            break
-                        j0 = start[row + b0]
-                        j1 = start[row + b1 + 1]
-                        sx = sb * lx
+                oy = yi - sy
+                for ip in range(MAX_ROW_RUNS):
+                    if ip == n_row_runs(xr):
+                        break
+                    j0, j1, sx = row_run(ip, row0, xr, start, lx)
                     if gs is None:
                         if morris:
                             q1 = _run_morris(
@@ -466,19 +448,25 @@ def shift_sums(x, m, h, dvs, gs, drho, cell_sorted, start, nx, ny, px, py, lx, l
             gx = 0.0
             gy = 0.0
             dr = 0.0
-            for k in range(n_runs(kc)):
-                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-                ox = xi - sx
-                oy = yi - sy
-                for jj in range(j0, j1):
-                    j = uint64(jj)
-                    dx = ox - x[0, j]
-                    dy = oy - x[1, j]
-                    t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
-                    mf = m[j] * fac * t * t * t
-                    gx += mf * dx
-                    gy += mf * dy
-                    dr += mf * ((ui - dvs[0, j]) * dx + (wi - dvs[1, j]) * dy)
+            for ir in range(n_rows(kc)):
+                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if row0 < 0:
+                    continue
+                for ip in range(MAX_ROW_RUNS):
+                    if ip == n_row_runs(xr):
+                        break
+                    j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                    ox = xi - sx
+                    oy = yi - sy
+                    for jj in range(j0, j1):
+                        j = uint64(jj)
+                        dx = ox - x[0, j]
+                        dy = oy - x[1, j]
+                        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+                        mf = m[j] * fac * t * t * t
+                        gx += mf * dx
+                        gy += mf * dy
+                        dr += mf * ((ui - dvs[0, j]) * dx + (wi - dvs[1, j]) * dy)
             gs[0, i] = gx
             gs[1, i] = gy
             drho[i] += dr
@@ -527,17 +515,23 @@ def density_diffusion(
             qi = rho0 / ri
             si = qi * qi * qi * qi * qi
             dr = 0.0
-            for k in range(n_runs(kc)):
-                j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-                ox = xi - sx
-                oy = yi - sy
-                for jj in range(j0, j1):
-                    j = uint64(jj)
-                    dx = ox - x[0, j]
-                    dy = oy - x[1, j]
-                    t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
-                    rj = rho[j]
-                    qj = rho0 / rj
-                    sij = 0.5 * (si + qj * qj * qj * qj * qj)
-                    dr += m[j] * fac * t * t * t / rj * ((ri - rj) - sij * (hx * dx + hy * dy))
+            for ir in range(n_rows(kc)):
+                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if row0 < 0:
+                    continue
+                for ip in range(MAX_ROW_RUNS):
+                    if ip == n_row_runs(xr):
+                        break
+                    j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                    ox = xi - sx
+                    oy = yi - sy
+                    for jj in range(j0, j1):
+                        j = uint64(jj)
+                        dx = ox - x[0, j]
+                        dy = oy - x[1, j]
+                        t = max(1.0 - 0.5 * math.sqrt(dx * dx + dy * dy) * hinv, 0.0)
+                        rj = rho[j]
+                        qj = rho0 / rj
+                        sij = 0.5 * (si + qj * qj * qj * qj * qj)
+                        dr += m[j] * fac * t * t * t / rj * ((ri - rj) - sij * (hx * dx + hy * dy))
             drho[i] += dd * dr

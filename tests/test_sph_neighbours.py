@@ -4,8 +4,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
-from sph_client.neighbours import CellList, brute_force_pairs, neighbour_lists
+from sph_client.neighbours import (
+    MAX_ROW_RUNS,
+    CellList,
+    brute_force_pairs,
+    n_row_runs,
+    n_rows,
+    neighbour_lists,
+    row_at,
+    row_run,
+    x_runs,
+)
 
 
 def _pairs(x, lo, hi, periodic, radius, split=2):
@@ -72,3 +83,49 @@ def test_counting_sort_is_a_stable_permutation_by_cell():
         seg = perm[cells.start[k] : cells.start[k + 1]]
         assert np.all(np.diff(seg) > 0)  # stable: original order within a cell
         assert np.all(c[cells.start[k] : cells.start[k + 1]] == k)
+
+
+@njit(cache=False)
+def _visits(cx, cy, nx, ny, px, py, lx, ly, kc):
+    """(cell, sx, sy) of every cell the traversal visits from cell (cx, cy), with one slot
+    per cell (start = 0, 1, 2, ...), so that slot ranges are cell ranges."""
+    start = np.arange(nx * ny + 1)
+    out = []
+    xr = x_runs(cx, nx, px, kc)
+    for ir in range(n_rows(kc)):
+        row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+        if row0 < 0:
+            continue
+        for ip in range(MAX_ROW_RUNS):
+            if ip == n_row_runs(xr):
+                break
+            j0, j1, sx = row_run(ip, row0, xr, start, lx)
+            for j in range(j0, j1):
+                out.append((j, sx, sy))
+    return out
+
+
+@pytest.mark.parametrize("periodic", [(False, False), (True, False), (False, True), (True, True)])
+@pytest.mark.parametrize("kc", [1, 2])
+def test_traversal_visits_each_cell_of_the_block_once_with_its_image_shift(periodic, kc):
+    """The runs of neighbours' traversal cover the (2 kc + 1)^2 block of cells around every
+    cell exactly once (clipped at the non-periodic edges), each with the box shift under
+    which its particles are the nearest images: the cell seen at offset (dx, dy) is
+    ((cx + dx) mod nx, (cy + dy) mod ny), shifted by -lx where cx + dx < 0 and by +lx where
+    cx + dx >= nx (likewise in y)."""
+    nx, ny, lx, ly = 3 * kc + 2, 3 * kc + 1, 7.0, 5.0
+    px, py = periodic
+    for cy in range(ny):
+        for cx in range(nx):
+            got = _visits(cx, cy, nx, ny, px, py, lx, ly, kc)
+            want = []
+            for dy in range(-kc, kc + 1):
+                for dx in range(-kc, kc + 1):
+                    ix, iy = cx + dx, cy + dy
+                    if (not px and not 0 <= ix < nx) or (not py and not 0 <= iy < ny):
+                        continue
+                    sx = lx * ((ix >= nx) - (ix < 0))
+                    sy = ly * ((iy >= ny) - (iy < 0))
+                    want.append(((iy % ny) * nx + ix % nx, float(sx), float(sy)))
+            assert sorted(got) == sorted(want), (cx, cy)
+            assert len(got) == len(set(got))

@@ -34,7 +34,7 @@ from fsi_common.numba_setup import FASTMATH
 
 from ..fluid import GAMMA
 from ..kernels import GRAD_2D, SIGMA_2D
-from ..neighbours import cell_of_point, n_runs, run, x_runs
+from ..neighbours import MAX_ROW_RUNS, cell_of_point, n_row_runs, n_rows, row_at, row_run, x_runs
 from .mirror import mirror_velocity
 
 
@@ -86,27 +86,33 @@ def _extrapolate(
         sry = 0.0
         svx = 0.0
         svy = 0.0
-        for k in range(n_runs(kc)):
-            j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-            oxw = xw - sx
-            oyw = yw - sy
-            for j in range(j0, j1):
-                rx = oxw - x[0, j]
-                ry = oyw - x[1, j]
-                r2 = rx * rx + ry * ry
-                if r2 >= r_cut2:
-                    continue
-                q = math.sqrt(r2) * hinv
-                t = 1.0 - 0.5 * q
-                t2 = t * t
-                wk = sig * t2 * t2 * (1.0 + 2.0 * q)
-                rj = rho[j]
-                sw += wk
-                sp += pr2[j] * rj * rj * wk
-                srx += rj * rx * wk
-                sry += rj * ry * wk
-                svx += v[0, j] * wk
-                svy += v[1, j] * wk
+        for ir in range(n_rows(kc)):
+            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if row0 < 0:
+                continue
+            for ip in range(MAX_ROW_RUNS):
+                if ip == n_row_runs(xr):
+                    break
+                j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                oxw = xw - sx
+                oyw = yw - sy
+                for j in range(j0, j1):
+                    rx = oxw - x[0, j]
+                    ry = oyw - x[1, j]
+                    r2 = rx * rx + ry * ry
+                    if r2 >= r_cut2:
+                        continue
+                    q = math.sqrt(r2) * hinv
+                    t = 1.0 - 0.5 * q
+                    t2 = t * t
+                    wk = sig * t2 * t2 * (1.0 + 2.0 * q)
+                    rj = rho[j]
+                    sw += wk
+                    sp += pr2[j] * rj * rj * wk
+                    srx += rj * rx * wk
+                    sry += rj * ry * wk
+                    svx += v[0, j] * wk
+                    svy += v[1, j] * wk
         if sw <= 0.0:
             active[d] = False
             pd[d] = 0.0
@@ -211,63 +217,69 @@ def _interact(
         uwy = ud[1, d]
         vwx = vvd[0, d]
         vwy = vvd[1, d]
-        for k in range(n_runs(kc)):
-            j0, j1, sx, sy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-            oxw = xw - sx
-            oyw = yw - sy
-            for i in range(j0, j1):
-                # r_iw = x_i - x_w: grad_i W = F r_iw
-                rx = x[0, i] - oxw
-                ry = x[1, i] - oyw
-                r2 = rx * rx + ry * ry
-                if r2 >= r_cut2:
-                    continue
-                t = 1.0 - 0.5 * math.sqrt(r2) * hinv
-                f = fac * t * t * t
-                mf = mw * f
-                mi = m[i]
-                gs[0, i] += mf * rx
-                gs[1, i] += mf * ry
-                # continuity with the body velocity
-                drho[i] += mf * (
-                    (v[0, i] + dvs[0, i] - uwx) * rx + (v[1, i] + dvs[1, i] - uwy) * ry
-                )
-                # pressure
-                c = mf * (pr2[i] + prw)
-                fx = -c * rx
-                fy = -c * ry
-                fdp[0, d] -= mi * fx
-                fdp[1, d] -= mi * fy
-                dvx = v[0, i] - vwx
-                dvy = v[1, i] - vwy
-                if morris:
-                    kv = cv * mf / (rho[i] * rw)
-                    fx += kv * dvx
-                    fy += kv * dvy
-                    # f_body = -m_i kv (v_i - 2 u_w + v~): d f_body / d u_w = 2 m_i kv
-                    kk = 2.0 * mi * kv
-                    cd[d, 0, 0] += kk
-                    cd[d, 1, 1] += kk
-                    # the reaction -m_i kv dv moved from x_d to x_d + r_iw / 2
-                    md[d] -= 0.5 * mi * kv * (rx * dvy - ry * dvx)
-                    cmd[d, 0] -= 0.5 * kk * ry
-                    cmd[d, 1] += 0.5 * kk * rx
-                else:
-                    kp = cv * mf / ((rho[i] + rw) * (r2 + eta2))
-                    vr = dvx * rx + dvy * ry
-                    fx += kp * vr * rx
-                    fy += kp * vr * ry
-                    kk = 2.0 * mi * kp
-                    cd[d, 0, 0] += kk * rx * rx
-                    cd[d, 0, 1] += kk * rx * ry
-                    cd[d, 1, 0] += kk * ry * rx
-                    cd[d, 1, 1] += kk * ry * ry
-                fx *= mi
-                fy *= mi
-                fw[0, i] += fx
-                fw[1, i] += fy
-                fd[0, d] -= fx
-                fd[1, d] -= fy
+        for ir in range(n_rows(kc)):
+            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if row0 < 0:
+                continue
+            for ip in range(MAX_ROW_RUNS):
+                if ip == n_row_runs(xr):
+                    break
+                j0, j1, sx = row_run(ip, row0, xr, start, lx)
+                oxw = xw - sx
+                oyw = yw - sy
+                for i in range(j0, j1):
+                    # r_iw = x_i - x_w: grad_i W = F r_iw
+                    rx = x[0, i] - oxw
+                    ry = x[1, i] - oyw
+                    r2 = rx * rx + ry * ry
+                    if r2 >= r_cut2:
+                        continue
+                    t = 1.0 - 0.5 * math.sqrt(r2) * hinv
+                    f = fac * t * t * t
+                    mf = mw * f
+                    mi = m[i]
+                    gs[0, i] += mf * rx
+                    gs[1, i] += mf * ry
+                    # continuity with the body velocity
+                    drho[i] += mf * (
+                        (v[0, i] + dvs[0, i] - uwx) * rx + (v[1, i] + dvs[1, i] - uwy) * ry
+                    )
+                    # pressure
+                    c = mf * (pr2[i] + prw)
+                    fx = -c * rx
+                    fy = -c * ry
+                    fdp[0, d] -= mi * fx
+                    fdp[1, d] -= mi * fy
+                    dvx = v[0, i] - vwx
+                    dvy = v[1, i] - vwy
+                    if morris:
+                        kv = cv * mf / (rho[i] * rw)
+                        fx += kv * dvx
+                        fy += kv * dvy
+                        # f_body = -m_i kv (v_i - 2 u_w + v~): d f_body / d u_w = 2 m_i kv
+                        kk = 2.0 * mi * kv
+                        cd[d, 0, 0] += kk
+                        cd[d, 1, 1] += kk
+                        # the reaction -m_i kv dv moved from x_d to x_d + r_iw / 2
+                        md[d] -= 0.5 * mi * kv * (rx * dvy - ry * dvx)
+                        cmd[d, 0] -= 0.5 * kk * ry
+                        cmd[d, 1] += 0.5 * kk * rx
+                    else:
+                        kp = cv * mf / ((rho[i] + rw) * (r2 + eta2))
+                        vr = dvx * rx + dvy * ry
+                        fx += kp * vr * rx
+                        fy += kp * vr * ry
+                        kk = 2.0 * mi * kp
+                        cd[d, 0, 0] += kk * rx * rx
+                        cd[d, 0, 1] += kk * rx * ry
+                        cd[d, 1, 0] += kk * ry * rx
+                        cd[d, 1, 1] += kk * ry * ry
+                    fx *= mi
+                    fy *= mi
+                    fw[0, i] += fx
+                    fw[1, i] += fy
+                    fd[0, d] -= fx
+                    fd[1, d] -= fy
 
 
 def apply_dummies(d, x, v, rho, pr2, m, cells, fw, drho, gs, dvs) -> None:

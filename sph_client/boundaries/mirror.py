@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..kernels import SIGMA_2D
-from ..neighbours import cell_of_point, n_runs, run, x_runs
+from ..neighbours import MAX_ROW_RUNS, cell_of_point, n_row_runs, n_rows, row_at, row_run, x_runs
 
 
 @njit(cache=True, inline="always")
@@ -126,32 +126,38 @@ def mirror_velocity(
         fv0 = 0.0
         fv1 = 0.0
         fv2 = 0.0
-        for k in range(n_runs(kc)):
-            j0, j1, shx, shy = run(k, cy, xr, start, nx, ny, py, lx, ly, kc)
-            oxw = xw - shx
-            oyw = yw - shy
-            for j in range(j0, j1):
-                rx = x[0, j] - oxw
-                ry = x[1, j] - oyw
-                r2 = rx * rx + ry * ry
-                if r2 >= r_cut2:
-                    continue
-                q = math.sqrt(r2) * hinv
-                t = 1.0 - 0.5 * q
-                t2 = t * t
-                wk = sig * t2 * t2 * (1.0 + 2.0 * q) * m[j] / rho[j]
-                m00 += wk
-                m01 += wk * rx
-                m02 += wk * ry
-                m11 += wk * rx * rx
-                m12 += wk * rx * ry
-                m22 += wk * ry * ry
-                fu0 += wk * v[0, j]
-                fu1 += wk * v[0, j] * rx
-                fu2 += wk * v[0, j] * ry
-                fv0 += wk * v[1, j]
-                fv1 += wk * v[1, j] * rx
-                fv2 += wk * v[1, j] * ry
+        for ir in range(n_rows(kc)):
+            row0, shy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if row0 < 0:
+                continue
+            for ip in range(MAX_ROW_RUNS):
+                if ip == n_row_runs(xr):
+                    break
+                j0, j1, shx = row_run(ip, row0, xr, start, lx)
+                oxw = xw - shx
+                oyw = yw - shy
+                for j in range(j0, j1):
+                    rx = x[0, j] - oxw
+                    ry = x[1, j] - oyw
+                    r2 = rx * rx + ry * ry
+                    if r2 >= r_cut2:
+                        continue
+                    q = math.sqrt(r2) * hinv
+                    t = 1.0 - 0.5 * q
+                    t2 = t * t
+                    wk = sig * t2 * t2 * (1.0 + 2.0 * q) * m[j] / rho[j]
+                    m00 += wk
+                    m01 += wk * rx
+                    m02 += wk * ry
+                    m11 += wk * rx * rx
+                    m12 += wk * rx * ry
+                    m22 += wk * ry * ry
+                    fu0 += wk * v[0, j]
+                    fu1 += wk * v[0, j] * rx
+                    fu2 += wk * v[0, j] * ry
+                    fv0 += wk * v[1, j]
+                    fv1 += wk * v[1, j] * rx
+                    fv2 += wk * v[1, j] * ry
         if m00 <= 0.0:
             vvd[0, d] = usx
             vvd[1, d] = usy
