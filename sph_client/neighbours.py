@@ -42,8 +42,8 @@ pair loop reads
 
     xr = x_runs(cx, nx, px, kc)
     for ir in range(n_rows(kc)):
-        row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-        if row0 < 0:
+        ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+        if not ok:
             continue
         for ip in range(MAX_ROW_RUNS):
             if ip == n_row_runs(xr):
@@ -56,14 +56,16 @@ pair loop reads
 are inlined by numba (``inline="always"``) into the kernel, which is compiled as if the loops
 were written out in it. The shape is the fast one, measured: the two levels let a loop do
 its per-row work once per row (the y shift of the point, or of the two points the rates
-pass takes at once), and the inner loop's fixed trip count ``MAX_ROW_RUNS`` (a compile-time
-constant) lets LLVM unroll it, the absent second run of a row costing one comparison; a
-flat loop over all 4 kc + 2 runs made the rates pass 2-4 % slower (docs/benchmarks.md, "One
-neighbour traversal"). The unrolled shape also sums in the same order, to the last bit, as
-the hand-written walk it replaced (with ``range(n_row_runs(xr))`` instead, fast-math
-re-association changed the rates in the last bits). numba's cache (``cache=True``) keys a
-kernel on its own file only: after a change of an inlined helper here, delete the callers'
-cache files (``__pycache__/*.nbi``, ``*.nbc``) or they keep the old helper.
+pass takes at once), the inner loop's fixed trip count ``MAX_ROW_RUNS`` (a compile-time
+constant) lets LLVM unroll it, the absent second run of a row costing one comparison, and
+the flag ``ok`` is the row test itself (a first cell of -1 as the mark of no row, tested
+as ``row0 < 0``, made the rates pass up to 4 % slower); a flat loop over all 4 kc + 2 runs
+made it 2-4 % slower (docs/benchmarks.md, "One neighbour traversal"). The rates pass on
+this shape gives, to the last bit, the rates of the hand-written walk it replaced (with
+``range(n_row_runs(xr))`` instead, the fast-math flags' re-association changed them in the
+last bit). numba's cache (``cache=True``) keys a kernel on its own file only: after a change
+of an inlined helper here, delete the callers' cache files (``__pycache__/*.nbi``,
+``*.nbc``) or they keep the old helper.
 """
 
 from __future__ import annotations
@@ -119,14 +121,14 @@ def n_rows(kc: int) -> int:
 
 
 @njit(cache=True, inline="always")
-def row_at(r: int, cy: int, nx: int, ny: int, py: bool, ly: float, kc: int) -> tuple[int, float]:
-    """The r-th row (0 <= r < :func:`n_rows`) around cell row ``cy``: its first cell
-    (row index times ``nx``) and the shift in y (m) its particles are seen with; first cell
-    -1 when there is no such row (beyond a wall-bounded edge of the grid)."""
+def row_at(
+    r: int, cy: int, nx: int, ny: int, py: bool, ly: float, kc: int
+) -> tuple[bool, int, float]:
+    """The r-th row (0 <= r < :func:`n_rows`) around cell row ``cy``: whether there is such a
+    row (not beyond a wall-bounded edge of the grid), its first cell (row index times ``nx``)
+    and the shift in y (m) its particles are seen with."""
     jy, syc = y_row(cy, r - kc, ny, py)
-    if jy < 0:
-        return -1, 0.0
-    return jy * nx, syc * ly
+    return jy >= 0, jy * nx, syc * ly
 
 
 @njit(cache=True, inline="always")
@@ -353,8 +355,8 @@ def count_neighbours(x, radius, cell_sorted, start, nx, ny, px, py, lx, ly, kc):
         xr = x_runs(cx, nx, px, kc)
         k = 0
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):
@@ -385,8 +387,8 @@ def fill_neighbours(x, radius, offsets, nbr, cell_sorted, start, nx, ny, px, py,
         xr = x_runs(cx, nx, px, kc)
         k = offsets[i]
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):

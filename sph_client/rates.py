@@ -143,8 +143,8 @@ def fluid_rates(
                 txb = vt[0, ib]
                 tyb = vt[1, ib]
             for ir in range(n_rows(kc)):
-                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-                if row0 < 0:
+                ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if not ok:
                     continue
                 oya = ya - sy
                 oyb = yb - sy
@@ -302,8 +302,8 @@ def fluid_rates(
                 txi = vt[0, i]
                 tyi = vt[1, i]
             for ir in range(n_rows(kc)):
-                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-                if row0 < 0:
+                ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if not ok:
                     continue
                 oy = yi - sy
                 for ip in range(MAX_ROW_RUNS):
@@ -449,8 +449,8 @@ def shift_sums(x, m, h, dvs, gs, drho, cell_sorted, start, nx, ny, px, py, lx, l
             gy = 0.0
             dr = 0.0
             for ir in range(n_rows(kc)):
-                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-                if row0 < 0:
+                ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if not ok:
                     continue
                 for ip in range(MAX_ROW_RUNS):
                     if ip == n_row_runs(xr):
@@ -516,8 +516,8 @@ def density_diffusion(
             si = qi * qi * qi * qi * qi
             dr = 0.0
             for ir in range(n_rows(kc)):
-                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-                if row0 < 0:
+                ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if not ok:
                     continue
                 for ip in range(MAX_ROW_RUNS):
                     if ip == n_row_runs(xr):

@@ -56,7 +56,6 @@ def _pairs(
     r_cut2 = 4.0 * h2
     for i in prange(m.shape[0]):  # m_j / rho_j, once per particle (a division per pair less)
         mr[i] = m[i] / rho[i]
-    big = 0
     for c in prange(nx * ny):
         s0 = start[c]
         s1 = start[c + 1]
@@ -72,8 +71,8 @@ def _pairs(
             k = 0
             d = m[i]
             for ir in range(n_rows(kc)):
-                row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-                if row0 < 0:
+                ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+                if not ok:
                     continue
                 for ip in range(MAX_ROW_RUNS):
                     if ip == n_row_runs(xr):
@@ -98,7 +97,11 @@ def _pairs(
                         k += 1
             cnt[i] = k
             diag[i] = d
-            big = max(big, k)
+    # the largest count, after the loop (as a max-reduction of the parallel loop, numba's
+    # parfor pass failed on it: "unexpected cycle in lookup()", numba 0.68.1)
+    big = 0
+    for i in range(cnt.shape[0]):
+        big = max(big, cnt[i])
     return big
 
 
@@ -152,8 +155,8 @@ def _dummy_diag(
         ny_ = nrm[1, d]
         ddd = dd[d]
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):
@@ -234,8 +237,8 @@ def _dummy_reactions(
         ny_ = nrm[1, d]
         ddd = dd[d]
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):

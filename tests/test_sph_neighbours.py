@@ -93,8 +93,8 @@ def _visits(cx, cy, nx, ny, px, py, lx, ly, kc):
     out = []
     xr = x_runs(cx, nx, px, kc)
     for ir in range(n_rows(kc)):
-        row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-        if row0 < 0:
+        ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+        if not ok:
             continue
         for ip in range(MAX_ROW_RUNS):
             if ip == n_row_runs(xr):

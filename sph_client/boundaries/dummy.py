@@ -87,8 +87,8 @@ def _extrapolate(
         svx = 0.0
         svy = 0.0
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):
@@ -218,8 +218,8 @@ def _interact(
         vwx = vvd[0, d]
         vwy = vvd[1, d]
         for ir in range(n_rows(kc)):
-            row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, sy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):

@@ -127,8 +127,8 @@ def mirror_velocity(
         fv1 = 0.0
         fv2 = 0.0
         for ir in range(n_rows(kc)):
-            row0, shy = row_at(ir, cy, nx, ny, py, ly, kc)
-            if row0 < 0:
+            ok, row0, shy = row_at(ir, cy, nx, ny, py, ly, kc)
+            if not ok:
                 continue
             for ip in range(MAX_ROW_RUNS):
                 if ip == n_row_runs(xr):
