@@ -54,18 +54,17 @@ pair loop reads
 
 (:func:`cell_of_point` gives ``cx, cy`` of a point that is not a fluid particle). The helpers
 are inlined by numba (``inline="always"``) into the kernel, which is compiled as if the loops
-were written out in it. The shape is the fast one, measured: the two levels let a loop do
-its per-row work once per row (the y shift of the point, or of the two points the rates
-pass takes at once), the inner loop's fixed trip count ``MAX_ROW_RUNS`` (a compile-time
-constant) lets LLVM unroll it, the absent second run of a row costing one comparison, and
-the flag ``ok`` is the row test itself (a first cell of -1 as the mark of no row, tested
-as ``row0 < 0``, made the rates pass up to 4 % slower); a flat loop over all 4 kc + 2 runs
-made it 2-4 % slower (docs/benchmarks.md, "One neighbour traversal"). The rates pass on
-this shape gives, to the last bit, the rates of the hand-written walk it replaced (with
-``range(n_row_runs(xr))`` instead, the fast-math flags' re-association changed them in the
-last bit). numba's cache (``cache=True``) keys a kernel on its own file only: after a change
-of an inlined helper here, delete the callers' cache files (``__pycache__/*.nbi``,
-``*.nbc``) or they keep the old helper.
+were written out in it. The two levels let a loop do its per-row work once per row (the y
+shift of the point, or of the two points the rates pass takes at once), the inner loop's
+fixed trip count ``MAX_ROW_RUNS`` (a compile-time constant) lets LLVM unroll it, the absent
+second run of a row costing one comparison, and the flag ``ok`` is the row test itself. On
+this shape the rates pass gives, to the last bit, the rates of the hand-written walk it
+replaced (with ``range(n_row_runs(xr))`` instead, the fast-math flags' re-association
+changed them in the last bit), and runs as fast, on average over runs within 3 % for each
+of its compiled forms; a flat loop over all 4 kc + 2 runs made it 2-4 % slower
+(docs/benchmarks.md, "One neighbour traversal"). numba's cache (``cache=True``) keys a
+kernel on its own file only: after a change of an inlined helper here, delete the callers'
+cache files (``__pycache__/*.nbi``, ``*.nbc``) or they keep the old helper.
 """
 
 from __future__ import annotations
