@@ -115,11 +115,26 @@ def exit_status(rc: int) -> str:
     return f"exited with status {rc}"
 
 
+def is_stopped(pid: int) -> bool:
+    """Whether process ``pid`` is stopped (SIGSTOP, SIGTSTP, a debugger): state T or t in
+    /proc/<pid>/stat (Linux; False where /proc is not there)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return False
+    # the state follows the command name in parentheses, which may itself hold ') '
+    return stat[stat.rfind(b")") + 2 : stat.rfind(b")") + 3] in (b"T", b"t")
+
+
 def child_failure(child: subprocess.Popen | None, wait_s: float = 2.0) -> str | None:
     """How the local worker ended, waiting up to ``wait_s`` for it ('the local worker (pid
-    N) was killed by SIGKILL; its output ...'); None while it runs or after a clean exit."""
+    N) was killed by SIGKILL; its output ...'), or that it is stopped (at once: a stopped
+    process does not exit); None while it runs or after a clean exit."""
     if child is None:
         return None
+    if child.poll() is None and is_stopped(child.pid):
+        return f"the local worker (pid {child.pid}) is stopped (SIGSTOP or a debugger)"
     try:
         rc = child.wait(timeout=wait_s)
     except subprocess.TimeoutExpired:
@@ -162,9 +177,12 @@ def accept_with_child(
 
 
 def reap_worker(child, status: int, prog: str, timeout_s: float = 15.0) -> int:
-    """Wait for a worker this process started; its failure turns a clean exit into one."""
+    """Wait for a worker this process started (a stopped one is killed at once: it would not
+    exit by itself); its failure turns a clean exit into one."""
     if child is None:
         return status
+    if child.poll() is None and is_stopped(child.pid):
+        child.kill()
     try:
         rc = child.wait(timeout=timeout_s)
     except subprocess.TimeoutExpired:

@@ -134,3 +134,36 @@ def test_sigstop_is_found_by_the_negotiated_time_out(tmp_path):
     assert not problems(o), "\n".join(problems(o))
     assert "(time-out 1000 ms)" in o.line("server"), o.line("server")
     assert o.detection_s("server") > 0.6, o.detection_s("server")  # not the local 500 ms
+
+
+def test_a_stopped_local_worker_is_named_and_killed_at_once():
+    """A stopped child does not exit by itself: the server names it as stopped (instead of
+    waiting 2 s for an exit that cannot come) and kills it at once when it reaps it (instead
+    of after the 15 s grace of a worker that is still finishing)."""
+    import signal
+    import subprocess
+    import time
+
+    from protocol.process import child_failure, is_stopped, reap_worker
+
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        assert not is_stopped(child.pid)
+        assert child_failure(child, wait_s=0.1) is None  # running: nothing to say
+        child.send_signal(signal.SIGSTOP)
+        for _ in range(200):  # the signal is delivered asynchronously
+            if is_stopped(child.pid):
+                break
+            time.sleep(0.01)
+        assert is_stopped(child.pid)
+        why = child_failure(child, wait_s=60.0)
+        assert why is not None and "is stopped" in why and str(child.pid) in why
+        t0 = time.monotonic()
+        status = reap_worker(child, 0, "test", timeout_s=60.0)
+        assert time.monotonic() - t0 < 30.0  # killed, not waited for (60 s)
+        assert child.returncode == -signal.SIGKILL and status == 1
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert not is_stopped(child.pid)  # gone: no /proc entry
