@@ -57,6 +57,8 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script: `python benchmarks/fault_detection.py`
+    sys.path.insert(0, str(ROOT))
 PY = sys.executable
 LOCAL_FAULTS = ("stop-worker", "stop-server", "kill-worker", "kill-server")
 NET_FAULTS = ("link-down", "loss", "delay")

@@ -36,7 +36,9 @@ import h5py
 import numpy as np
 import yaml
 
-from benchmarks.fault_detection import (
+if str(Path(__file__).resolve().parents[1]) not in sys.path:  # run as a script
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from benchmarks.fault_detection import (  # noqa: E402
     PORT,
     PY,
     ROOT,
