@@ -171,6 +171,10 @@ class Channel:
         self.send_seq = 0
         self.recv_seq = 0
         self.heartbeats_enabled = False
+        self.handshake_done = False  # WELCOME sent (server) or received and checked (worker)
+        #: hand a HEARTBEAT that arrives before the handshake to the caller instead of
+        #: consuming it (a worker session, which finds it illegal there: SPEC 7.1, 10.2)
+        self.early_heartbeats_out = False
         self.last_send = time.monotonic()
         self.last_recv = time.monotonic()
         self.heartbeats_sent = 0
@@ -198,6 +202,7 @@ class Channel:
         self.max_message_bytes = max_message_bytes
         self.last_recv = time.monotonic()
         self.heartbeats_enabled = True
+        self.handshake_done = True
         if self._hb_thread is None:
             self._hb_thread = threading.Thread(
                 target=self._heartbeat_loop, daemon=True, name="fsic-heartbeat"
@@ -429,7 +434,7 @@ class Channel:
                     seq=msg.seq,
                 )
             self.recv_seq += 1
-            if msg.type == "HEARTBEAT":
+            if msg.type == "HEARTBEAT" and (self.handshake_done or not self.early_heartbeats_out):
                 self.heartbeats_received += 1
                 continue
             return msg

@@ -177,6 +177,46 @@ def _buf(frame) -> memoryview:
     return b if b is not None else memoryview(frame)
 
 
+class _BadMap(ValueError):
+    """A map of the header that MessagePack can hold but FSIC refuses (SPEC 4.2, 4.7 step 3):
+    a key twice, or a key that is not a ``str``."""
+
+
+def _unique_pairs(pairs: list) -> dict:
+    d = dict(pairs)
+    if len(d) != len(pairs):
+        seen = set()
+        for k, _ in pairs:
+            if k in seen:
+                raise _BadMap(f"a map of the header has the key {_short(k, 60)} twice")
+            seen.add(k)
+    return d
+
+
+def _str_key_pairs(pairs: list) -> dict:
+    for k, _ in pairs:
+        if type(k) is not str:
+            raise _BadMap(
+                f"a map of the header has the key {_short(k, 60)} of MessagePack type "
+                f"{'bin' if isinstance(k, bytes) else type(k).__name__}, not str"
+            )
+    return _unique_pairs(pairs)
+
+
+# Only a header holding one of the bin markers (0xc4-0xc6) can hold a bin key: the others
+# are unpacked with the cheaper hook (duplicates only; strict_map_key refuses other types).
+_BIN_MARKERS = (b"\xc4", b"\xc5", b"\xc6")
+
+
+def unpack_header(buf) -> object:
+    """Frame 0 as one MessagePack object, under the rules of SPEC 4.2 (every map key at every
+    depth a ``str``, no key twice in a map, nothing after the object). Raises ``ValueError``
+    (or another msgpack error) for anything else."""
+    raw = bytes(buf)
+    hook = _str_key_pairs if any(m in raw for m in _BIN_MARKERS) else _unique_pairs
+    return msgpack.unpackb(raw, raw=False, strict_map_key=True, object_pairs_hook=hook)
+
+
 def peek_header(frames: Sequence) -> dict | None:
     """Best-effort header decode (for error replies); None when frame 0 is not a msgpack map."""
     try:
@@ -227,7 +267,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     if b0.nbytes > MAX_HEADER_BYTES or len(bufs) > MAX_ARRAYS + 1 or cut(bufs):
         return None
     try:
-        h = msgpack.unpackb(b0, raw=False, strict_map_key=True)
+        h = unpack_header(b0)
     except Exception:
         return None
     if type(h) is not dict:
@@ -316,7 +356,9 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
             ErrorCode.TOO_LARGE,
         )
     try:
-        header = msgpack.unpackb(bufs[0], raw=False, strict_map_key=True)
+        header = unpack_header(bufs[0])
+    except _BadMap as exc:
+        raise ProtocolError(str(exc), ErrorCode.BAD_FRAME) from None
     except Exception as exc:  # msgpack raises several types for garbage and truncation
         raise ProtocolError(
             f"header frame is not valid msgpack ({type(exc).__name__}: {exc})",
@@ -434,19 +476,33 @@ def _extent(dtype: str, shape) -> int:
 
 
 def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
+    """One descriptor and its frame (SPEC 4.7 step 17): an absent key is MISSING_FIELD, a
+    present one of the wrong type or value the key's own code (``name``: BAD_FIELD, ``dtype``:
+    BAD_DTYPE, ``shape``: BAD_SHAPE); the error's field is the array's name once it is
+    known, ``arrays`` before."""
     if not isinstance(d, dict):
         fail(f"array descriptor {i} is not a map", ErrorCode.BAD_FIELD, "arrays")
-    name, dtype, shape = d.get("name"), d.get("dtype"), d.get("shape")
-    if not isinstance(name, str) or not name:
+    if "name" not in d:
         fail(f"array descriptor {i} has no 'name'", ErrorCode.MISSING_FIELD, "arrays")
-    if not isinstance(dtype, str):
-        fail(f"array {_short(name)} has no 'dtype' string", ErrorCode.MISSING_FIELD, name)
-    if dtype not in DTYPES:
+    name = d["name"]
+    if not isinstance(name, str) or not name:
+        fail(
+            f"array descriptor {i} has 'name' {_short(name)}, expected a non-empty string",
+            ErrorCode.BAD_FIELD,
+            "arrays",
+        )
+    if "dtype" not in d:
+        fail(f"array {_short(name)} has no 'dtype'", ErrorCode.MISSING_FIELD, name)
+    dtype = d["dtype"]
+    if not isinstance(dtype, str) or dtype not in DTYPES:
         fail(
             f"array {_short(name)} has dtype {_short(dtype)}; allowed: {', '.join(DTYPES)}",
             ErrorCode.BAD_DTYPE,
             name,
         )
+    if "shape" not in d:
+        fail(f"array {_short(name)} has no 'shape'", ErrorCode.MISSING_FIELD, name)
+    shape = d["shape"]
     if type(shape) is not list or not all(type(n) is int and n >= 0 for n in shape):
         fail(
             f"array {_short(name)} has shape {_short(shape)}, expected a list of integers >= 0",

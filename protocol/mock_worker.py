@@ -281,12 +281,12 @@ class MockDragWorker(WorkerHandler):
             np.savez(path, x=self.x, v=self.v, t=msg["t"])
             files.append(path)
         arrays = {}
-        if msg.get("inline"):
+        if msg.get("inline"):  # a fluid without particles: P = 0 (SPEC 9.2, 1.1)
             arrays = {
-                "x": self.x,
-                "v": self.v,
-                "rho": np.zeros(len(self.x)),
-                "p": np.zeros(len(self.x)),
+                "x": np.zeros((0, 2)),
+                "v": np.zeros((0, 2)),
+                "rho": np.zeros(0),
+                "p": np.zeros(0),
             }
         return files, arrays
 

@@ -18,7 +18,7 @@ from .states import ANY_STATE_TYPES, SERVER_RECV, SERVER_SEND, WORKER_RECV, WORK
 
 PROTOCOL_NAME = "FSIC"
 VERSION_MAJOR = 1
-VERSION_MINOR = 0
+VERSION_MINOR = 1
 VERSION = (VERSION_MAJOR, VERSION_MINOR)
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5555"
@@ -70,7 +70,8 @@ class ErrorCode(IntEnum):
 
 
 ERROR_DOCS = {
-    ErrorCode.BAD_FRAME: "Header frame is not valid msgpack, is truncated, or is not a map.",
+    ErrorCode.BAD_FRAME: "Header frame is not valid msgpack, is truncated, is not a map, or has a map "
+    "key twice or a key that is not a str.",
     ErrorCode.MISSING_FIELD: "A required header key, field or array is absent.",
     ErrorCode.BAD_FIELD: "A header key or field has the wrong type or an illegal value.",
     ErrorCode.BAD_DTYPE: "An array dtype is not in the whitelist or not allowed for that array.",
@@ -297,7 +298,7 @@ _msg(
             Field(
                 "restart",
                 "str",
-                doc="checkpoint reference from CHECKPOINT_DONE to resume from",
+                doc="checkpoint reference from CHECKPOINT_DONE to resume from (needs 'checkpoint')",
                 required=False,
             ),
         ),
@@ -319,7 +320,7 @@ _msg(
                 "dt",
                 "float",
                 "s",
-                "coupling step the worker will use (the server's, or its own)",
+                "coupling step the worker will use: SETUP's dt when > 0, else its own",
                 minimum=0.0,
                 exclusive=True,
             ),
@@ -338,7 +339,7 @@ _msg(
                 required=False,
                 minimum=0,
             ),
-            Field("n_particles", "int", doc="fluid particles or cells", required=False),
+            Field("n_particles", "int", doc="fluid particles or cells (0 for a fluid without)", required=False),
             Field("info", "map", doc="free-form model summary", required=False),
         ),
         arrays=(
@@ -519,7 +520,7 @@ _msg(
             Field("message", "str", doc="one line naming the field or value at fault"),
             Field("fatal", "bool", doc="true: the sender ends the session after this"),
             Field("field", "str", doc="offending field or array, if any", required=False),
-            Field("re_seq", "int", doc="seq of the offending message, if known", required=False),
+            Field("re_seq", "int", doc="seq of the offending message, whenever it could be read", required=False),
         ),
     )
 )

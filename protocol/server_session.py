@@ -74,6 +74,7 @@ class ServerSession(Session):
         self.n_nodes = 0
         self.dim = 2
         self.last_step = 0
+        self.dt = 0.0  # READY's dt: the coupling step
         self._pending: tuple[str, int] | None = None  # (type, seq) of the open request
 
     @property
@@ -200,10 +201,21 @@ class ServerSession(Session):
         self.n_nodes, self.dim = int(x.shape[0]), int(fields.get("dim", 2))
         if fields.get("substeps", 1) > 1 and "subcycling" not in self.capabilities:
             raise ValueError("substeps > 1 needs a worker with the 'subcycling' capability")
+        if "restart" in fields and "checkpoint" not in self.capabilities:
+            raise ValueError("SETUP 'restart' needs a worker with the 'checkpoint' capability")
         seq = self._send("SETUP", fields, arrays)
         ready = self._expect(("READY",), timeout_s, re=seq)
         self.last_step = int(ready.get("step", 0))
+        self.dt = float(ready["dt"])
         try:
+            dt = float(fields["dt"])
+            if dt > 0 and ready["dt"] != dt:  # SPEC 8.1 (1.1): READY echoes SETUP's dt
+                raise ProtocolError(
+                    f"READY field 'dt' is {ready['dt']!r}, SETUP proposed {dt!r}: a worker "
+                    "takes the server's step (or refuses it with BAD_SETUP)",
+                    ErrorCode.BAD_FIELD,
+                    field="dt",
+                )
             if "f" in ready.arrays:
                 self._check_nodal(ready, "READY")
             _check_linearization(ready, self.n_nodes, self.dim, required=False)

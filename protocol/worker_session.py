@@ -116,6 +116,7 @@ class WorkerSession(Session):
     def run(self, connect_timeout_s: float | None = 60.0) -> None:
         """The whole session. Returns on an orderly BYE; raises CosimError otherwise."""
         self.chan = self.sock.channel()
+        self.chan.early_heartbeats_out = True  # a HEARTBEAT before WELCOME is ILLEGAL_STATE
         try:
             self._run(connect_timeout_s)
         except KeyboardInterrupt:
@@ -163,6 +164,13 @@ class WorkerSession(Session):
         self._check_setup(msg)
         ready = dict(self._call(h.setup, msg))
         arrays = ready.pop("arrays", None)
+        if msg["dt"] > 0 and ready.get("dt") != msg["dt"]:  # SPEC 8.1: READY echoes SETUP's dt
+            err = CosimError(
+                f"the worker's READY 'dt' {ready.get('dt')!r} differs from SETUP's {msg['dt']!r}",
+                ErrorCode.INTERNAL,
+            )
+            self.fail(err)
+            raise err
         self.steps_done = int(ready.get("step", 0))
         self._send("READY", ready, arrays, re=msg.seq)
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
@@ -233,10 +241,13 @@ class WorkerSession(Session):
         self.steps_done = msg["step"]
 
     def _call(self, fn, *args):
-        """Run handler code; a local failure is reported to the server, then re-raised."""
+        """Run handler code; a local failure is reported to the server, then re-raised (with
+        the ``re_seq`` of the request the handler was answering, SPEC 11.1)."""
         try:
             return fn(*args)
         except CosimError as exc:
+            if exc.seq is None and args and isinstance(args[0], Msg):
+                exc.seq = args[0].seq
             self.fail(exc)
             raise
         except KeyboardInterrupt:
@@ -326,12 +337,22 @@ class WorkerSession(Session):
                     seq=msg.seq,
                 )
             )
+        self._check_segments(msg)
         if msg["substeps"] > 1 and "subcycling" not in self.capabilities:
             self._violation(
                 ProtocolError(
                     "SETUP field 'substeps' > 1 needs 'subcycling'",
                     ErrorCode.UNSUPPORTED,
                     field="substeps",
+                    seq=msg.seq,
+                )
+            )
+        if "restart" in msg.fields and "checkpoint" not in self.capabilities:
+            self._violation(
+                ProtocolError(
+                    "SETUP field 'restart' needs 'checkpoint', which was not negotiated",
+                    ErrorCode.UNSUPPORTED,
+                    field="restart",
                     seq=msg.seq,
                 )
             )
@@ -345,6 +366,46 @@ class WorkerSession(Session):
                         seq=msg.seq,
                     )
                 )
+
+    def _check_segments(self, msg: Msg) -> None:
+        """SPEC 8.1 (1.1): a segment joins two different nodes of one surface, and every node
+        of a closed surface ends exactly two of its segments (the closing one included)."""
+        seg = np.asarray(msg["segments"], np.int64).reshape(-1, 2)
+        offs = np.asarray(msg["node_offsets"], np.int64)
+        problem = None
+        if len(seg):
+            surf = np.searchsorted(offs, seg, side="right") - 1  # the surface of each end
+            if np.any(seg[:, 0] == seg[:, 1]):
+                k = int(np.flatnonzero(seg[:, 0] == seg[:, 1])[0])
+                problem = f"segment {k} joins node {int(seg[k, 0])} to itself"
+            elif np.any(surf[:, 0] != surf[:, 1]):
+                k = int(np.flatnonzero(surf[:, 0] != surf[:, 1])[0])
+                problem = (
+                    f"segment {k} joins nodes {int(seg[k, 0])} and {int(seg[k, 1])} "
+                    "of two different surfaces"
+                )
+        if problem is None:
+            ends = np.bincount(seg.ravel(), minlength=self.n_nodes)
+            for k, s in enumerate(msg["surfaces"]):
+                if isinstance(s, dict) and s.get("closed") is True:
+                    lo, hi = int(offs[k]), int(offs[k + 1])
+                    bad = np.flatnonzero(ends[lo:hi] != 2)
+                    if len(bad):
+                        i = lo + int(bad[0])
+                        problem = (
+                            f"node {i} of closed surface {k} ends {int(ends[i])} segments, "
+                            "not 2 (a closed surface lists its closing segment too)"
+                        )
+                        break
+        if problem is not None:
+            self._violation(
+                ProtocolError(
+                    f"SETUP array 'segments': {problem}",
+                    ErrorCode.BAD_FIELD,
+                    field="segments",
+                    seq=msg.seq,
+                )
+            )
 
     def _check_step(self, msg: Msg) -> None:
         x = msg["x"]

@@ -251,7 +251,9 @@ def test_a_known_layout_still_gets_every_check():
             h2 = dict(h, arrays=[dict(a) for a in h["arrays"]])
             h2["arrays"][0][key] = bad
             err = _code([msgpack.packb(h2), one.tobytes(), one.tobytes()])
-            assert err.code == ErrorCode.MISSING_FIELD and err.seq == 0
+            # 1.1: a present key of the wrong type gets that key's own code (SPEC 4.7, 17)
+            want = ErrorCode.BAD_FIELD if key == "name" else ErrorCode.BAD_DTYPE
+            assert err.code == want and err.seq == 0
 
 
 def test_encode_checks_a_known_layout_again_after_an_unchecked_one():
