@@ -23,13 +23,14 @@ def _case(package: str) -> str:
 
 
 _LIVENESS = " --heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
+_W = _LIVENESS + " --connect-timeout {connect_timeout_s}"
 #: worker name -> command template (placeholders: protocol.conformance.plugin)
 WORKERS = {
-    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}" + _LIVENESS,
+    "sph-worker": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}" + _W,
     "sph-worker-sph-fluid": "{python} -m sph_client --connect {endpoint} --outdir {tmpdir}/sph"
-    + _LIVENESS,
+    + _W,
     "lbm-worker-lbm-fluid": "{python} -m lbm_worker --connect {endpoint} --outdir {tmpdir}/lbm"
-    + _LIVENESS,
+    + _W,
 }
 #: worker name -> the SETUP fluid it is tested with (the others: the mock drag fluid)
 FLUIDS = {"sph-worker-sph-fluid": _case("sph_client"), "lbm-worker-lbm-fluid": _case("lbm_worker")}

@@ -12,12 +12,14 @@ validated like any case input. For tests and measurements, ``delay_s`` sleeps in
 STEP, ``work_s`` spins the CPU in the fluid-only part (to measure the overlap with the
 server's step), ``fsi_work_s`` in the FSI part, and ``fail_at_step`` makes the solver fail.
 
-Run it as ``python -m protocol.mock_worker --connect HOST[:PORT]`` (or ``fsic-mock-worker``).
+SPEC.md, Appendix A, defines this fluid. Run it as
+``python -m protocol.mock_worker --connect HOST[:PORT]`` (or ``fsic-mock-worker``).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 import time
@@ -116,6 +118,11 @@ def _spin(seconds: float) -> None:
         pass
 
 
+def _number(v) -> bool:
+    """A finite MessagePack integer or float (not a boolean: SPEC Appendix A)."""
+    return type(v) in (int, float) and math.isfinite(v)
+
+
 def parse_mock_fluid(fluid: dict) -> dict:
     """Validate SETUP.fluid for the mock model; raise SetupError naming the bad key."""
     allowed = {"model", "U", "c", "dt", "fail_at_step", "delay_s", "work_s", "fsi_work_s"}
@@ -126,18 +133,21 @@ def parse_mock_fluid(fluid: dict) -> dict:
             f"(known: {', '.join(sorted(allowed))})"
         )
     U = fluid.get("U", [0.0, 0.0])
-    if not (isinstance(U, list) and len(U) == 2 and all(isinstance(u, int | float) for u in U)):
+    if not (isinstance(U, list) and len(U) == 2 and all(_number(u) for u in U)):
         raise SetupError(f"SETUP fluid 'U' is {U!r}, expected [ux, uy] in m/s")
     c = fluid.get("c", 1.0)
-    if not isinstance(c, int | float) or c < 0:
+    if not _number(c) or c < 0:
         raise SetupError(f"SETUP fluid 'c' is {c!r}, expected a number >= 0 (N s/m^3)")
     dt = fluid.get("dt", 1e-3)
-    if not isinstance(dt, int | float) or dt <= 0:
+    if not _number(dt) or dt <= 0:
         raise SetupError(f"SETUP fluid 'dt' is {dt!r}, expected a number > 0 (s)")
     for key in ("delay_s", "work_s", "fsi_work_s"):
         val = fluid.get(key, 0.0)
-        if not isinstance(val, int | float) or val < 0:
+        if not _number(val) or val < 0:
             raise SetupError(f"SETUP fluid {key!r} is {val!r}, expected a number >= 0 (s)")
+    fail = fluid.get("fail_at_step")
+    if fail is not None and (type(fail) is not int or fail < 1):
+        raise SetupError(f"SETUP fluid 'fail_at_step' is {fail!r}, expected an integer >= 1")
     return {
         "U": np.array(U, float),
         "c": float(c),

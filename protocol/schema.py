@@ -70,8 +70,10 @@ class ErrorCode(IntEnum):
 
 
 ERROR_DOCS = {
-    ErrorCode.BAD_FRAME: "Header frame is not valid msgpack, is truncated, is not a map, or has a map "
-    "key twice or a key that is not a str.",
+    ErrorCode.BAD_FRAME: (
+        "Header frame is not valid msgpack, is truncated, is not a map, or has a map key "
+        "twice or a key that is not a str."
+    ),
     ErrorCode.MISSING_FIELD: "A required header key, field or array is absent.",
     ErrorCode.BAD_FIELD: "A header key or field has the wrong type or an illegal value.",
     ErrorCode.BAD_DTYPE: "An array dtype is not in the whitelist or not allowed for that array.",
@@ -339,7 +341,12 @@ _msg(
                 required=False,
                 minimum=0,
             ),
-            Field("n_particles", "int", doc="fluid particles or cells (0 for a fluid without)", required=False),
+            Field(
+                "n_particles",
+                "int",
+                doc="fluid particles or cells (0 for a fluid without)",
+                required=False,
+            ),
             Field("info", "map", doc="free-form model summary", required=False),
         ),
         arrays=(
@@ -520,7 +527,12 @@ _msg(
             Field("message", "str", doc="one line naming the field or value at fault"),
             Field("fatal", "bool", doc="true: the sender ends the session after this"),
             Field("field", "str", doc="offending field or array, if any", required=False),
-            Field("re_seq", "int", doc="seq of the offending message, whenever it could be read", required=False),
+            Field(
+                "re_seq",
+                "int",
+                doc="seq of the offending message, whenever it could be read",
+                required=False,
+            ),
         ),
     )
 )

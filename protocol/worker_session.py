@@ -29,6 +29,8 @@ from .schema import (
 from .session import Session, all_finite, error_code
 from .transport import WorkerSocket, host_info
 
+_LINEARIZATION = ("dfdv_rows", "dfdv_cols", "dfdv")
+
 
 class WorkerHandler:
     """What a fluid solver implements to be a worker. Override the methods it supports.
@@ -171,6 +173,8 @@ class WorkerSession(Session):
             )
             self.fail(err)
             raise err
+        if arrays and "linearization" not in self._caps:  # SPEC 9.3: only when negotiated
+            arrays = {k: a for k, a in arrays.items() if k not in _LINEARIZATION}
         self.steps_done = int(ready.get("step", 0))
         self._send("READY", ready, arrays, re=msg.seq)
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES

@@ -26,10 +26,11 @@ def worker_fluid(request, worker_cmd) -> dict:
 
 @pytest.fixture
 def start_worker(worker_cmd):
-    """start_worker(**FakeServer kwargs) -> (FakeServer, PeerProcess of the worker)."""
+    """start_worker(**FakeServer kwargs) -> (FakeServer, PeerProcess of the worker); also
+    ``tmpdir`` (the folder of an earlier worker, for a restart) and ``connect_timeout_s``."""
     made: list = []
 
-    def start(worker_liveness=False, **server_kw):
+    def start(worker_liveness=False, tmpdir=None, connect_timeout_s=None, **server_kw):
         # {heartbeat_ms} and {timeout_ms} in the worker's command: the protocol's defaults, or
         # with worker_liveness the fake server's own (so that a time-out test takes the
         # fake server's short time-out, not the larger of the two)
@@ -42,7 +43,9 @@ def start_worker(worker_cmd):
             if worker_liveness
             else {}
         )
-        proc = PeerProcess(worker_cmd, srv.endpoint, **live)
+        if connect_timeout_s is not None:
+            live["connect_timeout_s"] = connect_timeout_s
+        proc = PeerProcess(worker_cmd, srv.endpoint, tmpdir=tmpdir, **live)
         made.append((srv, proc))
         return srv, proc
 

@@ -26,6 +26,8 @@ from ..server_session import ServerSession
 from ..transport import ServerSocket, WorkerSocket
 
 PY = shlex.quote(sys.executable)
+#: ``{connect_timeout_s}``: how long a worker under test waits for WELCOME, unless a test says
+CONNECT_TIMEOUT_S = 60
 
 
 def free_port() -> int:
@@ -44,11 +46,18 @@ class PeerProcess:
     """
 
     def __init__(
-        self, template: str, endpoint: str, extra_env: Mapping | None = None, **placeholders
+        self,
+        template: str,
+        endpoint: str,
+        extra_env: Mapping | None = None,
+        tmpdir: str | None = None,
+        **placeholders,
     ):
         placeholders.setdefault("heartbeat_ms", DEFAULT_HEARTBEAT_MS)
         placeholders.setdefault("timeout_ms", DEFAULT_TIMEOUT_MS)
-        self.tmpdir = tempfile.mkdtemp(prefix="fsic-peer-")
+        placeholders.setdefault("connect_timeout_s", CONNECT_TIMEOUT_S)
+        # ``tmpdir``: an earlier process's folder (a restarted worker reads its checkpoints)
+        self.tmpdir = tmpdir or tempfile.mkdtemp(prefix="fsic-peer-")
         cmd = (
             template.replace("{endpoint}", endpoint)
             .replace("{python}", PY)
@@ -157,6 +166,24 @@ def header(
 def raw(h: Mapping, *payloads: bytes) -> list[bytes]:
     """Frames from a header map and raw payloads, with no validation at all."""
     return [msgpack.packb(dict(h), use_bin_type=True), *payloads]
+
+
+class Pairs(list):
+    """A map as a list of (key, value) pairs, for :func:`pack`: packed in this order, with
+    keys twice or keys that are not ``str`` (``bytes`` keys become MessagePack ``bin``)."""
+
+
+def pack(obj) -> bytes:
+    """MessagePack of ``obj``, where a :class:`Pairs` anywhere inside is packed as a map of
+    exactly its pairs (what a dict cannot hold: a key twice)."""
+    packer = msgpack.Packer(use_bin_type=True)
+    if isinstance(obj, dict):
+        obj = Pairs(obj.items())
+    if isinstance(obj, Pairs):
+        return packer.pack_map_header(len(obj)) + b"".join(pack(k) + pack(v) for k, v in obj)
+    if isinstance(obj, list | tuple):
+        return packer.pack_array_header(len(obj)) + b"".join(pack(v) for v in obj)
+    return packer.pack(obj)
 
 
 def desc(name: str, a: np.ndarray) -> dict:

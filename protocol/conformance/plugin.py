@@ -11,8 +11,9 @@ Options
     it must connect to, ``{python}`` by the interpreter, ``{tmpdir}`` by a fresh folder for
     its outputs, and ``{heartbeat_ms}`` and ``{timeout_ms}``, where the template has them, by
     the liveness settings a test needs (the silent-server test waits for the larger of the
-    worker's time-out and its own without them: 30 s with the protocol's default). May be
-    given several times.
+    worker's time-out and its own without them: 30 s with the protocol's default), and
+    ``{connect_timeout_s}`` by how long it may wait for WELCOME (the test of a server that
+    never answers HELLO is skipped without it). May be given several times.
 ``--worker-fluid FILE``
     YAML map sent as SETUP ``fluid`` to the workers under test (default: the target's own
     fluid, else the mock drag fluid).
@@ -37,7 +38,11 @@ import pytest
 
 _LIVENESS = " --heartbeat-ms {heartbeat_ms} --timeout-ms {timeout_ms}"
 #: the protocol's mock peers, always among the default targets: name -> command template
-MOCK_WORKERS = {"mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}" + _LIVENESS}
+#: a worker's wait for WELCOME (``--connect-timeout``), for the test that never answers HELLO
+_CONNECT = " --connect-timeout {connect_timeout_s}"
+MOCK_WORKERS = {
+    "mock-worker": "{python} -m protocol.mock_worker --connect {endpoint}" + _LIVENESS + _CONNECT
+}
 MOCK_SERVERS = {
     "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 "
     "--wait 30 -q" + _LIVENESS
