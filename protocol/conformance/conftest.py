@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import yaml
 
@@ -9,8 +11,9 @@ from ..mock_server import Script
 from .harness import FakeServer, FakeWorker, PeerProcess, free_port
 from .plugin import default_targets
 
-#: seconds allowed for a peer to start, answer or exit (a cold numba cache is slow)
-TIMEOUT = 60.0
+#: seconds allowed for a peer to start, answer or exit (a cold numba cache is slow); the
+#: environment variable FSIC_CONFORMANCE_TIMEOUT sets another (a slow or loaded machine)
+TIMEOUT = float(os.environ.get("FSIC_CONFORMANCE_TIMEOUT", "60"))
 
 
 @pytest.fixture
