@@ -18,6 +18,7 @@ import msgpack
 import numpy as np
 
 from .errors import ProtocolError
+from .header_map import BadMap, unpack_header
 from .schema import (
     DTYPES,
     FIELD_TYPES,
@@ -177,46 +178,6 @@ def _buf(frame) -> memoryview:
     return b if b is not None else memoryview(frame)
 
 
-class _BadMap(ValueError):
-    """A map of the header that MessagePack can hold but FSIC refuses (SPEC 4.2, 4.7 step 3):
-    a key twice, or a key that is not a ``str``."""
-
-
-def _unique_pairs(pairs: list) -> dict:
-    d = dict(pairs)
-    if len(d) != len(pairs):
-        seen = set()
-        for k, _ in pairs:
-            if k in seen:
-                raise _BadMap(f"a map of the header has the key {_short(k, 60)} twice")
-            seen.add(k)
-    return d
-
-
-def _str_key_pairs(pairs: list) -> dict:
-    for k, _ in pairs:
-        if type(k) is not str:
-            raise _BadMap(
-                f"a map of the header has the key {_short(k, 60)} of MessagePack type "
-                f"{'bin' if isinstance(k, bytes) else type(k).__name__}, not str"
-            )
-    return _unique_pairs(pairs)
-
-
-# Only a header holding one of the bin markers (0xc4-0xc6) can hold a bin key: the others
-# are unpacked with the cheaper hook (duplicates only; strict_map_key refuses other types).
-_BIN_MARKERS = (b"\xc4", b"\xc5", b"\xc6")
-
-
-def unpack_header(buf) -> object:
-    """Frame 0 as one MessagePack object, under the rules of SPEC 4.2 (every map key at every
-    depth a ``str``, no key twice in a map, nothing after the object). Raises ``ValueError``
-    (or another msgpack error) for anything else."""
-    raw = bytes(buf)
-    hook = _str_key_pairs if any(m in raw for m in _BIN_MARKERS) else _unique_pairs
-    return msgpack.unpackb(raw, raw=False, strict_map_key=True, object_pairs_hook=hook)
-
-
 def peek_header(frames: Sequence) -> dict | None:
     """Best-effort header decode (for error replies); None when frame 0 is not a msgpack map."""
     try:
@@ -357,7 +318,7 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
         )
     try:
         header = unpack_header(bufs[0])
-    except _BadMap as exc:
+    except BadMap as exc:
         raise ProtocolError(str(exc), ErrorCode.BAD_FRAME) from None
     except Exception as exc:  # msgpack raises several types for garbage and truncation
         raise ProtocolError(

@@ -281,3 +281,66 @@ def test_timeout_ms_has_a_maximum(mtype):
         err = _code(frames)
         assert (err.code, err.field) == (ErrorCode.BAD_FIELD, "timeout_ms")
         assert f"<= {schema.MAX_TIMEOUT_MS}" in err.message
+
+
+# -- FSIC 1.1: the points SPEC.md section 20 settles in the decoder ---------------------------
+
+
+def _pairs_map(pairs) -> bytes:
+    """A MessagePack map of exactly ``pairs`` (a dict cannot hold a key twice)."""
+    p = msgpack.Packer(use_bin_type=True)
+    return p.pack_map_header(len(pairs)) + b"".join(p.pack(k) + p.pack(v) for k, v in pairs)
+
+
+def test_a_key_twice_is_bad_frame_at_any_depth():
+    head = list(_h().items())
+    assert decode([_pairs_map(head)], BIG).type == "HEARTBEAT"
+    err = _code([_pairs_map([*head, ("seq", 0)])])
+    assert err.code == ErrorCode.BAD_FRAME and "'seq' twice" in err.message
+    p = msgpack.Packer(use_bin_type=True)
+    fields = _pairs_map([("reason", "a"), ("reason", "b")])  # a dict would keep one silently
+    frame = p.pack_map_header(5) + b"".join(
+        p.pack(k) + p.pack(v) for k, v in _h(type="BYE").items()
+    )
+    err = _code([frame + p.pack("fields") + fields])
+    assert err.code == ErrorCode.BAD_FRAME and "'reason' twice" in err.message
+
+
+@pytest.mark.parametrize("fields", [{b"reason": "x"}, {"reason": "x", "info": {b"k": 1}}])
+def test_a_bin_key_is_bad_frame_at_any_depth(fields):
+    err = _code([msgpack.packb(_h(type="BYE", fields=fields), use_bin_type=True)])
+    assert err.code == ErrorCode.BAD_FRAME and "bin" in err.message
+    # a bin value (not a key) is data: the header decodes up to the field check
+    ok = _h(type="BYE", fields={"reason": "x", "blob": b"\xc4\x01"})
+    assert decode([msgpack.packb(ok, use_bin_type=True)], BIG).type == "BYE"
+
+
+@pytest.mark.parametrize("key", ["fields", "arrays"])
+def test_nil_fields_or_arrays_is_bad_field(key):
+    err = _code([msgpack.packb(_h(**{key: None}))])
+    assert (err.code, err.field, err.seq) == (ErrorCode.BAD_FIELD, key, 0)
+    assert decode([msgpack.packb(_h(re=None))], BIG).re is None  # re nil is absent
+
+
+@pytest.mark.parametrize(
+    "change, code, field",
+    [
+        ({"name": None}, ErrorCode.MISSING_FIELD, "arrays"),
+        ({"name": ""}, ErrorCode.BAD_FIELD, "arrays"),
+        ({"dtype": None}, ErrorCode.MISSING_FIELD, "x"),
+        ({"dtype": 8}, ErrorCode.BAD_DTYPE, "x"),
+        ({"shape": None}, ErrorCode.MISSING_FIELD, "x"),
+        ({"shape": "4,2"}, ErrorCode.BAD_SHAPE, "x"),
+    ],
+)
+def test_descriptor_codes_are_even(change, code, field):
+    one = np.zeros((1, 2))
+    d = {"name": "x", "dtype": "<f8", "shape": [1, 2]}
+    for k, v in change.items():
+        if v is None:
+            del d[k]
+        else:
+            d[k] = v
+    h = _h(arrays=[d])
+    err = _code([msgpack.packb(h), one.tobytes()])
+    assert (err.code, err.field) == (code, field), err.message
