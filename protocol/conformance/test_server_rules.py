@@ -1,8 +1,9 @@
 """Conformance of a server to the rules FSIC 1.1 settles (SPEC.md section 20): the suite
 plays the worker.
 
-Each test names the SPEC section it checks; every one fails on a server that keeps the 1.0
-reference's behaviour where 1.1 changed it.
+Each test names the SPEC section it checks. Where 1.1 changed what the 1.0 reference did
+(duplicate and ``bin`` keys, descriptor codes, READY's ``dt``) the test fails on the 1.0
+reference; the others pin down what it already did.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Conformance of a worker to the rules FSIC 1.1 settles (SPEC.md section 20), and to
 sub-cycling, restart and REJECT ``BUSY``: the suite plays the server.
 
-Each test names the SPEC section it checks. The rules that 1.0 left open are those of the
-table in section 20.1; every test here fails on a peer that keeps the 1.0 reference's
-behaviour where 1.1 changed it.
+Each test names the SPEC section it checks. Where 1.1 changed what the 1.0 reference did
+(duplicate and ``bin`` keys, descriptor codes, HEARTBEAT before WELCOME, ``restart`` without
+``checkpoint``, segments, inline snapshots without particles, ``re_seq`` on a refused SETUP)
+the test fails on the 1.0 reference; the others pin down what it already did.
 """
 
 from __future__ import annotations
