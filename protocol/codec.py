@@ -18,6 +18,7 @@ import msgpack
 import numpy as np
 
 from .errors import ProtocolError
+from .header_map import BadMap, unpack_header
 from .schema import (
     DTYPES,
     FIELD_TYPES,
@@ -227,7 +228,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     if b0.nbytes > MAX_HEADER_BYTES or len(bufs) > MAX_ARRAYS + 1 or cut(bufs):
         return None
     try:
-        h = msgpack.unpackb(b0, raw=False, strict_map_key=True)
+        h = unpack_header(b0)
     except Exception:
         return None
     if type(h) is not dict:
@@ -316,7 +317,9 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
             ErrorCode.TOO_LARGE,
         )
     try:
-        header = msgpack.unpackb(bufs[0], raw=False, strict_map_key=True)
+        header = unpack_header(bufs[0])
+    except BadMap as exc:
+        raise ProtocolError(str(exc), ErrorCode.BAD_FRAME) from None
     except Exception as exc:  # msgpack raises several types for garbage and truncation
         raise ProtocolError(
             f"header frame is not valid msgpack ({type(exc).__name__}: {exc})",
@@ -434,19 +437,33 @@ def _extent(dtype: str, shape) -> int:
 
 
 def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
+    """One descriptor and its frame (SPEC 4.7 step 17): an absent key is MISSING_FIELD, a
+    present one of the wrong type or value the key's own code (``name``: BAD_FIELD, ``dtype``:
+    BAD_DTYPE, ``shape``: BAD_SHAPE); the error's field is the array's name once it is
+    known, ``arrays`` before."""
     if not isinstance(d, dict):
         fail(f"array descriptor {i} is not a map", ErrorCode.BAD_FIELD, "arrays")
-    name, dtype, shape = d.get("name"), d.get("dtype"), d.get("shape")
-    if not isinstance(name, str) or not name:
+    if "name" not in d:
         fail(f"array descriptor {i} has no 'name'", ErrorCode.MISSING_FIELD, "arrays")
-    if not isinstance(dtype, str):
-        fail(f"array {_short(name)} has no 'dtype' string", ErrorCode.MISSING_FIELD, name)
-    if dtype not in DTYPES:
+    name = d["name"]
+    if not isinstance(name, str) or not name:
+        fail(
+            f"array descriptor {i} has 'name' {_short(name)}, expected a non-empty string",
+            ErrorCode.BAD_FIELD,
+            "arrays",
+        )
+    if "dtype" not in d:
+        fail(f"array {_short(name)} has no 'dtype'", ErrorCode.MISSING_FIELD, name)
+    dtype = d["dtype"]
+    if not isinstance(dtype, str) or dtype not in DTYPES:
         fail(
             f"array {_short(name)} has dtype {_short(dtype)}; allowed: {', '.join(DTYPES)}",
             ErrorCode.BAD_DTYPE,
             name,
         )
+    if "shape" not in d:
+        fail(f"array {_short(name)} has no 'shape'", ErrorCode.MISSING_FIELD, name)
+    shape = d["shape"]
     if type(shape) is not list or not all(type(n) is int and n >= 0 for n in shape):
         fail(
             f"array {_short(name)} has shape {_short(shape)}, expected a list of integers >= 0",
