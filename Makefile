@@ -1,7 +1,7 @@
 # fsi-cosim: the two set-up commands of the README, and a few helpers.
 #   make demo   run the main job (creates .venv on first use)
 #   make test   run the test suite (all tiers; what CI runs)
-#   make test-fast   the fast tier: everything not marked slow
+#   make test-fast   the fast tier: everything not marked slow, on two processes (pytest-xdist)
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -23,7 +23,7 @@ test: $(STAMP)
 	$(BIN)/pytest
 
 test-fast: $(STAMP)
-	$(BIN)/pytest -m "not slow"
+	$(BIN)/pytest -m "not slow" -n 2
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
