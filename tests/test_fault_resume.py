@@ -184,7 +184,7 @@ def test_a_resumed_run_faulted_again_resumes_again(mock_reference, tmp_path):
         worker = worker_of(server)
         wait_until(lambda: progress(out)[2] >= 2 and progress(out)[1] > 450, "2 checkpoints")
         os.kill(worker, signal.SIGKILL)
-        assert server.wait(60) == 1 and "PEER_GONE" in server.stderr, server.stderr
+        assert server.wait(60) == 1 and _continued_server_line(server.stderr), server.stderr
     finally:
         server.stop()
     server, _ = layout.start(case, out, resume=True)
@@ -194,7 +194,7 @@ def test_a_resumed_run_faulted_again_resumes_again(mock_reference, tmp_path):
         server.signal(signal.SIGSTOP)
         wait_until(lambda: gone(worker), "the worker of the stopped server exits")
         server.signal(signal.SIGCONT)
-        assert server.wait(60) == 1 and "PEER_GONE" in server.stderr, server.stderr
+        assert server.wait(60) == 1 and _continued_server_line(server.stderr), server.stderr
     finally:
         server.stop()
     server, _ = layout.start(case, out, resume=True)
@@ -207,3 +207,13 @@ def test_a_resumed_run_faulted_again_resumes_again(mock_reference, tmp_path):
     with h5py.File(out, "r") as f:
         assert f.attrs["resumed_from_step"] == 800
         assert list(f["checkpoints/index"][:]) == [0, 1, 2, 3, 4]
+
+
+def _continued_server_line(err: str) -> bool:
+    """One line of the continued server naming the fault: the connection gone (PEER_GONE), or
+    the worker's ERROR TIMEOUT when it was delivered before the connection closed (a race,
+    both are right; docs/reliability.md)."""
+    lines = [ln for ln in err.splitlines() if ln.startswith("mbs-server: error:")]
+    return len(lines) == 1 and (
+        "PEER_GONE" in lines[0] or "TIMEOUT: peer reports TIMEOUT" in lines[0]
+    )
