@@ -15,8 +15,9 @@ halfway through writing the file). Two layouts:
   for the network faults, CURVE on); the stopped side is continued once the other has ended,
   a cut link restored before the resume, which again runs server and worker on their hosts.
 
-:func:`differences` compares every dataset of two results files (max abs difference; the
-wall times and file names excepted). tests/test_fault_resume.py asserts it is 0;
+:func:`benchmarks.results_check.differences` compares every dataset of two results files
+(max abs difference; the wall times and file names excepted). tests/test_fault_resume.py
+asserts it is 0;
 ``python benchmarks/fault_detection.py --resume`` prints it per fault (docs/reliability.md,
 "Restart after a fault").
 """
@@ -32,8 +33,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
-import numpy as np
 import yaml
 
 if str(Path(__file__).resolve().parents[1]) not in sys.path:  # run as a script
@@ -48,6 +47,7 @@ from benchmarks.fault_detection import (  # noqa: E402
     cut,
     free_port,
 )
+from benchmarks.results_check import differences, intact  # noqa: E402
 
 #: a disc on a spring in a linear-drag stream: 1000 steps, checkpoints every 200; the worker
 #: sleeps 2 ms in every STEP, so that a fault lands in the middle of a step and of the run
@@ -77,7 +77,7 @@ MOCK_CASE = {
     "output": {"every": 1, "flush_every": 7, "checkpoint_interval": 0.2},
 }
 
-#: a cell in a periodic SPH channel (tests/test_resume.py's), checkpoints every 3e-5 s
+#: a cell in a periodic SPH channel (also tests/test_resume.py's), checkpoints every 3e-5 s
 SPH_CASE = {
     "name": "cell_fault_resume",
     "time": {"end": 1.2e-4, "dt": "auto"},
@@ -110,8 +110,6 @@ IN_CHECKPOINT = ("kill-worker-in-checkpoint", "kill-server-in-checkpoint")
 #: the checkpoints listed before the fault (it comes some steps after the last of them);
 #: the faults in a checkpoint hit the writing of this one
 AFTER_CHECKPOINTS = 2
-#: datasets that name files (the paths differ between the two runs) or hold wall times
-NOT_COMPARED = ("timing/", "checkpoints/file", "fluid/snapshot_file")
 #: a bound on each wait: a hang, not a slow machine
 BOUND_S = 120.0
 
@@ -296,58 +294,6 @@ def worker_of(server: Peer) -> int:
 
     wait_until(started, "the local worker starts")
     return found[0]
-
-
-def intact(path: Path, at_least: int) -> str | None:
-    """None when a faulted run's results file reads, holds ``at_least`` records or more,
-    finite and increasing in time, and is marked incomplete; else what is wrong."""
-    from mbs_server.output import open_results
-
-    try:
-        with open_results(path) as f:
-            t = f["time"][:]
-            qs = [f[f"bodies/{b}/q"][:] for b in f["bodies"]]
-            complete = bool(f.attrs.get("complete", False))
-    except (OSError, KeyError) as exc:
-        return f"{path} does not read: {exc}"
-    if len(t) < at_least:
-        return f"{len(t)} records, fewer than the {at_least} flushed before the fault"
-    if not (np.all(np.diff(t) > 0) and all(np.all(np.isfinite(q)) for q in qs)):
-        return "records not increasing or not finite"
-    return "marked complete" if complete else None
-
-
-def differences(a: Path, b: Path) -> tuple[int, float, list[str]]:
-    """Every dataset of results files ``a`` and ``b`` but :data:`NOT_COMPARED`: (how many,
-    the max abs difference over all numbers, the names that differ in shape or bits, and
-    "not complete" where one of the files is not marked complete)."""
-    n, worst, bad = 0, 0.0, []
-    with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
-
-        def visit(name, obj):
-            nonlocal n, worst
-            if not isinstance(obj, h5py.Dataset) or name.startswith(NOT_COMPARED):
-                return
-            n += 1
-            if name not in fb:
-                bad.append(f"{name} (missing)")
-                return
-            x, y = obj[()], fb[name][()]
-            if np.shape(x) != np.shape(y):
-                bad.append(f"{name} ({np.shape(x)} != {np.shape(y)})")
-                return
-            if np.asarray(x).dtype.kind in "fiu" and np.size(x):
-                with np.errstate(invalid="ignore"):
-                    d = np.abs(np.asarray(x, np.float64) - np.asarray(y, np.float64))
-                if np.any(np.isfinite(d)):
-                    worst = max(worst, float(np.nanmax(d)))
-            if not np.array_equal(x, y, equal_nan=np.asarray(x).dtype.kind == "f"):
-                bad.append(name)
-
-        fa.visititems(visit)
-        if not (fa.attrs.get("complete") and fb.attrs.get("complete")):
-            bad.append("not complete")
-    return n, worst, bad
 
 
 @dataclass

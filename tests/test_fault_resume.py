@@ -30,7 +30,6 @@ from benchmarks.fault_resume import (
     MOCK_CASE,
     SPH_CASE,
     Layout,
-    differences,
     fault_and_resume,
     gone,
     problems,
@@ -40,6 +39,7 @@ from benchmarks.fault_resume import (
     worker_of,
     write_case,
 )
+from benchmarks.results_check import differences
 from mbs_server import restart
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]

@@ -15,7 +15,8 @@ import h5py
 import numpy as np
 import pytest
 
-from benchmarks.fault_resume import differences
+from benchmarks.fault_resume import SPH_CASE
+from benchmarks.results_check import differences
 from mbs_server import restart
 from mbs_server.case import load_case
 from mbs_server.case_build import build_system
@@ -46,32 +47,8 @@ DISC = {
     "output": {"every": 1, "flush_every": 7, "checkpoint_interval": 0.2},
 }
 
-SPH = {
-    "name": "cell_resume",
-    "time": {"end": 1.2e-4, "dt": "auto"},
-    "bodies": [
-        {
-            "type": "rigid",
-            "name": "cell",
-            "density": 1000.0,
-            "position": [30.0e-6, 12.5e-6],
-            "surface": {"type": "circle", "radius": 5.0e-6, "nodes": 24},
-        }
-    ],
-    "solver": {"coupling": "linearized"},
-    "fluid": {
-        "model": "sph",
-        "dx": 2.5e-6,
-        "v_ref": 0.3,
-        "gravity": [960.0, 0.0],
-        "domain": {"lo": [0.0, 0.0], "hi": [60.0e-6, 25.0e-6], "periodic": [True, False]},
-        "walls": [
-            {"name": "bottom", "points": [[0.0, 0.0], [60.0e-6, 0.0]]},
-            {"name": "top", "points": [[0.0, 25.0e-6], [60.0e-6, 25.0e-6]]},
-        ],
-    },
-    "output": {"every": 5, "checkpoint_interval": 3.0e-5, "snapshot_interval": 2.0e-5},
-}
+#: the SPH cell case of the fault benchmark, under its own name
+SPH = {**SPH_CASE, "name": "cell_resume"}
 
 
 def _server(case: Path, out: Path, *extra: str) -> subprocess.Popen:
@@ -106,7 +83,7 @@ def _kill_after_checkpoints(case: Path, out: Path, n: int, timeout: float = 240.
 
 def _same_results(a: Path, b: Path) -> int:
     """Assert every dataset of ``a`` equals ``b``'s bit for bit (but the wall times and
-    file names: benchmarks.fault_resume.differences); returns how many."""
+    file names: benchmarks.results_check.differences); returns how many."""
     n, worst, bad = differences(a, b)
     assert not bad, f"{bad} differ (max abs difference {worst})"
     return n
