@@ -14,7 +14,6 @@ import msgpack
 
 from protocol import schema
 
-
 INTERESTING = [
     0,
     1,
