@@ -457,12 +457,23 @@ def plot(results, outdir, animate, at):
 
     try:
         for p in plot_results(results, outdir, animation=animate, at=at):
-            click.echo(str(p))
-            if p.name.endswith("_reference.txt"):
-                click.echo(p.read_text().rstrip())
+            text = p.read_text().rstrip() if p.name.endswith("_reference.txt") else None
+            _echo_lines(str(p), text)
     except (OSError, KeyError) as exc:
         sys.stderr.write(f"{PROG}: error: {results}: not a readable results file ({exc})\n")
         raise SystemExit(1) from None
+
+
+def _echo_lines(*lines: str | None) -> None:
+    """Print the lines to stdout; once its reader has gone (``mbs-server plot ... | head``),
+    drop the rest quietly: the figures are still drawn, the listing is only shortened."""
+    try:
+        for line in lines:
+            if line is not None:
+                click.echo(line)
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 @main.command("recover")

@@ -204,6 +204,24 @@ def test_plot_writes_the_standard_figures(tmp_path, run_case):
     assert {p.name for p in pngs} >= {"demo_forces.png", "demo_trajectory.png"}
     assert all(p.stat().st_size > 10_000 and p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
 
+    # stdout's reader gone before the first line (`mbs-server plot out.h5 | head -0`): the
+    # figures are still drawn, and no error line says the results file is unreadable
+    for p in pngs:
+        p.unlink()
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "mbs_server", "plot", str(out)],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+    finally:
+        os.close(write)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert all(p.exists() for p in pngs)
+
 
 @pytest.mark.slow
 def test_subcycling_worker_averages_forces_over_interpolated_motion(tmp_path, run_case):
