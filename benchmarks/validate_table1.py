@@ -98,6 +98,12 @@ VARIANTS = {
         "and walls, traction correction, transport velocity",
         "accurate",
     ),
+    "sph-pack": variant(
+        "SPH, scheme accurate with the initial particles packed around the cell "
+        "(initial.pack; docs/sph.md, 'Packing')",
+        "accurate",
+        initial={"pack": True},
+    ),
     "sph-ff-tc": variant(
         "SPH, force fields with the traction correction", "paper", traction_correction=True
     ),

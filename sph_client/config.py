@@ -118,7 +118,9 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
         "-",
         {},
         "{velocity: {type: zero | uniform (value: [vx, vy]) | poiseuille "
-        "(umax, y0, y1)}, hydrostatic_level: y (m) or null}",
+        "(umax, y0, y1)}, hydrostatic_level: y (m) or null, pack: true | false (spread the "
+        "particles evenly around bodies off the lattice before the first step; confined "
+        "fluid with dummy-particle boundaries only; docs/sph.md 'Packing')}",
     ),
     "force_field": (
         "-",
@@ -252,6 +254,7 @@ class FluidConfig:
     wall_gap: float = 0.5
     velocity: dict = field(default_factory=lambda: {"type": "zero"})
     hydrostatic_level: float | None = None
+    pack: bool = False
     force_field: dict = field(default_factory=dict)
     dt: float | None = None
     threads: int | None = None
@@ -505,7 +508,11 @@ def _initial(fluid: Mapping, cfg: FluidConfig) -> None:
     ini = fluid.get("initial", {})
     if not isinstance(ini, Mapping):
         _fail("initial", ini, "a map {velocity, hydrostatic_level}")
-    _check_keys(ini, ("velocity", "hydrostatic_level"), "initial ")
+    _check_keys(ini, ("velocity", "hydrostatic_level", "pack"), "initial ")
+    pack = ini.get("pack", False)
+    if not isinstance(pack, bool):
+        _fail("initial.pack", pack, "true or false")
+    cfg.pack = pack
     vel = ini.get("velocity", {"type": "zero"})
     if not isinstance(vel, Mapping) or vel.get("type") not in ("zero", "uniform", "poiseuille"):
         _fail("initial.velocity", vel, "{type: zero | uniform | poiseuille, ...}")

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from fsi_common import numba_setup
+from protocol.errors import SetupError
 
 from .boundaries.dummy_solids import DummySolids
 from .boundaries.dummy_walls import DummyWalls
@@ -22,12 +23,17 @@ from .boundaries.force_fields import ForceField, default_force_field, wall_time_
 from .boundaries.group import SurfaceGroup
 from .boundaries.surfaces import Surfaces
 from .boundaries.traction import TractionCorrection
-from .config import FluidConfig, on_box_side
+from .config import FluidConfig, confined, on_box_side
 from .fluid import FluidParams, time_step
 from .integrator import Integrator
+from .packing import pack
 from .setup import fill, hydrostatic_density, poiseuille
 
 log = logging.getLogger("sph_client.model")
+
+#: with ``initial.pack`` the fill keeps every lattice point farther than this (in dx) from a
+#: surface: packing then spreads them (sph_client.packing)
+PACK_GAP = 0.05
 
 
 def inside_edges(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -146,7 +152,7 @@ class FluidModel:
                 cfg.exclude,
                 seg_a,
                 seg_b,
-                cfg.wall_gap * dx,
+                (PACK_GAP if cfg.pack else cfg.wall_gap) * dx,
                 cfg.lo,
                 cfg.hi,
                 cfg.periodic,
@@ -156,26 +162,6 @@ class FluidModel:
             pts = pts[~inside_edges(pts, sx[sseg[cs, 0]], sx[sseg[cs, 1]])]
         if len(pts) == 0:
             raise ValueError("the fluid region holds no particles (check fill, exclude, walls)")
-        n = len(pts)
-        vel = np.zeros((n, 2))
-        vk = cfg.velocity
-        if vk["type"] == "uniform":
-            vel[:] = vk["value"]
-        elif vk["type"] == "poiseuille":
-            inside = (pts[:, 1] > vk["y0"]) & (pts[:, 1] < vk["y1"])
-            vel[inside, 0] = poiseuille(pts[inside, 1], vk["y0"], vk["y1"], vk["umax"])
-        rho = np.full(n, cfg.rho0)
-        if cfg.hydrostatic_level is not None:
-            g = float(np.hypot(*cfg.gravity))
-            if g > 0 and abs(cfg.gravity[0]) < 1e-12 * g:
-                rho = hydrostatic_density(
-                    pts[:, 1] * np.sign(-cfg.gravity[1]),
-                    cfg.hydrostatic_level * np.sign(-cfg.gravity[1]),
-                    cfg.rho0,
-                    self.params.B,
-                    g,
-                )
-        mass = np.full(n, cfg.rho0 * dx * dx)
         # -- boundaries
         self.wall_dummies = None
         box = np.zeros(len(wseg), bool)
@@ -200,6 +186,7 @@ class FluidModel:
             None if not ff_walls else ff_walls[0] if len(ff_walls) == 1 else SurfaceGroup(ff_walls)
         )
         self.solids = None
+        self.packing = None
         self.guard = None
         self.traction = None
         ff_seg = sseg
@@ -228,6 +215,28 @@ class FluidModel:
                 self.traction = TractionCorrection(sx, polys, cfg.mu)
         # the moving surfaces with force fields (all, or the open ones beside dummy solids)
         self.surfaces = Surfaces(sx, sv, ff_seg, self.force_field) if len(ff_seg) else None
+        if state is None and cfg.pack:
+            pts = self._pack(pts, dx, cfg, seg_a, seg_b, sx, sseg, closed_segments, box)
+        n = len(pts)
+        vel = np.zeros((n, 2))
+        vk = cfg.velocity
+        if vk["type"] == "uniform":
+            vel[:] = vk["value"]
+        elif vk["type"] == "poiseuille":
+            inside = (pts[:, 1] > vk["y0"]) & (pts[:, 1] < vk["y1"])
+            vel[inside, 0] = poiseuille(pts[inside, 1], vk["y0"], vk["y1"], vk["umax"])
+        rho = np.full(n, cfg.rho0)
+        if cfg.hydrostatic_level is not None:
+            g = float(np.hypot(*cfg.gravity))
+            if g > 0 and abs(cfg.gravity[0]) < 1e-12 * g:
+                rho = hydrostatic_density(
+                    pts[:, 1] * np.sign(-cfg.gravity[1]),
+                    cfg.hydrostatic_level * np.sign(-cfg.gravity[1]),
+                    cfg.rho0,
+                    self.params.B,
+                    g,
+                )
+        mass = np.full(n, cfg.rho0 * dx * dx)
         # -- time step
         v_ref = cfg.c0 / 10.0
         friction = bool((~box).any()) or self.surfaces is not None
@@ -277,6 +286,50 @@ class FluidModel:
                 self.dt_stable,
                 self.dt_limits,
             )
+
+    def _pack(self, pts, dx, cfg, seg_a, seg_b, sx, sseg, closed_segments, box) -> np.ndarray:
+        """``initial.pack``: the lattice points spread evenly among the dummy particles of the
+        walls and bodies (sph_client.packing). Needs a confined fluid whose every boundary
+        is made of dummy particles: the packing's sums see the dummies, not force fields."""
+        why = None
+        if not confined(cfg):
+            why = "the fluid has a free surface (packing would spread it outwards)"
+        elif (~box).any():
+            why = "a wall is not on the box's sides with wall_model dummy or auto"
+        elif self.surfaces is not None:
+            why = "a body's surface is open or has force fields (solid_model: dummy needed)"
+        if why is not None:
+            raise SetupError(
+                f"fluid.initial.pack: true needs dummy particles on every boundary of a "
+                f"confined fluid: {why}"
+            )
+        fixed = [np.zeros((0, 2))]
+        if self.wall_dummies is not None:
+            fixed.append(self.wall_dummies.positions())
+        if self.solids is not None:
+            fixed.append(self.solids.positions())
+        res = pack(pts, np.concatenate(fixed), dx, cfg.h, cfg.lo, cfg.hi, cfg.periodic)
+        if not res.converged:
+            log.warning(
+                "packing: not converged in %d iterations (last move %.2g dx)",
+                res.iterations,
+                res.last_move,
+            )
+        x = res.x
+        bad = np.zeros(len(x), bool)
+        if closed_segments is not None and np.any(closed_segments):
+            cs = np.asarray(closed_segments, bool)
+            bad |= inside_edges(x, sx[sseg[cs, 0]], sx[sseg[cs, 1]])
+        for k in range(2):
+            if not cfg.periodic[k]:
+                bad |= (x[:, k] < cfg.lo[k]) | (x[:, k] > cfg.hi[k])
+        if bad.any():
+            raise SetupError(
+                f"fluid.initial.pack: {int(bad.sum())} particles ended inside a solid or "
+                "beyond a wall; set pack: false or refine dx"
+            )
+        self.packing = res
+        return x
 
     @property
     def n_particles(self) -> int:
