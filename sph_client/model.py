@@ -308,25 +308,45 @@ class FluidModel:
             fixed.append(self.wall_dummies.positions())
         if self.solids is not None:
             fixed.append(self.solids.positions())
-        res = pack(pts, np.concatenate(fixed), dx, cfg.h, cfg.lo, cfg.hi, cfg.periodic)
+        fixed = np.concatenate(fixed)
+        closed = closed_segments is not None and np.any(closed_segments)
+        cs = np.asarray(closed_segments, bool) if closed else None
+        pinned = np.zeros(len(pts), bool)
+        for _ in range(4):
+            res = pack(
+                pts,
+                fixed,
+                dx,
+                cfg.h,
+                cfg.lo,
+                cfg.hi,
+                cfg.periodic,
+                pinned=pinned,
+                segments=(seg_a, seg_b),
+            )
+            x = res.x
+            bad = np.zeros(len(x), bool)
+            if closed:
+                bad |= inside_edges(x, sx[sseg[cs, 0]], sx[sseg[cs, 1]])
+            for k in range(2):
+                if not cfg.periodic[k]:
+                    bad |= (x[:, k] < cfg.lo[k]) | (x[:, k] > cfg.hi[k])
+            if not bad.any():
+                break
+            # a particle drawn into a gap of a thin body's dummies (a fibre 3 dx thick off
+            # the lattice): back to its lattice point, outside, and held there
+            pinned |= bad
+            log.info("packing: %d particles held at their lattice points", int(bad.sum()))
+        if bad.any():
+            raise SetupError(
+                f"fluid.initial.pack: {int(bad.sum())} particles ended inside a solid or "
+                "beyond a wall; set pack: false or refine dx"
+            )
         if not res.converged:
             log.warning(
                 "packing: not converged in %d iterations (last move %.2g dx)",
                 res.iterations,
                 res.last_move,
-            )
-        x = res.x
-        bad = np.zeros(len(x), bool)
-        if closed_segments is not None and np.any(closed_segments):
-            cs = np.asarray(closed_segments, bool)
-            bad |= inside_edges(x, sx[sseg[cs, 0]], sx[sseg[cs, 1]])
-        for k in range(2):
-            if not cfg.periodic[k]:
-                bad |= (x[:, k] < cfg.lo[k]) | (x[:, k] > cfg.hi[k])
-        if bad.any():
-            raise SetupError(
-                f"fluid.initial.pack: {int(bad.sum())} particles ended inside a solid or "
-                "beyond a wall; set pack: false or refine dx"
             )
         self.packing = res
         return x
