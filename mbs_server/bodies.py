@@ -9,6 +9,7 @@ depth (kg/m, N/m, kg m^2/m).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -128,36 +129,48 @@ class RigidBody2D(Body):
 
     @staticmethod
     def _rot(theta):
-        c, s = np.cos(theta), np.sin(theta)
+        c, s = math.cos(theta), math.sin(theta)
         return np.array([[c, -s], [s, c]])
 
+    @staticmethod
+    def _arm(q, s) -> np.ndarray:
+        """A(theta) s for one point (2,) or n points (n, 2): a single point without numpy's
+        matrix product (the joints' markers, every Newton iteration)."""
+        s = np.asarray(s)
+        c, sn = math.cos(q[2]), math.sin(q[2])
+        if s.ndim == 1:
+            return np.array([c * s[0] - sn * s[1], sn * s[0] + c * s[1]])
+        return s @ np.array([[c, sn], [-sn, c]])
+
     def point(self, q, s):
-        return q[:2] + np.asarray(s) @ self._rot(q[2]).T
+        return q[:2] + self._arm(q, s)
 
     def point_velocity(self, q, v, s):
-        r = np.asarray(s) @ self._rot(q[2]).T  # A s
+        r = self._arm(q, s)
+        if r.ndim == 1:
+            return np.array([v[0] - v[2] * r[1], v[1] + v[2] * r[0]])
         return v[:2] + v[2] * np.stack([-r[..., 1], r[..., 0]], axis=-1)
 
     def point_jacobian(self, q, s):
-        r = np.asarray(s) @ self._rot(q[2]).T
-        dA = np.stack([-r[..., 1], r[..., 0]], axis=-1)  # dA/dtheta s = e_z x (A s)
-        shape = r.shape[:-1] + (2, 3)
-        J = np.zeros(shape)
+        r = self._arm(q, s)  # dA/dtheta s = e_z x (A s)
+        if r.ndim == 1:
+            return np.array([[1.0, 0.0, -r[1]], [0.0, 1.0, r[0]]])
+        J = np.zeros(r.shape[:-1] + (2, 3))
         J[..., 0, 0] = 1.0
         J[..., 1, 1] = 1.0
-        J[..., :, 2] = dA
+        J[..., 0, 2] = -r[..., 1]
+        J[..., 1, 2] = r[..., 0]
         return J
 
     def point_hessian(self, q, s, w):
-        r = np.asarray(s) @ self._rot(q[2]).T  # d2(A s)/dtheta2 = -A s
+        r = self._arm(q, s)  # d2(A s)/dtheta2 = -A s
         H = np.zeros((3, 3))
         H[2, 2] = -np.sum(np.asarray(w) * r)
         return H
 
     def point_velocity_jacobian_q(self, q, v, s):
-        r = np.asarray(s) @ self._rot(q[2]).T
-        shape = r.shape[:-1] + (2, 3)
-        J = np.zeros(shape)
+        r = self._arm(q, s)
+        J = np.zeros(r.shape[:-1] + (2, 3))
         J[..., :, 2] = -v[2] * r  # d/dtheta (omega e_z x A s) = -omega A s
         return J
 

@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numba import njit
 
 from .assembly import matvec, maxabs, rmatvec
 from .system import System
@@ -269,6 +270,8 @@ class GeneralizedAlpha:
 
     def _step(self, h: float) -> State:
         st, s, p = self.state, self.sys, self.p
+        if s.dense and not (self.ggl and s.n_c):
+            return self._step_dense(h)
         t1 = st.t + h
         ca = (1 - p.alpha_f) / (1 - p.alpha_m)
         cq, cv = h * h * p.beta * ca, h * p.gamma * ca
@@ -362,6 +365,68 @@ class GeneralizedAlpha:
         a1 = a_base + ca * x
         return State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1, x, a1, lam)
 
+    def _step_dense(self, h: float) -> State:
+        """:meth:`_step` for a small (dense) system in the index-3 formulation: the same
+        Newton iterations, with the residual, its norms, the right-hand side and the update
+        each in one compiled loop (:func:`_dense_residual`, :func:`_dense_update`) instead
+        of a dozen numpy calls on arrays of a few entries."""
+        st, s, p = self.state, self.sys, self.p
+        t1 = st.t + h
+        ca = (1 - p.alpha_f) / (1 - p.alpha_m)
+        cq, cv = h * h * p.beta * ca, h * p.gamma * ca
+        hb, hg = h * h * p.beta, h * p.gamma
+        a_base = (p.alpha_f * st.qdd - p.alpha_m * st.a) / (1 - p.alpha_m)
+        q_base = st.q + h * st.v + h * h * (0.5 - p.beta) * st.a
+        v_base = st.v + h * (1 - p.gamma) * st.a
+        x = st.qdd.copy()
+        lam = st.lam.copy()
+        sc = self.scale
+        nm = s.newton_matrix()
+        M = s.M
+        rhs = np.empty(s.n_q + s.n_c)
+        dq_small = False  # the last update moved q by round-off only
+        for it in range(1, self.max_iter + 1):
+            a1 = a_base + ca * x
+            q1 = q_base + hb * a1
+            v1 = v_base + hg * a1
+            Q = s.forces(q1, v1, t1)
+            Cq = s.constraint_jacobian(q1, t1) if s.n_c else _NO_CQ
+            C = s.constraint_residual(q1, t1)
+            qmax, ref, rmax, cres = _dense_residual(M, x, Cq, lam, Q, C, sc / cq, rhs)
+            if not math.isfinite(qmax):
+                self._non_finite_forces(
+                    Q,
+                    f"step {self.steps + 1} at t = {t1:.6e} s",
+                    f"Newton iteration {it}; the run diverged",
+                )
+            res = rmax / max(ref, 1e-300)
+            if it > 1 and (res <= self.rtol or dq_small) and cres <= self.ctol:
+                break
+            nm.assemble(q1, v1, t1, lam, Cq, 1.0, cq, cv, cq, cv, cq, sc)
+            try:
+                dx = nm.solve(rhs)
+            except (RuntimeError, np.linalg.LinAlgError) as exc:  # singular matrix
+                raise ConvergenceError(
+                    f"step {self.steps + 1} at t = {t1:.6e} s: iteration matrix is singular ({exc})"
+                ) from None
+            dmax, dqmax, q1max = _dense_update(x, lam, dx, sc, q1)
+            if not math.isfinite(dmax):
+                raise ConvergenceError(
+                    f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
+                    "matrix is singular (non-finite update)"
+                )
+            # a stiff body's residual can stall above rtol at round-off of q: see _step
+            dq_small = cq * dqmax <= DQ_ROUNDOFF * max(q1max, 1e-300)
+            self.newton_iterations += 1
+        else:
+            raise ConvergenceError(
+                f"Newton did not converge in step {self.steps + 1} at t = {t1:.6e} s after "
+                f"{self.max_iter} iterations: relative residual {res:.3e} (tol {self.rtol:g}), "
+                f"constraint residual {cres:.3e} (tol {self.ctol:g})"
+            )
+        a1 = a_base + ca * x
+        return State(t1, q_base + hb * a1, v_base + hg * a1, x, a1, lam)
+
     def _non_finite_forces(self, Q: np.ndarray, where: str, why: str) -> None:
         i = int(np.flatnonzero(~np.isfinite(Q))[0])
         body = next(y for y in self.sys.bodies if y.offset <= i < y.offset + y.ndof)
@@ -374,6 +439,57 @@ class GeneralizedAlpha:
 #: a Newton update that moves the coordinates by less than this, relative to their largest
 #: magnitude, is at round-off: the step is accepted even if the residual stalls above rtol
 DQ_ROUNDOFF = 1e-13
+
+
+_NO_CQ = np.zeros((0, 0))
+
+
+@njit(cache=True)
+def _amax(m, a):
+    """max(m, |a|), NaN once either is NaN."""
+    a = abs(a)
+    return a if (a > m or a != a or m != m) else m
+
+
+@njit(cache=True)
+def _dense_residual(M, x, Cq, lam, Q, C, cscale, rhs):
+    """R = M x + C_q^T lam - Q into rhs[:n_q] as -R, and -cscale C into rhs[n_q:]; returns
+    (max |Q|, the residual's reference max(|Q|, |M x|, |C_q^T lam|), max |R|, max |C|),
+    NaN where an entry is NaN."""
+    n, nc = len(x), len(lam)
+    qmax = mxmax = clmax = rmax = cmax = 0.0
+    for i in range(n):
+        mx = 0.0
+        for j in range(n):
+            mx += M[i, j] * x[j]
+        cl = 0.0
+        for k in range(nc):
+            cl += Cq[k, i] * lam[k]
+        r = mx + cl - Q[i]
+        rhs[i] = -r
+        qmax, mxmax = _amax(qmax, Q[i]), _amax(mxmax, mx)
+        clmax, rmax = _amax(clmax, cl), _amax(rmax, r)
+    for k in range(nc):
+        rhs[n + k] = -(cscale * C[k])
+        cmax = _amax(cmax, C[k])
+    ref = _amax(_amax(qmax, mxmax), clmax)
+    return qmax, ref, rmax, cmax
+
+
+@njit(cache=True)
+def _dense_update(x, lam, dx, sc, q1):
+    """x += dx[:n_q], lam += sc dx[n_q:]; returns (max |dx|, max |dx[:n_q]|, max |q1|)."""
+    n = len(x)
+    dmax = dqmax = qmax = 0.0
+    for i in range(n):
+        dqmax = _amax(dqmax, dx[i])
+        x[i] += dx[i]
+        qmax = _amax(qmax, q1[i])
+    dmax = dqmax
+    for k in range(len(lam)):
+        dmax = _amax(dmax, dx[n + k])
+        lam[k] += sc * dx[n + k]
+    return dmax, dqmax, qmax
 
 
 def _solve(system, blocks, rhs) -> np.ndarray:

@@ -19,7 +19,9 @@ import scipy.sparse as sp
 from .assembly import NewtonMatrix, add_block, coo
 from .bodies import Body
 from .constraints import Constraint
+from .dense_matrix import DenseNewtonMatrix
 from .loads import ForceElement
+from .rigid_fluid import RigidFluid
 from .surfaces import FluidLoad, Surface, SurfaceCoupling
 
 if TYPE_CHECKING:
@@ -153,14 +155,35 @@ class System(SurfaceCoupling):
         self._nm = None  # the Newton matrix's fixed pattern and solver: see newton_matrix
         self._ftcache = None  # fluid tangents of linear-kinematics surfaces, per fluid load
         self._jcache = None  # the surface nodes' Jacobian at the last q (large systems)
+        # small systems whose surfaces are all on rigid bodies: compiled fluid terms
+        self._rigid_fluid = RigidFluid(self) if self.dense and RigidFluid.eligible(self) else None
         self.assembled = True
 
-    def newton_matrix(self) -> NewtonMatrix:
-        """The iteration matrix in its fixed pattern (:class:`~mbs_server.assembly.NewtonMatrix`),
+    def _fast_fluid(self) -> RigidFluid | None:
+        rf = self._rigid_fluid
+        if rf is not None and self.dense and RigidFluid.applies(self.fluid):
+            return rf
+        return None
+
+    def fluid_generalized(self, q, v) -> np.ndarray:
+        rf = self._fast_fluid()
+        if rf is not None:
+            return rf.generalized(self.fluid, q, v)
+        return super().fluid_generalized(q, v)
+
+    def fluid_tangents(self, q, v):
+        rf = self._fast_fluid()
+        if rf is not None:
+            return rf.tangents(self.fluid, q, v)
+        return super().fluid_tangents(q, v)
+
+    def newton_matrix(self) -> NewtonMatrix | DenseNewtonMatrix:
+        """The iteration matrix: in its fixed pattern (:class:`~mbs_server.assembly.NewtonMatrix`)
+        or, for a small system, a dense array (:class:`~mbs_server.dense_matrix.DenseNewtonMatrix`);
         made at the first call after :meth:`assemble` (again if ``dense`` or ``M`` changed)."""
         nm = self._nm
         if nm is None or nm.dense != self.dense or nm.M is not self.M:
-            nm = self._nm = NewtonMatrix(self)
+            nm = self._nm = (DenseNewtonMatrix if self.dense else NewtonMatrix)(self)
         return nm
 
     def q0(self) -> np.ndarray:
@@ -192,6 +215,17 @@ class System(SurfaceCoupling):
         return Cq
 
     def _constraint_jacobian(self, q, t):
+        if self.dense:  # each block at its offsets: no triplets
+            out = np.zeros((self.n_c, self.n_q))
+            for c in self.constraints:
+                bodies = c.bodies()
+                for b, blk in zip(
+                    bodies, c.jacobian([q[self._sl(b)] for b in bodies], t), strict=True
+                ):
+                    out[c.row : c.row + c.neq, b.offset : b.offset + b.ndof] += (
+                        blk.toarray() if sp.issparse(blk) else blk
+                    )
+            return out
         rows, cols, vals = [], [], []
         for c in self.constraints:
             bodies = c.bodies()

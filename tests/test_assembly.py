@@ -131,9 +131,9 @@ def test_fixed_pattern_equals_triplet_assembly(dense, sparse_blocks, monkeypatch
             fe.rng.bit_generator.state if isinstance(fe, RandomCoupling) else None
             for fe in s.force_elements
         ]
-        nnz0 = nm.pattern.nnz
+        nnz0 = None if dense else nm.pattern.nnz
         nm.assemble(q, v, 0.1, lam, s.constraint_jacobian(q, 0.1), *coefs)
-        grew += nm.pattern.nnz != nnz0
+        grew += not dense and nm.pattern.nnz != nnz0
         A = nm.matrix()
         A = A if dense else A.toarray()
         ref = reference(s, q, v, 0.1, lam, *coefs, state)
@@ -142,7 +142,8 @@ def test_fixed_pattern_equals_triplet_assembly(dense, sparse_blocks, monkeypatch
             rhs = rng.normal(size=s.n_q + s.n_c)
             x = nm.solve(rhs)
             np.testing.assert_allclose(x, np.linalg.solve(ref, rhs), rtol=1e-8, atol=1e-10)
-    assert grew >= 2  # the random coupling's new entries extended the pattern
+    # the random coupling's new entries extended the pattern (a dense matrix has none)
+    assert dense or grew >= 2
 
 
 @pytest.mark.parametrize("limit", [assembly.BAND_LIMIT, 0])
