@@ -149,7 +149,10 @@ class RigidBody2D(Body):
         r = self._arm(q, s)
         if r.ndim == 1:
             return np.array([v[0] - v[2] * r[1], v[1] + v[2] * r[0]])
-        return v[:2] + v[2] * np.stack([-r[..., 1], r[..., 0]], axis=-1)
+        out = np.empty(r.shape)
+        out[..., 0] = v[0] - v[2] * r[..., 1]
+        out[..., 1] = v[1] + v[2] * r[..., 0]
+        return out
 
     def point_jacobian(self, q, s):
         r = self._arm(q, s)  # dA/dtheta s = e_z x (A s)

@@ -375,9 +375,7 @@ class GeneralizedAlpha:
         ca = (1 - p.alpha_f) / (1 - p.alpha_m)
         cq, cv = h * h * p.beta * ca, h * p.gamma * ca
         hb, hg = h * h * p.beta, h * p.gamma
-        a_base = (p.alpha_f * st.qdd - p.alpha_m * st.a) / (1 - p.alpha_m)
-        q_base = st.q + h * st.v + h * h * (0.5 - p.beta) * st.a
-        v_base = st.v + h * (1 - p.gamma) * st.a
+        base = _dense_base(st.qdd, st.a, st.q, st.v, h, p.alpha_m, p.alpha_f, p.beta, p.gamma)
         x = st.qdd.copy()
         lam = st.lam.copy()
         sc = self.scale
@@ -386,9 +384,7 @@ class GeneralizedAlpha:
         rhs = np.empty(s.n_q + s.n_c)
         dq_small = False  # the last update moved q by round-off only
         for it in range(1, self.max_iter + 1):
-            a1 = a_base + ca * x
-            q1 = q_base + hb * a1
-            v1 = v_base + hg * a1
+            a1, q1, v1 = _dense_kinematics(base, x, ca, hb, hg)
             Q = s.forces(q1, v1, t1)
             Cq = s.constraint_jacobian(q1, t1) if s.n_c else _NO_CQ
             C = s.constraint_residual(q1, t1)
@@ -424,8 +420,8 @@ class GeneralizedAlpha:
                 f"{self.max_iter} iterations: relative residual {res:.3e} (tol {self.rtol:g}), "
                 f"constraint residual {cres:.3e} (tol {self.ctol:g})"
             )
-        a1 = a_base + ca * x
-        return State(t1, q_base + hb * a1, v_base + hg * a1, x, a1, lam)
+        a1, q1, v1 = _dense_kinematics(base, x, ca, hb, hg)
+        return State(t1, q1, v1, x, a1, lam)
 
     def _non_finite_forces(self, Q: np.ndarray, where: str, why: str) -> None:
         i = int(np.flatnonzero(~np.isfinite(Q))[0])
@@ -442,6 +438,32 @@ DQ_ROUNDOFF = 1e-13
 
 
 _NO_CQ = np.zeros((0, 0))
+
+
+@njit(cache=True)
+def _dense_base(qdd, a, q, v, h, am, af, beta, gamma):
+    """The parts of a1, q1, v1 known at the start of a step (rows of a (3, n) array):
+    (alpha_f q''_n - alpha_m a_n) / (1 - alpha_m), q_n + h v_n + h^2 (1/2 - beta) a_n,
+    v_n + h (1 - gamma) a_n."""
+    n = len(q)
+    out = np.empty((3, n))
+    for i in range(n):
+        out[0, i] = (af * qdd[i] - am * a[i]) / (1 - am)
+        out[1, i] = q[i] + h * v[i] + h * h * (0.5 - beta) * a[i]
+        out[2, i] = v[i] + h * (1 - gamma) * a[i]
+    return out
+
+
+@njit(cache=True)
+def _dense_kinematics(base, x, ca, hb, hg):
+    """a1 = a_base + c_a x, q1 = q_base + h^2 beta a1, v1 = v_base + h gamma a1."""
+    n = len(x)
+    a1, q1, v1 = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        a1[i] = base[0, i] + ca * x[i]
+        q1[i] = base[1, i] + hb * a1[i]
+        v1[i] = base[2, i] + hg * a1[i]
+    return a1, q1, v1
 
 
 @njit(cache=True)

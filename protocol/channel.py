@@ -48,6 +48,8 @@ _ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copyin
 _SEND = zmq.backend.Socket.send
 _NB = int(zmq.NOBLOCK)
 _MORE = int(zmq.SNDMORE)
+_EVENTS = int(zmq.EVENTS)
+_POLLIN = int(zmq.POLLIN)
 _MAX_POLL_MS = 2**31 - 1  # zmq_poll takes a C long: a longer negotiated time-out waits this
 
 
@@ -321,7 +323,10 @@ class Channel:
         start = time.monotonic()
         deadline = None if timeout_s is None else start + timeout_s
         with self._lock:
-            if not self.closed:  # a message that is already here: no poll
+            # a message that is already here: no poll. ZMQ_EVENTS says so without the
+            # zmq.Again exception a NOBLOCK recv raises on an empty queue (the lock-step
+            # case: the reply is not in yet), which cost more than the check
+            if not self.closed and self.sock.getsockopt(_EVENTS) & _POLLIN:
                 try:
                     frames = recv_bounded(
                         self.sock,
