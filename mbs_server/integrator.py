@@ -384,7 +384,7 @@ class GeneralizedAlpha:
         rhs = np.empty(s.n_q + s.n_c)
         dq_small = False  # the last update moved q by round-off only
         for it in range(1, self.max_iter + 1):
-            a1, q1, v1 = _dense_kinematics(base, x, ca, hb, hg)
+            _, q1, v1 = _dense_kinematics(base, x, ca, hb, hg)
             Q = s.forces(q1, v1, t1)
             Cq = s.constraint_jacobian(q1, t1) if s.n_c else _NO_CQ
             C = s.constraint_residual(q1, t1)
@@ -456,14 +456,16 @@ def _dense_base(qdd, a, q, v, h, am, af, beta, gamma):
 
 @njit(cache=True)
 def _dense_kinematics(base, x, ca, hb, hg):
-    """a1 = a_base + c_a x, q1 = q_base + h^2 beta a1, v1 = v_base + h gamma a1."""
+    """The rows of one (3, n) array (one array: numba boxes each array it returns at a
+    cost): a1 = a_base + c_a x, q1 = q_base + h^2 beta a1, v1 = v_base + h gamma a1."""
     n = len(x)
-    a1, q1, v1 = np.empty(n), np.empty(n), np.empty(n)
+    out = np.empty((3, n))
     for i in range(n):
-        a1[i] = base[0, i] + ca * x[i]
-        q1[i] = base[1, i] + hb * a1[i]
-        v1[i] = base[2, i] + hg * a1[i]
-    return a1, q1, v1
+        a1 = base[0, i] + ca * x[i]
+        out[0, i] = a1
+        out[1, i] = base[1, i] + hb * a1
+        out[2, i] = base[2, i] + hg * a1
+    return out
 
 
 @njit(cache=True)
