@@ -3,8 +3,8 @@
 The fluid starts on a square lattice of spacing dx (:mod:`sph_client.setup`). Beside a wall
 or body that lies on the lattice, the first row sits dx/2 from the surface and every
 particle has the kernel sum of the lattice. Beside a surface that does not (a slanted fibre,
-a circle), the wall gap leaves out the points closer than ``wall_gap dx``, a strip about half
-the gap wide along the surface, and the nearest dummy particles inside the body sit anywhere
+a circle), the wall gap leaves out the points closer than ``wall_gap dx``, a strip as wide as
+the gap along the surface, and the nearest dummy particles inside the body sit anywhere
 between 0 and dx behind it. The transport velocity (``p_transport``) then moves the fluid
 into those strips: a confined fluid expands by their share of its volume (1.6 % for the 20
 fibres of cases/fibres_obstacle.yaml, 1.9 % around a 16 x 3 dx bar in a 40 x 30 dx box) and
@@ -19,7 +19,8 @@ Comput. Phys. Commun. 183, 1641) do::
 
     dx_i = -beta h^2 sum_j V_j grad_i W_ij,   V_j = dx^2 (fluid and dummy particles),
 
-limited to ``max_move dx`` per iteration, until the largest move is below ``tol dx``. That
+limited to ``max_move dx`` per iteration, until the largest move is below ``tol dx``; no
+move crosses a surface or comes nearer than ``standoff dx`` to one. That
 sum is the transport velocity's (:mod:`sph_client.rates`, ``gs`` with m_j / rho0 = V_j): a
 packed fluid gives it nothing to fill. The fluid then starts at rho0 with its full volume.
 
@@ -179,10 +180,24 @@ def _crosses(p, q, a, b):
     return 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0
 
 
+@njit(cache=True, nogil=True)
+def _distance(p, a, b):
+    """Distance of point p from the segment a-b."""
+    ex = b[0] - a[0]
+    ey = b[1] - a[1]
+    ll = ex * ex + ey * ey
+    t = 0.0 if ll == 0.0 else ((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / ll
+    t = min(max(t, 0.0), 1.0)
+    dx = p[0] - a[0] - t * ex
+    dy = p[1] - a[1] - t * ey
+    return np.sqrt(dx * dx + dy * dy)
+
+
 @njit(cache=True, parallel=True, nogil=True)
-def _hold_crossings(x, step, n, sa, sb, sstart, sitems, origin, cs, nc, periodic, box):
+def _hold_crossings(x, step, n, sa, sb, sstart, sitems, origin, cs, nc, periodic, box, standoff):
     """Zero the step of every fluid particle whose move would cross a surface segment (into a
-    body, or through a thin one); returns how many were held."""
+    body, or through a thin one), or bring it nearer than ``standoff`` to one; returns how
+    many were held."""
     held = np.zeros(n, np.int64)
     for i in prange(n):
         if step[i, 0] == 0.0 and step[i, 1] == 0.0:
@@ -205,7 +220,9 @@ def _hold_crossings(x, step, n, sa, sb, sstart, sitems, origin, cs, nc, periodic
                     sh = box[d] * np.round((p[d] - 0.5 * (a[d] + b[d])) / box[d])
                     a[d] += sh
                     b[d] += sh
-            if _crosses(p, q, a, b):
+            if _crosses(p, q, a, b) or (
+                _distance(q, a, b) < standoff and _distance(q, a, b) < _distance(p, a, b)
+            ):
                 step[i, 0] = 0.0
                 step[i, 1] = 0.0
                 held[i] = 1
@@ -252,12 +269,15 @@ def pack(
     max_iter: int = 2000,
     pinned: np.ndarray | None = None,
     segments: tuple[np.ndarray, np.ndarray] | None = None,
+    standoff: float = 0.4,
 ) -> PackingResult:
     """Pack the fluid particles ``fluid`` (N, 2) among the fixed dummy particles ``fixed``
     (D, 2); lengths in m, the tolerances in dx (see the module docstring). ``pinned`` (N,)
     marks fluid particles that keep their place (their sums still count for the others).
     ``segments`` (ends a, b, each (M, 2)): surfaces no particle may cross; a move that would
-    is not made (the particle waits for its neighbours to move)."""
+    is not made (the particle waits for its neighbours to move), nor one that brings a particle
+    nearer than ``standoff dx`` to a surface (on the lattice the first row sits at dx/2; a
+    particle packed closer was seen to be pushed into a fibre's end in the first steps)."""
     fluid = np.asarray(fluid, float)
     fixed = np.asarray(fixed, float).reshape(-1, 2)
     n = len(fluid)
@@ -270,7 +290,8 @@ def pack(
     if segments is not None and len(segments[0]):
         sa = np.ascontiguousarray(segments[0], float)
         sb = np.ascontiguousarray(segments[1], float)
-        sstart, sitems = _segment_cells(sa, sb, origin, cs, nc, per, box, 2.0 * max_move * dx)
+        pad = (standoff + 2.0 * max_move) * dx
+        sstart, sitems = _segment_cells(sa, sb, origin, cs, nc, per, box, pad)
     else:
         sa = None
     res0 = None
@@ -289,7 +310,9 @@ def pack(
         over = s > max_move * dx
         step[over] *= (max_move * dx / s[over])[:, None]
         if sa is not None:
-            _hold_crossings(x, step, n, sa, sb, sstart, sitems, origin, cs, nc, per, box)
+            _hold_crossings(
+                x, step, n, sa, sb, sstart, sitems, origin, cs, nc, per, box, standoff * dx
+            )
         x[:n] += step
         for k in range(2):
             if periodic[k]:
