@@ -68,7 +68,8 @@ def test_packing_keeps_a_confined_fluid_around_a_slanted_bar_out_of_tension():
     velocity moves the fluid into it and the mean pressure falls (measured: -13.7 Pa after
     400 steps and still falling, -20 Pa after 6400; rho0 c0^2 = 4000 Pa). Packed, the fluid
     has every lattice point outside the bar and starts evenly spread: the mean pressure
-    stays within 0.1 % of rho0 c0^2 (measured +3.0 Pa after 400 steps, +2.9 after 6400)."""
+    stays within 0.1 % of rho0 c0^2 (measured +1.8 Pa after 400 steps; +3.0 Pa, and +2.9
+    after 6400, before the 0.4 dx stand-off)."""
     plain, poly = _bar(False)
     packed, _ = _bar(True)
     assert plain.packing is None and packed.packing.converged
