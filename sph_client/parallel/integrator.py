@@ -1,0 +1,305 @@
+"""The integrator of one rank: its slab's particles plus their ghosts, stepped by the serial
+kernels (domain decomposition along x; docs/mpi.md).
+
+:func:`distribute` turns a built :class:`~sph_client.model.FluidModel` (the same on every
+rank: the lattice fill is deterministic) into its rank's share: the model's integrator is
+replaced by a :class:`SlabIntegrator` holding the particles of the rank's slab. Each step:
+
+1. the kick and drift of :mod:`sph_client.integrator`, then **migration**: particles that left
+   the slab go to their new owner (one all-to-all); the counts are compared and, past the
+   imbalance threshold, the slabs are **recut** by particle count (:mod:`.slabs`);
+2. the **halo**: every rank sends the particles within one support of its slab's ends to its
+   neighbours, shifted by the box length across a periodic seam; owned and ghost particles
+   together are sorted into cells and predicted by the serial code
+   (:meth:`Integrator._sort_and_predict`), and the serial rates pass, static walls and
+   density diffusion run over them all. Only the owned particles' rates are kept: a ghost
+   lacks the neighbours beyond the halo. The cell list is not periodic in x (the ghosts are
+   the images); the walls and surfaces are binned with the box's periodicity, so that a
+   segment's periodic image reaches the owned particles beside the seam;
+3. the moving surfaces see the owned particles only (the ghosts are moved out of reach for
+   that call), so that each rank's nodal forces and moments are its own particles' share;
+   the shares are gathered and summed in rank order, the same sum on every rank (a fixed
+   order: a run is reproducible bit for bit on the same number of ranks).
+
+Every state array is allocated anew each step at the rank's new particle count.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from ..integrator import V_BLOWUP, Integrator, _final_kick, _kick_drift
+from ..neighbours import CellList
+from .slabs import Slabs, balanced_cuts, initial_cuts
+
+#: default load-balance threshold: recut when the busiest rank holds more than
+#: (1 + IMBALANCE) times the mean particle count
+IMBALANCE = 0.10
+
+#: the rows of a packed particle: x, v (2 each), rho, m, a (2), drho, gs (2), id
+_ROWS = 12
+
+#: a ghost's position while the moving surfaces are evaluated: beyond any force field
+_FAR = 1.0e30
+
+
+class HaloCells(CellList):
+    """A :class:`CellList` over owned and ghost particles: its grid (and the pair loops'
+    :meth:`args`) are not periodic in x, the ghosts being the images; :attr:`periodic`
+    still names the box's periodicity, which the walls' and surfaces' binning reads."""
+
+    def __init__(self, support, lo, hi, periodic, n, split):
+        super().__init__(support, lo, hi, periodic, n, split)
+        self.box_periodic = self.periodic
+        self.grid_periodic = (False, self.periodic[1])
+
+    def build(self, x, bbox=None):
+        n = x.shape[1]
+        if n != self.n:
+            self.n = n
+            self.cell = np.empty(n, np.int64)
+            self.cell_sorted = np.empty(n, np.int64)
+            self.perm = np.empty(n, np.int64)
+            self.max_cells = max(4 * n, 4096)
+        self.periodic = self.grid_periodic
+        try:
+            return super().build(x, bbox)
+        finally:
+            self.periodic = self.box_periodic
+
+    def args(self) -> tuple:
+        a = super().args()
+        return a[:4] + (False,) + a[5:]
+
+
+class _OwnedSurfaces:
+    """The moving surfaces as the integrator sees them: evaluated against the owned
+    particles only, their nodal forces and moments then summed over the ranks."""
+
+    def __init__(self, surf, integ):
+        self.surf = surf
+        self.integ = integ
+
+    def apply(self, x, v, cells, fp) -> None:
+        xs = x.copy()
+        xs[:, ~self.integ.own] = _FAR
+        self.surf.apply(xs, v, cells, fp)
+        comm = self.integ.comm
+        for name in ("f", "mom"):
+            parts = comm.allgather(getattr(self.surf, name))
+            acc = parts[0].copy()
+            for p in parts[1:]:
+                acc += p
+            getattr(self.surf, name)[...] = acc
+
+
+class SlabIntegrator(Integrator):
+    """One rank's :class:`Integrator` (made by :func:`distribute`, not directly)."""
+
+    # -- packing -------------------------------------------------------------------------------
+    def _pack(self, mask) -> np.ndarray:
+        buf = np.empty((_ROWS, int(mask.sum())))
+        buf[0:2] = self.x[:, mask]
+        buf[2:4] = self.v[:, mask]
+        buf[4] = self.rho[mask]
+        buf[5] = self.m[mask]
+        buf[6:8] = self.a[:, mask]
+        buf[8] = self.drho[mask]
+        buf[9:11] = self.gs[:, mask]
+        buf[11] = self.ids[mask]
+        return buf
+
+    def _load(self, buf: np.ndarray, n_own: int) -> None:
+        """Make ``buf`` (packed, owned first) the rank's particles, every array resized."""
+        n = buf.shape[1]
+        self.x = np.ascontiguousarray(buf[0:2])
+        self.v = np.ascontiguousarray(buf[2:4])
+        self.rho = buf[4].copy()
+        self.m = buf[5].copy()
+        self.a = np.ascontiguousarray(buf[6:8])
+        self.drho = buf[8].copy()
+        self.gs = np.ascontiguousarray(buf[9:11])
+        self.ids = buf[11].astype(np.int64)
+        for k in ("_x2", "_v2", "vp", "gsp", "vt"):
+            setattr(self, k, np.empty((2, n)))
+        for k in ("_rho2", "_m2", "rhop", "irhop", "pr2"):
+            setattr(self, k, np.empty(n))
+        self._ids2 = np.empty(n, np.int64)
+        self.fw = np.zeros((2, n))
+        self.dvs = np.zeros((2, n))
+        self._dv0 = np.zeros((2, n))
+        self.own = np.zeros(n, bool)
+        self.own[:n_own] = True
+        self.n_local = n
+
+    def _exchange(self, parts: list[list[np.ndarray]]) -> np.ndarray:
+        got = self.comm.alltoall([np.concatenate(p, axis=1) if p else _empty() for p in parts])
+        return np.concatenate(got, axis=1)
+
+    # -- the step ------------------------------------------------------------------------------
+    def first_half(self) -> None:
+        t0 = time.perf_counter()
+        c = self.cells
+        px, py = c.box_periodic
+        _kick_drift(
+            self.x,
+            self.v,
+            self.rho,
+            self.a,
+            self.drho,
+            self.gs,
+            self.fluid.k_shift,
+            self.dt,
+            px,
+            py,
+            c.lo[0],
+            c.lo[1],
+            c.length[0],
+            c.length[1],
+            self._dv0,
+        )
+        t1 = time.perf_counter()
+        buf = self._pack(self.own)
+        buf = self._migrate(buf)
+        counts = self.comm.allgather(buf.shape[1])
+        self.imbalance_now = max(counts) / (sum(counts) / len(counts)) - 1.0
+        if self.imbalance_now > self.imbalance:
+            cuts = balanced_cuts(self.comm, buf[0], self.slabs)
+            new = Slabs(cuts, self.slabs.lo, self.slabs.hi, self.slabs.periodic, self.slabs.width)
+            if new.check() is None:
+                self.slabs = new
+                self.recuts += 1
+                buf = self._migrate(buf)
+        sends = [[] for _ in range(self.comm.size)]
+        for dest, mask, shift in self.slabs.halo_sends(self.comm.rank, buf[0]):
+            part = buf[:, mask]
+            if shift:
+                part[0] += shift
+            sends[dest].append(part)
+        halo = self._exchange(sends)
+        self.n_own, self.n_halo = buf.shape[1], halo.shape[1]
+        self._load(np.concatenate([buf, halo], axis=1), buf.shape[1])
+        self.t_comm = time.perf_counter() - t1
+        self._sort_and_predict(0.5 * self.dt)
+        self.own = self.own[self.cells.perm]
+        self._fluid_and_walls()
+        self._half_done = True
+        self.wall_fluid_s = time.perf_counter() - t0
+
+    def _migrate(self, buf: np.ndarray) -> np.ndarray:
+        dest = self.slabs.owner(buf[0])
+        if not self.comm.allreduce(int((dest != self.comm.rank).any())):
+            return buf
+        parts = [[buf[:, dest == r]] for r in range(self.comm.size)]
+        return self._exchange(parts)
+
+    def second_half(self) -> None:
+        if not self._half_done:
+            raise RuntimeError("second_half() without first_half()")
+        from mpi4py import MPI
+
+        t0 = time.perf_counter()
+        if self.surfaces is not None:
+            self.surfaces.apply(self.x, self.vp, self.cells, self.fw)
+        _final_kick(self.v, self.rho, self.a, self.drho, self.fw, self.m, self.dt)
+        vo = self.v[:, self.own]
+        v2 = float((vo * vo).sum(axis=0).max()) if vo.shape[1] else 0.0
+        if not math.isfinite(v2) or not np.isfinite(self.rho[self.own]).all():
+            v2 = math.inf
+        self.v2max = self.comm.allreduce(v2, op=MPI.MAX)
+        self._half_done = False
+        self.t += self.dt
+        self.steps += 1
+        self.wall_fsi_s = time.perf_counter() - t0
+        if not math.isfinite(self.v2max):
+            raise FloatingPointError(f"particle velocities are not finite at t = {self.t:.6g} s")
+        if self.v2max > (V_BLOWUP * self.fluid.c0) ** 2:
+            raise FloatingPointError(
+                f"a particle moves at {math.sqrt(self.v2max):.3g} m/s at t = {self.t:.6g} s, "
+                f"more than {V_BLOWUP:g} times the speed of sound (c0 = {self.fluid.c0:g} m/s): "
+                "the weakly compressible fluid has broken down"
+            )
+
+    def initialise(self) -> None:
+        raise RuntimeError("a distributed fluid is initialised before distribute()")
+
+    def load_state(self, st, t, steps) -> None:
+        raise RuntimeError("a distributed fluid loads its state before distribute()")
+
+    # -- the whole fluid -----------------------------------------------------------------------
+    def completed_state(self) -> dict[str, np.ndarray]:
+        """:meth:`Integrator.completed_state` of all ranks' owned particles, in the order of
+        their ids (the same on every rank; a collective call)."""
+        st = super().completed_state()
+        mine = {k: v[..., self.own] for k, v in st.items()}
+        parts = self.comm.allgather(mine)
+        out = {k: np.concatenate([p[k] for p in parts], axis=-1) for k in mine}
+        order = np.argsort(out["ids"], kind="stable")
+        return {k: np.ascontiguousarray(v[..., order]) for k, v in out.items()}
+
+    def momentum(self) -> np.ndarray:
+        p = (self.v[:, self.own] * self.m[self.own]).sum(axis=1)
+        return np.sum(self.comm.allgather(p), axis=0)
+
+
+def _empty() -> np.ndarray:
+    return np.zeros((_ROWS, 0))
+
+
+#: features a distributed fluid refuses (key, the value that is refused, why)
+def unsupported(cfg) -> str | None:
+    """Why the fluid map ``cfg`` cannot run distributed (one line), or None."""
+    if cfg.wall_model != "force_field":
+        return (
+            f"wall_model {cfg.wall_model!r}: dummy-particle walls are not distributed yet; "
+            "use wall_model: force_field (or scheme: paper) on MPI ranks"
+        )
+    if cfg.solid_model != "force_field":
+        return (
+            f"solid_model {cfg.solid_model!r}: dummy solids are not distributed yet; "
+            "use solid_model: force_field (or scheme: paper) on MPI ranks"
+        )
+    if cfg.viscosity_solver != "explicit":
+        return "viscosity_solver 'implicit' is not distributed yet; use 'explicit' on MPI ranks"
+    return None
+
+
+def distribute(model, comm, imbalance: float = IMBALANCE) -> SlabIntegrator:
+    """Replace ``model.integrator`` (built and initialised, the same on every rank) by this
+    rank's :class:`SlabIntegrator`; returns it."""
+    it = model.integrator
+    if it._half_done:
+        raise RuntimeError("distribute() between steps only")
+    why = unsupported(model.cfg)
+    if why is not None:
+        raise ValueError(why)
+    if model.solids is not None or model.guard is not None or it.viscous is not None:
+        raise ValueError("dummy solids and the implicit viscous step are not distributed")
+    d = SlabIntegrator.__new__(SlabIntegrator)
+    d.__dict__.update(it.__dict__)
+    d.comm = comm
+    d.imbalance = float(imbalance)
+    d.recuts = 0
+    d.imbalance_now = 0.0
+    d.t_comm = 0.0
+    c = it.cells
+    d.cells = HaloCells(c.support, c.lo, c.hi, c.periodic, 0, c.split)
+    px = c.periodic[0]
+    x = it.x[0]
+    cuts = initial_cuts(x, comm.size, c.lo[0], c.hi[0], px)
+    d.slabs = Slabs(cuts, c.lo[0], c.hi[0], px, c.support)
+    why = d.slabs.check()
+    if why is not None:
+        raise ValueError(why)
+    d.own = np.ones(it.n, bool)
+    mine = d.slabs.owner(x) == comm.rank
+    buf = d._pack(mine)
+    d._load(buf, buf.shape[1])
+    d.n_own, d.n_halo = buf.shape[1], 0
+    if model.surfaces is not None:
+        d.surfaces = _OwnedSurfaces(model.surfaces, d)
+    model.integrator = d
+    return d
