@@ -89,12 +89,31 @@ class DispatchingWorker(WorkerHandler):
             self.impl.close()
 
 
+def _mpi_ranks() -> None:
+    """Under ``mpiexec -n N`` (N > 1): rank 0 leads and connects, the others follow it and
+    never connect (:mod:`sph_client.parallel.worker`)."""
+    from .parallel import MPIUnavailable, launched_ranks, world
+
+    if launched_ranks() < 2:
+        return
+    try:
+        comm = world()
+    except MPIUnavailable as exc:
+        raise click.ClickException(str(exc)) from None
+    from .parallel.worker import follow, lead
+
+    if comm.rank > 0:
+        raise SystemExit(follow(comm))
+    lead(comm)
+
+
 main = worker_command(
     "sph-worker",
     __version__,
     DispatchingWorker,
     overlap=True,
     group=True,
+    before_connect=_mpi_ranks,
     doc="""SPH fluid worker of fsi-cosim.
 
     Join a server with --connect; the server's SETUP chooses the fluid model.
@@ -131,4 +150,18 @@ def run_cmd(case, outdir, steps, threads):
         cfg.threads = threads
     if outdir is None:
         outdir = os.path.join("results", os.path.splitext(os.path.basename(case))[0])
+    from .parallel import MPIUnavailable, launched_ranks, world
+
+    if launched_ranks() > 1:  # mpiexec -n N sph-worker run CASE (docs/mpi.md)
+        from .parallel.standalone import run_case_ranks
+
+        try:
+            comm = world()
+        except MPIUnavailable as exc:
+            raise click.ClickException(str(exc)) from None
+        try:
+            run_case_ranks(cfg, run, outdir, comm, echo=lambda s: click.echo(s, err=True))
+        except ValueError as exc:
+            raise click.ClickException(str(exc)) from None
+        return
     run_case(cfg, run, outdir, echo=lambda s: click.echo(s, err=True))
