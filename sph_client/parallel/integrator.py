@@ -27,6 +27,7 @@ Every state array is allocated anew each step at the rank's new particle count.
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -36,8 +37,8 @@ from ..neighbours import CellList
 from .slabs import Slabs, balanced_cuts, initial_cuts
 
 #: default load-balance threshold: recut when the busiest rank holds more than
-#: (1 + IMBALANCE) times the mean particle count
-IMBALANCE = 0.10
+#: (1 + IMBALANCE) times the mean particle count (the environment's FSIC_MPI_IMBALANCE wins)
+IMBALANCE = float(os.environ.get("FSIC_MPI_IMBALANCE", "0.10"))
 
 #: the rows of a packed particle: x, v (2 each), rho, m, a (2), drho, gs (2), id
 _ROWS = 12
@@ -193,8 +194,10 @@ class SlabIntegrator(Integrator):
         dest = self.slabs.owner(buf[0])
         if not self.comm.allreduce(int((dest != self.comm.rank).any())):
             return buf
-        parts = [[buf[:, dest == r]] for r in range(self.comm.size)]
-        return self._exchange(parts)
+        me = self.comm.rank
+        stay = dest == me
+        parts = [[] if r == me else [buf[:, dest == r]] for r in range(self.comm.size)]
+        return np.concatenate([buf[:, stay], self._exchange(parts)], axis=1)
 
     def second_half(self) -> None:
         if not self._half_done:
