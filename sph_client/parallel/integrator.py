@@ -31,6 +31,7 @@ import os
 import time
 
 import numpy as np
+from numba import njit
 
 from ..integrator import V_BLOWUP, Integrator, _final_kick, _kick_drift
 from ..neighbours import CellList
@@ -45,6 +46,25 @@ _ROWS = 12
 
 #: a ghost's position while the moving surfaces are evaluated: beyond any force field
 _FAR = 1.0e30
+
+
+@njit(cache=True)
+def _gather(idx, x, v, rho, m, a, drho, gs, ids, buf):
+    """Pack the particles ``idx`` into the rows of ``buf`` (:data:`_ROWS`, len(idx))."""
+    for k in range(idx.shape[0]):
+        j = idx[k]
+        buf[0, k] = x[0, j]
+        buf[1, k] = x[1, j]
+        buf[2, k] = v[0, j]
+        buf[3, k] = v[1, j]
+        buf[4, k] = rho[j]
+        buf[5, k] = m[j]
+        buf[6, k] = a[0, j]
+        buf[7, k] = a[1, j]
+        buf[8, k] = drho[j]
+        buf[9, k] = gs[0, j]
+        buf[10, k] = gs[1, j]
+        buf[11, k] = ids[j]
 
 
 class HaloCells(CellList):
@@ -101,35 +121,27 @@ class SlabIntegrator(Integrator):
     """One rank's :class:`Integrator` (made by :func:`distribute`, not directly)."""
 
     # -- packing -------------------------------------------------------------------------------
-    def _pack(self, mask) -> np.ndarray:
-        buf = np.empty((_ROWS, int(mask.sum())))
-        buf[0:2] = self.x[:, mask]
-        buf[2:4] = self.v[:, mask]
-        buf[4] = self.rho[mask]
-        buf[5] = self.m[mask]
-        buf[6:8] = self.a[:, mask]
-        buf[8] = self.drho[mask]
-        buf[9:11] = self.gs[:, mask]
-        buf[11] = self.ids[mask]
+    def _pack(self, idx, buf=None) -> np.ndarray:
+        """The particles ``idx`` packed (:data:`_ROWS` rows), into the first columns of
+        ``buf`` when given."""
+        if buf is None:
+            buf = np.empty((_ROWS, len(idx)))
+        _gather(idx, self.x, self.v, self.rho, self.m, self.a, self.drho, self.gs, self.ids, buf)
         return buf
 
     def _load(self, buf: np.ndarray, n_own: int) -> None:
         """Make ``buf`` (packed, owned first) the rank's particles, every array resized."""
         n = buf.shape[1]
-        self.x = np.ascontiguousarray(buf[0:2])
-        self.v = np.ascontiguousarray(buf[2:4])
-        self.rho = buf[4].copy()
-        self.m = buf[5].copy()
-        self.a = np.ascontiguousarray(buf[6:8])
-        self.drho = buf[8].copy()
-        self.gs = np.ascontiguousarray(buf[9:11])
+        # views of the rows of buf (C-contiguous, as the kernels take them)
+        self.x, self.v, self.a, self.gs = buf[0:2], buf[2:4], buf[6:8], buf[9:11]
+        self.rho, self.m, self.drho = buf[4], buf[5], buf[8]
         self.ids = buf[11].astype(np.int64)
         for k in ("_x2", "_v2", "vp", "gsp", "vt"):
             setattr(self, k, np.empty((2, n)))
         for k in ("_rho2", "_m2", "rhop", "irhop", "pr2"):
             setattr(self, k, np.empty(n))
         self._ids2 = np.empty(n, np.int64)
-        self.fw = np.zeros((2, n))
+        self.fw = np.empty((2, n))  # zeroed by each evaluation (_fluid_and_walls)
         self.dvs = np.zeros((2, n))
         self._dv0 = np.zeros((2, n))
         self.own = np.zeros(n, bool)
@@ -163,41 +175,54 @@ class SlabIntegrator(Integrator):
             self._dv0,
         )
         t1 = time.perf_counter()
-        buf = self._pack(self.own)
-        buf = self._migrate(buf)
-        counts = self.comm.allgather(buf.shape[1])
+        me = self.comm.rank
+        # migration: the owned particles that stay keep their slots (gathered once, below,
+        # with the others); those leaving go to their new owners (``extra``: the arrivals)
+        keep = np.flatnonzero(self.own)
+        dest = self.slabs.owner(self.x[0, keep])
+        extra = _empty()
+        if self.comm.allreduce(int((dest != me).any())):
+            out = dest != me
+            extra = self._exchange(_by_rank(self._pack(keep[out]), dest[out], self.comm.size))
+            keep = keep[~out]
+        counts = self.comm.allgather(len(keep) + extra.shape[1])
         self.imbalance_now = max(counts) / (sum(counts) / len(counts)) - 1.0
         if self.imbalance_now > self.imbalance:
-            cuts = balanced_cuts(self.comm, buf[0], self.slabs)
+            mine = np.concatenate([self._pack(keep), extra], axis=1)
+            cuts = balanced_cuts(self.comm, mine[0], self.slabs)
             new = Slabs(cuts, self.slabs.lo, self.slabs.hi, self.slabs.periodic, self.slabs.width)
             if new.check() is None:
                 self.slabs = new
                 self.recuts += 1
-                buf = self._migrate(buf)
+                dest = new.owner(mine[0])
+                out = dest != me
+                got = self._exchange(_by_rank(mine[:, out], dest[out], self.comm.size))
+                extra = np.concatenate([mine[:, ~out], got], axis=1)
+                keep = keep[:0]
+        # the halo: ghosts of the particles within one support of the slab's ends
         sends = [[] for _ in range(self.comm.size)]
-        for dest, mask, shift in self.slabs.halo_sends(self.comm.rank, buf[0]):
-            part = buf[:, mask]
-            if shift:
-                part[0] += shift
-            sends[dest].append(part)
+        for dest_r, mask, shift in self.slabs.halo_sends(me, self.x[0, keep]):
+            part = self._pack(keep[mask])
+            part[0] += shift
+            sends[dest_r].append(part)
+        for dest_r, mask, shift in self.slabs.halo_sends(me, extra[0]):
+            part = extra[:, mask]
+            part[0] += shift
+            sends[dest_r].append(part)
         halo = self._exchange(sends)
-        self.n_own, self.n_halo = buf.shape[1], halo.shape[1]
-        self._load(np.concatenate([buf, halo], axis=1), buf.shape[1])
+        nk, ne, nh = len(keep), extra.shape[1], halo.shape[1]
+        buf = np.empty((_ROWS, nk + ne + nh))
+        self._pack(keep, buf)
+        buf[:, nk : nk + ne] = extra
+        buf[:, nk + ne :] = halo
+        self.n_own, self.n_halo = nk + ne, nh
+        self._load(buf, nk + ne)
         self.t_comm = time.perf_counter() - t1
         self._sort_and_predict(0.5 * self.dt)
         self.own = self.own[self.cells.perm]
         self._fluid_and_walls()
         self._half_done = True
         self.wall_fluid_s = time.perf_counter() - t0
-
-    def _migrate(self, buf: np.ndarray) -> np.ndarray:
-        dest = self.slabs.owner(buf[0])
-        if not self.comm.allreduce(int((dest != self.comm.rank).any())):
-            return buf
-        me = self.comm.rank
-        stay = dest == me
-        parts = [[] if r == me else [buf[:, dest == r]] for r in range(self.comm.size)]
-        return np.concatenate([buf[:, stay], self._exchange(parts)], axis=1)
 
     def second_half(self) -> None:
         if not self._half_done:
@@ -207,11 +232,11 @@ class SlabIntegrator(Integrator):
         t0 = time.perf_counter()
         if self.surfaces is not None:
             self.surfaces.apply(self.x, self.vp, self.cells, self.fw)
-        _final_kick(self.v, self.rho, self.a, self.drho, self.fw, self.m, self.dt)
-        vo = self.v[:, self.own]
-        v2 = float((vo * vo).sum(axis=0).max()) if vo.shape[1] else 0.0
-        if not math.isfinite(v2) or not np.isfinite(self.rho[self.own]).all():
-            v2 = math.inf
+        # the largest speed of the owned and ghost particles (a ghost's is its owner's after
+        # the first kick, and its rates change it by dt/2 a): a blow-up check, the same on
+        # every rank
+        v2 = _final_kick(self.v, self.rho, self.a, self.drho, self.fw, self.m, self.dt)
+        v2 = v2 if math.isfinite(v2) else math.inf
         self.v2max = self.comm.allreduce(v2, op=MPI.MAX)
         self._half_done = False
         self.t += self.dt
@@ -250,6 +275,14 @@ class SlabIntegrator(Integrator):
 
 def _empty() -> np.ndarray:
     return np.zeros((_ROWS, 0))
+
+
+def _by_rank(buf: np.ndarray, dest: np.ndarray, size: int) -> list[list[np.ndarray]]:
+    """The columns of ``buf`` sorted out by destination rank."""
+    parts = [[] for _ in range(size)]
+    for r in np.unique(dest):
+        parts[int(r)].append(buf[:, dest == r])
+    return parts
 
 
 #: features a distributed fluid refuses (key, the value that is refused, why)
@@ -298,7 +331,7 @@ def distribute(model, comm, imbalance: float = IMBALANCE) -> SlabIntegrator:
     if why is not None:
         raise ValueError(why)
     d.own = np.ones(it.n, bool)
-    mine = d.slabs.owner(x) == comm.rank
+    mine = np.flatnonzero(d.slabs.owner(x) == comm.rank)
     buf = d._pack(mine)
     d._load(buf, buf.shape[1])
     d.n_own, d.n_halo = buf.shape[1], 0
