@@ -127,16 +127,77 @@ def run(kind: str, n: int, steps: int) -> dict:
     return out
 
 
+def estimate(
+    n: int,
+    ranks: int = 64,
+    per_host: int = 16,
+    cost: float = 0.31e-6,
+    link: float = 1.17e9,
+    latency: float = 40e-6,
+    messages: float = 60.0,
+) -> dict:
+    """On paper: one step of the channel of ``n`` particles on ``ranks`` ranks, ``per_host``
+    to a host (slabs placed in host order), against a link of ``link`` bytes/s (10 GbE
+    payload) with ``latency`` s per message between hosts. ``cost``: CPU seconds per particle
+    and step of one thread (measured here); ``messages``: the messages per step and rank
+    that wait for another host (the all-to-alls of migration and halo and the collectives
+    of counts, forces and speed, as written now)."""
+    dx = math.sqrt(L * H / n)
+    ny = H / dx
+    ghosts_side = 3.0 * ny  # one support = 2 h = 3 dx
+    halo_bytes = 2 * ghosts_side * 96  # 12 doubles a ghost, both ends of a slab
+    owned = n / ranks
+    compute = (owned + 2 * ghosts_side) * cost
+    host_bytes = 2 * ghosts_side * 96  # out of a host (and as much in): its 2 boundary slabs
+    wire = host_bytes / link
+    lat = messages * latency
+    return {
+        "particles": n,
+        "owned": owned,
+        "ghosts": 2 * ghosts_side,
+        "halo_bytes_per_rank": halo_bytes,
+        "host_link_bytes": host_bytes,
+        "compute_s": compute,
+        "wire_s": wire,
+        "latency_s": lat,
+        "efficiency": owned * cost / (compute + wire + lat),
+        "efficiency_p2p": owned * cost / (compute + wire + 6 * latency),
+    }
+
+
+def estimate_table(sizes=(1_000_000, 10_000_000)) -> str:
+    lines = [
+        "| particles | owned/rank | ghosts/rank | halo out per rank and step | over a host's link, "
+        "each way | compute | on the wire | latency | efficiency (as written) | with "
+        "neighbour Sendrecv |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n in sizes:
+        e = estimate(n)
+        lines.append(
+            f"| {n:.0e} | {e['owned']:.0f} | {e['ghosts']:.0f} | "
+            f"{e['halo_bytes_per_rank'] / 1e3:.0f} kB | {e['host_link_bytes'] / 1e3:.0f} kB | "
+            f"{1e3 * e['compute_s']:.1f} ms | {1e3 * e['wire_s']:.2f} ms | "
+            f"{1e3 * e['latency_s']:.1f} ms | {100 * e['efficiency']:.0f} % | "
+            f"{100 * e['efficiency_p2p']:.0f} % |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--particles", type=int, nargs="+", default=[200_000])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--json", type=Path, default=None, help="write the raw results here")
+    ap.add_argument("--estimate", action="store_true", help="print the 64-rank estimate only")
     ap.add_argument("--child", type=int, nargs=2, metavar=("N", "STEPS"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
         child(*a.child)
+        return 0
+    if a.estimate:
+        print(estimate_table())
         return 0
     kinds = ("1x1", "1x2", "2x1")
     results = {}
