@@ -13,13 +13,17 @@ the fluid, takes one step, then times ``--steps`` steps:
 
 Reported per N: the median over rounds of each run's median step time (for 2 ranks the
 slower rank's), the speed-up over ``1x1`` and the parallel efficiency T_1x1 / (2 T); the CPU
-time per step summed over the ranks (MPICH's waiting in a collective spins, so it counts);
+time per step summed over the ranks (MPICH's waiting in a collective spins, so it counts),
+and the CPU efficiency, the 1x1 run's CPU time per step over that sum (the work the
+decomposition adds, waiting included: what the wall-time efficiency tends to on cores that
+nothing else wants);
 the share of the step spent in migration and the halo exchange (the slower rank's, waiting
 for the other included); the ghosts per rank; and each rank's memory: its peak resident size
 (the set-up included, where every rank builds the whole fluid once) and its resident size
 while stepping.
 
-    python benchmarks/mpi_scaling.py --particles 200000 1000000 --rounds 3 --steps 20
+    python benchmarks/mpi_scaling.py --particles 200000 1000000 --rounds 5 --steps 15
+    python benchmarks/mpi_scaling.py --estimate      # 64 ranks on 4 hosts, on paper
 """
 
 from __future__ import annotations
@@ -191,6 +195,7 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--json", type=Path, default=None, help="write the raw results here")
     ap.add_argument("--estimate", action="store_true", help="print the 64-rank estimate only")
+    ap.add_argument("--report", type=Path, default=None, help="the table of a --json file")
     ap.add_argument("--child", type=int, nargs=2, metavar=("N", "STEPS"), help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
@@ -198,6 +203,10 @@ def main(argv=None) -> int:
         return 0
     if a.estimate:
         print(estimate_table())
+        return 0
+    if a.report:
+        saved = json.loads(a.report.read_text())
+        print(report(saved["results"], saved.get("load", [])))
         return 0
     kinds = ("1x1", "1x2", "2x1")
     results = {}
@@ -217,7 +226,8 @@ def main(argv=None) -> int:
                 )
         results[n] = rows
     if a.json:
-        a.json.write_text(json.dumps({str(k): v for k, v in results.items()}, indent=1))
+        saved = {"results": {str(k): v for k, v in results.items()}, "load": load}
+        a.json.write_text(json.dumps(saved, indent=1))
     print(report(results, load))
     return 0
 
@@ -225,12 +235,14 @@ def main(argv=None) -> int:
 def report(results: dict, load: list) -> str:
     lines = [
         "| particles | run | step (ms) | speed-up | efficiency | CPU per step, all ranks (ms) "
-        "| halo share | ghosts/rank | peak RSS/rank (MB) | RSS/rank stepping (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| CPU efficiency | halo share | ghosts/rank | peak RSS/rank (MB) "
+        "| RSS/rank stepping (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for rows in results.values():
         n_act = rows["1x1"][0]["particles"]
         base = float(np.median([r["step_s"] for r in rows["1x1"]]))
+        base_cpu = float(np.median([r["ranks"][0]["cpu_s"] for r in rows["1x1"]]))
         for k, runs in rows.items():
             t = float(np.median([r["step_s"] for r in runs]))
             width = int(k[0]) * int(k[2])
@@ -245,14 +257,16 @@ def report(results: dict, load: list) -> str:
             end = " / ".join(f"{q['rss_bytes'] / 2**20:.0f}" for q in q0)
             lines.append(
                 f"| {n_act} | {k} | {1e3 * t:.1f} | {base / t:.2f} | "
-                f"{100 * base / (width * t):.0f} % | {1e3 * cpu:.1f} | {halo} | {ghosts} "
+                f"{100 * base / (width * t):.0f} % | {1e3 * cpu:.1f} | "
+                f"{100 * base_cpu / cpu:.0f} % | {halo} | {ghosts} "
                 f"| {peak} | {end} |"
             )
-    lines.append("")
-    lines.append(
-        f"Load average (1 min) over the runs: median {np.median(load):.2f}, "
-        f"range {min(load):.2f}-{max(load):.2f}."
-    )
+    if load:
+        lines.append("")
+        lines.append(
+            f"Load average (1 min) over the runs: median {np.median(load):.2f}, "
+            f"range {min(load):.2f}-{max(load):.2f}."
+        )
     return "\n".join(lines)
 
 
