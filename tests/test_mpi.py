@@ -158,17 +158,21 @@ def _last_snapshot(path: Path) -> dict:
         return {k: last[k][:] for k in ("x", "v", "rho")}
 
 
-def _run(tmp_path: Path, ranks: int, steps: int = 40) -> dict:
+def _run(tmp_path: Path, ranks: int, steps: int = 40, env=None) -> dict:
     case = tmp_path / "channel.yaml"
     case.write_text(yaml.safe_dump(dict(CHANNEL, run={"steps": steps})))
     out = tmp_path / f"r{ranks}"
     cmd = [sys.executable, "-m", "sph_client", "run", str(case), "-o", str(out)]
     if ranks > 1:
         cmd = [MPIEXEC, "-n", str(ranks), *cmd]
-    r = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        cmd, env=dict(_env(), **(env or {})), capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr
     assert (f"on {ranks} ranks" in r.stderr) == (ranks > 1)
-    return _last_snapshot(out / "sph_fields.h5")
+    res = _last_snapshot(out / "sph_fields.h5")
+    res["summary"] = yaml.safe_load((out / "run.json").read_text())
+    return res
 
 
 def _assert_same(a: dict, b: dict) -> None:
@@ -194,6 +198,15 @@ def test_standalone_channel_on_ranks_matches_one_process(tmp_path, one_process, 
     _assert_same(one, many)
     # the flow did move: a frozen fluid would match trivially
     assert np.abs(many["v"]).max() > 0.9
+
+
+@needs_mpi
+def test_recut_every_step_keeps_the_results(tmp_path, one_process):
+    """A negative threshold recuts the slabs at every step (the particles then
+    migrate a second time): the same fluid as one process."""
+    many = _run(tmp_path, 2, env={"FSIC_MPI_IMBALANCE": "-1"})
+    assert many["summary"]["recuts"] >= 20
+    _assert_same(one_process, many)
 
 
 @needs_mpi
