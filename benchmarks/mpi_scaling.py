@@ -12,7 +12,8 @@ the fluid, takes one step, then times ``--steps`` steps:
 * ``2x1``: ``mpiexec -n 2``, one thread per rank.
 
 Reported per N: the median over rounds of each run's median step time (for 2 ranks the
-slower rank's), the speed-up over ``1x1`` and the parallel efficiency T_1x1 / (2 T); the CPU
+slower rank's); the speed-up over ``1x1``, the parallel efficiency T_1x1 / (2 T) and the
+speed against ``1x2``, each the median over rounds of the ratio within a round; the CPU
 time per step summed over the ranks (MPICH's waiting in a collective spins, so it counts),
 and the CPU efficiency, the 1x1 run's CPU time per step over that sum (the work the
 decomposition adds, waiting included: what the wall-time efficiency tends to on cores that
@@ -233,20 +234,26 @@ def main(argv=None) -> int:
 
 
 def report(results: dict, load: list) -> str:
+    """The table: medians over the rounds; speed-ups and efficiencies from each round's own
+    1x1 run (paired: a change of the load between rounds cancels)."""
     lines = [
-        "| particles | run | step (ms) | speed-up | efficiency | CPU per step, all ranks (ms) "
-        "| CPU efficiency | halo share | ghosts/rank | peak RSS/rank (MB) "
-        "| RSS/rank stepping (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| particles | run | step (ms) | speed-up | efficiency | against 1x2 "
+        "| CPU per step, all ranks (ms) | CPU efficiency | halo share | ghosts/rank "
+        "| peak RSS/rank (MB) | RSS/rank stepping (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for rows in results.values():
         n_act = rows["1x1"][0]["particles"]
-        base = float(np.median([r["step_s"] for r in rows["1x1"]]))
-        base_cpu = float(np.median([r["ranks"][0]["cpu_s"] for r in rows["1x1"]]))
+        base = [r["step_s"] for r in rows["1x1"]]
+        two = [r["step_s"] for r in rows["1x2"]]
+        base_cpu = [r["ranks"][0]["cpu_s"] for r in rows["1x1"]]
         for k, runs in rows.items():
-            t = float(np.median([r["step_s"] for r in runs]))
+            t = [r["step_s"] for r in runs]
             width = int(k[0]) * int(k[2])
-            cpu = float(np.median([sum(q["cpu_s"] for q in r["ranks"]) for r in runs]))
+            cpu = [sum(q["cpu_s"] for q in r["ranks"]) for r in runs]
+            speed = float(np.median(np.divide(base, t)))
+            vs2 = float(np.median(np.divide(two, t)))
+            cpu_eff = float(np.median(np.divide(base_cpu, cpu)))
             halo = ghosts = "-"
             if int(k[0]) > 1:
                 share = [max(q["comm_s"] for q in r["ranks"]) / r["step_s"] for r in runs]
@@ -256,10 +263,9 @@ def report(results: dict, load: list) -> str:
             peak = " / ".join(f"{q['peak_rss_bytes'] / 2**20:.0f}" for q in q0)
             end = " / ".join(f"{q['rss_bytes'] / 2**20:.0f}" for q in q0)
             lines.append(
-                f"| {n_act} | {k} | {1e3 * t:.1f} | {base / t:.2f} | "
-                f"{100 * base / (width * t):.0f} % | {1e3 * cpu:.1f} | "
-                f"{100 * base_cpu / cpu:.0f} % | {halo} | {ghosts} "
-                f"| {peak} | {end} |"
+                f"| {n_act} | {k} | {1e3 * float(np.median(t)):.1f} | {speed:.2f} | "
+                f"{100 * speed / width:.0f} % | {vs2:.2f} | {1e3 * float(np.median(cpu)):.1f} | "
+                f"{100 * cpu_eff:.0f} % | {halo} | {ghosts} | {peak} | {end} |"
             )
     if load:
         lines.append("")
