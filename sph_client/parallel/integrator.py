@@ -21,7 +21,8 @@ replaced by a :class:`SlabIntegrator` holding the particles of the rank's slab. 
    the shares are gathered and summed in rank order, the same sum on every rank (a fixed
    order: a run is reproducible bit for bit on the same number of ranks).
 
-Every state array is allocated anew each step at the rank's new particle count.
+The rank's arrays are resized each step to its new particle count, as views of buffers
+kept from step to step (two sets, used in turn: a step reads the last one's state).
 """
 
 from __future__ import annotations
@@ -67,6 +68,23 @@ def _gather(idx, x, v, rho, m, a, drho, gs, ids, buf):
         buf[11, k] = ids[j]
 
 
+class _Arena:
+    """Named buffers reused from step to step (grown by a fifth when short): fresh arrays of
+    a million particles each step cost more in the kernel's zeroing of new pages than the
+    copies themselves (+67 % on a step at 1M particles on one rank, measured)."""
+
+    def __init__(self):
+        self.bufs: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+        """A C-contiguous array of ``shape`` (its contents undefined)."""
+        size = int(np.prod(shape))
+        b = self.bufs.get(name)
+        if b is None or b.size < size or b.dtype != dtype:
+            b = self.bufs[name] = np.empty(size + size // 5 + 16, dtype)
+        return b[:size].reshape(shape)
+
+
 class HaloCells(CellList):
     """A :class:`CellList` over owned and ghost particles: its grid (and the pair loops'
     :meth:`args`) are not periodic in x, the ghosts being the images; :attr:`periodic`
@@ -76,14 +94,14 @@ class HaloCells(CellList):
         super().__init__(support, lo, hi, periodic, n, split)
         self.box_periodic = self.periodic
         self.grid_periodic = (False, self.periodic[1])
+        self._arena = _Arena()
 
     def build(self, x, bbox=None):
         n = x.shape[1]
         if n != self.n:
             self.n = n
-            self.cell = np.empty(n, np.int64)
-            self.cell_sorted = np.empty(n, np.int64)
-            self.perm = np.empty(n, np.int64)
+            for k in ("cell", "cell_sorted", "perm"):
+                setattr(self, k, self._arena.get(k, (n,), np.int64))
             self.max_cells = max(4 * n, 4096)
         self.periodic = self.grid_periodic
         try:
@@ -105,7 +123,8 @@ class _OwnedSurfaces:
         self.integ = integ
 
     def apply(self, x, v, cells, fp) -> None:
-        xs = x.copy()
+        xs = self.integ._arenas[self.integ._gen].get("xs", x.shape)
+        xs[...] = x
         xs[:, ~self.integ.own] = _FAR
         self.surf.apply(xs, v, cells, fp)
         comm = self.integ.comm
@@ -129,21 +148,30 @@ class SlabIntegrator(Integrator):
         _gather(idx, self.x, self.v, self.rho, self.m, self.a, self.drho, self.gs, self.ids, buf)
         return buf
 
-    def _load(self, buf: np.ndarray, n_own: int) -> None:
-        """Make ``buf`` (packed, owned first) the rank's particles, every array resized."""
+    def _flip(self) -> _Arena:
+        """The buffers of the next step (the other of two: the state being read from is in
+        the current one)."""
+        self._gen ^= 1
+        return self._arenas[self._gen]
+
+    def _load(self, buf: np.ndarray, n_own: int, arena: _Arena) -> None:
+        """Make ``buf`` (packed, owned first) the rank's particles, every array resized
+        (from ``arena``)."""
         n = buf.shape[1]
         # views of the rows of buf (C-contiguous, as the kernels take them)
         self.x, self.v, self.a, self.gs = buf[0:2], buf[2:4], buf[6:8], buf[9:11]
         self.rho, self.m, self.drho = buf[4], buf[5], buf[8]
-        self.ids = buf[11].astype(np.int64)
-        for k in ("_x2", "_v2", "vp", "gsp", "vt"):
-            setattr(self, k, np.empty((2, n)))
+        self.ids = arena.get("ids", (n,), np.int64)
+        self.ids[:] = buf[11]
+        for k in ("_x2", "_v2", "vp", "gsp", "vt", "dvs", "fw"):  # fw: zeroed by each pass
+            setattr(self, k, arena.get(k, (2, n)))
         for k in ("_rho2", "_m2", "rhop", "irhop", "pr2"):
-            setattr(self, k, np.empty(n))
-        self._ids2 = np.empty(n, np.int64)
-        self.fw = np.empty((2, n))  # zeroed by each evaluation (_fluid_and_walls)
-        self.dvs = np.zeros((2, n))
-        self._dv0 = np.zeros((2, n))
+            setattr(self, k, arena.get(k, (n,)))
+        self._ids2 = arena.get("_ids2", (n,), np.int64)
+        self.dvs[...] = 0.0
+        if self._zeros.size < 2 * n:  # the implicit viscous change: none (read only)
+            self._zeros = np.zeros(2 * n + n // 2 + 16)
+        self._dv0 = self._zeros[: 2 * n].reshape(2, n)
         self.own = np.zeros(n, bool)
         self.own[:n_own] = True
         self.n_local = n
@@ -211,12 +239,13 @@ class SlabIntegrator(Integrator):
             sends[dest_r].append(part)
         halo = self._exchange(sends)
         nk, ne, nh = len(keep), extra.shape[1], halo.shape[1]
-        buf = np.empty((_ROWS, nk + ne + nh))
+        arena = self._flip()
+        buf = arena.get("buf", (_ROWS, nk + ne + nh))
         self._pack(keep, buf)
         buf[:, nk : nk + ne] = extra
         buf[:, nk + ne :] = halo
         self.n_own, self.n_halo = nk + ne, nh
-        self._load(buf, nk + ne)
+        self._load(buf, nk + ne, arena)
         self.t_comm = time.perf_counter() - t1
         self._sort_and_predict(0.5 * self.dt)
         self.own = self.own[self.cells.perm]
@@ -331,9 +360,10 @@ def distribute(model, comm, imbalance: float = IMBALANCE) -> SlabIntegrator:
     if why is not None:
         raise ValueError(why)
     d.own = np.ones(it.n, bool)
+    d._arenas, d._gen, d._zeros = (_Arena(), _Arena()), 0, np.zeros(0)
     mine = np.flatnonzero(d.slabs.owner(x) == comm.rank)
     buf = d._pack(mine)
-    d._load(buf, buf.shape[1])
+    d._load(buf, buf.shape[1], d._flip())
     d.n_own, d.n_halo = buf.shape[1], 0
     if model.surfaces is not None:
         d.surfaces = _OwnedSurfaces(model.surfaces, d)
