@@ -267,3 +267,65 @@ def test_coupled_case_on_two_ranks_matches_one(tmp_path):
         assert np.abs(a).max() > 0
         assert np.abs(a - b).max() < RTOL * np.abs(a).max(), k
     _assert_same(one, two)
+
+
+def _pids_with(text: str) -> list[int]:
+    """The worker processes (``python -m sph_client``) with ``text`` in an argument."""
+    out = []
+    for p in Path("/proc").iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            args = (p / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        worker = args[1:3] == [b"-m", b"sph_client"]  # not the server naming it
+        if worker and any(text.encode() in a for a in args):
+            out.append(int(p.name))
+    return sorted(out)
+
+
+@needs_mpi
+@pytest.mark.e2e
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
+def test_a_killed_rank_ends_the_coupled_run_at_once(tmp_path):
+    """SIGKILL to one of the worker's two ranks mid-run: the MPI job ends, and the server
+    stops with PEER_GONE (not at the peer time-out), no rank left behind."""
+    import signal
+    import time
+
+    d = yaml.safe_load((ROOT / "cases" / "demo_cell_channel.yaml").read_text())
+    d["time"]["end"] = 1.0e-3
+    d["fluid"]["scheme"] = "paper"
+    d.pop("reference")
+    d["output"] = {"every": 10, "snapshot_interval": 1.0e-5}
+    case = tmp_path / "kill.yaml"
+    case.write_text(yaml.safe_dump(d))
+    wdir = tmp_path / "wkill"
+    wcmd = f"{MPIEXEC} -n 2 {sys.executable} -m sph_client --connect {{endpoint}} --outdir {wdir}"
+    srv = subprocess.Popen(
+        [sys.executable, "-m", "mbs_server", "run", str(case), "-o", str(tmp_path / "k.h5")]
+        + ["-q", "--worker-cmd", wcmd, "--timeout-ms", "120000"],
+        env=_env(),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        t_end = time.monotonic() + 120
+        while not (wdir / "sph_fields.h5").exists() and time.monotonic() < t_end:
+            time.sleep(0.1)
+        time.sleep(0.5)
+        ranks = _pids_with(str(wdir))
+        assert len(ranks) == 2, ranks
+        os.kill(ranks[-1], signal.SIGKILL)
+        t0 = time.monotonic()
+        _, err = srv.communicate(timeout=150)
+        # well before the peer time-out (120 s here): the lost peer is seen, not waited out
+        assert time.monotonic() - t0 < 60
+    finally:
+        if srv.poll() is None:
+            srv.kill()
+    assert srv.returncode == 1
+    assert "PEER_GONE" in err
+    assert _pids_with(str(wdir)) == []
