@@ -173,6 +173,12 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
     ),
     "dt": ("s", None, "fluid time step; default: the stable step"),
     "threads": ("-", None, "numba threads; default: all"),
+    "mpi_imbalance": (
+        "-",
+        0.1,
+        "on MPI ranks (docs/mpi.md): recut the slabs when the busiest rank holds more than "
+        "1 + this times the mean particle count",
+    ),
     # -- the viscous step (sph_client.viscous; docs/sph.md, "Viscous step") --
     "viscosity_solver": (
         "-",
@@ -258,6 +264,7 @@ class FluidConfig:
     force_field: dict = field(default_factory=dict)
     dt: float | None = None
     threads: int | None = None
+    mpi_imbalance: float = 0.1
     # the viscous step (sph_client.viscous)
     viscosity_solver: str = "explicit"
     viscous_tolerance: float = 1.0e-6
@@ -418,6 +425,7 @@ def parse(fluid: Mapping) -> FluidConfig:
     if th is not None and not (isinstance(th, int) and not isinstance(th, bool) and th >= 1):
         _fail("threads", th, "an integer >= 1")
     cfg.threads = th
+    cfg.mpi_imbalance = _num(fluid, "mpi_imbalance", 0.1, positive=True)
     _viscous_step(fluid, cfg)
     _free_surface(fluid, user, preset, cfg)
     return cfg

@@ -141,6 +141,16 @@ def test_worker_under_mpiexec_without_mpi4py_exits_with_the_fix():
     assert "mpi4py is not installed" in r.stderr and "Traceback" not in r.stderr
 
 
+def test_the_recut_threshold_is_a_key_of_the_case():
+    from protocol.errors import SetupError
+    from sph_client import config
+
+    assert config.parse(dict(CHANNEL)).mpi_imbalance == 0.1
+    assert config.parse(dict(CHANNEL, mpi_imbalance=0.25)).mpi_imbalance == 0.25
+    with pytest.raises(SetupError, match="mpi_imbalance"):
+        config.parse(dict(CHANNEL, mpi_imbalance=-1.0))
+
+
 def test_dummy_boundaries_are_refused_in_one_line():
     from sph_client import config
     from sph_client.parallel.integrator import unsupported

@@ -38,9 +38,9 @@ from ..integrator import V_BLOWUP, Integrator, _final_kick, _kick_drift
 from ..neighbours import CellList
 from .slabs import Slabs, balanced_cuts, initial_cuts
 
-#: default load-balance threshold: recut when the busiest rank holds more than
-#: (1 + IMBALANCE) times the mean particle count (the environment's FSIC_MPI_IMBALANCE wins)
-IMBALANCE = float(os.environ.get("FSIC_MPI_IMBALANCE", "0.10"))
+#: the load-balance threshold from the environment, over the fluid map's ``mpi_imbalance``
+#: (recut when the busiest rank holds more than 1 + it times the mean particle count)
+IMBALANCE_ENV = "FSIC_MPI_IMBALANCE"
 
 #: the rows of a packed particle: x, v (2 each), rho, m, a (2), drho, gs (2), id
 _ROWS = 12
@@ -332,9 +332,13 @@ def unsupported(cfg) -> str | None:
     return None
 
 
-def distribute(model, comm, imbalance: float = IMBALANCE) -> SlabIntegrator:
+def distribute(model, comm, imbalance: float | None = None) -> SlabIntegrator:
     """Replace ``model.integrator`` (built and initialised, the same on every rank) by this
-    rank's :class:`SlabIntegrator`; returns it."""
+    rank's :class:`SlabIntegrator`; returns it. ``imbalance``: the recut threshold (default:
+    :data:`IMBALANCE_ENV` from the environment, else the fluid map's ``mpi_imbalance``)."""
+    if imbalance is None:
+        env = os.environ.get(IMBALANCE_ENV)
+        imbalance = float(env) if env else model.cfg.mpi_imbalance
     it = model.integrator
     if it._half_done:
         raise RuntimeError("distribute() between steps only")

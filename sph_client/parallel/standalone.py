@@ -18,7 +18,7 @@ from ..free_surface import FreeSurfaceTerms
 from ..model import FluidModel
 from ..snapshot import SnapshotWriter
 from ..standalone import escaped
-from .integrator import IMBALANCE, distribute, unsupported
+from .integrator import distribute, unsupported
 
 
 def rss_bytes() -> int:
@@ -30,7 +30,7 @@ def rss_bytes() -> int:
         return 0
 
 
-def run_case_ranks(cfg, run: dict, outdir: str | None, comm, echo=print, imbalance=IMBALANCE):
+def run_case_ranks(cfg, run: dict, outdir: str | None, comm, echo=print, imbalance=None):
     """Run a fluid-only case on the ranks of ``comm``; the summary (rank 0's, also written
     to ``outdir/run.json``; None on the other ranks)."""
     why = unsupported(cfg)

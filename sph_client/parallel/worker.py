@@ -28,7 +28,7 @@ from protocol.schema import ErrorCode
 
 from .. import config
 from ..worker import SPHWorker
-from .integrator import IMBALANCE, distribute, unsupported
+from .integrator import distribute, unsupported
 
 log = logging.getLogger("sph_client.parallel")
 
@@ -66,7 +66,7 @@ class RankWorker(SPHWorker):
         try:
             out = super().setup(msg)
             try:
-                distribute(self.model, self.comm, IMBALANCE)
+                distribute(self.model, self.comm)
             except ValueError as exc:
                 raise SetupError(f"SETUP fluid on {self.comm.size} MPI ranks: {exc}") from None
         finally:
