@@ -32,8 +32,9 @@ import os
 import time
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
+from ..fluid import tait_pressure
 from ..integrator import V_BLOWUP, Integrator, _final_kick, _kick_drift
 from ..neighbours import CellList
 from .slabs import Slabs, balanced_cuts, initial_cuts
@@ -66,6 +67,53 @@ def _gather(idx, x, v, rho, m, a, drho, gs, ids, buf):
         buf[9, k] = gs[0, j]
         buf[10, k] = gs[1, j]
         buf[11, k] = ids[j]
+
+
+@njit(cache=True)
+def _gather_x(idx, x, out):
+    """out[:, k] = x[:, idx[k]] for the first len(idx) columns of ``out``."""
+    for k in range(idx.shape[0]):
+        out[0, k] = x[0, idx[k]]
+        out[1, k] = x[1, idx[k]]
+
+
+@njit(cache=True, parallel=True)
+def _permute_predict_from(
+    perm, nk, keep, x, v, rho, m, ids, a, drho, gs, tail, hdt, rho0, B,
+    x2, v2, rho2, m2, ids2, vp, rhop, irhop, pr2, gsp,
+):  # fmt: skip
+    """:func:`sph_client.integrator._permute_predict` (no implicit viscous change) reading
+    from two sources: slot j < nk of the combined order is the staying particle keep[j] of
+    the last step's arrays, slot j >= nk column j - nk of ``tail`` (packed arrivals and
+    ghosts): the slab's particles are read in place, not packed first."""
+    for k in prange(perm.shape[0]):
+        j = perm[k]
+        if j < nk:
+            i = keep[j]
+            x0, x1, vx, vy = x[0, i], x[1, i], v[0, i], v[1, i]
+            r, mm, idv = rho[i], m[i], ids[i]
+            ax, ay, dr, g0, g1 = a[0, i], a[1, i], drho[i], gs[0, i], gs[1, i]
+        else:
+            t = j - nk
+            x0, x1, vx, vy = tail[0, t], tail[1, t], tail[2, t], tail[3, t]
+            r, mm, idv = tail[4, t], tail[5, t], np.int64(tail[11, t])
+            ax, ay, dr, g0, g1 = tail[6, t], tail[7, t], tail[8, t], tail[9, t], tail[10, t]
+        gsp[0, k] = g0
+        gsp[1, k] = g1
+        x2[0, k] = x0
+        x2[1, k] = x1
+        v2[0, k] = vx
+        v2[1, k] = vy
+        rho2[k] = r
+        m2[k] = mm
+        ids2[k] = idv
+        vp[0, k] = vx + hdt * ax
+        vp[1, k] = vy + hdt * ay
+        rp = r + hdt * dr
+        rhop[k] = rp
+        ir = 1.0 / rp
+        irhop[k] = ir
+        pr2[k] = tait_pressure(rp, rho0, B) * ir * ir
 
 
 class _Arena:
@@ -147,6 +195,42 @@ class SlabIntegrator(Integrator):
             buf = np.empty((_ROWS, len(idx)))
         _gather(idx, self.x, self.v, self.rho, self.m, self.a, self.drho, self.gs, self.ids, buf)
         return buf
+
+    def _sort_from(self, keep: np.ndarray, tail: np.ndarray, hdt: float) -> None:
+        """The serial :meth:`Integrator._sort_and_predict` over the staying particles
+        ``keep`` (slots of the last step's arrays) and ``tail`` (packed arrivals and
+        ghosts): the cell sort of their positions, then one gather from both into this
+        step's arrays with the predictor."""
+        t0 = time.perf_counter()
+        arena = self._flip()
+        nk = len(keep)
+        n = nk + tail.shape[1]
+        xc = arena.get("xc", (2, n))
+        _gather_x(keep, self.x, xc)
+        xc[:, nk:] = tail[0:2]
+        perm = self.cells.build(xc)
+        out = {k: arena.get(k, (2, n)) for k in ("x", "v", "vp", "gsp", "a", "gs", "vt", "dvs")}
+        out.update({k: arena.get(k, (n,)) for k in ("rho", "m", "rhop", "irhop", "pr2", "drho")})
+        out["ids"] = arena.get("ids", (n,), np.int64)
+        f = self.fluid
+        _permute_predict_from(
+            perm, nk, keep, self.x, self.v, self.rho, self.m, self.ids, self.a, self.drho,
+            self.gs, tail, hdt, f.rho0, f.B,
+            out["x"], out["v"], out["rho"], out["m"], out["ids"], out["vp"], out["rhop"],
+            out["irhop"], out["pr2"], out["gsp"],
+        )  # fmt: skip
+        for k, arr in out.items():
+            setattr(self, k, arr)
+        self.fw = arena.get("fw", (2, n))  # zeroed by each evaluation (_fluid_and_walls)
+        self.dvs[...] = 0.0
+        if self._zeros.size < 2 * n:  # the implicit viscous change: none (read only)
+            self._zeros = np.zeros(2 * n + n // 2 + 16)
+        self._dv0 = self._zeros[: 2 * n].reshape(2, n)
+        own = np.zeros(n, bool)
+        own[: self.n_own] = True
+        self.own = own[perm]
+        self.n_local = n
+        self.t_sort = time.perf_counter() - t0
 
     def _flip(self) -> _Arena:
         """The buffers of the next step (the other of two: the state being read from is in
@@ -239,16 +323,9 @@ class SlabIntegrator(Integrator):
             sends[dest_r].append(part)
         halo = self._exchange(sends)
         nk, ne, nh = len(keep), extra.shape[1], halo.shape[1]
-        arena = self._flip()
-        buf = arena.get("buf", (_ROWS, nk + ne + nh))
-        self._pack(keep, buf)
-        buf[:, nk : nk + ne] = extra
-        buf[:, nk + ne :] = halo
         self.n_own, self.n_halo = nk + ne, nh
-        self._load(buf, nk + ne, arena)
-        self.t_comm = time.perf_counter() - t1
-        self._sort_and_predict(0.5 * self.dt)
-        self.own = self.own[self.cells.perm]
+        self._sort_from(keep, np.concatenate([extra, halo], axis=1), 0.5 * self.dt)
+        self.t_comm = time.perf_counter() - t1 - self.t_sort
         self._fluid_and_walls()
         self._half_done = True
         self.wall_fluid_s = time.perf_counter() - t0
