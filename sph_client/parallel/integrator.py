@@ -10,9 +10,10 @@ replaced by a :class:`SlabIntegrator` holding the particles of the rank's slab. 
    imbalance threshold, the slabs are **recut** by particle count (:mod:`.slabs`);
 2. the **halo**: every rank sends the particles within one support of its slab's ends to its
    neighbours, shifted by the box length across a periodic seam; owned and ghost particles
-   together are sorted into cells and predicted by the serial code
-   (:meth:`Integrator._sort_and_predict`), and the serial rates pass, static walls and
-   density diffusion run over them all. Only the owned particles' rates are kept: a ghost
+   together are sorted into cells by the serial cell list and gathered into the step's
+   arrays with the predictor (:func:`_permute_predict_from`: the serial gather, reading the
+   staying particles in place and the others from the messages), and the serial rates
+   pass, static walls and density diffusion run over them all. Only the owned particles' rates are kept: a ghost
    lacks the neighbours beyond the halo. The cell list is not periodic in x (the ghosts are
    the images); the walls and surfaces are binned with the box's periodicity, so that a
    segment's periodic image reaches the owned particles beside the seam;
