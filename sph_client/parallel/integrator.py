@@ -13,10 +13,11 @@ replaced by a :class:`SlabIntegrator` holding the particles of the rank's slab. 
    together are sorted into cells by the serial cell list and gathered into the step's
    arrays with the predictor (:func:`_permute_predict_from`: the serial gather, reading the
    staying particles in place and the others from the messages), and the serial rates
-   pass, static walls and density diffusion run over them all. Only the owned particles' rates are kept: a ghost
-   lacks the neighbours beyond the halo. The cell list is not periodic in x (the ghosts are
-   the images); the walls and surfaces are binned with the box's periodicity, so that a
-   segment's periodic image reaches the owned particles beside the seam;
+   pass, static walls and density diffusion run over them all. Only the owned particles'
+   rates are kept: a ghost lacks the neighbours beyond the halo. The cell list is not
+   periodic in x (the ghosts are the images); the walls and surfaces are binned with the
+   box's periodicity, so that a segment's periodic image reaches the owned particles beside
+   the seam;
 3. the moving surfaces see the owned particles only (the ghosts are moved out of reach for
    that call), so that each rank's nodal forces and moments are its own particles' share;
    the shares are gathered and summed in rank order, the same sum on every rank (a fixed
