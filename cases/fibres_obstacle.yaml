@@ -81,6 +81,11 @@ fluid:
   mu: 1.0e-3            # Pa s
   v_ref: 0.2            # m/s, expected peak speed (c0 = 10 v_ref)
   gravity: [120.0, 0.0] # m/s^2, eq. 15 with vbar = 0.1 m/s
+  # the particles packed evenly around the slanted fibres before the first step (docs/sph.md,
+  # "Packing"): unpacked, the wall gap leaves out 1.6 % of the fluid beside them, the confined
+  # fluid goes into tension filling it (mean pressure -24 Pa at 0.2 ms) and a cavity opens
+  # behind the bar at 1.6 ms; packed, +0.5 Pa at 0.2 ms (docs/fibres.md, "Status")
+  initial: {pack: true}
   domain: {lo: [0.0, 0.0], hi: [400.0e-6, 100.0e-6], periodic: [true, false]}
   walls:
     - {name: bottom, points: [[0.0, 0.0], [400.0e-6, 0.0]]}
