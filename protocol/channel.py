@@ -10,7 +10,12 @@ connection drops (SPEC.md, "Transport"). The sockets it runs on are made by
 Threading: a Channel is used by one thread (the session's). The heartbeat thread sends only
 when it can take the channel's lock without waiting, i.e. while that thread is busy computing;
 so a compute kernel that holds the GIL for longer than the time-out (numba without
-``nogil=True``) starves the heartbeats. Long kernels release the GIL.
+``nogil=True``) starves the heartbeats. Long kernels release the GIL. While it holds the lock
+the heartbeat thread also takes what has arrived off the socket into an inbox, which the
+session thread reads first: a peer's heartbeats must not pile up in libzmq while this side
+computes, or the full queue stops libzmq reading the connection, its ZMTP pings go
+unanswered, and the peer's libzmq drops the connection (a worker 160 s in SETUP was seen as
+gone by its server; the queue of 64 messages fills in 64 heartbeats, then the ZMTP time-out).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Mapping
 from contextlib import contextmanager
 
@@ -41,8 +47,12 @@ log = logging.getLogger("fsic.transport")
 _PROBE_WINDOW_S = 1.0  # after a disconnect event, keep probing our peer this long
 _PROBE_EVERY_S = 0.02
 _LAST_WORDS_MS = 200  # after a disconnect event, how long a last message may still arrive
+_LAST_WORDS_S = 1.0  # and how long messages may still be read before PeerGone is raised
 _STALL_S = 0.2  # a poll that returns this much later than asked: this process stood still
 _ZERO_COPY_BYTES = 1 << 16  # messages from this size on are sent without copying
+#: messages the heartbeat thread may take off the socket while the session thread computes
+#: (then libzmq's own queue applies again): a bound against a peer that floods
+_INBOX_MAX = 4096
 # the frames of a small message go straight to pyzmq's compiled send (the Python layer of
 # zmq.Socket.send only routes a copying send of a buffer there), flags as plain ints
 _SEND = zmq.backend.Socket.send
@@ -191,9 +201,12 @@ class Channel:
             self._poller.register(monitor, zmq.POLLIN)
         self._connected = identity is not None  # a ROUTER channel starts on a live connection
         self._lost: str | None = None  # reason, once the connection is known to be gone
+        self._lost_at: float | None = None  # when recv_frames first saw _lost
         self._probe_until = 0.0
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
+        #: messages (frames) the heartbeat thread took off the socket, oldest first
+        self._inbox: deque = deque()
         self.secure = False  # CURVE on (set by the socket that makes the channel)
 
     # -- configuration ------------------------------------------------------------------------
@@ -300,18 +313,34 @@ class Channel:
         while not self._hb_stop.wait(max(self.heartbeat_s / 4, 0.002)):
             if self.closed:
                 return
-            if time.monotonic() - self.last_send < self.heartbeat_s:
-                continue
             if not self._lock.acquire(blocking=False):
                 continue  # the session thread is in the transport; it sends its own
             try:
-                if not self.closed and time.monotonic() - self.last_send >= self.heartbeat_s:
+                if self.closed:
+                    return
+                self._take_in()
+                if time.monotonic() - self.last_send >= self.heartbeat_s:
                     if self._send_locked("HEARTBEAT", None, None, None, block=False) >= 0:
                         self.heartbeats_sent += 1
             except Exception as exc:  # the session thread will see the same failure
-                log.debug("heartbeat send failed: %s", exc)
+                log.debug("heartbeat thread: %s", exc)
             finally:
                 self._lock.release()
+
+    def _take_in(self) -> None:
+        """With the lock held: move the messages waiting on the socket into the inbox (the
+        peer's heartbeats, above all, while the session thread computes)."""
+        while len(self._inbox) < _INBOX_MAX and self.sock.getsockopt(_EVENTS) & _POLLIN:
+            frames = self._arrived(
+                recv_bounded(
+                    self.sock,
+                    self.max_message_bytes,
+                    zmq.NOBLOCK,
+                    routed=self.identity is not None,
+                )
+            )
+            if frames is not None:
+                self._inbox.append(frames)
 
     # -- receiving ----------------------------------------------------------------------------
     def recv_frames(self, timeout_s: float | None) -> list | None:
@@ -323,6 +352,8 @@ class Channel:
         start = time.monotonic()
         deadline = None if timeout_s is None else start + timeout_s
         with self._lock:
+            if self._inbox:  # taken in by the heartbeat thread while this one computed
+                return self._inbox.popleft()
             # a message that is already here: no poll. ZMQ_EVENTS says so without the
             # zmq.Again exception a NOBLOCK recv raises on an empty queue (the lock-step
             # case: the reply is not in yet), which cost more than the check
@@ -356,22 +387,29 @@ class Channel:
                 events = dict(self._poller.poll(None if wait is None else poll_ms(wait)))
                 if self.monitor is not None and self.monitor in events:
                     self._drain_monitor()
-                if self._lost is not None and self.sock not in events:
+                if self._lost is not None:
+                    if self._lost_at is None:
+                        self._lost_at = time.monotonic()
                     # deliver what the peer sent before it went (its ERROR, say) first: the
                     # monitor's disconnect event and the last message travel apart inside
-                    # libzmq, and on a loaded machine the event can come first
-                    if self.sock.poll(_LAST_WORDS_MS, zmq.POLLIN):
+                    # libzmq, and on a loaded machine the event can come first. Only for a
+                    # while: a peer that reconnects is a stranger whose messages keep coming
+                    late = time.monotonic() - self._lost_at > _LAST_WORDS_S
+                    if late or (
+                        self.sock not in events and not self.sock.poll(_LAST_WORDS_MS, zmq.POLLIN)
+                    ):
+                        raise PeerGone(self._lost)
+                    if self.sock not in events:
                         continue
-                    raise PeerGone(self._lost)
                 if self.sock in events:
                     frames = self._arrived(
                         recv_bounded(
                             self.sock, self.max_message_bytes, routed=self.identity is not None
                         )
                     )
-                    if frames is None:
-                        continue
-                    return frames
+                    if frames is not None:
+                        return frames
+                    # a stranger's message (answered, dropped): on to the time-out checks
                 now = time.monotonic()
                 if self.heartbeats_enabled:
                     if now - self.last_recv >= self.timeout_s:

@@ -194,6 +194,40 @@ def test_heartbeats_flow_while_the_session_thread_computes(pair):
     assert sch.heartbeats_received >= 4
 
 
+def test_a_long_computation_does_not_drop_the_connection(monkeypatch):
+    """The worker's session thread computes (does not read) for 4 s while the server sends a
+    heartbeat every 10 ms. Unread, those fill libzmq's queue (64 messages), libzmq stops
+    reading the connection, the server's ZMTP pings go unanswered and its libzmq drops the
+    connection after the ZMTP time-out (here lowered to 0.5 s; 60 s in a run: a worker 160 s
+    in SETUP was reported as gone). The worker's heartbeat thread takes the messages in, so
+    the connection stays up and every heartbeat arrives in sequence."""
+    import protocol.transport as transport
+
+    monkeypatch.setattr(transport, "ZMTP_MIN_TIMEOUT_MS", 500)
+    srv = ServerSocket("tcp://127.0.0.1:*", heartbeat_ms=10, timeout_ms=100)
+    wrk = WorkerSocket(srv.endpoint, heartbeat_ms=10, timeout_ms=100)
+    wch = wrk.channel()
+    hello = {"name": "t", "capabilities": [], "heartbeat_ms": 10, "timeout_ms": 2000}
+    wch.send("HELLO", {**hello, "max_message_bytes": 1 << 20})
+    ident, _ = srv.wait_first(5)
+    sch = srv.channel(ident)
+    sch.recv_seq = 1
+    for ch in (sch, wch):
+        ch.negotiated((1, 0), 10, 2000, 1 << 20)
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 4.0:  # the server waits, and reads what comes
+            assert sch.recv(0.1) is None
+        assert sch.heartbeats_sent > 200
+        assert wch.recv(0.2) is None  # the worker "computed"; only heartbeats had arrived
+        assert wch.heartbeats_received >= sch.heartbeats_sent - 20
+    finally:
+        for ch in (sch, wch):
+            ch.close()
+        wrk.close()
+        srv.close()
+
+
 def test_silent_peer_raises_timeout(pair):
     srv, sch, wrk, wch = pair
     wch._hb_stop.set()
