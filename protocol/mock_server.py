@@ -40,6 +40,7 @@ from .process import (
 )
 from .schema import DEFAULT_ENDPOINT, DEFAULT_HEARTBEAT_MS, DEFAULT_TIMEOUT_MS, ErrorCode
 from .server_session import ServerSession
+from .session import DEFAULT_SERVER_CAPABILITIES, KNOWN_CAPABILITIES
 from .transport import ServerSocket
 
 log = logging.getLogger("fsic.mock_server")
@@ -68,6 +69,10 @@ class Script:
     linearization: bool = False
     snapshot_every: int = 0
     checkpoint_at: int = 0
+    #: STEPs per step where the worker negotiated 'rollback' (SPEC 21): the first ones with
+    #: the surface displaced by a quarter step of its motion, the last (a redo) with the
+    #: scripted state, whose forces are checked
+    subiterations: int = 1
 
     def segments(self) -> np.ndarray:
         i = np.arange(self.nodes, dtype=np.int32)
@@ -134,11 +139,15 @@ def drive(
     analytic = script.fluid.get("model") == MOCK_MODEL
     lin = script.linearization and "linearization" in session.capabilities
     seg = script.segments()
+    redos = script.subiterations - 1 if "rollback" in session.capabilities else 0
     for n in range(1, script.steps + 1):
         t = n * dt
         x, v = script.state(t)
         t0 = time.perf_counter()
-        msg = session.step(n, t, dt, x, v, linearization=lin)
+        for k in range(1, redos + 1):  # trial states of the step, redone below
+            xk, vk = script.state(t - 0.25 * dt)
+            session.step(n, t, dt, xk, vk, linearization=lin, redo=k > 1)
+        msg = session.step(n, t, dt, x, v, linearization=lin, redo=redos > 0)
         rep.round_trip_us.append((time.perf_counter() - t0) * 1e6)
         if analytic:
             _check_drag(msg, x, v, seg, script, rep, lin)
@@ -245,6 +254,13 @@ def load_fluid(path: str | None) -> dict | None:
 @click.option("--snapshot-every", default=0, type=click.IntRange(0), help="steps; 0: none")
 @click.option("--checkpoint-at", default=0, type=click.IntRange(0), help="step; 0: none")
 @click.option(
+    "--subiterations",
+    default=1,
+    show_default=True,
+    type=click.IntRange(1),
+    help="STEPs per step (all but the first redos) with a worker that offers 'rollback'",
+)
+@click.option(
     "--wait",
     "wait_s",
     default=60.0,
@@ -267,6 +283,7 @@ def main(
     linearization,
     snapshot_every,
     checkpoint_at,
+    subiterations,
     wait_s,
     heartbeat_ms,
     timeout_ms,
@@ -283,6 +300,7 @@ def main(
         linearization=linearization,
         snapshot_every=snapshot_every,
         checkpoint_at=checkpoint_at,
+        subiterations=subiterations,
     )
     fluid = load_fluid(fluid_file)
     if fluid is not None:
@@ -296,8 +314,13 @@ def main(
         raise SystemExit(die("mock-server", exc)) from None
     if not quiet:
         click.echo(f"mock-server: listening on {sock.endpoint}", err=True)
+    caps = KNOWN_CAPABILITIES if subiterations > 1 else DEFAULT_SERVER_CAPABILITIES
     session = ServerSession(
-        sock, name="fsi-cosim mock-server", heartbeat_ms=heartbeat_ms, timeout_ms=timeout_ms
+        sock,
+        name="fsi-cosim mock-server",
+        capabilities=caps,
+        heartbeat_ms=heartbeat_ms,
+        timeout_ms=timeout_ms,
     )
     child = spawn_worker(worker_cmd, sock.endpoint) if embedded else None
     status = EXIT_OK

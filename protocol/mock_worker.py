@@ -189,7 +189,7 @@ class MockDragWorker(WorkerHandler):
 
     name = "fsi-cosim mock-worker"
     impl_version = "1.0"
-    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
 
     def __init__(self, outdir: str | None = None):
         self.outdir = outdir
@@ -198,6 +198,7 @@ class MockDragWorker(WorkerHandler):
         self.x = self.v = None
         self._buffers = None
         self.step_done = 0
+        self._start = None  # (x, v, step) at the start of the current step ('rollback')
 
     def setup(self, msg: Msg) -> dict:
         fluid = msg["fluid"]
@@ -260,6 +261,13 @@ class MockDragWorker(WorkerHandler):
         self.x, self.v = msg["x"], msg["v"]  # kept by reference, no copy
         self.step_done = msg["step"]
         return out
+
+    def save_step_start(self, msg: Msg) -> None:
+        """SPEC 21: the drag has no state but the surface at t_n (sub-cycling's start)."""
+        self._start = (self.x, self.v, self.step_done)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        self.x, self.v, self.step_done = self._start
 
     def _forces(self, x, v, linearization: bool) -> dict:
         # Large runs reuse two output buffers: safe, because the server has received this

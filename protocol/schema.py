@@ -18,7 +18,7 @@ from .states import ANY_STATE_TYPES, SERVER_RECV, SERVER_SEND, WORKER_RECV, WORK
 
 PROTOCOL_NAME = "FSIC"
 VERSION_MAJOR = 1
-VERSION_MINOR = 1
+VERSION_MINOR = 2
 VERSION = (VERSION_MAJOR, VERSION_MINOR)
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5555"
@@ -385,6 +385,13 @@ _msg(
                 "linearization",
                 "bool",
                 doc="ask for dfdv in the reply (needs 'linearization')",
+                required=False,
+            ),
+            Field(
+                "redo",
+                "bool",
+                doc="1.2: redo the last answered step from its start state with this surface "
+                "state (needs 'rollback'; section 21)",
                 required=False,
             ),
         ),

@@ -25,7 +25,7 @@ from .schema import (
     VERSION,
     ErrorCode,
 )
-from .session import KNOWN_CAPABILITIES, Session, all_finite, negotiate
+from .session import DEFAULT_SERVER_CAPABILITIES, Session, all_finite, negotiate
 from .transport import ServerSocket
 
 log = logging.getLogger("fsic.session")
@@ -53,7 +53,7 @@ class ServerSession(Session):
         sock: ServerSocket,
         *,
         name: str = "fsi-cosim server",
-        capabilities: Iterable[str] = KNOWN_CAPABILITIES,
+        capabilities: Iterable[str] = DEFAULT_SERVER_CAPABILITIES,
         heartbeat_ms: int = DEFAULT_HEARTBEAT_MS,
         timeout_ms: int = DEFAULT_TIMEOUT_MS,
         max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
@@ -245,8 +245,11 @@ class ServerSession(Session):
         x: np.ndarray,
         v: np.ndarray,
         linearization: bool = False,
+        redo: bool = False,
     ) -> int:
-        """Send STEP (surface state at t_{n+1}); pair with :meth:`recv_forces`.
+        """Send STEP (surface state at t_{n+1}); pair with :meth:`recv_forces`. With ``redo``
+        (capability ``rollback``, SPEC 21) the worker first goes back to the start of the
+        last answered step, which ``step``, ``t`` and ``dt`` must repeat.
 
         ``x`` and ``v`` must not be modified until :meth:`recv_forces` returns.
         """
@@ -255,6 +258,12 @@ class ServerSession(Session):
             if "linearization" not in self.capabilities:
                 raise ValueError("worker did not offer the 'linearization' capability")
             fields["linearization"] = True
+        if redo:
+            if "rollback" not in self.capabilities:
+                raise ValueError("worker did not offer the 'rollback' capability")
+            if int(step) != self.last_step:
+                raise ValueError(f"a redo repeats step {self.last_step}, not {step}")
+            fields["redo"] = True
         seq = self._send("STEP", fields, {"x": x, "v": v})
         self._pending = ("STEP", seq, int(step), bool(linearization))
         return seq
@@ -274,8 +283,10 @@ class ServerSession(Session):
         self.last_step = step
         return msg
 
-    def step(self, step: int, t: float, dt: float, x, v, linearization: bool = False) -> Msg:
-        self.send_step(step, t, dt, x, v, linearization)
+    def step(
+        self, step: int, t: float, dt: float, x, v, linearization: bool = False, redo: bool = False
+    ) -> Msg:
+        self.send_step(step, t, dt, x, v, linearization, redo)
         return self.recv_forces()
 
     def _check_forces(self, msg: Msg, step: int, lin: bool) -> None:

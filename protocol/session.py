@@ -27,7 +27,13 @@ from .schema import MAX_HEARTBEAT_MS, MIN_HEARTBEAT_MS, MIN_TIMEOUT_FACTOR, VERS
 
 log = logging.getLogger("fsic.session")
 
-KNOWN_CAPABILITIES = ("linearization", "snapshot", "checkpoint", "subcycling")
+KNOWN_CAPABILITIES = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
+#: what a server offers unless told otherwise: ``rollback`` costs a worker the overlap of its
+#: fluid part with the server's step, so a server offers it only when it sub-iterates
+DEFAULT_SERVER_CAPABILITIES = tuple(c for c in KNOWN_CAPABILITIES if c != "rollback")
+#: the minor version that introduced each capability after 1.0 (SPEC 6.5, 21): a session
+#: negotiated at a lower minor does not use it, whatever the peers name
+CAPABILITY_SINCE = {"rollback": 2}
 
 
 def negotiate(server: Mapping, worker: Mapping) -> dict:
@@ -35,17 +41,23 @@ def negotiate(server: Mapping, worker: Mapping) -> dict:
 
     Major versions must match (checked before); the lower minor wins; the longer heartbeat
     interval and the longer time-out win, the time-out being at least MIN_TIMEOUT_FACTOR
-    intervals; the smaller size limit wins; capabilities are those both sides name.
+    intervals; the smaller size limit wins; capabilities are those both sides name, less
+    those newer than the negotiated minor (:data:`CAPABILITY_SINCE`).
     """
+    minor = min(server["version"][1], worker["version"][1])
     hb = max(server["heartbeat_ms"], worker["heartbeat_ms"])
     hb = min(max(hb, MIN_HEARTBEAT_MS), MAX_HEARTBEAT_MS)
     timeout = max(server["timeout_ms"], worker["timeout_ms"], MIN_TIMEOUT_FACTOR * hb)
     return {
-        "version": [VERSION[0], min(server["version"][1], worker["version"][1])],
+        "version": [VERSION[0], minor],
         "heartbeat_ms": int(hb),
         "timeout_ms": int(timeout),
         "max_message_bytes": int(min(server["max_message_bytes"], worker["max_message_bytes"])),
-        "capabilities": [c for c in worker["capabilities"] if c in server["capabilities"]],
+        "capabilities": [
+            c
+            for c in worker["capabilities"]
+            if c in server["capabilities"] and CAPABILITY_SINCE.get(c, 0) <= minor
+        ],
     }
 
 

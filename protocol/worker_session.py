@@ -61,6 +61,19 @@ class WorkerHandler:
         optionally timing fields under the key ``"fields"``."""
         raise NotImplementedError
 
+    def save_step_start(self, msg: Msg) -> None:
+        """Capability ``rollback`` (SPEC 21): keep the fluid's state at the start of the step
+        that the STEP ``msg`` begins (the end of the last completed one). Called before
+        :meth:`prepare_step` of every new step; a worker copies into buffers it allocated
+        once."""
+        raise SetupError("rollback is not supported", ErrorCode.UNSUPPORTED)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        """Capability ``rollback``: put the fluid back into the state kept by the last
+        :meth:`save_step_start`; ``msg`` is the STEP with ``redo`` (:meth:`prepare_step`
+        and :meth:`step` follow, with its surface state)."""
+        raise SetupError("rollback is not supported", ErrorCode.UNSUPPORTED)
+
     def snapshot(self, msg: Msg) -> tuple[list[str], dict]:
         """Write a snapshot; return (files written, arrays to send when ``inline``)."""
         raise SetupError("snapshots are not supported", ErrorCode.UNSUPPORTED)
@@ -110,6 +123,9 @@ class WorkerSession(Session):
         self.t_wait = 0.0  # wall times of the last step: waiting for STEP, fluid-only part
         self.t_fluid = 0.0
         self._caps = frozenset()  # the negotiated capabilities (from WELCOME)
+        #: the STEP (step, t, dt) a ``redo`` may repeat: the last one answered in this
+        #: session (SPEC 21), None before the first
+        self._redoable: tuple | None = None
 
     @property
     def capabilities(self) -> list[str]:
@@ -178,13 +194,18 @@ class WorkerSession(Session):
         self.steps_done = int(ready.get("step", 0))
         self._send("READY", ready, arrays, re=msg.seq)
         prepare = True  # the fluid-only part runs once per step, after READY and each FORCES
+        # with 'rollback' the next STEP may redo the last one: the fluid part waits for it
+        rollback = "rollback" in self._caps
         while True:
-            if prepare and self.overlap:
+            if prepare and self.overlap and not rollback:
                 self._prepare()
                 prepare = False
             t0 = time.perf_counter()
             msg = self._expect(("STEP", "SNAPSHOT", "CHECKPOINT", "BYE"), None)
             self.t_wait = time.perf_counter() - t0
+            if rollback and msg.type == "STEP":  # SPEC 21: keep, or go back to, the start
+                self._check_step(msg)
+                self._call(h.restore_step_start if msg.get("redo") else h.save_step_start, msg)
             if prepare and msg.type == "STEP":  # not overlapped: the fluid part now
                 self._prepare()
                 prepare = False
@@ -230,7 +251,8 @@ class WorkerSession(Session):
         self.t_fluid = time.perf_counter() - t0
 
     def _reply_step(self, msg: Msg) -> None:
-        self._check_step(msg)
+        if "rollback" not in self._caps:  # (checked before the rollback otherwise)
+            self._check_step(msg)
         t0 = time.perf_counter()
         out = dict(self._call(self.handler.step, msg))
         fields = {
@@ -243,6 +265,7 @@ class WorkerSession(Session):
         fields.update(out.pop("fields", {}))
         self._send("FORCES", fields, out, re=msg.seq)
         self.steps_done = msg["step"]
+        self._redoable = (msg["step"], msg["t"], msg["dt"])
 
     def _call(self, fn, *args):
         """Run handler code; a local failure is reported to the server, then re-raised (with
@@ -423,7 +446,9 @@ class WorkerSession(Session):
                     seq=msg.seq,
                 )
             )
-        if msg["step"] != self.steps_done + 1:
+        if msg.get("redo"):
+            self._check_redo(msg)
+        elif msg["step"] != self.steps_done + 1:
             self._violation(
                 ProtocolError(
                     f"STEP field 'step' is {msg['step']}, expected {self.steps_done + 1}",
@@ -446,5 +471,38 @@ class WorkerSession(Session):
                 self._violation(
                     ProtocolError(
                         f"STEP array '{k}' is not finite", ErrorCode.BAD_FIELD, field=k, seq=msg.seq
+                    )
+                )
+
+    def _check_redo(self, msg: Msg) -> None:
+        """SPEC 21: a STEP with ``redo`` needs 'rollback' and repeats the last STEP answered
+        in this session: the same ``step``, ``t`` and ``dt``."""
+        if "rollback" not in self._caps:
+            self._violation(
+                ProtocolError(
+                    "STEP asks for redo, which needs the 'rollback' capability (not negotiated)",
+                    ErrorCode.UNSUPPORTED,
+                    field="redo",
+                    seq=msg.seq,
+                )
+            )
+        if self._redoable is None:
+            self._violation(
+                ProtocolError(
+                    f"STEP redo of step {msg['step']}, but no step was answered in this session",
+                    ErrorCode.BAD_FIELD,
+                    field="step",
+                    seq=msg.seq,
+                )
+            )
+        for name, want in zip(("step", "t", "dt"), self._redoable, strict=True):
+            if msg[name] != want:
+                self._violation(
+                    ProtocolError(
+                        f"STEP redo field '{name}' is {msg[name]!r}, the last answered STEP's "
+                        f"is {want!r}",
+                        ErrorCode.BAD_FIELD,
+                        field=name,
+                        seq=msg.seq,
                     )
                 )

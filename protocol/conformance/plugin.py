@@ -45,7 +45,7 @@ MOCK_WORKERS = {
 }
 MOCK_SERVERS = {
     "mock-server": "{python} -m protocol.mock_server --bind {endpoint} --steps 20 "
-    "--wait 30 -q" + _LIVENESS
+    "--subiterations 2 --wait 30 -q" + _LIVENESS
 }
 
 _TARGETS = pytest.StashKey[dict]()
