@@ -42,7 +42,7 @@ from . import __version__
 from .case import load_case, output_path
 from .case_build import build_system
 from .case_fluid import fluid_models
-from .driver import CoupledRun, Progress, fit_dt
+from .driver import CoupledRun, Progress, fit_dt, server_capabilities
 from .integrator import ConvergenceError
 from .schema import CaseError
 
@@ -339,6 +339,7 @@ def run(
     session = ServerSession(
         sock,
         name=f"fsi-cosim mbs-server {__version__}",
+        capabilities=server_capabilities(case),
         heartbeat_ms=heartbeat_ms,
         timeout_ms=timeout_ms,
     )

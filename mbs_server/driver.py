@@ -11,6 +11,13 @@ part of its step, so both processes compute at once::
 With ``coupling: linearized`` the worker's force linearisation d f / d v (the fluid's added
 damping) enters the implicit step: f(v) = f_n + D (v - v_n), which keeps light and neutrally
 buoyant bodies stable where the explicit scheme (``coupling: explicit``) is not.
+
+With ``coupling: implicit`` (strong coupling, docs/coupling.md) every step is sub-iterated
+until the interface residual is below ``solver.implicit.tol``: MBS step from the step's start
+state with the forces f_k -> STEP (``redo`` from the second sub-iteration on: the worker goes
+back to the step's start, capability ``rollback``, FSIC 1.2) -> FORCES f~_k -> residual ->
+f_{k+1} from the acceleration (:mod:`mbs_server.coupling`). The worker's fluid part then
+waits for STEP (no overlap).
 """
 
 from __future__ import annotations
@@ -26,11 +33,13 @@ import scipy.sparse as sp
 from protocol.errors import CosimError, Interrupted
 from protocol.schema import ErrorCode
 from protocol.server_session import ServerSession
+from protocol.session import KNOWN_CAPABILITIES
 
 from . import restart
 from .assembly import blocks_matrix
 from .case import case_scales, check_steps
 from .case_schema import MAX_STEPS
+from .coupling import Residual, make_acceleration
 from .integrator import ConvergenceError, GeneralizedAlpha, State, runaway_bounds
 from .output import ResultsWriter
 from .restart import Checkpoint
@@ -61,6 +70,8 @@ class Progress:
         self.every = 0.25 if self.tty else 10.0
         self.eta_after, self.eta_wait_s = eta_after, eta_wait_s
         self._ref = None  # (wall time, simulated time, step) of the first update
+        #: sub-iterations of the implicit coupling so far (None: explicit, not shown)
+        self.iterations: int | None = None
 
     def eta(self, t: float, step: int, now: float) -> tuple[float, float]:
         """(steps per second, seconds left; nan while not yet meaningful)."""
@@ -85,6 +96,8 @@ class Progress:
         rate, eta = self.eta(t, step, now)
         frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
         line = f"[{100 * frac:5.1f}%] t = {t:.4e} / {self.t_end:.4e} s | step {step}"
+        if self.iterations is not None and step > 0:
+            line += f" | {self.iterations / step:.2f} it/step"
         if math.isfinite(rate):
             line += f" | {rate:.0f} steps/s"
         if math.isfinite(eta):
@@ -108,6 +121,10 @@ class RunSummary:
     worker: str = ""
     output: str = ""
     final_q: dict = field(default_factory=dict)
+    #: coupling sub-iterations of the steps run (= steps, explicit), and steps that reached
+    #: solver.implicit.max_iterations and were accepted (on_max_iterations: warn)
+    iterations: int = 0
+    unconverged: int = 0
     #: wall time of each coupling step of the loop (s), everything included: the first
     #: ``steps`` entries (the array grows with the run: :meth:`add_step`)
     step_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -132,7 +149,14 @@ class RunSummary:
             f"{self.steps} steps to t = {self.t:.6e} s (dt {self.dt:.3e} s) with "
             f"'{self.worker}' in {self.wall_s:.2f} s ({self.steps / max(self.wall_s, 1e-9):.0f}"
             f" steps/s; MBS {self.mbs_s:.1f} s, waiting for the fluid {self.wait_s:.1f} s; "
-            f"median step {self.step_median_s * 1e3:.3f} ms); results in {self.output}"
+            f"median step {self.step_median_s * 1e3:.3f} ms"
+            + (
+                f"; {self.iterations / self.steps:.2f} coupling iterations per step"
+                if self.steps and self.iterations > self.steps
+                else ""
+            )
+            + (f", {self.unconverged} not converged" if self.unconverged else "")
+            + f"); results in {self.output}"
         )
 
 
@@ -212,6 +236,14 @@ def step_length(n: int, n_steps: int, dt: float, t: float, end: float, fitted: b
     return end - t if fitted and n == n_steps and end > t else dt
 
 
+def server_capabilities(case: dict) -> list[str]:
+    """What the server offers in WELCOME for ``case``: all it knows, less ``rollback`` unless
+    the case couples implicitly (a worker that negotiated it gives up the overlap of its
+    fluid part with the server's step, SPEC 21)."""
+    implicit = case.get("solver", {}).get("coupling") == "implicit"
+    return [c for c in KNOWN_CAPABILITIES if c != "rollback" or implicit]
+
+
 class CoupledRun:
     """One coupled run of ``case`` over an accepted :class:`ServerSession`."""
 
@@ -231,6 +263,12 @@ class CoupledRun:
         self.progress = progress or Progress(case["time"]["end"], enabled=False)
         sv = case["solver"]
         self.linearized = sv["coupling"] == "linearized"
+        self.implicit = sv["coupling"] == "implicit"
+        #: the implicit scheme's residual and acceleration (None: explicit or linearized)
+        self.residual = self.acc = None
+        #: sub-iterations of the run's steps, and steps that hit max_iterations (accepted)
+        self.iterations_total = self.unconverged = 0
+        self._last_iterations = 1
         self.integ = GeneralizedAlpha(
             system,
             rho_inf=sv["rho_inf"],
@@ -317,10 +355,14 @@ class CoupledRun:
             for n in range(first, n_steps + 1):
                 self._snapshot_if_due(sched, n - 1, st.t)
                 h = step_length(n, n_steps, dt, st.t, end, fitted)
-                st, x, v, mbs_s = self._mbs_step(load, h)  # step, with the last forces
-                sess.send_step(n, st.t, h, x, v, linearization=lin)  # send
-                msg, wait_s = self._receive()  # receive
-                f = np.array(msg["f"])  # apply: the new forces act in the next step
+                if self.implicit:  # sub-iterate the step to the interface's fixed point
+                    st, x, v, f, msg, mbs_s, wait_s = self._implicit_step(n, h, f)
+                else:
+                    st, x, v, mbs_s = self._mbs_step(load, h)  # step, with the last forces
+                    sess.send_step(n, st.t, h, x, v, linearization=lin)  # send
+                    msg, wait_s = self._receive()  # receive
+                    f = np.array(msg["f"])  # apply: the new forces act in the next step
+                    self.iterations_total += 1
                 load = fluid_load(s, f, msg if lin else None, v)
                 self._record(n, n_steps, st, f, msg, mbs_s, wait_s)  # record
                 self._checkpoint_if_due(sched, n, st, f, msg if lin else None, v)
@@ -340,6 +382,14 @@ class CoupledRun:
         finally:
             self.progress.update(st.t, summary.steps, force=True)
             self.progress.done()
+            summary.iterations = self.iterations_total
+            summary.unconverged = self.unconverged
+            steps_run = summary.steps - (first - 1)
+            writer.final_attrs = {
+                "iterations_total": int(self.iterations_total),
+                "steps": int(steps_run),
+                "unconverged_steps": int(self.unconverged),
+            }
             writer.close(complete)
             restart.release(self._lock)
             summary.wall_s = time.monotonic() - t_start
@@ -359,6 +409,8 @@ class CoupledRun:
                 f"worker '{sess.hello['name']}' does not sub-cycle",
                 ErrorCode.UNSUPPORTED,
             )
+        if self.implicit:
+            self._check_rollback()
         fields, arrays = self.setup_message()
         ready = sess.setup(fields, arrays)
         auto = case["time"]["dt"] == "auto"
@@ -386,7 +438,31 @@ class CoupledRun:
         # a state beyond the case's scales is a divergence: named at the step it happens
         self.integ.bounds = runaway_bounds(s, *case_scales(case))
         lin = self.linearized and "linearization" in sess.capabilities and s.n_nodes > 0
+        if self.implicit:
+            cfg = case["solver"]["implicit"]
+            self.residual = Residual(cfg["tol"])
+            self.acc = make_acceleration(cfg)
         return dt, n_steps, lin, ready, arrays["v"]
+
+    def _check_rollback(self) -> None:
+        """``coupling: implicit`` needs a worker that negotiated ``rollback`` (FSIC 1.2); with
+        another, one clear line (or ``solver.implicit.fallback``: linearized coupling)."""
+        sess = self.session
+        if "rollback" in sess.capabilities:
+            return
+        ver = ".".join(map(str, sess.welcome.get("version", [])))
+        why = (
+            f"worker '{sess.hello['name']}' (FSIC {ver}) does not offer 'rollback', which "
+            "solver.coupling: implicit needs (FSIC 1.2)"
+        )
+        if self.case["solver"]["implicit"]["fallback"]:
+            sys.stderr.write(f"mbs-server: warning: {why}; coupling linearized instead\n")
+            self.implicit, self.linearized = False, True
+            return
+        raise CosimError(
+            why + "; use solver.coupling: linearized, or set solver.implicit.fallback: true",
+            ErrorCode.UNSUPPORTED,
+        )
 
     def _check_resume(self, ck: Checkpoint, ready, dt: float, n_steps: int) -> None:
         """The restarted worker and the run's steps must be those of the checkpoint."""
@@ -414,7 +490,7 @@ class CoupledRun:
             "dt": dt,
             "dt_stable": float(ready["dt_stable"]),
             "n_particles": int(ready.get("n_particles", 0)),
-            "coupling": "linearized" if lin else "explicit",
+            "coupling": "implicit" if self.implicit else "linearized" if lin else "explicit",
             "protocol_version": ".".join(map(str, sess.welcome["version"])),
         }
 
@@ -428,6 +504,56 @@ class CoupledRun:
         x = s.surface_nodes(st.q) if s.n_nodes else np.zeros((0, 2))
         v = s.surface_velocities(st.q, st.v) if s.n_nodes else np.zeros((0, 2))
         return st, x, v, time.perf_counter() - c0
+
+    def _implicit_step(self, n: int, h: float, f: np.ndarray):
+        """Step ``n`` of length ``h`` sub-iterated to the interface's fixed point, from the
+        last step's forces ``f``: (state, node positions and velocities, forces, the last
+        FORCES, MBS and waiting wall times summed over the sub-iterations)."""
+        s, sess, integ = self.sys, self.session, self.integ
+        res, acc = self.residual, self.acc
+        start, steps0 = integ.state, integ.steps  # the step's start (a step makes a new State)
+        x_n = s.surface_nodes(start.q) if s.n_nodes else np.zeros((0, 2))
+        res.start_step()
+        acc.start_step()
+        f_in, mbs_s, wait_s = np.array(f, float), 0.0, 0.0
+        max_k = self.case["solver"]["implicit"]["max_iterations"]
+        for k in range(1, max_k + 1):
+            if k > 1:  # back to the step's start, on both sides
+                integ.state, integ.steps = start, steps0
+            st, x, v, dt_mbs = self._mbs_step(FluidLoad(f_in), h)  # server step with f_k
+            sess.send_step(n, st.t, h, x, v, redo=k > 1)  # worker step from the same start
+            msg, dt_wait = self._receive()
+            mbs_s, wait_s = mbs_s + dt_mbs, wait_s + dt_wait
+            f_out = np.array(msg["f"])  # f~_k = H(f_k)
+            if res.update(f_in, f_out, x - x_n):
+                break
+            if k < max_k:
+                f_in = acc.next(f_in, f_out)
+        else:
+            self._not_converged(n, st.t, max_k)
+        acc.end_step()
+        self.iterations_total += k
+        self._last_iterations = k
+        return st, x, v, f_out, msg, mbs_s, wait_s
+
+    def _not_converged(self, n: int, t: float, max_k: int) -> None:
+        """Step ``n`` did not converge in ``max_k`` sub-iterations: an error naming it, or
+        (``on_max_iterations: warn``) one warning line for the first such step."""
+        cfg, res = self.case["solver"]["implicit"], self.residual
+        why = (
+            f"step {n} at t = {t:.6e} s: implicit coupling did not converge in {max_k} "
+            f"sub-iterations (force residual {res.force:.2e}, displacement residual "
+            f"{res.displacement:.2e}, solver.implicit.tol {cfg['tol']:.2e}, acceleration "
+            f"{cfg['acceleration']})"
+        )
+        if cfg["on_max_iterations"] == "error":
+            raise CosimError(
+                why + ": raise solver.implicit.max_iterations or tol, or try acceleration: iqn-ils",
+                ErrorCode.SOLVER_FAILURE,
+            )
+        if not self.unconverged:
+            sys.stderr.write(f"mbs-server: warning: {why}; accepted (on_max_iterations: warn)\n")
+        self.unconverged += 1
 
     def _receive(self):
         """FORCES, and the time spent waiting for it."""
@@ -455,7 +581,16 @@ class CoupledRun:
                     "worker_fluid_s": msg.get("wall_fluid_s", np.nan),
                     "worker_fsi_s": msg.get("wall_fsi_s", np.nan),
                 },
+                self._coupling_record(),
             )
+
+    def _coupling_record(self):
+        """(iterations, force residual, displacement residual) of the last step for the
+        results file; None for the explicit schemes (one iteration)."""
+        if not self.implicit:
+            return None
+        r = self.residual
+        return self._last_iterations, r.force, r.displacement
 
     def _snapshot_if_due(self, sched: _Schedule, step: int, t: float) -> None:
         """A fluid snapshot of the state at ``t`` (after ``step`` steps), when due."""
@@ -504,6 +639,7 @@ class CoupledRun:
         """Steps done, progress line and the wall time of the step (everything included)."""
         summary = self.summary
         summary.steps, summary.t = n, t
+        self.progress.iterations = self.iterations_total if self.implicit else None
         self.progress.update(t, n)
         t_end = time.perf_counter()
         summary.add_step(n, t_end - self._t_step)

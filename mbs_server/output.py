@@ -19,6 +19,10 @@ Layout (all SI; 2D forces per unit depth)::
     and computes centre, rotation and shape measures)
     /constraints/<name>/reaction  (n, neq) Lagrange multipliers (N/m or N m/m)
     /timing/mbs_s, /timing/wait_s, /timing/worker_fluid_s, /timing/worker_fsi_s   (n,) s
+    /coupling/iterations   (n,) sub-iterations of the recorded step (1: explicit coupling)
+    /coupling/force_residual, displacement_residual   (n,) its last relative residuals
+                           (docs/coupling.md; NaN: explicit); attrs iterations_total and
+                           steps (their ratio: the run's mean iterations per step)
     /fluid/snapshot_index, snapshot_step, snapshot_time (s), snapshot_file (paths on the
                            worker's host, ';'-separated)
     /contact/<name>/contacts, min_gap (m)   a contact element's active point-segment pairs
@@ -96,6 +100,8 @@ class ResultsWriter:
         self.flush_every = flush_every
         self.sys = system
         self.series: dict[str, _Series] = {}
+        #: attributes of /coupling written by :meth:`close` (iterations_total, steps)
+        self.final_attrs: dict = {}
         if resume_step is not None:
             self._resume(resume_step, resume_checkpoint)
             return
@@ -147,6 +153,10 @@ class ResultsWriter:
         tg = self.f.require_group("timing")
         for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
             self._add(tg, k, (), unit="s")
+        cg = self.f.require_group("coupling")
+        self._add(cg, "iterations", (), dtype="i8")
+        self._add(cg, "force_residual", ())
+        self._add(cg, "displacement_residual", ())
         fg = self.f.require_group("fluid")
         self._add(fg, "snapshot_index", (), dtype="i8")
         self._add(fg, "snapshot_step", (), dtype="i8")
@@ -215,7 +225,11 @@ class ResultsWriter:
         s["fluid/snapshot_time"].append(t)
         s["fluid/snapshot_file"].append(";".join(files).encode()[:1024])
 
-    def record(self, step: int, t: float, q, v, lam, fsi_forces, timing: dict) -> None:
+    def record(
+        self, step: int, t: float, q, v, lam, fsi_forces, timing: dict, coupling=None
+    ) -> None:
+        """One row; ``coupling``: (iterations, force residual, displacement residual) of the
+        step (None: one iteration, no residual)."""
         s = self.series
         s["time"].append(t)
         s["step"].append(step)
@@ -235,6 +249,10 @@ class ResultsWriter:
             s[f"{g}/min_gap"].append(gap if np.isfinite(gap) else np.nan)
         for k in ("mbs_s", "wait_s", "worker_fluid_s", "worker_fsi_s"):
             s[f"timing/{k}"].append(timing.get(k, np.nan))
+        it, rf, ru = coupling if coupling is not None else (1, np.nan, np.nan)
+        s["coupling/iterations"].append(it)
+        s["coupling/force_residual"].append(rf)
+        s["coupling/displacement_residual"].append(ru)
         self.records += 1
         if self.records % self.flush_every == 0:
             self.flush()
@@ -249,9 +267,13 @@ class ResultsWriter:
             return
         self.flush()
         self.f.close()
-        if complete:  # attributes cannot change under SWMR: reopen briefly
+        if complete or self.final_attrs:  # attributes cannot change under SWMR: reopen
             with h5py.File(self.path, "r+", libver="latest") as f:
-                f.attrs["complete"] = True
+                if complete:
+                    f.attrs["complete"] = True
+                cg = f.require_group("coupling")
+                for k, v in self.final_attrs.items():
+                    cg.attrs[k] = v
 
 
 def open_results(path: str | Path) -> h5py.File:
