@@ -24,7 +24,7 @@ class LBMOnlyWorker(WorkerHandler):
 
     name = "fsi-cosim lbm-worker"
     impl_version = __version__
-    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
 
     def __init__(self, outdir: str | None):
         self.outdir = outdir
@@ -50,6 +50,12 @@ class LBMOnlyWorker(WorkerHandler):
 
     def step(self, msg: Msg) -> dict:
         return self.impl.step(msg)
+
+    def save_step_start(self, msg: Msg) -> None:
+        self.impl.save_step_start(msg)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        self.impl.restore_step_start(msg)
 
     def snapshot(self, msg: Msg):
         return self.impl.snapshot(msg)

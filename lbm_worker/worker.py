@@ -89,7 +89,7 @@ class LBMWorker(WorkerHandler):
 
     name = "fsi-cosim lbm"
     impl_version = __version__
-    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
 
     def __init__(self, outdir: str | None = None):
         self.outdir = outdir
@@ -102,6 +102,10 @@ class LBMWorker(WorkerHandler):
         self.n_nodes = 0
         self._unchecked = 0
         self._merged = None
+        #: FSIC 1.2 'rollback': the populations at the start of the step (allocated once),
+        #: and the LB step count, surface state and step number then
+        self._f_start = None
+        self._start = None
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
@@ -322,6 +326,19 @@ class LBMWorker(WorkerHandler):
             d[:, 1, 1] = s
             out.update(dfdv_rows=r.astype(np.int32), dfdv_cols=c.astype(np.int32), dfdv=d)
         return out
+
+    # -- rollback (FSIC 1.2, SPEC 21) ------------------------------------------------------
+    def save_step_start(self, msg: Msg) -> None:
+        """Keep the populations (copied into a buffer allocated at the first step) and what
+        the step changes besides them; the bodies' geometry follows the node positions."""
+        if self._f_start is None:
+            self._f_start = np.empty_like(self.lat.f)
+        self._f_start[...] = self.lat.f
+        self._start = (self.lat.steps, self.X0, self.V0, self.step_done, self._unchecked)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        self.lat.f[...] = self._f_start
+        self.lat.steps, self.X0, self.V0, self.step_done, self._unchecked = self._start
 
     # -- outputs ------------------------------------------------------------------------------
     def snapshot(self, msg: Msg):

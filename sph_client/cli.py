@@ -47,7 +47,7 @@ class DispatchingWorker(WorkerHandler):
     impl_version = __version__
     # HELLO comes before SETUP names the model: offer what any model may do; a model
     # lacking a requested feature refuses it in SETUP (BAD_SETUP / UNSUPPORTED)
-    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
 
     def __init__(self, outdir: str | None):
         self.outdir = outdir
@@ -77,6 +77,12 @@ class DispatchingWorker(WorkerHandler):
 
     def step(self, msg: Msg) -> dict:
         return self.impl.step(msg)
+
+    def save_step_start(self, msg: Msg) -> None:
+        self.impl.save_step_start(msg)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        self.impl.restore_step_start(msg)
 
     def snapshot(self, msg: Msg):
         return self.impl.snapshot(msg)

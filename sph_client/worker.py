@@ -49,7 +49,7 @@ class SPHWorker(WorkerHandler):
 
     name = "fsi-cosim sph"
     impl_version = __version__
-    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling")
+    capabilities = ("linearization", "snapshot", "checkpoint", "subcycling", "rollback")
 
     def __init__(self, outdir: str | None = None):
         self.outdir = outdir
@@ -69,6 +69,7 @@ class SPHWorker(WorkerHandler):
         self.fused = True
         self._kernel = None  # boundaries.traction.forces_and_dfdv, loaded with the model
         self.containment = None  # snapshot.Containment: the leak check of each snapshot
+        self._start = None  # rollback.StepStart ('rollback', SPEC 21), made when first used
 
     # -- SETUP --------------------------------------------------------------------------------
     def setup(self, msg: Msg) -> dict:
@@ -317,6 +318,17 @@ class SPHWorker(WorkerHandler):
         if trc is not None:
             _scatter_blocks(base, where[-1], bt)
         return rows, cols, (where[0] if surf is not None else None), base
+
+    # -- rollback (FSIC 1.2, sph_client.rollback) ------------------------------------------
+    def save_step_start(self, msg: Msg) -> None:
+        if self._start is None:
+            from .rollback import StepStart
+
+            self._start = StepStart()
+        self._start.save(self)
+
+    def restore_step_start(self, msg: Msg) -> None:
+        self._start.restore(self)
 
     # -- outputs ------------------------------------------------------------------------------
     def snapshot(self, msg: Msg):
