@@ -1,0 +1,161 @@
+"""Implicit (strong) coupling on case 4 and the light disc (issue 19; docs/coupling.md and
+docs/validation.md, "Case 4 without damping").
+
+Runs the shipped case files through ``mbs-server run`` with overrides (fluid resolution, end
+time, the cell's Kelvin-Voigt damping, the coupling scheme and acceleration) and prints one
+Markdown row per run: whether it finished, the mean sub-iterations per step, the wall time,
+and the largest difference of the cell's centroid path (m) and rotation (rad) from the first
+run of the same group (the damped, linearized reference)::
+
+    .venv/bin/python benchmarks/implicit_coupling.py case4 --fluid sph --per-width 25 --end 5e-5
+    .venv/bin/python benchmarks/implicit_coupling.py case4 --fluid lbm --per-width 25 --end 5e-5
+    .venv/bin/python benchmarks/implicit_coupling.py disc --ratio 0.1
+
+Fine runs (SPH at 100 per width over the paper's 1.5e-3 s) take hours on two loaded cores:
+run them with nohup and a log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE4 = {
+    "sph": ROOT / "cases" / "paper_case4_deformable_cell.yaml",
+    "lbm": ROOT / "cases" / "lbm_case4_deformable_cell.yaml",
+}
+DISC = ROOT / "cases" / "light_disc_channel.yaml"
+
+#: (label, coupling, acceleration, damping (s) or None for the case's)
+CASE4_RUNS = (
+    ("damped, linearized (reference)", "linearized", None, None),
+    ("undamped, linearized", "linearized", None, 0.0),
+    ("undamped, implicit IQN-ILS", "implicit", "iqn-ils", 0.0),
+    ("undamped, implicit Aitken", "implicit", "aitken", 0.0),
+)
+
+
+def run(case: dict, folder: Path, name: str) -> tuple[Path, int, float, str]:
+    path = folder / f"{name}.yaml"
+    case = dict(case, output={"every": 1})
+    path.write_text(yaml.safe_dump(case))
+    out = folder / f"{name}.h5"
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+    )
+    last = (r.stderr.strip().splitlines() or [""])[-1]
+    return out, r.returncode, time.monotonic() - t0, last
+
+
+def centroid_path(out: Path, body: str):
+    """(t, centroid (n, 2), rotation (n,)) from the results (mbs_server.measures)."""
+    from mbs_server.measures import plane_stress_history
+
+    m = plane_stress_history(out, body)
+    return m["t"], np.column_stack([m["x"], m["y"]]), m["theta"]
+
+
+def mean_iterations(out: Path) -> float:
+    with h5py.File(out, "r") as f:
+        a = f["coupling"].attrs
+        return a["iterations_total"] / max(a["steps"], 1)
+
+
+def case4(args) -> None:
+    base = yaml.safe_load(CASE4[args.fluid].read_text())
+    base["fluid"]["dx"] = 50e-6 / args.per_width
+    base["time"]["end"] = args.end
+    base["output"] = {}
+    base["fluid"].pop("threads", None)
+    print(
+        f"## case 4, {args.fluid}, {args.per_width} per width, to t = {args.end:g} s\n\n"
+        "| run | finished | it/step | wall (s) | max |centroid - ref| (m) | "
+        "max |theta - ref| (rad) |\n|---|---|---|---|---|---|"
+    )
+    ref = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, (label, coupling, acc, damping) in enumerate(CASE4_RUNS):
+            c = yaml.safe_load(yaml.safe_dump(base))
+            c["solver"]["coupling"] = coupling
+            if acc:
+                c["solver"]["implicit"] = {"acceleration": acc, "tol": args.tol}
+            if damping is not None:
+                c["bodies"][0]["damping"] = damping
+            out, rc, wall, last = run(c, Path(tmp), f"run{k}")
+            done = "yes" if rc == 0 else f"no: {last[:80]}"
+            dx = dth = float("nan")
+            if out.exists():
+                try:
+                    t, xc, th = centroid_path(out, "cell")
+                except Exception:  # a run that diverged at once has too few rows
+                    t = None
+                if t is not None:
+                    if ref is None:
+                        ref = (t, xc, th)
+                    n = min(len(t), len(ref[0]))
+                    dx = float(np.max(np.linalg.norm(xc[:n] - ref[1][:n], axis=1)))
+                    dth = float(np.max(np.abs(th[:n] - ref[2][:n])))
+            it = mean_iterations(out) if out.exists() and rc == 0 else float("nan")
+            print(f"| {label} | {done} | {it:.2f} | {wall:.0f} | {dx:.2e} | {dth:.2e} |")
+
+
+def disc(args) -> None:
+    base = yaml.safe_load(DISC.read_text())
+    base["bodies"][0]["density"] = 1000.0 * args.ratio
+    base["time"]["end"] = args.end
+    print(
+        f"## light disc, rho_s/rho_f = {args.ratio:g}, to t = {args.end:g} s\n\n"
+        "| scheme | finished | it/step | final velocity (m/s) |\n|---|---|---|---|"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        schemes = (
+            ("explicit", None),
+            ("linearized", None),
+            ("implicit", "iqn-ils"),
+            ("implicit", "aitken"),
+        )
+        for k, (coupling, acc) in enumerate(schemes):
+            c = yaml.safe_load(yaml.safe_dump(base))
+            c["solver"]["coupling"] = coupling
+            if acc:
+                c["solver"]["implicit"] = {"acceleration": acc, "tol": args.tol}
+            out, rc, _, last = run(c, Path(tmp), f"d{k}")
+            v = float("nan")
+            if out.exists():
+                with h5py.File(out, "r") as f:
+                    v = float(f["bodies/disc/v"][-1, 0])
+            it = mean_iterations(out) if rc == 0 else float("nan")
+            label = coupling + (f" {acc}" if acc else "")
+            print(f"| {label} | {'yes' if rc == 0 else 'no'} | {it:.2f} | {v:.5g} |")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    a = sub.add_parser("case4")
+    a.add_argument("--fluid", choices=("sph", "lbm"), default="sph")
+    a.add_argument("--per-width", type=int, default=25)
+    a.add_argument("--end", type=float, default=5e-5)
+    a.add_argument("--tol", type=float, default=1e-4)
+    d = sub.add_parser("disc")
+    d.add_argument("--ratio", type=float, default=0.1)
+    d.add_argument("--end", type=float, default=1e-4)
+    d.add_argument("--tol", type=float, default=1e-5)
+    args = p.parse_args()
+    case4(args) if args.what == "case4" else disc(args)
+
+
+if __name__ == "__main__":
+    main()
