@@ -137,3 +137,48 @@ def test_light_disc_in_lbm_channel_weak_diverges_implicit_converges(tmp_path, ru
     for tol, err in zip(tols, errs, strict=True):
         assert err <= tol * np.max(np.abs(v_ref)), (tol, errs)
     assert its[1:].mean() <= 12  # tol 1e-9, IQN-ILS
+
+
+CASE4 = ROOT / "cases" / "paper_case4_deformable_cell_implicit.yaml"
+
+
+def _case4(tmp_path: Path, name: str, coupling: str, damping: float, end: float) -> Path:
+    c = yaml.safe_load(CASE4.read_text())
+    c["fluid"]["dx"] = 2.0e-6  # 25 per width
+    c["time"]["end"] = end
+    c["bodies"][0]["damping"] = damping
+    c["solver"]["coupling"] = coupling
+    c["output"] = {"every": 1}
+    p = tmp_path / f"{name}.yaml"
+    p.write_text(yaml.safe_dump(c))
+    return p
+
+
+@pytest.mark.slow
+def test_case4_sph_without_damping_implicit_agrees_with_the_damped_run(tmp_path, run_case):
+    """The shipped undamped implicit case 4 (coarse: 25 per width, 50 steps) is stable, takes
+    at most 4 IQN-ILS sub-iterations per step on average, and its centroid path agrees with
+    the damped, linearized run to 1 % of its displacement, its rotation to 5 %."""
+    from mbs_server.measures import plane_stress_history
+
+    end = 50 * 6.818e-8
+    runs = {}
+    for name, coupling, damping in (("imp", "implicit", 0.0), ("ref", "linearized", 1e-7)):
+        out = tmp_path / f"{name}.h5"
+        r = run_case(_case4(tmp_path, name, coupling, damping, end), out, timeout=600)
+        assert r.returncode == 0, r.stderr
+        runs[name] = plane_stress_history(out)
+    with h5py.File(tmp_path / "imp.h5", "r") as f:
+        a = f["coupling"].attrs
+        assert f.attrs["coupling"] == "implicit"
+        assert a["unconverged_steps"] == 0 and a["iterations_total"] / a["steps"] <= 4
+    imp, ref = runs["imp"], runs["ref"]
+    assert len(imp["t"]) == len(ref["t"]) >= 50
+    moved = np.hypot(ref["x"] - ref["x"][0], ref["y"] - ref["y"][0])
+    dc = np.hypot(imp["x"] - ref["x"], imp["y"] - ref["y"])
+    assert np.max(dc) < 1e-2 * moved[-1], (np.max(dc), moved[-1])
+    # the rotation: within 5 % over these first steps (measured 3.9 %: the weak scheme's
+    # start-up lag and the undamped surface modes; 0.2 % of 2.4 rad after 734 steps,
+    # docs/validation.md "Case 4 without damping")
+    turned = np.max(np.abs(ref["theta"] - ref["theta"][0]))
+    assert np.max(np.abs(imp["theta"] - ref["theta"])) < 5e-2 * turned
