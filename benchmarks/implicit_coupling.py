@@ -10,6 +10,8 @@ run of the same group (the damped, linearized reference)::
     .venv/bin/python benchmarks/implicit_coupling.py case4 --fluid sph --per-width 25 --end 5e-5
     .venv/bin/python benchmarks/implicit_coupling.py case4 --fluid lbm --per-width 25 --end 5e-5
     .venv/bin/python benchmarks/implicit_coupling.py disc --ratio 0.1
+    .venv/bin/python benchmarks/implicit_coupling.py figure docs/figures/implicit_case4.png \
+        RUN.h5:LABEL ...     # rotation and Taylor deformation of the cell against time
 
 Fine runs (SPH at 100 per width over the paper's 1.5e-3 s) take hours on two loaded cores:
 run them with nohup and a log.
@@ -141,6 +143,30 @@ def disc(args) -> None:
             print(f"| {label} | {'yes' if rc == 0 else 'no'} | {it:.2f} | {v:.5g} |")
 
 
+def figure(args) -> None:
+    """Rotation and Taylor deformation of the cell against time, one line per results file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mbs_server.measures import plane_stress_history
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    for spec in args.runs:
+        path, _, label = spec.partition(":")
+        m = plane_stress_history(path)
+        style = "-" if "implicit" in label else "--"
+        a1.plot(m["t"] * 1e6, m["theta"], style, label=label or path)
+        a2.plot(m["t"] * 1e6, m["taylor"], style, label=label or path)
+    a1.set(xlabel="t (us)", ylabel="rotation theta (rad)")
+    a2.set(xlabel="t (us)", ylabel="Taylor deformation D")
+    a1.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -153,8 +179,11 @@ def main() -> None:
     d.add_argument("--ratio", type=float, default=0.1)
     d.add_argument("--end", type=float, default=1e-4)
     d.add_argument("--tol", type=float, default=1e-5)
+    g = sub.add_parser("figure")
+    g.add_argument("out")
+    g.add_argument("runs", nargs="+", help="RESULTS.h5:LABEL")
     args = p.parse_args()
-    case4(args) if args.what == "case4" else disc(args)
+    {"case4": case4, "disc": disc, "figure": figure}[args.what](args)
 
 
 if __name__ == "__main__":
