@@ -1,4 +1,4 @@
-"""fsi-cosim protocol, version 1.1: the wire between an MBS server and a fluid worker.
+"""fsi-cosim protocol, version 1.2: the wire between an MBS server and a fluid worker.
 
 See ``protocol/SPEC.md`` for the normative description. Public API:
 
