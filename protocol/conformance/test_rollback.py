@@ -59,6 +59,21 @@ def _same(a, b, fluid) -> bool:
 # -- section 6.4 --------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("minor", [0, 1, 2])
+def test_negotiation_keeps_rollback_only_from_1_2(minor):
+    """The reference's rule (protocol.session.negotiate): the lower minor wins, and a
+    capability newer than it drops out whatever both sides name."""
+    from ..session import negotiate
+
+    side = {"heartbeat_ms": 1000, "timeout_ms": 30000, "max_message_bytes": 1 << 30}
+    server = dict(side, version=[VERSION[0], 2], capabilities=["linearization", "rollback"])
+    worker = dict(side, version=[VERSION[0], minor], capabilities=["rollback", "linearization"])
+    got = negotiate(server, worker)
+    assert got["version"] == [VERSION[0], minor]
+    want = ["rollback", "linearization"] if minor >= 2 else ["linearization"]
+    assert got["capabilities"] == want
+
+
 def test_rollback_is_not_negotiated_below_1_2(start_worker, worker_fluid):
     srv, proc, _, _ = _start(start_worker, worker_fluid, minor=1)
     assert srv.session.welcome["version"][1] <= 1
