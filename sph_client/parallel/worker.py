@@ -99,6 +99,17 @@ class RankWorker(SPHWorker):
         out["fields"]["mpi_comm_s"] = it.t_comm
         return out
 
+    def save_step_start(self, msg: Msg) -> None:
+        # implicit coupling (FSIC 1.2 'rollback'): the step-start state lives on every rank;
+        # its save and restore across ranks are not written yet
+        raise CosimError(
+            "implicit coupling (solver.coupling: implicit) is not supported on MPI ranks yet; "
+            "use the weak coupling or one process",
+            ErrorCode.UNSUPPORTED,
+        )
+
+    restore_step_start = save_step_start
+
     def snapshot(self, msg: Msg):
         self._lead("snapshot", msg)
         try:
