@@ -9,7 +9,6 @@ Everything that :func:`decode` accepts satisfies :mod:`protocol.schema`; everyth
 from __future__ import annotations
 
 import logging
-import math
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -19,9 +18,9 @@ import numpy as np
 
 from .errors import ProtocolError
 from .header_map import BadMap, unpack_header
+from .message_checks import check_arrays, check_fields, short
 from .schema import (
     DTYPES,
-    FIELD_TYPES,
     FROZEN_TYPES,
     MAX_ARRAYS,
     MAX_HEADER_BYTES,
@@ -29,7 +28,6 @@ from .schema import (
     PROTOCOL_NAME,
     VERSION,
     ErrorCode,
-    Field,
     message_spec,
 )
 
@@ -38,13 +36,6 @@ _ITEMSIZE = {d: np.dtype(d).itemsize for d in DTYPES}
 _MAX_NBYTES = sys.maxsize
 
 log = logging.getLogger("fsic.codec")
-
-
-def _short(v, n: int = 120) -> str:
-    """``repr(v)``, cut to about ``n`` characters: error messages echo a peer's values, which
-    may be as long as the header frame."""
-    r = repr(v)
-    return r if len(r) <= n else f"{r[:n]}... ({len(r)} characters)"
 
 
 @dataclass
@@ -137,13 +128,13 @@ def encode(
         spec = message_spec(mtype)
         if spec is None:
             raise ValueError(f"unknown message type {mtype!r}")
-        _check_fields(spec, fields, outgoing=True)
+        check_fields(spec, fields, outgoing=True)
     key = tuple(key)
     known = _SENT_LAYOUTS.get(key)  # (descriptors, checked); the lists are never modified
     if known is None or (validate and not known[1]):
         descs = [{"name": k, "dtype": dt.str, "shape": list(sh)} for k, dt, sh in key[1:]]
         if validate:  # the arrays' checks depend on their layout alone
-            _check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
+            check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
         known = (descs, validate)
         _remember(_SENT_LAYOUTS, key, known)
     descs = known[0]
@@ -288,7 +279,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     if total > max_message_bytes:
         return None
     try:
-        _check_fields(spec, fields)
+        check_fields(spec, fields)
     except ProtocolError:
         return None
     return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, h)
@@ -340,7 +331,7 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
             fail(f"header key '{key}' is missing", ErrorCode.MISSING_FIELD, key)
     if header["proto"] != PROTOCOL_NAME:
         fail(
-            f"header 'proto' is {_short(header['proto'])}, expected {PROTOCOL_NAME!r}",
+            f"header 'proto' is {short(header['proto'])}, expected {PROTOCOL_NAME!r}",
             ErrorCode.BAD_PROTOCOL,
             "proto",
         )
@@ -351,19 +342,19 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
         and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in ver)
     ):
         fail(
-            f"header 'version' is {_short(ver)}, expected [major, minor]",
+            f"header 'version' is {short(ver)}, expected [major, minor]",
             ErrorCode.BAD_FIELD,
             "version",
         )
     if seq is None or seq < 0:
         fail(
-            f"header 'seq' is {_short(header['seq'])}, expected an integer >= 0",
+            f"header 'seq' is {short(header['seq'])}, expected an integer >= 0",
             ErrorCode.BAD_FIELD,
             "seq",
         )
     mtype = header["type"]
     if not isinstance(mtype, str):
-        fail(f"header 'type' is {_short(mtype)}, expected a string", ErrorCode.BAD_FIELD, "type")
+        fail(f"header 'type' is {short(mtype)}, expected a string", ErrorCode.BAD_FIELD, "type")
     if ver[0] != expect_major and mtype not in FROZEN_TYPES:
         fail(
             f"protocol major version {ver[0]} (message {ver[0]}.{ver[1]}) is not {expect_major}",
@@ -372,7 +363,7 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
         )
     re = header.get("re")
     if re is not None and (not isinstance(re, int) or isinstance(re, bool) or re < 0):
-        fail(f"header 're' is {_short(re)}, expected an integer >= 0", ErrorCode.BAD_FIELD, "re")
+        fail(f"header 're' is {short(re)}, expected an integer >= 0", ErrorCode.BAD_FIELD, "re")
     if total > max_message_bytes:
         fail(
             f"{mtype} message of {total} bytes exceeds the limit of {max_message_bytes} bytes",
@@ -405,15 +396,15 @@ def _decode_checked(frames: Sequence, bufs: list, max_message_bytes: int, expect
     for i, d in enumerate(descs):
         name, arr = _decode_array(d, bufs[i + 1], i, fail, max_message_bytes)
         if name in arrays:
-            fail(f"array {_short(name)} appears twice", ErrorCode.BAD_FIELD, name)
+            fail(f"array {short(name)} appears twice", ErrorCode.BAD_FIELD, name)
         arrays[name] = arr
 
     spec = message_spec(mtype)
     if spec is None:
-        fail(f"unknown message type {_short(mtype)}", ErrorCode.UNKNOWN_TYPE, "type")
+        fail(f"unknown message type {short(mtype)}", ErrorCode.UNKNOWN_TYPE, "type")
     try:
-        _check_fields(spec, fields)
-        _check_arrays(spec, {k: (v.dtype.str, v.shape) for k, v in arrays.items()})
+        check_fields(spec, fields)
+        check_arrays(spec, {k: (v.dtype.str, v.shape) for k, v in arrays.items()})
     except ProtocolError as exc:
         exc.seq = seq
         raise
@@ -448,31 +439,31 @@ def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
     name = d["name"]
     if not isinstance(name, str) or not name:
         fail(
-            f"array descriptor {i} has 'name' {_short(name)}, expected a non-empty string",
+            f"array descriptor {i} has 'name' {short(name)}, expected a non-empty string",
             ErrorCode.BAD_FIELD,
             "arrays",
         )
     if "dtype" not in d:
-        fail(f"array {_short(name)} has no 'dtype'", ErrorCode.MISSING_FIELD, name)
+        fail(f"array {short(name)} has no 'dtype'", ErrorCode.MISSING_FIELD, name)
     dtype = d["dtype"]
     if not isinstance(dtype, str) or dtype not in DTYPES:
         fail(
-            f"array {_short(name)} has dtype {_short(dtype)}; allowed: {', '.join(DTYPES)}",
+            f"array {short(name)} has dtype {short(dtype)}; allowed: {', '.join(DTYPES)}",
             ErrorCode.BAD_DTYPE,
             name,
         )
     if "shape" not in d:
-        fail(f"array {_short(name)} has no 'shape'", ErrorCode.MISSING_FIELD, name)
+        fail(f"array {short(name)} has no 'shape'", ErrorCode.MISSING_FIELD, name)
     shape = d["shape"]
     if type(shape) is not list or not all(type(n) is int and n >= 0 for n in shape):
         fail(
-            f"array {_short(name)} has shape {_short(shape)}, expected a list of integers >= 0",
+            f"array {short(name)} has shape {short(shape)}, expected a list of integers >= 0",
             ErrorCode.BAD_SHAPE,
             name,
         )  # type(True) is bool, not int
     if len(shape) > MAX_NDIM:
         fail(
-            f"array {_short(name)} has {len(shape)} dimensions (limit {MAX_NDIM})",
+            f"array {short(name)} has {len(shape)} dimensions (limit {MAX_NDIM})",
             ErrorCode.BAD_SHAPE,
             name,
         )
@@ -482,7 +473,7 @@ def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
     extent = _extent(dtype, shape)
     if extent > min(max_message_bytes, _MAX_NBYTES):
         fail(
-            f"array {_short(name)} has shape {_short(shape)}: with dtype {dtype} its "
+            f"array {short(name)} has shape {short(shape)}: with dtype {dtype} its "
             f"non-zero dimensions need {extent} bytes, more than the message size limit of "
             f"{max_message_bytes} bytes",
             ErrorCode.BAD_SHAPE,
@@ -493,7 +484,7 @@ def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
         expected *= n
     if expected != buf.nbytes:
         fail(
-            f"array {_short(name)} of shape {shape} and dtype {dtype} needs {expected} bytes, "
+            f"array {short(name)} of shape {shape} and dtype {dtype} needs {expected} bytes, "
             f"its frame has {buf.nbytes}",
             ErrorCode.BAD_SHAPE,
             name,
@@ -504,133 +495,3 @@ def _decode_array(d, buf: memoryview, i: int, fail, max_message_bytes: int):
         arr = np.empty(shape, dtype=dtype)
     arr.flags.writeable = False  # a view of the receive buffer, whatever owns it
     return name, arr
-
-
-# --------------------------------------------------------------------------------------------
-# schema checks shared by encode and decode
-# --------------------------------------------------------------------------------------------
-
-
-_EXACT = {"int": int, "str": str, "bool": bool, "map": dict, "list": list}
-
-
-def _type_ok(f: Field, v) -> bool:
-    tv = type(v)  # the common cases first: a value of exactly the field's type
-    if f.type == "float":
-        if tv is float or tv is int:
-            return math.isfinite(v)
-    elif tv is _EXACT.get(f.type) and f.items is None:
-        return True
-    if isinstance(v, bool) and f.type != "bool":
-        return False
-    if not isinstance(v, FIELD_TYPES[f.type]):
-        return False
-    if f.type == "float" and not math.isfinite(v):
-        return False
-    if f.type == "version":
-        return _is_version(v)
-    if f.items is not None:
-        check = _ITEM_CHECKS[f.items]
-        return all(check(x) for x in v)
-    return True
-
-
-def _is_version(v) -> bool:
-    return (
-        isinstance(v, list)
-        and len(v) == 2
-        and all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v)
-    )
-
-
-_ITEM_CHECKS = {
-    "str": lambda x: isinstance(x, str),
-    "map": lambda x: isinstance(x, dict),
-    "version": _is_version,
-}
-
-
-def _check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
-    for f in spec.fields:
-        if f.name not in fields:
-            if f.required:
-                raise ProtocolError(
-                    f"{spec.type} field '{f.name}' is missing",
-                    ErrorCode.MISSING_FIELD,
-                    field=f.name,
-                )
-            continue
-        v = fields[f.name]
-        if not _type_ok(f, v):
-            what = "a finite number" if f.type == "float" else f"of type {f.type}"
-            if f.items is not None and isinstance(v, list):
-                what = f"a list of {f.items}"
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {_short(v)}, expected {what}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.minimum is not None and (v <= f.minimum if f.exclusive else v < f.minimum):
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {_short(v)}, must be "
-                f"{'>' if f.exclusive else '>='} {f.minimum}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.maximum is not None and v > f.maximum:
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {_short(v)}, must be <= {f.maximum}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.choices is not None and v not in f.choices:
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {_short(v)}, allowed: {list(f.choices)}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-
-
-def _check_arrays(spec, arrays: Mapping[str, tuple[str, tuple]]) -> None:
-    symbols: dict[str, tuple[int, str]] = {}
-    for a in spec.arrays:
-        if a.name not in arrays:
-            if a.required:
-                raise ProtocolError(
-                    f"{spec.type} array '{a.name}' is missing",
-                    ErrorCode.MISSING_FIELD,
-                    field=a.name,
-                )
-            continue
-        dtype, shape = arrays[a.name]
-        if dtype not in a.dtypes:
-            raise ProtocolError(
-                f"{spec.type} array '{a.name}' has dtype {dtype}; allowed: {', '.join(a.dtypes)}",
-                ErrorCode.BAD_DTYPE,
-                field=a.name,
-            )
-        if len(shape) != len(a.shape):
-            raise ProtocolError(
-                f"{spec.type} array '{a.name}' has shape {list(shape)}, expected "
-                f"[{', '.join(map(str, a.shape))}]",
-                ErrorCode.BAD_SHAPE,
-                field=a.name,
-            )
-        for n, s in zip(shape, a.shape, strict=True):
-            if isinstance(s, int):
-                if n != s:
-                    raise ProtocolError(
-                        f"{spec.type} array '{a.name}' has shape {list(shape)}, expected "
-                        f"[{', '.join(map(str, a.shape))}]",
-                        ErrorCode.BAD_SHAPE,
-                        field=a.name,
-                    )
-            elif s in symbols and symbols[s][0] != n:
-                raise ProtocolError(
-                    f"{spec.type} array '{a.name}' has {s} = {n} but array "
-                    f"'{symbols[s][1]}' has {s} = {symbols[s][0]}",
-                    ErrorCode.BAD_SHAPE,
-                    field=a.name,
-                )
-            else:
-                symbols.setdefault(s, (n, a.name))
