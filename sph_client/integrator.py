@@ -470,6 +470,11 @@ class Integrator:
         self.t += self.dt
         self.steps += 1
         self.wall_fsi_s = time.perf_counter() - t0
+        self._check_speeds()
+
+    def _check_speeds(self) -> None:
+        """After a step: refuse non-finite velocities and a fluid that has broken down (a
+        particle faster than V_BLOWUP c0), naming the time."""
         if not math.isfinite(self.v2max):
             raise FloatingPointError(f"particle velocities are not finite at t = {self.t:.6g} s")
         if self.v2max > (V_BLOWUP * self.fluid.c0) ** 2:

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..fluid import tait_pressure
-from ..integrator import V_BLOWUP, Integrator, _final_kick, _kick_drift
+from ..integrator import Integrator, _final_kick, _kick_drift
 from ..neighbours import CellList
 from .slabs import Slabs, balanced_cuts, initial_cuts
 
@@ -350,14 +350,7 @@ class SlabIntegrator(Integrator):
         self.t += self.dt
         self.steps += 1
         self.wall_fsi_s = time.perf_counter() - t0
-        if not math.isfinite(self.v2max):
-            raise FloatingPointError(f"particle velocities are not finite at t = {self.t:.6g} s")
-        if self.v2max > (V_BLOWUP * self.fluid.c0) ** 2:
-            raise FloatingPointError(
-                f"a particle moves at {math.sqrt(self.v2max):.3g} m/s at t = {self.t:.6g} s, "
-                f"more than {V_BLOWUP:g} times the speed of sound (c0 = {self.fluid.c0:g} m/s): "
-                "the weakly compressible fluid has broken down"
-            )
+        self._check_speeds()
 
     def initialise(self) -> None:
         raise RuntimeError("a distributed fluid is initialised before distribute()")
