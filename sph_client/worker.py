@@ -35,7 +35,6 @@ from protocol.schema import ErrorCode
 from protocol.worker_session import WorkerHandler
 
 from . import __version__, config
-from .boundaries.dummy_solids import damping_blocks
 from .free_surface import FreeSurfaceTerms
 
 # numba, h5py and the compiled kernels load on first use (in setup), so that choosing
@@ -65,6 +64,7 @@ class SPHWorker(WorkerHandler):
         self.restarted = False  # SETUP had 'restart': snapshots append to the run's file
         self.t_fluid = 0.0
         self._lin = None  # the fixed dfdv pattern (see _fixed_pattern), per model
+        self._dsol = None  # the dummy solids' dfdv blocks of a step (see _solid_blocks)
         #: one sub-step without dummy solids takes the compiled path (off: the general one)
         self.fused = True
         self._kernel = None  # boundaries.traction.forces_and_dfdv, loaded with the model
@@ -79,7 +79,7 @@ class SPHWorker(WorkerHandler):
         self._kernel = forces_and_dfdv
 
         cfg = config.parse(msg["fluid"])
-        self._lin = None  # belongs to the model made below
+        self._lin = self._dsol = None  # belong to the model made below
         x = np.array(msg["x"], float)
         v = np.array(msg["v"], float)
         seg = np.array(msg["segments"], np.int64).reshape(-1, 2)
@@ -198,8 +198,8 @@ class SPHWorker(WorkerHandler):
                 if sol is not None:
                     f = _accumulate(f, (sol.f + m.guard.f).T)
                     if lin:
-                        d = sol.node_damping() * w
-                        dsol = d if dsol is None else dsol + d
+                        dsol = self._solid_blocks()
+                        sol.damping_into(dsol, w, add=k > 1)
         except FloatingPointError as exc:
             raise SolverFailure(f"the SPH fluid blew up at step {msg['step']}: {exc}") from None
         t_fsi = time.perf_counter() - t0 - (t_fluid - self.t_fluid)
@@ -278,20 +278,26 @@ class SPHWorker(WorkerHandler):
                 blocks[:, 0, 0] += s
                 blocks[:, 1, 1] += s
             return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
-        parts = []
-        surf = self.model.surfaces
-        if surf is not None:
-            r, c = surf.linearization_pattern()
-            parts.append((r, c, surf.linearization_scalars(mom)[:, None, None] * np.eye(2)))
-        if self.model.traction is not None:
-            r, c, b = self._traction_blocks()
-            parts.append((r, c, b))
-        parts.append(damping_blocks(dsol / n, nn))
-        rows, cols, where = _merge_pattern([p[0] for p in parts], [p[1] for p in parts], nn)
-        blocks = np.zeros((len(rows), 2, 2))
-        for (_, _, b), idx in zip(parts, where, strict=True):
-            _scatter_blocks(blocks, idx, b)
+        if self._lin is None:
+            self._lin = self._fixed_pattern(nn, solids=True)
+        rows, cols, where, base, where_sol = self._lin
+        blocks = base.copy()
+        if where is not None:
+            s = np.bincount(
+                where, self.model.surfaces.linearization_scalars(mom), minlength=len(rows)
+            )
+            blocks[:, 0, 0] += s
+            blocks[:, 1, 1] += s
+        # the solids' pattern has no repeated pair: a plain indexed add
+        blocks[where_sol] += dsol / n
         return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
+
+    def _solid_blocks(self) -> np.ndarray:
+        """The dummy solids' dfdv blocks of this step, summed over its sub-steps (a buffer
+        allocated at the first step)."""
+        if self._dsol is None:
+            self._dsol = np.empty((len(self.model.solids.damping_pattern()[0]), 2, 2))
+        return self._dsol
 
     def _traction_blocks(self):
         """The traction correction's dfdv blocks, weighted for the sub-steps: sub-step k sees
@@ -299,10 +305,12 @@ class SPHWorker(WorkerHandler):
         r, c, b = self.model.traction.linearization()
         return r, c, b * ((self.n_sub + 1) / (2.0 * self.n_sub))
 
-    def _fixed_pattern(self, nn: int):
-        """(rows, cols, where, base) of the FORCES dfdv without dummy solids: the merged
-        pattern, the merged index of each force-field block (None without moving surfaces)
-        and the constant part (the traction correction's blocks), merged."""
+    def _fixed_pattern(self, nn: int, solids: bool = False):
+        """(rows, cols, where, base) of the FORCES dfdv: the merged pattern, the merged index
+        of each force-field block (None without moving surfaces) and the constant part (the
+        traction correction's blocks), merged; with ``solids`` also the merged index of
+        each dummy-solid block (:meth:`DummySolids.damping_pattern`), fifth. The pattern is
+        fixed for the run: it is merged once, and each step only adds values into it."""
         surf, trc = self.model.surfaces, self.model.traction
         rs, cs = [], []
         if surf is not None:
@@ -313,11 +321,16 @@ class SPHWorker(WorkerHandler):
             rt, ct, bt = self._traction_blocks()
             rs.append(rt)
             cs.append(ct)
+        if solids:
+            r, c = self.model.solids.damping_pattern()
+            rs.append(r)
+            cs.append(c)
         rows, cols, where = _merge_pattern(rs, cs, nn)
         base = np.zeros((len(rows), 2, 2))
         if trc is not None:
-            _scatter_blocks(base, where[-1], bt)
-        return rows, cols, (where[0] if surf is not None else None), base
+            _scatter_blocks(base, where[1 if surf is not None else 0], bt)
+        out = (rows, cols, (where[0] if surf is not None else None), base)
+        return out + (where[-1],) if solids else out
 
     # -- rollback (FSIC 1.2, sph_client.rollback) ------------------------------------------
     def save_step_start(self, msg: Msg) -> None:

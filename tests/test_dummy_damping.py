@@ -100,3 +100,54 @@ def test_dense_and_sparse_damping_give_the_same_blocks():
     for r, c, b in zip(r1, c1, b1, strict=True):
         full[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] = b
     assert np.array_equal(full, D)
+
+
+@pytest.mark.parametrize("no_slip, midpoint", [("adami", False), ("mirror", True)])
+def test_time_loop_blocks_equal_the_dense_products(no_slip, midpoint):
+    """:meth:`DummySolids.damping_into` (the time loop's form: the mirror rule's S as two
+    entries per row in a compiled loop, a fixed pattern) against sum_d L^T C_d S built as
+    dense matrices, and against :func:`damping_blocks` of :meth:`node_damping`."""
+    X, seg = _two_bodies()
+    w, dt = _worker(_fluid(no_slip=no_slip, midpoint_torque=midpoint), X, seg)
+    w.prepare_step()
+    V1 = np.full_like(X, 0.03)
+    w.step(step_message(1, dt, dt, X, V1, linearization=True))
+    sol = w.model.solids
+    rows, cols = sol.damping_pattern()
+    blk = np.empty((len(rows), 2, 2))
+    sol.damping_into(blk, 0.5)
+    n = len(X)
+    got = np.zeros((2 * n, 2 * n))
+    for r, c, b in zip(rows, cols, blk, strict=True):
+        got[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] += b
+    want = np.zeros_like(got)
+    for b, nodes in enumerate(sol._polys):
+        d0, d1 = sol._dstart[b], sol._dstart[b + 1]
+        L = sol._Lb[b]
+        S = L
+        if sol.mirror:
+            S = np.zeros_like(L)
+            t, k = sol._ws[0, d0:d1], sol._ws[1, d0:d1].astype(np.int64)
+            rr = np.arange(d1 - d0)
+            np.add.at(S, (rr, sol._local[sol._sa[k]]), 1.0 - t)
+            np.add.at(S, (rr, sol._local[sol._sb[k]]), t)
+        g = (2 * nodes[:, None] + np.arange(2)).ravel()
+        Db = np.zeros((len(g), len(g)))
+        for a in range(2):
+            for c in range(2):
+                Db[a::2, c::2] = L.T @ (sol.cd[d0:d1, a, c][:, None] * S)
+        if sol.midpoint_torque:
+            r = sol._sx[nodes] - sol._sx[nodes].mean(axis=0)
+            e = np.stack([-r[:, 1], r[:, 0]], axis=1) / np.sum(r * r)
+            G = sol.cmd[d0:d1].T @ S
+            for a in range(2):
+                for c in range(2):
+                    Db[a::2, c::2] += e[:, a][:, None] * G[c][None, :]
+        want[np.ix_(g, g)] = 0.5 * Db
+    assert np.abs(want).max() > 0
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13 * np.abs(want).max())
+    r2, c2, b2 = damping_blocks(sol.node_damping() * 0.5, n)
+    ref = np.zeros_like(got)
+    for r, c, b in zip(r2, c2, b2, strict=True):
+        ref[2 * r : 2 * r + 2, 2 * c : 2 * c + 2] = b
+    np.testing.assert_array_equal(got, ref)

@@ -26,6 +26,7 @@ Units: SI (m, m/s, kg/m^3, Pa; forces per unit depth, N/m).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ..fluid import FluidParams, viscous_coefficient
 from .common import segment_distance
@@ -239,26 +240,63 @@ class DummySolids:
         # the dummies' no-slip velocity follows u_d = L V (Adami), or with the mirror
         # rule the surface point's velocity u_s = S V
         S = L
-        if self.mirror:
-            S = np.zeros_like(L)
-            t = self._ws[0, d0:d1]
-            k = self._ws[1, d0:d1].astype(np.int64)
-            r = np.arange(d1 - d0)
-            np.add.at(S, (r, self._local[self._sa[k]]), 1.0 - t)
-            np.add.at(S, (r, self._local[self._sb[k]]), t)
         cd = self.cd[d0:d1]
         out = np.zeros((2 * nb, 2 * nb))
-        for a in range(2):
-            for c in range(2):
-                out[a::2, c::2] = L.T @ (cd[:, a, c][:, None] * S)
+        if self.mirror:
+            # S has two entries per row (the mirror point's segment ends): O(D_b N_b), in
+            # one compiled loop, instead of four dense products of O(D_b N_b^2)
+            t = self._ws[0, d0:d1]
+            k = self._ws[1, d0:d1].astype(np.int64)
+            ja, jb = self._local[self._sa[k]], self._local[self._sb[k]]
+            _mirror_damping(L, cd, t, ja, jb, out)
+        else:
+            for a in range(2):
+                for c in range(2):
+                    out[a::2, c::2] = L.T @ (cd[:, a, c][:, None] * S)
         if self.midpoint_torque:
             r = self._sx[nodes] - self._sx[nodes].mean(axis=0)
             e = np.stack([-r[:, 1], r[:, 0]], axis=1) / np.sum(r * r)  # :meth:`_couple_arms`
-            G = self.cmd[d0:d1].T @ S  # (2, N_b): d M_b / d V
+            cmd = self.cmd[d0:d1]
+            if self.mirror:  # cmd^T S with S's two entries per row
+                G = np.array(
+                    [
+                        np.bincount(ja, cmd[:, c] * (1.0 - t), nb)
+                        + np.bincount(jb, cmd[:, c] * t, nb)
+                        for c in range(2)
+                    ]
+                )
+            else:
+                G = cmd.T @ S  # (2, N_b): d M_b / d V
             for a in range(2):
                 for c in range(2):
                     out[a::2, c::2] += e[:, a][:, None] * G[c][None, :]
         return out
+
+    def damping_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) int32 of the dfdv blocks that :meth:`damping_into` writes: every pair
+        of nodes of the same solid, body by body, row-major in each polygon's node order."""
+        if not self._polys:
+            return np.zeros(0, np.int32), np.zeros(0, np.int32)
+        rows = [np.repeat(nodes, len(nodes)) for nodes in self._polys]
+        cols = [np.tile(nodes, len(nodes)) for nodes in self._polys]
+        return np.concatenate(rows).astype(np.int32), np.concatenate(cols).astype(np.int32)
+
+    def damping_into(self, out: np.ndarray, scale: float = 1.0, add: bool = False) -> None:
+        """:meth:`node_damping` of the last :meth:`apply`, times ``scale``, as (K, 2, 2)
+        blocks at the pattern of :meth:`damping_pattern`, written into (or with ``add``
+        added to) ``out``: the time loop's form, without a sparse matrix or a new pattern
+        per step (the same values as :func:`damping_blocks` of :meth:`node_damping`)."""
+        k = 0
+        for b, nodes in enumerate(self._polys):
+            nb = len(nodes)
+            D = self._body_damping(b, nodes, self._dstart[b], self._dstart[b + 1])
+            blk = D.reshape(nb, 2, nb, 2).transpose(0, 2, 1, 3)
+            seg = out[k : k + nb * nb].reshape(nb, nb, 2, 2)
+            if add:
+                seg += blk * scale
+            else:
+                np.multiply(blk, scale, out=seg)
+            k += nb * nb
 
     def linearization(self, scale: float = 1.0):
         """dfdv blocks (rows, cols as int32, blocks (K, 2, 2)) of the last :meth:`apply`,
@@ -268,6 +306,26 @@ class DummySolids:
     def positions(self) -> np.ndarray:
         """Dummy positions (D, 2), m."""
         return self.xd.T.copy()
+
+
+@njit(cache=True)
+def _mirror_damping(L, cd, t, ja, jb, out) -> None:
+    """out[2i+a, 2j+c] = sum_r L[r, i] cd[r, a, c] S[r, j] for the mirror rule's S, whose row
+    r is 1 - t_r at node ja_r and t_r at node jb_r (``out`` zeroed by the caller)."""
+    nd, nb = L.shape
+    for r in range(nd):
+        tr = t[r]
+        a0 = 2 * ja[r]
+        b0 = 2 * jb[r]
+        for i in range(nb):
+            w = L[r, i]
+            if w == 0.0:
+                continue
+            for a in range(2):
+                for c in range(2):
+                    v = w * cd[r, a, c]
+                    out[2 * i + a, a0 + c] += v * (1.0 - tr)
+                    out[2 * i + a, b0 + c] += v * tr
 
 
 def damping_blocks(D, nn: int):
