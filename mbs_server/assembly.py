@@ -395,8 +395,19 @@ class PatternSolver:
             return lu.solve(rhs)
         # the same ordering again: the columns permuted, then no further ordering
         A = sp.csc_matrix((data[self.gather], self.indices_c, self.indptr_c), shape=(n, n))
-        x = np.empty(n)
-        x[self.inv_c] = spla.splu(A, permc_spec="NATURAL").solve(rhs)
+        self.lu = spla.splu(A, permc_spec="NATURAL")
+        return self.solve_again(rhs)
+
+    def solve_again(self, rhs: np.ndarray) -> np.ndarray | None:
+        """x with A x = rhs for the matrix of the last :meth:`solve`, from its factors (the
+        sparse kind: SuperLU's L and U are kept; a back-substitution only), or None where no
+        factors are kept (the dense and banded kinds factor in place, and the first sparse
+        factorisation is not kept)."""
+        lu = getattr(self, "lu", None)
+        if lu is None:
+            return None
+        x = np.empty(self.p.n)
+        x[self.inv_c] = lu.solve(rhs)
         return x
 
     def _permute(self, perm_c: np.ndarray) -> None:
@@ -564,6 +575,13 @@ class NewtonMatrix:
         if self.n == 0:
             return np.zeros(0)
         return self.solver.solve(self.data, np.ascontiguousarray(rhs, dtype=float))
+
+    def solve_again(self, rhs: np.ndarray) -> np.ndarray | None:
+        """The last assembled matrix's solve from its kept factors (``PatternSolver.
+        solve_again``), or None: the matrix must then be assembled and solved anew."""
+        if self.n == 0:
+            return None
+        return self.solver.solve_again(np.ascontiguousarray(rhs, dtype=float))
 
     def matrix(self):
         """The assembled matrix (dense array or CSC), for tests and diagnostics."""

@@ -403,7 +403,12 @@ class CoupledRun:
         for k in range(1, max_k + 1):
             if k > 1:  # back to the step's start, on both sides
                 integ.state, integ.steps = start, steps0
-            st, x, v, dt_mbs = self._mbs_step(FluidLoad(f_in), h)  # server step with f_k
+            # k > 1: the same step with other forces: Newton starts from the last matrix
+            integ.reuse_matrix = k > 1
+            try:
+                st, x, v, dt_mbs = self._mbs_step(FluidLoad(f_in), h)  # server step with f_k
+            finally:
+                integ.reuse_matrix = False
             sess.send_step(n, st.t, h, x, v, redo=k > 1)  # worker step from the same start
             msg, dt_wait = self._receive()
             mbs_s, wait_s = mbs_s + dt_mbs, wait_s + dt_wait

@@ -191,6 +191,12 @@ class GeneralizedAlpha:
         self.state: State | None = None
         self.steps = 0
         self.newton_iterations = 0
+        #: set by the driver for a step that repeats the last one from the same start with
+        #: other loads (implicit coupling's sub-iterations k > 1): Newton first iterates with
+        #: the last factorised iteration matrix (a chord iteration: back-substitutions only)
+        #: and goes back to full Newton when that stops contracting (see :meth:`_step`)
+        self.reuse_matrix = False
+        self.chord_iterations = 0  #: Newton iterations made with a reused matrix
         #: the sane states (:func:`runaway_bounds`); None: only non-finite ones are refused
         self.bounds: Bounds | None = None
 
@@ -287,6 +293,10 @@ class GeneralizedAlpha:
         # the step symmetric (time-reversible) at rho_inf = 1: see the module docstring
         Cq0 = s.constraint_jacobian(st.q, st.t) if self.ggl and s.n_c else None
         dq_small = False  # the last update moved q by round-off only
+        # with reuse_matrix: the last factorised matrix while the residual falls at least
+        # CHORD_RATE per iteration (the loads changed a little: it is nearly this step's)
+        chord = self.reuse_matrix and not (self.ggl and s.n_c)
+        res_prev = math.inf
         for it in range(1, self.max_iter + 1):
             a1 = a_base + ca * x
             q1 = q_base + h * h * p.beta * a1 + corr
@@ -320,6 +330,18 @@ class GeneralizedAlpha:
             ):
                 break
             nm = None if self.ggl and s.n_c else s.newton_matrix()
+            if chord and res > CHORD_RATE * res_prev:
+                chord = False  # not contracting fast enough: full Newton from here
+            res_prev = res
+            if chord:
+                rhs = -np.concatenate([R, sc * C / cq]) if s.n_c else -R
+                dx = nm.solve_again(rhs)
+                if dx is not None and math.isfinite(maxabs(dx)):
+                    self.chord_iterations += 1
+                    self.newton_iterations += 1
+                    x, lam, dq_small = self._newton_update(x, lam, dx, cq, q1, sc)
+                    continue
+                chord = False
             if nm is not None:  # the fixed pattern: values only
                 nm.assemble(q1, v1, t1, lam, Cq, 1.0, cq, cv, cq, cv, cq, sc)
                 rhs = -np.concatenate([R, sc * C / cq]) if s.n_c else -R
@@ -345,13 +367,7 @@ class GeneralizedAlpha:
                     f"step {self.steps + 1} at t = {t1:.6e} s: iteration "
                     "matrix is singular (non-finite update)"
                 )
-            x += dx[: s.n_q]
-            # a stiff body's residual can stall above rtol at round-off of q (one ulp of a
-            # position changes its elastic forces by more): accept an update below that
-            dq = cq * maxabs(dx[: s.n_q])
-            dq_small = dq <= DQ_ROUNDOFF * max(maxabs(q1), 1e-300)
-            if s.n_c:
-                lam += sc * dx[s.n_q : s.n_q + s.n_c]
+            x, lam, dq_small = self._newton_update(x, lam, dx, cq, q1, sc)
             if self.ggl and s.n_c:
                 nu += cq * dx[s.n_q + s.n_c :]
                 corr = Cs.T @ nu
@@ -364,6 +380,18 @@ class GeneralizedAlpha:
             )
         a1 = a_base + ca * x
         return State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1, x, a1, lam)
+
+    def _newton_update(self, x, lam, dx, cq, q1, sc):
+        """x and lambda after the Newton update dx (in place), and whether it moved q by
+        round-off only: a stiff body's residual can stall above rtol at round-off of q (one
+        ulp of a position changes its elastic forces by more): an update below that is
+        accepted."""
+        s = self.sys
+        x += dx[: s.n_q]
+        dq = cq * maxabs(dx[: s.n_q])
+        if s.n_c:
+            lam += sc * dx[s.n_q : s.n_q + s.n_c]
+        return x, lam, dq <= DQ_ROUNDOFF * max(maxabs(q1), 1e-300)
 
     def _step_dense(self, h: float) -> State:
         """:meth:`_step` for a small (dense) system in the index-3 formulation: the same
@@ -435,6 +463,9 @@ class GeneralizedAlpha:
 #: a Newton update that moves the coordinates by less than this, relative to their largest
 #: magnitude, is at round-off: the step is accepted even if the residual stalls above rtol
 DQ_ROUNDOFF = 1e-13
+#: a chord iteration (:attr:`Integrator.reuse_matrix`) must cut the residual at least by this
+#: factor, else the step goes on with full Newton
+CHORD_RATE = 0.25
 
 
 _NO_CQ = np.zeros((0, 0))
