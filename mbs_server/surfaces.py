@@ -144,12 +144,16 @@ class SurfaceCoupling:
 
     def _node_jacobian_sparse(self, q) -> sp.csr_matrix:
         """:meth:`surface_jacobian` (large systems), kept for the last q: the forces and
-        the tangents of a Newton iteration are asked for at the same q."""
+        the tangents of a Newton iteration are asked for at the same q (and for every q
+        where all surfaces move linearly with it)."""
         c = self._jcache
-        if c is not None and np.array_equal(c[0], q):
+        if c is not None and (c[2] or np.array_equal(c[0], q)):
             return c[1]
         J = self.surface_jacobian(q)
-        self._jcache = (np.array(q, copy=True), J)
+        # every surface on a body with linear kinematics (plane stress: x = N q): J is the
+        # same at every q, kept for the run
+        const = all(getattr(s.body, "linear_kinematics", False) for s in self.surfaces)
+        self._jcache = (np.array(q, copy=True), J, const)
         return J
 
     def _fluid_dense(self, q, v):
