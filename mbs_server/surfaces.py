@@ -14,6 +14,7 @@ import scipy.sparse as sp
 
 from .assembly import add_block, block_entries, blocks_matrix, matvec, rmatvec
 from .bodies import Body
+from .surface_tangents import surface_blocks, surface_tangents
 
 
 class Surface:
@@ -246,6 +247,12 @@ class SurfaceCoupling:
             fl.D = blocks_matrix(*fl.blocks, self.n_nodes)
         if fl.D is None:
             return K, self._mat([], [], [], (self.n_q, self.n_q))
+        c = self._dsplit  # D_f per surface, once per fluid load (surface_tangents.py)
+        if c is None or c[0] is not fl:
+            c = self._dsplit = (fl, surface_blocks(self, fl.D))
+        if c[1] is not None:  # every block within one surface: dense products per surface
+            Kv, D = surface_tangents(self, q, v, c[1])
+            return (K + Kv).tocsr(), D
         J = self._node_jacobian_sparse(q)
         D = -(J.T @ (fl.D @ J))
         # dependence of the node velocities on q (rotation of the lever arms)

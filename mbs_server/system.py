@@ -154,6 +154,7 @@ class System(SurfaceCoupling):
         self._fcache = None  # dense fluid load at the last (q, v): see _fluid_dense
         self._nm = None  # the Newton matrix's fixed pattern and solver: see newton_matrix
         self._ftcache = None  # fluid tangents of linear-kinematics surfaces, per fluid load
+        self._dsplit = None  # the fluid load's D_f per surface (surface_tangents), per load
         self._jcache = None  # the surface nodes' Jacobian at the last q (large systems)
         # small systems whose surfaces are all on rigid bodies: compiled fluid terms
         self._rigid_fluid = RigidFluid(self) if self.dense and RigidFluid.eligible(self) else None
