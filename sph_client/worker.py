@@ -154,6 +154,8 @@ class SPHWorker(WorkerHandler):
         it.first_half()
         self.free.after_rates()
         self.t_fluid = time.perf_counter() - t0
+        if self._start is not None:  # 'rollback': a redo starts from here (sph_client.rollback)
+            self._start.after_first_half(self)
 
     def step(self, msg: Msg) -> dict:
         m = self.model
@@ -328,6 +330,8 @@ class SPHWorker(WorkerHandler):
         self._start.save(self)
 
     def restore_step_start(self, msg: Msg) -> None:
+        if self._start is None:
+            raise RuntimeError("rollback without a saved step start")
         self._start.restore(self)
 
     # -- outputs ------------------------------------------------------------------------------
