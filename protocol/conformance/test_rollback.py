@@ -22,16 +22,16 @@ from .test_worker_rules import _setup_message
 pytestmark = pytest.mark.conformance
 
 
-def _start(start_worker, fluid, rollback=True, substeps=1, minor=VERSION[1]):
-    """A worker after READY, with ``rollback`` offered (or not) at protocol minor ``minor``:
-    (fake server, process, script, READY's dt)."""
+def _start(start_worker, fluid, rollback=True, substeps=1, minor=VERSION[1], **over):
+    """A worker after READY, with ``rollback`` offered (or not) at protocol minor ``minor``
+    and the SETUP fields ``over``: (fake server, process, script, READY's dt)."""
     srv, proc = start_worker()
     caps = list(KNOWN_CAPABILITIES) if rollback else ["linearization"]
     srv.session.offer["capabilities"] = caps
     srv.session.offer["version"] = [VERSION[0], minor]
     srv.session.accept(timeout_s=TIMEOUT)
     script = Script(nodes=NODES, fluid=fluid, omega=300.0)
-    fields, arrays = _setup_message(script, fluid, substeps=substeps)
+    fields, arrays = _setup_message(script, fluid, substeps=substeps, **over)
     ready = srv.session.setup(fields, arrays, timeout_s=TIMEOUT)
     return srv, proc, script, ready["dt"]
 
@@ -122,6 +122,41 @@ def test_redo_restarts_from_the_step_start(start_worker, worker_fluid):
         s.bye()
         assert proc.wait(TIMEOUT) == 0, proc.stderr
     assert _same(runs[1], runs[0], worker_fluid), "the trial step changed the next one"
+
+
+@pytest.mark.parametrize("dt, substeps", [("server", 1), ("server", 4), ("worker", 1)])
+def test_redo_is_a_first_try_with_its_state(start_worker, worker_fluid, dt, substeps):
+    """Steps 1, 2 (trial), redo 2 with step 2's state, 3; a second worker steps 1, 2, 3 with
+    those states at once: the same FORCES (and dfdv) at the redo and at step 3, so that a
+    worker that keeps work across the sub-iterations keeps only what the surfaces do not
+    change. The coupling step is the server's (SETUP dt > 0: an SPH worker sub-cycles it) or
+    the worker's (SETUP dt 0: one fluid step of the SPH worker)."""
+    over = {"dt": 0.0} if dt == "worker" else {}
+    runs = []
+    for trial in (True, False):
+        srv, proc, script, dt = _start(start_worker, worker_fluid, substeps=substeps, **over)
+        _need_rollback(srv, proc)
+        if substeps > 1 and "subcycling" not in srv.session.capabilities:
+            pytest.skip("the worker does not offer 'subcycling'")
+        s = srv.session
+        lin = "linearization" in s.capabilities
+        s.step(1, dt, dt, *script.state(dt), linearization=lin)
+        if trial:
+            s.step(2, 2 * dt, dt, *_perturbed(script, 2 * dt, dt), linearization=lin)
+        out = [s.step(2, 2 * dt, dt, *script.state(2 * dt), redo=trial, linearization=lin)]
+        out.append(s.step(3, 3 * dt, dt, *script.state(3 * dt), linearization=lin))
+        runs.append(out)
+        s.bye()
+        assert proc.wait(TIMEOUT) == 0, proc.stderr
+    for k, what in enumerate(("the redo", "the step after it")):
+        got, want = runs[0][k], runs[1][k]
+        assert _same(np.array(got["f"]), np.array(want["f"]), worker_fluid), (
+            f"{what}: other forces than a first try with the same surface state"
+        )
+        if want.get("dfdv") is not None:
+            assert np.array_equal(got["dfdv_rows"], want["dfdv_rows"]), what
+            assert np.array_equal(got["dfdv_cols"], want["dfdv_cols"]), what
+            assert _same(np.array(got["dfdv"]), np.array(want["dfdv"]), worker_fluid), what
 
 
 # -- sections 6.5 and 10.3: refused redos ---------------------------------------------------
