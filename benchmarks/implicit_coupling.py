@@ -12,6 +12,16 @@ run of the same group (the damped, linearized reference)::
     .venv/bin/python benchmarks/implicit_coupling.py disc --ratio 0.1
     .venv/bin/python benchmarks/implicit_coupling.py figure docs/figures/implicit_case4.png \
         RUN.h5:LABEL ...     # rotation and Taylor deformation of the cell against time
+    NUMBA_NUM_THREADS=1 .venv/bin/python benchmarks/implicit_coupling.py cost cell \
+        --per-width 100 --before e1a8d59   # an implicit step's cost against a weak one's
+
+``cost`` runs the same case and steps weak (``linearized``) and implicit, with this tree and
+with the tree of ``--before`` (a git ref, exported once under /tmp), interleaved and
+repeated, and prints the median wall time of a coupling step and its parts (docs/coupling.md,
+"Cost of a sub-iteration"). ``cell``: the rigid cell of cases/demo_cell_channel.yaml with
+the paper's force fields and exactly 3 sub-iterations a step (constant relaxation, a
+tolerance no step meets, ``on_max_iterations: warn``); ``case4``: the damped, linearized
+case 4 against the undamped implicit one, with IQN-ILS's own sub-iterations.
 
 Fine runs (SPH at 100 per width over the paper's 1.5e-3 s) take hours on two loaded cores:
 run them with nohup and a log.
@@ -20,6 +30,8 @@ run them with nohup and a log.
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -36,6 +48,7 @@ CASE4 = {
     "lbm": ROOT / "cases" / "lbm_case4_deformable_cell.yaml",
 }
 DISC = ROOT / "cases" / "light_disc_channel.yaml"
+CASE4_IMPLICIT = "paper_case4_deformable_cell_implicit.yaml"
 
 #: (label, coupling, acceleration, damping (s) or None for the case's)
 CASE4_RUNS = (
@@ -143,6 +156,114 @@ def disc(args) -> None:
             print(f"| {label} | {'yes' if rc == 0 else 'no'} | {it:.2f} | {v:.5g} |")
 
 
+def _export(ref: str) -> Path:
+    """The tree of git ref ``ref``, exported once into /tmp (its numba cache stays there)."""
+    sha = subprocess.run(
+        ["git", "rev-parse", "--short", ref], cwd=ROOT, capture_output=True, text=True, check=True
+    ).stdout.strip()
+    tree = Path(tempfile.gettempdir()) / f"fsi-cosim-{sha}"
+    if not (tree / "mbs_server").is_dir():
+        tree.mkdir(parents=True, exist_ok=True)
+        arc = subprocess.run(["git", "archive", sha], cwd=ROOT, capture_output=True, check=True)
+        subprocess.run(["tar", "-x", "-C", str(tree)], input=arc.stdout, check=True)
+    return tree
+
+
+def _cost_cases(args) -> list[tuple[str, dict]]:
+    """(label, case) of the weak and the implicit run of ``cost``."""
+    if args.case == "cell":
+        base = yaml.safe_load((ROOT / "cases" / "demo_cell_channel.yaml").read_text())
+        base["fluid"]["scheme"] = "paper"
+        base.pop("reference", None)
+        implicit = yaml.safe_load(yaml.safe_dump(base))
+        implicit["solver"] = {
+            "coupling": "implicit",
+            "implicit": {
+                "acceleration": "constant",
+                "relaxation": 0.5,
+                "tol": 1e-300,  # never met: every step takes max_iterations
+                "max_iterations": args.iterations,
+                "on_max_iterations": "warn",
+            },
+        }
+        weak = base
+    else:
+        weak = yaml.safe_load(CASE4["sph"].read_text())
+        implicit = yaml.safe_load((ROOT / "cases" / CASE4_IMPLICIT).read_text())
+    out = []
+    for label, c in (("weak (linearized)", weak), ("implicit", implicit)):
+        c["fluid"]["dx"] = 50e-6 / args.per_width
+        c["fluid"].pop("threads", None)
+        c["time"]["end"] = args.end
+        c["output"] = {}
+        out.append((label, c))
+    return out
+
+
+def _step_parts(out: Path) -> dict:
+    """Per coupling step (medians over the steps): the MBS time and the wait for FORCES
+    summed over the sub-iterations, the worker's fluid-only and FSI parts of the last
+    sub-iteration, and the sub-iterations."""
+    with h5py.File(out, "r") as f:
+        tg = f["timing"]
+        parts = {k: float(np.nanmedian(tg[k][1:])) for k in ("mbs_s", "wait_s")}  # (recorded)
+        parts["fluid_s"] = float(np.nanmedian(tg["worker_fluid_s"][1:]))
+        parts["fsi_s"] = float(np.nanmedian(tg["worker_fsi_s"][1:]))
+        parts["it"] = float(f["coupling"].attrs["iterations_total"]) / max(
+            int(f["coupling"].attrs["steps"]), 1
+        )
+    return parts
+
+
+_MEDIAN = re.compile(r"median step ([0-9.]+) ms")
+
+
+def cost(args) -> None:
+    trees = [("this tree", None)]
+    if args.before:
+        trees.insert(0, (f"before ({args.before})", _export(args.before)))
+    cases = _cost_cases(args)
+    runs = [(tl, t, cl, c) for tl, t in trees for cl, c in cases if cl != cases[0][0] or t is None]
+    got: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for rep in range(args.repeat):  # interleaved: a change of load hits every run alike
+            for j, (tl, tree, cl, c) in enumerate(runs):
+                folder = Path(tmp)
+                out = folder / f"r{j}.h5"
+                code = str(tree or ROOT)  # python -m imports from the working folder first
+                path = folder / f"r{j}.yaml"
+                path.write_text(yaml.safe_dump(dict(c, output={"every": 10})))
+                r = subprocess.run(
+                    [sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out)],
+                    capture_output=True,
+                    text=True,
+                    cwd=code,
+                    env=dict(os.environ, PYTHONPATH=code),
+                )
+                m = _MEDIAN.search(r.stderr + r.stdout)
+                if r.returncode != 0 or m is None:
+                    last = (r.stderr.strip().splitlines() or [""])[-1]
+                    raise SystemExit(f"{tl}, {cl}: mbs-server failed: {last}")
+                got.setdefault((tl, cl), []).append((float(m.group(1)) * 1e-3, _step_parts(out)))
+                print(f"# repeat {rep + 1}: {tl}, {cl}: {m.group(1)} ms", file=sys.stderr)
+    weak = float(np.median([s for s, _ in got["this tree", cases[0][0]]]))
+    print(
+        f"## {args.case}, SPH {args.per_width} per width, to t = {args.end:g} s, "
+        f"{args.repeat} repeats (medians)\n\n"
+        "| code | coupling | it/step | step (ms) | / weak | per sub-iteration / weak | "
+        "MBS (ms) | wait for FORCES (ms) | worker fluid-only, last (ms) | "
+        "worker FSI, last (ms) |\n|---|---|---|---|---|---|---|---|---|---|"
+    )
+    for (tl, cl), rows in got.items():
+        step = float(np.median([s for s, _ in rows]))
+        p = {k: float(np.median([q[k] for _, q in rows])) for k in rows[0][1]}
+        print(
+            f"| {tl} | {cl} | {p['it']:.2f} | {step * 1e3:.2f} | {step / weak:.2f} | "
+            f"{step / weak / p['it']:.2f} | {p['mbs_s'] * 1e3:.2f} | {p['wait_s'] * 1e3:.2f} | "
+            f"{p['fluid_s'] * 1e3:.2f} | {p['fsi_s'] * 1e3:.2f} |"
+        )
+
+
 def figure(args) -> None:
     """Rotation and Taylor deformation of the cell against time, one line per results file."""
     import matplotlib
@@ -179,11 +300,18 @@ def main() -> None:
     d.add_argument("--ratio", type=float, default=0.1)
     d.add_argument("--end", type=float, default=1e-4)
     d.add_argument("--tol", type=float, default=1e-5)
+    c = sub.add_parser("cost", help="an implicit step's cost against a weak one's")
+    c.add_argument("case", choices=("cell", "case4"))
+    c.add_argument("--per-width", type=int, default=100)
+    c.add_argument("--end", type=float, default=5e-6)
+    c.add_argument("--iterations", type=int, default=3, help="cell: sub-iterations a step")
+    c.add_argument("--repeat", type=int, default=3)
+    c.add_argument("--before", default=None, help="git ref of the code to compare with")
     g = sub.add_parser("figure")
     g.add_argument("out")
     g.add_argument("runs", nargs="+", help="RESULTS.h5:LABEL")
     args = p.parse_args()
-    {"case4": case4, "disc": disc, "figure": figure}[args.what](args)
+    {"case4": case4, "disc": disc, "cost": cost, "figure": figure}[args.what](args)
 
 
 if __name__ == "__main__":
