@@ -182,3 +182,49 @@ def test_case4_sph_without_damping_implicit_agrees_with_the_damped_run(tmp_path,
     # docs/validation.md "Case 4 without damping")
     turned = np.max(np.abs(ref["theta"] - ref["theta"][0]))
     assert np.max(np.abs(imp["theta"] - ref["theta"])) < 5e-2 * turned
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme", ["paper", "accurate"])
+def test_sub_iterations_of_a_held_cell_leave_the_sph_fluid_as_one_step(tmp_path, run_case, scheme):
+    """The rigid cell of cases/demo_cell_channel.yaml (25 per width) held in place: every
+    sub-iteration sends the same surfaces, so 3 forced sub-iterations a step (each redo
+    from the SPH worker's kept state: after the first half, with force fields; dummy solids
+    and walls with the accurate scheme) must give, step by step, the fluid forces of the
+    linearized run, which steps the fluid once: bit for bit with force fields. The held
+    cell's velocity is the round-off of the locks' solve (5e-20 m/s), which differs at 3e-19
+    m/s between the two runs (the MBS steps with other forces); the dummy solids see it in
+    the last bits of the torque (measured 6e-16 of it), so there the forces agree to 1e-12."""
+    base = yaml.safe_load((ROOT / "cases" / "demo_cell_channel.yaml").read_text())
+    base.pop("reference", None)
+    base["fluid"]["scheme"] = scheme
+    base["time"]["end"] = 6.0e-6  # 28 steps
+    base["output"] = {"every": 1}
+    forced = {
+        "acceleration": "constant",
+        "relaxation": 0.5,
+        "tol": 1e-300,  # never met: 3 sub-iterations, each with other forces f_k
+        "max_iterations": 3,
+        "on_max_iterations": "warn",
+    }
+    got = {}
+    for coupling in ("linearized", "implicit"):
+        c = yaml.safe_load(yaml.safe_dump(base))
+        c["solver"] = {"coupling": coupling, "implicit": forced}
+        p = tmp_path / f"{coupling}.yaml"
+        p.write_text(yaml.safe_dump(c))
+        out = tmp_path / f"{coupling}.h5"
+        r = run_case(p, out, timeout=300)
+        assert r.returncode == 0, r.stderr
+        with h5py.File(out, "r") as f:
+            got[coupling] = {k: f[f"bodies/cell/{k}"][:] for k in ("fsi_force", "fsi_torque")}
+            if coupling == "implicit":
+                assert np.all(f["coupling/iterations"][1:] == 3)
+    lin, imp = got["linearized"], got["implicit"]
+    assert len(lin["fsi_force"]) > 20 and np.abs(lin["fsi_force"][-1]).max() > 0
+    for k in lin:
+        if scheme == "paper":
+            assert np.array_equal(imp[k], lin[k]), f"{k}: the redos changed the fluid"
+        else:
+            scale = np.abs(lin[k]).max()
+            np.testing.assert_allclose(imp[k], lin[k], rtol=0, atol=1e-12 * scale, err_msg=k)
