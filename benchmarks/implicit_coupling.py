@@ -18,10 +18,10 @@ run of the same group (the damped, linearized reference)::
 ``cost`` runs the same case and steps weak (``linearized``) and implicit, with this tree and
 with the tree of ``--before`` (a git ref, exported once under /tmp), interleaved and
 repeated, and prints the median wall time of a coupling step and its parts (docs/coupling.md,
-"Cost of a sub-iteration"). ``cell``: the rigid cell of cases/demo_cell_channel.yaml with
-the paper's force fields and exactly 3 sub-iterations a step (constant relaxation, a
-tolerance no step meets, ``on_max_iterations: warn``); ``case4``: the damped, linearized
-case 4 against the undamped implicit one, with IQN-ILS's own sub-iterations.
+"Cost of a sub-iteration"). ``cell``: the held rigid cell of cases/demo_cell_channel.yaml
+with the paper's force fields (``--scheme``) and exactly 3 sub-iterations a step (constant
+relaxation, a tolerance no step meets, ``on_max_iterations: warn``); ``case4``: the damped,
+linearized case 4 against the undamped implicit one, with IQN-ILS's own sub-iterations.
 
 Fine runs (SPH at 100 per width over the paper's 1.5e-3 s) take hours on two loaded cores:
 run them with nohup and a log.
@@ -173,7 +173,7 @@ def _cost_cases(args) -> list[tuple[str, dict]]:
     """(label, case) of the weak and the implicit run of ``cost``."""
     if args.case == "cell":
         base = yaml.safe_load((ROOT / "cases" / "demo_cell_channel.yaml").read_text())
-        base["fluid"]["scheme"] = "paper"
+        base["fluid"]["scheme"] = args.scheme
         base.pop("reference", None)
         implicit = yaml.safe_load(yaml.safe_dump(base))
         implicit["solver"] = {
@@ -247,8 +247,9 @@ def cost(args) -> None:
                 got.setdefault((tl, cl), []).append((float(m.group(1)) * 1e-3, _step_parts(out)))
                 print(f"# repeat {rep + 1}: {tl}, {cl}: {m.group(1)} ms", file=sys.stderr)
     weak = float(np.median([s for s, _ in got["this tree", cases[0][0]]]))
+    scheme = f", scheme {args.scheme}" if args.case == "cell" else ""
     print(
-        f"## {args.case}, SPH {args.per_width} per width, to t = {args.end:g} s, "
+        f"## {args.case}{scheme}, SPH {args.per_width} per width, to t = {args.end:g} s, "
         f"{args.repeat} repeats (medians)\n\n"
         "| code | coupling | it/step | step (ms) | / weak | per sub-iteration / weak | "
         "MBS (ms) | wait for FORCES (ms) | worker fluid-only, last (ms) | "
@@ -305,6 +306,7 @@ def main() -> None:
     c.add_argument("--per-width", type=int, default=100)
     c.add_argument("--end", type=float, default=5e-6)
     c.add_argument("--iterations", type=int, default=3, help="cell: sub-iterations a step")
+    c.add_argument("--scheme", default="paper", help="cell: the SPH scheme (paper, accurate)")
     c.add_argument("--repeat", type=int, default=3)
     c.add_argument("--before", default=None, help="git ref of the code to compare with")
     g = sub.add_parser("figure")

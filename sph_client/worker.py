@@ -17,6 +17,10 @@ Each coupling step:
   the sub-steps (the impulse over the coupling step divided by dt), and ``dfdv`` its exact
   derivative with respect to the node velocities at t_{n+1} (sub-step k contributing k/n of
   its blocks, through the linear interpolation), particle velocities held fixed.
+
+With ``rollback`` (implicit coupling, :mod:`sph_client.rollback`) a STEP with ``redo`` runs
+only the second half of a one-sub-step coupling step again, from the state kept after the
+first half; with n > 1 sub-steps it repeats the whole step from its start.
 """
 
 from __future__ import annotations
