@@ -157,7 +157,10 @@ def disc(args) -> None:
 
 
 def _export(ref: str) -> Path:
-    """The tree of git ref ``ref``, exported once into /tmp (its numba cache stays there)."""
+    """The tree of git ref ``ref``, exported once into /tmp (its numba cache stays there);
+    ``ref`` may also be the folder of a tree already there."""
+    if Path(ref).is_dir():
+        return Path(ref).resolve()
     sha = subprocess.run(
         ["git", "rev-parse", "--short", ref], cwd=ROOT, capture_output=True, text=True, check=True
     ).stdout.strip()
@@ -308,7 +311,7 @@ def main() -> None:
     c.add_argument("--iterations", type=int, default=3, help="cell: sub-iterations a step")
     c.add_argument("--scheme", default="paper", help="cell: the SPH scheme (paper, accurate)")
     c.add_argument("--repeat", type=int, default=3)
-    c.add_argument("--before", default=None, help="git ref of the code to compare with")
+    c.add_argument("--before", default=None, help="git ref (or folder) of the code to compare")
     g = sub.add_parser("figure")
     g.add_argument("out")
     g.add_argument("runs", nargs="+", help="RESULTS.h5:LABEL")
