@@ -17,6 +17,10 @@ Each coupling step:
   the sub-steps (the impulse over the coupling step divided by dt), and ``dfdv`` its exact
   derivative with respect to the node velocities at t_{n+1} (sub-step k contributing k/n of
   its blocks, through the linear interpolation), particle velocities held fixed.
+
+With ``rollback`` (implicit coupling, :mod:`sph_client.rollback`) a STEP with ``redo`` runs
+only the second half of a one-sub-step coupling step again, from the state kept after the
+first half; with n > 1 sub-steps it repeats the whole step from its start.
 """
 
 from __future__ import annotations
@@ -154,6 +158,8 @@ class SPHWorker(WorkerHandler):
         it.first_half()
         self.free.after_rates()
         self.t_fluid = time.perf_counter() - t0
+        if self._start is not None:  # 'rollback': a redo starts from here (sph_client.rollback)
+            self._start.after_first_half(self)
 
     def step(self, msg: Msg) -> dict:
         m = self.model
@@ -341,6 +347,8 @@ class SPHWorker(WorkerHandler):
         self._start.save(self)
 
     def restore_step_start(self, msg: Msg) -> None:
+        if self._start is None:
+            raise RuntimeError("rollback without a saved step start")
         self._start.restore(self)
 
     # -- outputs ------------------------------------------------------------------------------
