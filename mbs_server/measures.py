@@ -45,6 +45,8 @@ def plane_stress_history(path: str | Path, body: str | None = None) -> dict:
         names = [n for n in f["bodies"] if f["bodies"][n].attrs.get("kind") == "plane_stress"]
         if not names:
             raise ValueError(f"{path}: no plane-stress body")
+        if body is not None and body not in names:
+            raise ValueError(f"no plane-stress body {body!r} (there are: {', '.join(names)})")
         name = body or names[0]
         g = f["bodies"][name]
         b = body_from_results(g)
@@ -61,10 +63,15 @@ def plane_stress_history(path: str | Path, body: str | None = None) -> dict:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv:
-        sys.stderr.write("usage: python -m mbs_server.measures RESULTS.h5 [BODY]\n")
-        return 2
-    h = plane_stress_history(argv[0], argv[1] if len(argv) > 1 else None)
+    usage = "usage: python -m mbs_server.measures RESULTS.h5 [BODY]\n"
+    if not argv or argv[0] in ("-h", "--help"):
+        (sys.stdout if argv else sys.stderr).write(usage)
+        return 0 if argv else 2
+    try:
+        h = plane_stress_history(argv[0], argv[1] if len(argv) > 1 else None)
+    except (OSError, KeyError, ValueError) as exc:
+        sys.stderr.write(f"mbs_server.measures: error: {argv[0]}: {exc}\n")
+        return 1
     keys = ["t", "x", "y", "theta", "taylor", "inclination", "shear"]
     print(" ".join(f"{k:>13s}" for k in keys))
     for i in range(len(h["t"])):
