@@ -398,6 +398,10 @@ class PatternSolver:
         self.lu = spla.splu(A, permc_spec="NATURAL")
         return self.solve_again(rhs)
 
+    def forget(self) -> None:
+        """Drop the kept factors: the next solve factorises its matrix anew."""
+        self.lu = None
+
     def solve_again(self, rhs: np.ndarray) -> np.ndarray | None:
         """x with A x = rhs for the matrix of the last :meth:`solve`, from its factors (the
         sparse kind: SuperLU's L and U are kept; a back-substitution only), or None where no
@@ -575,6 +579,10 @@ class NewtonMatrix:
         if self.n == 0:
             return np.zeros(0)
         return self.solver.solve(self.data, np.ascontiguousarray(rhs, dtype=float))
+
+    def forget(self) -> None:
+        """Drop the kept factors (``PatternSolver.forget``)."""
+        self.solver.forget()
 
     def solve_again(self, rhs: np.ndarray) -> np.ndarray | None:
         """The last assembled matrix's solve from its kept factors (``PatternSolver.

@@ -481,6 +481,14 @@ CASE = Map(
                         exclusive=True,
                     ),
                     "max_iter": Key("int", "Newton iterations per step", default=25, minimum=1),
+                    "matrix_reuse": Key(
+                        "bool",
+                        "Newton starts each step with the last factorised iteration "
+                        "matrix (chord iterations: back-substitutions only) while each "
+                        "cuts the residual 4x, else full Newton; the same tolerance "
+                        "(systems solved by SuperLU: plane stress; docs/mbs.md)",
+                        default=True,
+                    ),
                     "coupling": Key(
                         "str",
                         "explicit: forces of the last step held fixed (the paper's "

@@ -160,6 +160,7 @@ class CoupledRun:
             max_iter=sv["max_iter"],
             formulation=sv["formulation"],
         )
+        self.integ.reuse_matrix = sv["matrix_reuse"]
 
     def setup_message(self) -> tuple[dict, dict]:
         s, case, ck = self.sys, self.case, self.resume
@@ -403,12 +404,7 @@ class CoupledRun:
         for k in range(1, max_k + 1):
             if k > 1:  # back to the step's start, on both sides
                 integ.state, integ.steps = start, steps0
-            # k > 1: the same step with other forces: Newton starts from the last matrix
-            integ.reuse_matrix = k > 1
-            try:
-                st, x, v, dt_mbs = self._mbs_step(FluidLoad(f_in), h)  # server step with f_k
-            finally:
-                integ.reuse_matrix = False
+            st, x, v, dt_mbs = self._mbs_step(FluidLoad(f_in), h)  # server step with f_k
             sess.send_step(n, st.t, h, x, v, redo=k > 1)  # worker step from the same start
             msg, dt_wait = self._receive()
             mbs_s, wait_s = mbs_s + dt_mbs, wait_s + dt_wait
@@ -496,6 +492,8 @@ class CoupledRun:
         index = sched.n_ck
         rep = self.session.checkpoint(index, step, st.t)
         sched.checkpoint_taken()
+        # a run resumed from here has no kept matrix factors: nor has this one after it
+        self.integ.forget_matrix()
         lin = None
         if msg is not None and "dfdv" in msg.arrays:
             lin = {k: np.asarray(msg[k]) for k in ("dfdv_rows", "dfdv_cols", "dfdv")}

@@ -191,10 +191,10 @@ class GeneralizedAlpha:
         self.state: State | None = None
         self.steps = 0
         self.newton_iterations = 0
-        #: set by the driver for a step that repeats the last one from the same start with
-        #: other loads (implicit coupling's sub-iterations k > 1): Newton first iterates with
-        #: the last factorised iteration matrix (a chord iteration: back-substitutions only)
-        #: and goes back to full Newton when that stops contracting (see :meth:`_step`)
+        #: Newton first iterates with the last factorised iteration matrix (chord
+        #: iterations: back-substitutions only) and goes back to full Newton when that stops
+        #: contracting (see :meth:`_step`); the case's ``solver.matrix_reuse`` (the driver
+        #: sets it). Only factors that the solver keeps are reused (SuperLU's: plane stress)
         self.reuse_matrix = False
         self.chord_iterations = 0  #: Newton iterations made with a reused matrix
         #: the sane states (:func:`runaway_bounds`); None: only non-finite ones are refused
@@ -380,6 +380,13 @@ class GeneralizedAlpha:
             )
         a1 = a_base + ca * x
         return State(t1, q_base + h * h * p.beta * a1 + corr, v_base + h * p.gamma * a1, x, a1, lam)
+
+    def forget_matrix(self) -> None:
+        """Drop the kept factors of the iteration matrix: the next step starts with a fresh
+        one, as a run restarted from this state does (a checkpoint's bit-for-bit resume)."""
+        nm = self.sys._nm
+        if nm is not None and hasattr(nm, "forget"):
+            nm.forget()
 
     def _newton_update(self, x, lam, dx, cq, q1, sc):
         """x and lambda after the Newton update dx (in place), and whether it moved q by

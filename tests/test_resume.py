@@ -139,6 +139,52 @@ def test_an_sph_run_resumes_bit_for_bit_with_its_snapshots(tmp_path, write_case)
                 assert np.array_equal(a["snapshots"][k][field][:], b["snapshots"][k][field][:])
 
 
+#: a plane-stress disc (sparse: SuperLU, whose factors Newton reuses across steps:
+#: solver.matrix_reuse) on a spring in the mock drag
+PLATE = {
+    **DISC,
+    "name": "plate_resume",
+    "time": {"end": 0.3, "dt": 1.0e-3},
+    "bodies": [
+        {
+            "type": "plane_stress",
+            "name": "disc",
+            "mesh": {"type": "disc", "centre": [0.0, 0.0], "radius": 0.01, "divisions": 4},
+            "element": "q9",
+            "E": 2.0e4,
+            "nu": 0.3,
+            "thickness": 1.0,
+            "density": 1000.0,
+        }
+    ],
+    "forces": [],
+    "output": {"every": 1, "flush_every": 7, "checkpoint_interval": 0.05},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_a_plate_reusing_its_newton_matrix_resumes_bit_for_bit(tmp_path, write_case):
+    """Newton's kept factors are not in a checkpoint: the run drops them at each one, so
+    that the resumed and the uninterrupted run take the same iterations."""
+    case = write_case(PLATE)
+    ref = tmp_path / "ref.h5"
+    r = _server(case, ref)
+    assert r.wait(timeout=120) == 0, r.communicate()
+    out = tmp_path / "killed.h5"
+    _kill_after_checkpoints(case, out, 2)
+    r = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(case), "--resume", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert _same_results(ref, out) >= 6
+    with h5py.File(out, "r") as f:
+        assert f.attrs["resumed_from_step"] >= 100
+
+
 def _one_checkpoint(tmp_path, write_case) -> tuple[Path, Path]:
     c = dict(DISC, time={"end": 0.3, "dt": 1.0e-3})
     case = write_case(c)
