@@ -60,6 +60,10 @@ _NB = int(zmq.NOBLOCK)
 _MORE = int(zmq.SNDMORE)
 _EVENTS = int(zmq.EVENTS)
 _POLLIN = int(zmq.POLLIN)
+#: the longest blocking receive of the lock-step wait (Channel._fast_wait), after which the
+#: receive polls the socket and its monitor
+_FAST_WAIT_MS = 20
+_FAST_WAIT_S = _FAST_WAIT_MS / 1000
 _MAX_POLL_MS = 2**31 - 1  # zmq_poll takes a C long: a longer negotiated time-out waits this
 
 
@@ -208,6 +212,9 @@ class Channel:
         #: messages (frames) the heartbeat thread took off the socket, oldest first
         self._inbox: deque = deque()
         self.secure = False  # CURVE on (set by the socket that makes the channel)
+        #: ZMQ_RCVTIMEO of the socket set to _FAST_WAIT_MS (on the first lock-step wait;
+        #: every other receive polls first or does not block)
+        self._rcvtimeo_set = False
 
     # -- configuration ------------------------------------------------------------------------
     def negotiated(self, version, heartbeat_ms: int, timeout_ms: int, max_message_bytes: int):
@@ -351,26 +358,15 @@ class Channel:
         """
         start = time.monotonic()
         deadline = None if timeout_s is None else start + timeout_s
+        stalled = False
         with self._lock:
             if self._inbox:  # taken in by the heartbeat thread while this one computed
                 return self._inbox.popleft()
-            # a message that is already here: no poll. ZMQ_EVENTS says so without the
-            # zmq.Again exception a NOBLOCK recv raises on an empty queue (the lock-step
-            # case: the reply is not in yet), which cost more than the check
-            if not self.closed and self.sock.getsockopt(_EVENTS) & _POLLIN:
-                try:
-                    frames = recv_bounded(
-                        self.sock,
-                        self.max_message_bytes,
-                        zmq.NOBLOCK,
-                        routed=self.identity is not None,
-                    )
-                except zmq.Again:
-                    pass
-                else:
-                    frames = self._arrived(frames)
-                    if frames is not None:
-                        return frames
+            if not self.closed and self._lost is None and start >= self._probe_until:
+                frames = self._fast_wait(start, deadline)
+                if frames is not None:
+                    return frames
+                stalled = time.monotonic() - start > _FAST_WAIT_S + _STALL_S
             while True:
                 now = time.monotonic()
                 waits = []
@@ -413,7 +409,10 @@ class Channel:
                 now = time.monotonic()
                 if self.heartbeats_enabled:
                     if now - self.last_recv >= self.timeout_s:
-                        if now - polled > wait + _STALL_S and self._poller.poll(_LAST_WORDS_MS):
+                        if (now - polled > wait + _STALL_S or stalled) and self._poller.poll(
+                            _LAST_WORDS_MS
+                        ):
+                            stalled = False
                             # this process stood still past the time-out (stopped, suspended,
                             # starved): what the peer sent meanwhile (its ERROR, the lost
                             # connection) may still be on its way through libzmq's I/O
@@ -428,6 +427,32 @@ class Channel:
                         self.heartbeats_sent += 1
                 if deadline is not None and now >= deadline:
                     return None
+
+    def _fast_wait(self, now: float, deadline: float | None) -> list | None:
+        """The lock-step wait: a blocking receive of up to _FAST_WAIT_S, when no deadline
+        (the caller's, the next heartbeat, the peer's time-out) falls within it; the frames
+        of the peer's message, or None (nothing came, a stranger's message, or too close to
+        a deadline). One libzmq call instead of a zmq_poll of the socket and its monitor:
+        the monitor's news (a lost connection) waits for the poll that follows a miss."""
+        if self.heartbeats_enabled:
+            due = min(self.last_send + self.heartbeat_s, self.last_recv + self.timeout_s)
+            if deadline is not None and deadline < due:
+                due = deadline
+        elif deadline is not None:
+            due = deadline
+        else:
+            due = now + 1.0
+        if due - now <= _FAST_WAIT_S:
+            return None
+        sock = self.sock
+        if not self._rcvtimeo_set:
+            sock.setsockopt(zmq.RCVTIMEO, _FAST_WAIT_MS)
+            self._rcvtimeo_set = True
+        try:
+            frames = recv_bounded(sock, self.max_message_bytes, 0, self.identity is not None)
+        except zmq.Again:
+            return None
+        return self._arrived(frames)
 
     def _arrived(self, frames: list) -> list | None:
         """The frames of a message from the peer (the routing identity stripped), or None

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import msgpack
 import numpy as np
 
+from . import fastpath
 from .errors import ProtocolError
 from .header_map import BadMap, unpack_header
 from .message_checks import check_arrays, check_fields, short
@@ -130,25 +131,15 @@ def encode(
             raise ValueError(f"unknown message type {mtype!r}")
         check_fields(spec, fields, outgoing=True)
     key = tuple(key)
-    known = _SENT_LAYOUTS.get(key)  # (descriptors, checked); the lists are never modified
+    # (descriptors, checked, the header's constant pieces); the lists are never modified
+    known = _SENT_LAYOUTS.get(key)
     if known is None or (validate and not known[1]):
         descs = [{"name": k, "dtype": dt.str, "shape": list(sh)} for k, dt, sh in key[1:]]
         if validate:  # the arrays' checks depend on their layout alone
             check_arrays(spec, {d["name"]: (d["dtype"], d["shape"]) for d in descs})
-        known = (descs, validate)
+        known = (descs, validate, {})
         _remember(_SENT_LAYOUTS, key, known)
-    descs = known[0]
-    header = {
-        "proto": PROTOCOL_NAME,
-        "version": list(version),
-        "type": mtype,
-        "seq": int(seq),
-        "fields": fields,
-        "arrays": descs,
-    }
-    if re is not None:
-        header["re"] = int(re)
-    frames = [msgpack.packb(header, use_bin_type=True)]
+    frames = [fastpath.header_bytes(known[2], mtype, version, known[0], seq, fields, re)]
     for v in wire:
         frames.append(memoryview(v).cast("B") if v.size else b"")
     return frames
@@ -218,8 +209,50 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     b0 = bufs[0]
     if b0.nbytes > MAX_HEADER_BYTES or len(bufs) > MAX_ARRAYS + 1 or cut(bufs):
         return None
+    raw = bytes(b0)
+    hit = fastpath.match(raw, expect_major)
+    if hit is not None:  # a header of the lock-step kind seen before: only its numbers new
+        t, (seq, re, fields, h) = hit
+        mtype, ver = t.mtype, t.version
+        layout = t.layout
+        if len(bufs) != len(layout[1]) + 1:
+            return None
+    else:
+        got = _known_header(raw, len(bufs), expect_major)
+        if got is None:
+            return None
+        mtype, seq, ver, re, fields, h, layout = got
+    spec, entries, need = layout
+    if need > max_message_bytes:  # an empty array whose other dimensions exceed this limit
+        return None
+    total = b0.nbytes
+    arrays = {}
+    for (name, dtype, shape, size), buf in zip(entries, bufs[1:], strict=True):
+        if buf.nbytes != size:
+            return None
+        total += size
+        if size:  # a read-only view of the frame (one constructor call: cheapest cold)
+            arrays[name] = np.ndarray(shape, dtype, buf.toreadonly())
+        else:
+            arr = np.empty(shape, dtype)
+            arr.flags.writeable = False
+            arrays[name] = arr
+    if total > max_message_bytes:
+        return None
+    if hit is None:
+        try:
+            check_fields(spec, fields)
+        except ProtocolError:
+            return None
+        fastpath.learn(raw, h, layout, expect_major)
+    return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, h)
+
+
+def _known_header(raw: bytes, n_bufs: int, expect_major: int):
+    """(type, seq, version, re, fields, header, layout) of a well-formed header whose array
+    layout passed :func:`_decode_checked` before; None for anything else."""
     try:
-        h = unpack_header(b0)
+        h = unpack_header(raw)
     except Exception:
         return None
     if type(h) is not dict:
@@ -241,7 +274,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
         or (re is not None and (type(re) is not int or re < 0))
         or type(fields) is not dict
         or type(descs) is not list
-        or len(descs) != len(bufs) - 1
+        or len(descs) != n_bufs - 1
     ):
         return None
     key = [mtype]
@@ -261,28 +294,7 @@ def _decode_known(bufs: list, max_message_bytes: int, expect_major: int) -> Msg 
     layout = _RECEIVED_LAYOUTS.get(tuple(key))
     if layout is None:
         return None
-    spec, entries, need = layout
-    if need > max_message_bytes:  # an empty array whose other dimensions exceed this limit
-        return None
-    total = b0.nbytes
-    arrays = {}
-    for (name, dtype, shape, size), buf in zip(entries, bufs[1:], strict=True):
-        if buf.nbytes != size:
-            return None
-        total += size
-        if size:  # a read-only view of the frame (one constructor call: cheapest cold)
-            arrays[name] = np.ndarray(shape, dtype, buf.toreadonly())
-        else:
-            arr = np.empty(shape, dtype)
-            arr.flags.writeable = False
-            arrays[name] = arr
-    if total > max_message_bytes:
-        return None
-    try:
-        check_fields(spec, fields)
-    except ProtocolError:
-        return None
-    return Msg(mtype, seq, (ver[0], ver[1]), fields, arrays, re, h)
+    return mtype, seq, (ver[0], ver[1]), re, fields, h, layout
 
 
 class _Cut(list):

@@ -69,35 +69,39 @@ def check_fields(spec, fields: Mapping, outgoing: bool = False) -> None:
                     field=f.name,
                 )
             continue
-        v = fields[f.name]
-        if not _type_ok(f, v):
-            what = "a finite number" if f.type == "float" else f"of type {f.type}"
-            if f.items is not None and isinstance(v, list):
-                what = f"a list of {f.items}"
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {short(v)}, expected {what}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.minimum is not None and (v <= f.minimum if f.exclusive else v < f.minimum):
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {short(v)}, must be "
-                f"{'>' if f.exclusive else '>='} {f.minimum}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.maximum is not None and v > f.maximum:
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {short(v)}, must be <= {f.maximum}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
-        if f.choices is not None and v not in f.choices:
-            raise ProtocolError(
-                f"{spec.type} field '{f.name}' is {short(v)}, allowed: {list(f.choices)}",
-                ErrorCode.BAD_FIELD,
-                field=f.name,
-            )
+        check_field(spec.type, f, fields[f.name])
+
+
+def check_field(mtype: str, f: Field, v) -> None:
+    """One present field ``f`` of a message of type ``mtype`` with the value ``v``."""
+    if not _type_ok(f, v):
+        what = "a finite number" if f.type == "float" else f"of type {f.type}"
+        if f.items is not None and isinstance(v, list):
+            what = f"a list of {f.items}"
+        raise ProtocolError(
+            f"{mtype} field '{f.name}' is {short(v)}, expected {what}",
+            ErrorCode.BAD_FIELD,
+            field=f.name,
+        )
+    if f.minimum is not None and (v <= f.minimum if f.exclusive else v < f.minimum):
+        raise ProtocolError(
+            f"{mtype} field '{f.name}' is {short(v)}, must be "
+            f"{'>' if f.exclusive else '>='} {f.minimum}",
+            ErrorCode.BAD_FIELD,
+            field=f.name,
+        )
+    if f.maximum is not None and v > f.maximum:
+        raise ProtocolError(
+            f"{mtype} field '{f.name}' is {short(v)}, must be <= {f.maximum}",
+            ErrorCode.BAD_FIELD,
+            field=f.name,
+        )
+    if f.choices is not None and v not in f.choices:
+        raise ProtocolError(
+            f"{mtype} field '{f.name}' is {short(v)}, allowed: {list(f.choices)}",
+            ErrorCode.BAD_FIELD,
+            field=f.name,
+        )
 
 
 def check_arrays(spec, arrays: Mapping[str, tuple[str, tuple]]) -> None:
