@@ -290,9 +290,9 @@ class ServerSession(Session):
         return self.recv_forces()
 
     def _check_forces(self, msg: Msg, step: int, lin: bool) -> None:
-        if msg["step"] != step:
+        if msg.fields["step"] != step:
             raise ProtocolError(
-                f"FORCES field 'step' is {msg['step']}, expected {step}",
+                f"FORCES field 'step' is {msg.fields['step']}, expected {step}",
                 ErrorCode.BAD_FIELD,
                 field="step",
             )
@@ -337,9 +337,15 @@ class ServerSession(Session):
         self.sock.close()
 
 
+_LINEARIZATION = ("dfdv_rows", "dfdv_cols", "dfdv")
+
+
 def _check_linearization(msg: Msg, n: int, d: int, required: bool) -> None:
-    names = ("dfdv_rows", "dfdv_cols", "dfdv")
-    have = [k in msg.arrays for k in names]
+    arrays = msg.arrays
+    if not required and len(arrays) == 1 and "f" in arrays:  # the lock-step case: f alone
+        return
+    names = _LINEARIZATION
+    have = [k in arrays for k in names]
     if not any(have):
         if required:
             raise ProtocolError(

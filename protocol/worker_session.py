@@ -255,17 +255,19 @@ class WorkerSession(Session):
             self._check_step(msg)
         t0 = time.perf_counter()
         out = dict(self._call(self.handler.step, msg))
+        f = msg.fields
+        step = f["step"]
         fields = {
-            "step": msg["step"],
-            "t": msg["t"],
+            "step": step,
+            "t": f["t"],
             "wall_wait_s": self.t_wait,
             "wall_fluid_s": self.t_fluid,
             "wall_fsi_s": time.perf_counter() - t0,
         }
         fields.update(out.pop("fields", {}))
         self._send("FORCES", fields, out, re=msg.seq)
-        self.steps_done = msg["step"]
-        self._redoable = (msg["step"], msg["t"], msg["dt"])
+        self.steps_done = step
+        self._redoable = (step, f["t"], f["dt"])
 
     def _call(self, fn, *args):
         """Run handler code; a local failure is reported to the server, then re-raised (with
@@ -435,7 +437,8 @@ class WorkerSession(Session):
             )
 
     def _check_step(self, msg: Msg) -> None:
-        x = msg["x"]
+        f, arrays = msg.fields, msg.arrays
+        x = arrays["x"]
         if x.shape != (self.n_nodes, self.dim):
             self._violation(
                 ProtocolError(
@@ -446,18 +449,18 @@ class WorkerSession(Session):
                     seq=msg.seq,
                 )
             )
-        if msg.get("redo"):
+        if f.get("redo"):
             self._check_redo(msg)
-        elif msg["step"] != self.steps_done + 1:
+        elif f["step"] != self.steps_done + 1:
             self._violation(
                 ProtocolError(
-                    f"STEP field 'step' is {msg['step']}, expected {self.steps_done + 1}",
+                    f"STEP field 'step' is {f['step']}, expected {self.steps_done + 1}",
                     ErrorCode.BAD_FIELD,
                     field="step",
                     seq=msg.seq,
                 )
             )
-        if msg.get("linearization") and "linearization" not in self._caps:
+        if f.get("linearization") and "linearization" not in self._caps:
             self._violation(
                 ProtocolError(
                     "STEP asks for linearization, which was not negotiated",
@@ -467,7 +470,7 @@ class WorkerSession(Session):
                 )
             )
         for k in ("x", "v"):
-            if not all_finite(msg[k]):
+            if not all_finite(arrays[k]):
                 self._violation(
                     ProtocolError(
                         f"STEP array '{k}' is not finite", ErrorCode.BAD_FIELD, field=k, seq=msg.seq
