@@ -44,6 +44,7 @@ if str(REPO) not in sys.path:
 
 from protocol_roundtrip_report import (  # noqa: E402
     breakdown_table,
+    cpu_table,
     machine,
     section,
     table,
@@ -299,6 +300,42 @@ PATHS = {  # --paths key: what is timed
 # --------------------------------------------------------------------------------------------
 
 
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds (user + system) of a process's threads: its main thread ("main"), the
+    ZeroMQ I/O threads ("io"), and the others ("other": the heartbeat thread, ZeroMQ's
+    reaper); empty where /proc cannot be read (not Linux, the process gone)."""
+    out = {"main": 0.0, "io": 0.0, "other": 0.0}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tids = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return {}
+    for tid in tids:
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        name = stat.split("(", 1)[1].rsplit(")", 1)[0]
+        fields = stat.rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / tick
+        kind = "main" if int(tid) == pid else ("io" if name.startswith("ZMQbg/IO") else "other")
+        out[kind] += cpu
+    return out
+
+
+def _cpu_pair(p) -> tuple[dict, dict]:
+    child = getattr(p, "child", None)
+    return thread_cpu(os.getpid()), thread_cpu(child.pid) if child is not None else {}
+
+
+def _cpu_add(acc: dict, before: tuple, after: tuple) -> None:
+    for side, b, a in zip(("server", "worker"), before, after, strict=True):
+        for k in a:
+            if k in b:
+                acc[f"{side} {k}"] = acc.get(f"{side} {k}", 0.0) + a[k] - b[k]
+
+
 def run_size(n: int, peers: dict, blocks: int, scale: float) -> dict:
     steps, warm = steps_for(n)
     steps = max(blocks, int(steps * scale))
@@ -310,6 +347,7 @@ def run_size(n: int, peers: dict, blocks: int, scale: float) -> dict:
             p.roundtrip(x, v)
         p.check(x, v)
     times: dict[str, list[float]] = {k: [] for k in peers}
+    cpu: dict[str, dict] = {k: {} for k in peers}  # CPU seconds per thread kind, both sides
     per_block = -(-steps // blocks)
     clock = time.perf_counter_ns
     for b in range(blocks):
@@ -317,17 +355,16 @@ def run_size(n: int, peers: dict, blocks: int, scale: float) -> dict:
         for label, p in peers.items():
             gc.collect()
             t = times[label]
+            before = _cpu_pair(p)
             for _ in range(k):
                 t0 = clock()
                 p.roundtrip(x, v)
                 t.append((clock() - t0) / 1e3)
-    return {
-        "n": n,
-        "bytes": payload_bytes(n),
-        "steps": steps,
-        "warmup": warm,
-        "paths": {k: stats(t, n) for k, t in times.items()},
-    }
+            _cpu_add(cpu[label], before, _cpu_pair(p))
+    paths = {k: stats(t, n) for k, t in times.items()}
+    for k, c in cpu.items():  # us per round trip
+        paths[k]["cpu"] = {kind: 1e6 * sec / len(times[k]) for kind, sec in c.items()}
+    return {"n": n, "bytes": payload_bytes(n), "steps": steps, "warmup": warm, "paths": paths}
 
 
 def stats(us: list[float], n: int) -> dict:
@@ -483,6 +520,9 @@ def main(argv=None) -> int:
     t = targets(results, PATHS)
     if t:
         print("\n" + t)
+    c = cpu_table(results, PATHS)
+    if c:
+        print("\n" + c)
     if rows:
         print("\n" + breakdown_table(rows))
     if a.out != "-":

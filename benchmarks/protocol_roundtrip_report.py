@@ -121,6 +121,34 @@ def targets(results: list[dict], paths: dict) -> str:
     return "\n".join(out)
 
 
+_CPU_KINDS = ("server main", "server io", "worker main", "worker io")
+
+
+def cpu_table(results: list[dict], paths: dict) -> str:
+    """CPU per round trip by thread (from /proc, clock ticks of 10 ms summed over the timed
+    steps); empty where it was not measured."""
+    lines = []
+    for r in results:
+        for key, p in r["paths"].items():
+            c = p.get("cpu") or {}
+            if not all(k in c for k in _CPU_KINDS):
+                continue
+            total = sum(c[k] for k in _CPU_KINDS)
+            lines.append(
+                f"| {fmt_n(r['n'])} | {paths[key].label} | {p['median']:,.0f} | "
+                + " | ".join(f"{c[k]:,.0f}" for k in _CPU_KINDS)
+                + f" | {total:,.0f} |"
+            )
+    if not lines:
+        return ""
+    head = [
+        "| nodes | path | median (us) | server main | server I/O | worker main | worker I/O "
+        "| sum |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    return "\n".join(head + lines)
+
+
 def breakdown_table(rows: dict[int, list[tuple[str, float]]]) -> str:
     sizes = list(rows)
     lines = [
@@ -163,6 +191,17 @@ def section(cmd: str, results, rows, m: dict, paths: dict, keys) -> str:
     t = targets(results, paths)
     if t:
         parts += ["Targets (issue 19, item 4; the null fluid is held to them):", "", t, ""]
+    c = cpu_table(results, paths)
+    if c:
+        parts += [
+            "CPU per round trip (us) by thread, both processes (/proc, over the timed steps; "
+            "main: the Python thread that runs the path, I/O: ZeroMQ's I/O thread). In a "
+            "lock-step ping-pong the round trip is about the sum: one side works while the "
+            "other waits:",
+            "",
+            c,
+            "",
+        ]
     if rows:
         parts += [
             "In-process cost of the pieces of one round trip (no sockets, hot loop; in "
