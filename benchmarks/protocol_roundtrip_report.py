@@ -194,10 +194,11 @@ def section(cmd: str, results, rows, m: dict, paths: dict, keys) -> str:
     c = cpu_table(results, paths)
     if c:
         parts += [
-            "CPU per round trip (us) by thread, both processes (/proc, over the timed steps; "
-            "main: the Python thread that runs the path, I/O: ZeroMQ's I/O thread). In a "
-            "lock-step ping-pong the round trip is about the sum: one side works while the "
-            "other waits:",
+            "CPU per round trip (us) by thread, both processes (/proc, over the timed steps: "
+            "clock ticks of 10 ms, so a resolution of 10 ms / steps, 5 us at 2000 steps, "
+            "333 us at 30; main: the Python thread that runs the path, I/O: ZeroMQ's I/O "
+            "thread). In a lock-step ping-pong the round trip is about the sum: one side "
+            "works while the other waits:",
             "",
             c,
             "",
