@@ -44,7 +44,8 @@ class Msg:
     """A decoded, validated message.
 
     Arrays are read-only numpy views of the receive buffers (no copy); copy them if they must
-    outlive the next receive or be modified.
+    outlive the next receive or be modified. ``header`` is the decoded header map, for
+    reading: its lists may be shared with other messages (:mod:`protocol.fastpath`).
     """
 
     type: str

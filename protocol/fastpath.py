@@ -151,7 +151,10 @@ def learn(raw: bytes, header: dict, layout: tuple, expect_major: int) -> None:
         return
     if slots is None:
         return
-    t = Template(raw, slots, header, layout)
+    # copies: the message it was learnt from keeps its own header and fields, which its
+    # reader may change (the lists of the header, version and arrays, are shared by the
+    # messages decoded from the template: Msg.header is for reading)
+    t = Template(raw, slots, dict(header, fields=dict(fields)), layout)
     key = (len(raw), expect_major)
     with _lock:
         if sum(map(len, _TEMPLATES.values())) >= _MAX_TEMPLATES:

@@ -257,3 +257,12 @@ def test_a_negative_seq_in_a_signed_slot_gets_the_full_decoders_error():
         full.value.message,
     )
     assert fast.value.field == "seq"
+
+
+def test_changing_the_message_a_template_was_learnt_from_changes_no_later_message():
+    msgs = [decode(_step(k, k, k * 1e-3), LIMIT) for k in range(1, 4)]
+    for m in msgs:  # whichever of them the template was learnt from
+        m.fields["dt"] = 99.0
+        m.fields["extra"] = "x"
+    later = decode(_step(4, 4, 4e-3), LIMIT)
+    assert later.fields == {"step": 4, "t": 4e-3, "dt": 1e-3}
