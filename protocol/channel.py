@@ -5,7 +5,8 @@ when the local side has been silent for one interval (also while the local side 
 from a background thread), and raises :class:`~protocol.errors.PeerTimeout` or
 :class:`~protocol.errors.PeerGone` when the peer is silent past the time-out or its
 connection drops (SPEC.md, "Transport"). The sockets it runs on are made by
-:mod:`protocol.transport`.
+:mod:`protocol.transport`. A receive first waits in one blocking libzmq call of up to 20 ms
+(the lock-step case: the reply comes within it), then polls the socket and its monitor.
 
 Threading: a Channel is used by one thread (the session's). The heartbeat thread sends only
 when it can take the channel's lock without waiting, i.e. while that thread is busy computing;
