@@ -77,6 +77,14 @@ SCHEMA: dict[str, tuple[str, object, str]] = {
         "0: exact polygon-cell overlap for the solid fraction eps; "
         "n > 0: n x n sub-sample points per cell",
     ),
+    "fit_radius": (
+        "m",
+        0.0,
+        "0: one affine velocity fit per body (exact for rigid bodies); R > 0: "
+        "a local affine fit at each covered cell, the nodes weighted by "
+        "exp(-(d / R)^2), so that a bending body's motion reaches the fluid "
+        "(lbm_worker.geometry)",
+    ),
     "even_substeps": (
         "-",
         True,
@@ -139,6 +147,7 @@ class LBMConfig:
     mach_max: float = 0.3
     psc_weighting: str = "nt"
     solid_subsamples: int = 0
+    fit_radius: float = 0.0
     even_substeps: bool = True
     velocity: dict = field(default_factory=lambda: {"type": "zero"})
     threads: int | None = None
@@ -246,6 +255,10 @@ def parse(fluid: Mapping) -> LBMConfig:
     if not (isinstance(ss, int) and not isinstance(ss, bool) and 0 <= ss <= 64):
         _fail("solid_subsamples", ss, "an integer in [0, 64] (0: exact overlap)")
     cfg.solid_subsamples = ss
+    fr = fluid.get("fit_radius", 0.0)
+    if isinstance(fr, bool) or not isinstance(fr, (int, float)) or not 0.0 <= fr < math.inf:
+        _fail("fit_radius", fr, "a length >= 0 (m; 0: one affine fit per body)")
+    cfg.fit_radius = float(fr)
     ev = fluid.get("even_substeps", True)
     if not isinstance(ev, bool):
         _fail("even_substeps", ev, "true or false")

@@ -15,6 +15,13 @@ are the transpose of that map, f_j = l_j phi_j^T M^-1 sum_n phi_n F_n (phi = [1,
 y - y_c], M = sum_j l_j phi_j phi_j^T, F_n the cell forces of eq. 14): the power of the nodal
 loads equals the power of the cell forces for every affine motion, so their resultant and
 their torque about any point are those of eq. 14 exactly.
+
+Local fit (``fit_radius`` R > 0, :class:`LocalAffineMap`): one affine field fitted at each
+covered cell x_n, the nodes weighted by l_j exp(-|x_j - x_n|^2 / R^2) (moving least squares),
+its value at x_n the cell's velocity. An affine node motion is still reproduced exactly, so
+a rigid body moves as with the global fit and the transpose keeps eq. 14's resultant and
+torque; a bending body's motion, outside the one affine field, reaches the fluid (and its
+loads the nodes) over the length R.
 """
 
 from __future__ import annotations
@@ -215,3 +222,39 @@ class AffineMap:
         """(n, n) scalar d f_i / d v_j (times the 2x2 identity) from K = sum_n D_n phi_n
         phi_n^T, D_n the cells' d F_n / d u_s."""
         return self.wphi @ (self.Minv @ K @ self.Minv) @ self.wphi.T
+
+
+class LocalAffineMap:
+    """The local (moving least squares) affine fit of a closed surface (module docstring).
+    Same interface as :class:`AffineMap`, with the per-cell map P (cells x nodes) in place
+    of the cells' affine coordinates: u_s = P v, nodal loads P^T F, damping P^T D P."""
+
+    def __init__(self, p: np.ndarray, radius: float):
+        n = len(p)
+        nxt = np.arange(1, n + 1) % n
+        d = p[nxt] - p
+        seg = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
+        self.w = 0.5 * (seg + seg[np.arange(-1, n - 1)])
+        self.p = p
+        self.R = float(radius)
+
+    def phi_at(self, x: np.ndarray) -> np.ndarray:
+        """P (len(x), n): row k the fitted affine field's value at x[k] per node velocity."""
+        r = (self.p[None, :, :] - x[:, None, :]) / self.R  # (cells, nodes, 2)
+        wt = self.w[None, :] * np.exp(-(r[..., 0] ** 2 + r[..., 1] ** 2))
+        phi = np.concatenate([np.ones(r.shape[:2] + (1,)), r], axis=2)  # (cells, nodes, 3)
+        wphi = phi * wt[..., None]
+        M = np.einsum("cja,cjb->cab", wphi, phi)
+        e1 = np.zeros((len(x), 3, 1))
+        e1[:, 0, 0] = 1.0
+        c = np.linalg.solve(M, e1)[..., 0]  # M symmetric: row e1^T M^-1
+        return np.einsum("ca,cja->cj", c, wphi)
+
+    def velocity_coeffs(self, v: np.ndarray) -> np.ndarray:
+        return v
+
+    def nodal_loads(self, Q: np.ndarray) -> np.ndarray:
+        return Q
+
+    def damping_blocks(self, K: np.ndarray) -> np.ndarray:
+        return K

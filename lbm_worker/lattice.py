@@ -6,7 +6,7 @@ import numpy as np
 
 from . import kernels
 from .config import LBMConfig
-from .geometry import AffineMap, polygon_cells
+from .geometry import AffineMap, LocalAffineMap, polygon_cells
 
 #: numba threads when the fluid map does not say: one. A D2Q9 update is memory bound and one
 #: core nearly saturates this machine's memory bandwidth; a second thread added little on a
@@ -194,10 +194,11 @@ class Lattice:
 class Body:
     """One closed surface: its node order along the polygon and its affine map."""
 
-    def __init__(self, name: str, nodes: np.ndarray):
+    def __init__(self, name: str, nodes: np.ndarray, fit_radius: float = 0.0):
         self.name = name
+        self.fit_radius = fit_radius  # m; 0: one affine fit (lbm_worker.geometry)
         self.nodes = nodes  # global node indices in polygon order
-        self.map: AffineMap | None = None
+        self.map: AffineMap | LocalAffineMap | None = None
         self.cells = None  # (j, i, eps, centres) of the last geometry
         self.x_last = None
 
@@ -206,5 +207,5 @@ class Body:
         if self.x_last is not None and np.array_equal(p, self.x_last):
             return
         self.x_last = p.copy()
-        self.map = AffineMap(p)
+        self.map = AffineMap(p) if self.fit_radius <= 0 else LocalAffineMap(p, self.fit_radius)
         self.cells = lat.solid_cells(p)

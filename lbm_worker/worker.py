@@ -26,7 +26,8 @@ new one (SPEC 6.5), LB step k seeing the state at t_n + k dt / n.
 Forces. Each LB step the solid operator's momentum exchange of every covered cell is the
 force on the solid (eq. 14); the cell forces of a body are lumped onto its nodes by the
 transpose of the affine velocity fit (:mod:`lbm_worker.geometry`), so that the nodal forces'
-resultant and torque about any point equal eq. 14's. FORCES ``f`` is the mean over the
+resultant and torque about any point equal eq. 14's (``fit_radius`` > 0: a local affine fit
+at each cell, for bodies that bend). FORCES ``f`` is the mean over the
 coupling step's LB steps (SPEC 6.5). The force of a cell is affine in the solid velocity,
 d F_n / d u_s = -2 B_n rho0 dx^2 / dt (per unit depth), so the linearisation ``dfdv`` is
 (1/n) sum_k (k/n) P_k^T D_k P_k (SPEC 6.5), P_k the affine fit of LB step k: each LB step's
@@ -139,7 +140,7 @@ class LBMWorker(WorkerHandler):
                     "polygon needs at least 3",
                     field="surfaces",
                 )
-            self.bodies.append(Body(name, polygon_order(seg, lo, hi, name)))
+            self.bodies.append(Body(name, polygon_order(seg, lo, hi, name), cfg.fit_radius))
         k_sub = int(msg["substeps"])
         if cfg.even_substeps and k_sub % 2:
             k_sub *= 2

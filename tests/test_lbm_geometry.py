@@ -5,7 +5,7 @@ import pytest
 
 from fsi_common.messages import circle
 from lbm_worker import config
-from lbm_worker.geometry import AffineMap, polygon_area_centroid, polygon_cells
+from lbm_worker.geometry import AffineMap, LocalAffineMap, polygon_area_centroid, polygon_cells
 from lbm_worker.lattice import Lattice
 from lbm_worker.validation import channel_fluid
 
@@ -49,3 +49,38 @@ def test_affine_fit_is_exact_for_rigid_motion():
     r = p - np.array([1e-5, 2e-5])
     exact = np.array([0.3, -0.1]) + 5e4 * np.stack([-r[:, 1], r[:, 0]], 1)
     assert np.allclose(m.phi_at(p) @ A, exact, rtol=1e-12, atol=1e-14)
+
+
+def _strip(n=40, half_length=20e-6, half_thickness=3e-6):
+    """The outline of a thin strip (nodes counter-clockwise) and cell centres inside it."""
+    s = np.linspace(-half_length, half_length, n // 2)
+    p = np.concatenate([np.c_[s, -half_thickness + 0 * s], np.c_[s[::-1], half_thickness + 0 * s]])
+    rng = np.random.default_rng(1)
+    cells = rng.uniform(-1, 1, (60, 2)) * [0.9 * half_length, 0.9 * half_thickness]
+    return p, cells
+
+
+def test_local_fit_reproduces_affine_motion_and_keeps_the_power():
+    """The local fit (fit_radius > 0) gives every affine node motion exactly (so a rigid
+    body moves as with the global fit), and its transpose loads do the cell forces' power."""
+    p, cells = _strip()
+    P = LocalAffineMap(p, 6e-6).phi_at(cells)
+    A = np.array([[0.1, -0.2], [3e3, -1e3], [2e3, 5e2]])  # u = a + G x
+    v = A[0] + p @ A[1:]
+    assert np.allclose(P @ v, A[0] + cells @ A[1:], rtol=0, atol=1e-13)
+    F = np.random.default_rng(2).normal(size=(len(cells), 2))
+    w = np.random.default_rng(3).normal(size=(len(p), 2))  # any node velocities
+    assert np.sum((P.T @ F) * w) == pytest.approx(np.sum(F * (P @ w)), rel=1e-12)
+
+
+def test_local_fit_sees_a_bending_motion_that_the_affine_fit_does_not():
+    """Node velocities v_y = (x / l)^2 (a bending mode): the local fit follows it inside the
+    strip to within the fit's smoothing, the global affine fit gives one value."""
+    p, cells = _strip()
+    vb = np.c_[0 * p[:, 0], (p[:, 0] / 20e-6) ** 2]
+    exact = (cells[:, 0] / 20e-6) ** 2
+    local = LocalAffineMap(p, 6e-6).phi_at(cells) @ vb
+    m = AffineMap(p)
+    glob = m.phi_at(cells) @ m.velocity_coeffs(vb)
+    assert np.abs(local[:, 1] - exact).max() < 0.1
+    assert np.abs(glob[:, 1] - exact).max() > 0.3
