@@ -25,6 +25,15 @@ IMPLICIT = Map(
             minimum=0,
             exclusive=True,
         ),
+        "force_floor": Key(
+            "float",
+            "the force residual's denominator at least this (N per unit "
+            "depth, the 2-norm over the nodes): a body at rest in fluid at "
+            "rest feels round-off forces whose relative residual never falls "
+            "(0: none)",
+            default=0.0,
+            minimum=0,
+        ),
         "max_iterations": Key(
             "int",
             "sub-iterations per step before on_max_iterations",

@@ -323,7 +323,7 @@ class CoupledRun:
         lin = self.linearized and "linearization" in sess.capabilities and s.n_nodes > 0
         if self.implicit:
             cfg = case["solver"]["implicit"]
-            self.residual = Residual(cfg["tol"])
+            self.residual = Residual(cfg["tol"], cfg["force_floor"])
             self.acc = make_acceleration(cfg)
         return dt, n_steps, lin, ready, arrays["v"]
 
