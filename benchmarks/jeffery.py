@@ -3,6 +3,7 @@
     python benchmarks/jeffery.py [--models lbm sph] [--levels coarse fine gap length re]
         [--fibres 5e5] [--reuse] [--out FILE]
     python benchmarks/jeffery.py --write-cases     # regenerate cases/jeffery_{lbm,sph}.yaml
+    python benchmarks/jeffery.py --snake [S ...] [--reuse]   # the soft fibre (jeffery_snake)
 
 Levels (:data:`RUNS`): coarse (the case files as written), fine and finest (finer), gap
 and length (the confinement: wall gap and periodic length), re (the Reynolds number),
@@ -344,9 +345,10 @@ def fibre_cases(case: dict, E: float = 5e5) -> dict:
 
 
 def stiffness_ratio(case: dict, E: float) -> float:
-    """S = E I / (mu G L^4) of the fibre (I = h^3 / 12 per unit depth)."""
+    """S = E I / (mu G L^3) of the fibre (I = h^3 / 12 per unit depth; the 2D form of the
+    elasto-viscous ratio E I / (mu G L^4) of a 3D filament)."""
     p = params(case)
-    return E * FIBRE_H**3 / 12 / (case["fluid"]["mu"] * p["G"] * (2 * A) ** 4)
+    return E * FIBRE_H**3 / 12 / (case["fluid"]["mu"] * p["G"] * (2 * A) ** 3)
 
 
 def fibre_theta(h5: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -390,7 +392,7 @@ def run_fibres(E_values=(5e5,)) -> str:
             t, th = fibre_theta(h5)
             m = measure_period(t, th, 1.0, 2.0 * p["H"] ** 2 / (math.pi**2 * p["nu"]))
             rows.append((kind, E if kind == "ancf" else float("inf"), m["T"]))
-    out = "| body | E (Pa) | S = E I / (mu G L^4) | T (s) | r_e of Jeffery's T |\n"
+    out = "| body | E (Pa) | S = E I / (mu G L^3) | T (s) | r_e of Jeffery's T |\n"
     out += "|---|---|---|---|---|\n"
     for kind, E, T in rows:
         S = stiffness_ratio(base, E) if math.isfinite(E) else float("inf")
@@ -504,9 +506,23 @@ def main(argv=None) -> None:
         metavar="E",
         help="also the rigid 4:1 rectangle and ANCF fibres of these E (Pa)",
     )
+    ap.add_argument(
+        "--snake",
+        nargs="*",
+        type=float,
+        metavar="S",
+        help="only the soft-fibre sweep of these S = E I / (mu G L^3) (none given: "
+        "SNAKE_S); with --reuse the existing runs; the figure jeffery_snake_turn.png",
+    )
     a = ap.parse_args(argv)
     if a.write_cases:
         write_cases()
+        return
+    if a.snake is not None:
+        from benchmarks.jeffery_snake import SNAKE_S, run_snake
+
+        fig = ROOT / "docs" / "figures" / "jeffery_snake_turn.png"
+        print(run_snake(a.snake or SNAKE_S, a.reuse, fig))
         return
     rows = []
     for level in a.levels:

@@ -206,3 +206,40 @@ def test_sph_ellipse_period_at_a_very_coarse_resolution(tmp_path):
     assert len(periods) >= 1, periods
     err = np.array(periods) / T - 1
     assert np.all(np.abs(err) < 0.25), err
+
+
+def _snake_ratio(tmp_path, S: float) -> float:
+    """The smallest end-to-end distance over the arc length of the L / h = 10 ANCF fibre
+    (benchmarks/jeffery.py, ``snake_case``) at h / dx = 2 and 10 LB steps per coupling step,
+    to t = 4 ms (theta from -0.15 to about -0.65 rad: into the compressional quadrant)."""
+    import yaml
+
+    from benchmarks.jeffery_snake import snake_case, snake_measure
+
+    c = snake_case(S, end=0.004, dx=3e-6, substeps=10)
+    c["output"] = {"every": 20}
+    path = tmp_path / f"snake_{S:g}.yaml"
+    path.write_text(yaml.safe_dump(c))
+    out = path.with_suffix(".h5")
+    p = subprocess.run(
+        [sys.executable, "-m", "mbs_server", "run", str(path), "-o", str(out), "-q"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert p.returncode == 0, p.stderr[-2000:]
+    return snake_measure(out, S)["ratio_min"]
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_lbm_soft_fibre_bends_in_shear_and_a_stiff_one_does_not(tmp_path):
+    """The snake turn at a coarse resolution (docs/validation.md, "A soft fibre"): in the
+    compressional quadrant a soft fibre (S = E I / (mu G L^3) = 0.01) bends, a stiff one
+    (S = 10) stays straight. Measured here: 0.96 and 1 - 2e-9; the fine runs (h / dx = 3, the
+    whole flip) reach end-to-end ratios far lower below S ~ 0.1 and stay above
+    0.999 at S = 10."""
+    soft = _snake_ratio(tmp_path, 0.01)
+    stiff = _snake_ratio(tmp_path, 10.0)
+    assert soft < 0.99, soft
+    assert stiff > 0.999, stiff
