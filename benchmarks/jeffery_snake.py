@@ -29,10 +29,12 @@ from benchmarks.jeffery import OUTDIR, RHO, SHEAR  # noqa: E402
 SNAKE_L, SNAKE_H, SNAKE_DX = 60e-6, 6e-6, 2e-6
 #: its start angle (rad, in the compressional quadrant), elements, the stiffness ratios swept
 SNAKE_THETA0, SNAKE_ELEMENTS = -0.15, 10
-SNAKE_S = (1.0, 0.1, 0.03, 0.01, 0.003, 6e-5)
+SNAKE_S = (1.0, 0.1, 0.03, 0.02, 0.01, 0.003, 6e-5)
 #: the axial stiffness raised by this factor (A x k, density / k: the same mass per length)
 #: so that the fibre is nearly inextensible like Becker & Shelley's filament
 SNAKE_AXIAL = 100.0
+#: bending has set in where the smallest end-to-end distance over the arc length is below
+ONSET = 0.99
 
 
 def snake_case(
@@ -171,16 +173,18 @@ def flip_ratio(t_flip: float, shear: float = SHEAR) -> float:
     return math.sqrt(lo * hi)
 
 
-def snake_figure(runs: list[dict], path: Path) -> None:
-    """The fibre's outlines (thickness h) through the flip, one panel per stiffness."""
+def snake_figure(runs: list[dict], every: list[dict], path: Path) -> None:
+    """The fibre's outlines (thickness h) through the flip, one panel per stiffness of
+    ``runs``; last panel: the end-to-end ratio against theta of all runs ``every``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(runs), figsize=(3.2 * len(runs), 3.4), squeeze=False)
+    n = len(runs) + 1
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.4), squeeze=False)
     cmap = plt.get_cmap("viridis")
-    for ax, r in zip(axes[0], runs, strict=True):
+    for ax, r in zip(axes[0], runs, strict=False):
         pts, nrm, _ = centreline(r["q"], SNAKE_ELEMENTS, SNAKE_L)
         c = pts.mean(axis=1)
         # snapshots every pi / 8 of the end-to-end angle through the flip
@@ -201,6 +205,15 @@ def snake_figure(runs: list[dict], path: Path) -> None:
         ax.set_xlabel("x / L (about the centroid)", fontsize=7)
         ax.tick_params(labelsize=6)
     axes[0][0].set_ylabel("y / L", fontsize=7)
+    ax = axes[0][-1]
+    for r in every:
+        ax.plot(-r["theta"], r["ratio"], lw=1, label=f"S = {r['S']:g}")
+    ax.axhline(ONSET, color="k", lw=0.6, ls=":")
+    ax.set_xlabel("-theta (rad), end-to-end angle", fontsize=7)
+    ax.set_ylabel("end-to-end distance / arc length", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.legend(fontsize=5.5)
+    ax.grid(alpha=0.3)
     fig.suptitle(
         f"ANCF fibre L/h = {SNAKE_L / SNAKE_H:g} in simple shear (LBM, h/dx = "
         f"{SNAKE_H / SNAKE_DX:g}): outlines every pi/8 of its turn from theta = "
@@ -243,6 +256,7 @@ def run_snake(S_values=SNAKE_S, reuse: bool = False, figure_path: Path | None = 
         )
     if figure_path is not None and runs:
         runs.sort(key=lambda r: -r["S"])
-        shown = [runs[0], runs[len(runs) // 2], runs[-1]] if len(runs) > 2 else runs
-        snake_figure(shown, figure_path)
+        onset = next((r for r in runs if r["ratio_min"] < ONSET), runs[-1])
+        shown = [runs[0]] + ([onset] if onset is not runs[-1] else []) + [runs[-1]]
+        snake_figure(shown, runs, figure_path)
     return out
