@@ -29,7 +29,7 @@ from benchmarks.jeffery import OUTDIR, RHO, SHEAR  # noqa: E402
 SNAKE_L, SNAKE_H, SNAKE_DX = 60e-6, 6e-6, 2e-6
 #: its start angle (rad, in the compressional quadrant), elements, the stiffness ratios swept
 SNAKE_THETA0, SNAKE_ELEMENTS = -0.15, 10
-SNAKE_S = (1.0, 0.1, 0.03, 0.02, 0.01, 0.003, 6e-5)
+SNAKE_S = (1.0, 0.1, 0.03, 0.02, 0.01, 6e-5)
 #: the axial stiffness raised by this factor (A x k, density / k: the same mass per length)
 #: so that the fibre is nearly inextensible like Becker & Shelley's filament
 SNAKE_AXIAL = 100.0
