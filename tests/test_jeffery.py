@@ -240,8 +240,7 @@ def test_lbm_soft_fibre_bends_in_shear_and_a_stiff_one_does_not(tmp_path):
     (135 s for the two runs under a load of two other runs). The fine lattice (h / dx = 3)
     at the same time: 0.9945 at S = 0.01 and 1 - 2e-7 at S = 1, over the whole turn 0.980
     and 1.000; the coarse lattice bends the soft fibre more, so this holds the qualitative
-    result (a fluid that does not see the bending, or a beam that does not bend, fails it)
-    and the fine runs carry the onset."""
+    result and the fine runs carry the onset."""
     soft = _snake_ratio(tmp_path, 0.01)
     stiff = _snake_ratio(tmp_path, 10.0)
     assert soft < 0.99, soft
