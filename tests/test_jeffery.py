@@ -237,10 +237,10 @@ def test_lbm_soft_fibre_bends_in_shear_and_a_stiff_one_does_not(tmp_path):
     """The snake turn at a coarse resolution (docs/validation.md, "A soft fibre"): in the
     compressional quadrant a soft fibre (S = E I / (mu G L^3) = 0.01) bends, a stiff one
     (S = 10) stays straight; 0.99 is the docs' onset bound. Measured: 0.962 and 1 - 2e-9
-    (24 s for the two runs at a load average of 4, 135 s beside two sweep runs). The fine lattice (h / dx = 3)
-    at the same time: 0.9945 at S = 0.01 and 1 - 2e-7 at S = 1, over the whole turn 0.980
-    and 1.000; the coarse lattice bends the soft fibre more, so this holds the qualitative
-    result and the fine runs carry the onset."""
+    (24 s for the two runs at a load average of 4, 135 s beside two sweep runs). The fine
+    lattice (h / dx = 3) at the same time: 0.9945 at S = 0.01 and 1 - 2e-7 at S = 1, over
+    the whole turn 0.980 and 1.000; the coarse lattice bends the soft fibre more, so this
+    holds the qualitative result and the fine runs carry the onset."""
     soft = _snake_ratio(tmp_path, 0.01)
     stiff = _snake_ratio(tmp_path, 10.0)
     assert soft < 0.99, soft
