@@ -115,9 +115,14 @@ class Report:
 
 
 def drive(
-    session: ServerSession, script: Script, *, ready_timeout_s: float | None = None
+    session: ServerSession,
+    script: Script,
+    *,
+    ready_timeout_s: float | None = None,
+    on_ready=None,
 ) -> Report:
-    """Run ``script`` on an accepted session; raise CosimError on the first bad reply."""
+    """Run ``script`` on an accepted session; raise CosimError on the first bad reply.
+    ``on_ready()`` is called once READY is in, before the first STEP."""
     rep = Report(nodes=script.nodes, worker=session.hello["name"])
     x0, v0 = script.state(0.0)
     fields = {
@@ -135,6 +140,8 @@ def drive(
         "segments": script.segments(),
     }
     ready = session.setup(fields, arrays, timeout_s=ready_timeout_s)
+    if on_ready is not None:
+        on_ready()
     dt = ready["dt"] if ready["dt"] > 0 else script.dt
     analytic = script.fluid.get("model") == MOCK_MODEL
     lin = script.linearization and "linearization" in session.capabilities
@@ -327,7 +334,8 @@ def main(
     try:
         with interrupts_raise():
             accept_with_child(session, child, wait_s)
-            rep = drive(session, script)
+            said = None if quiet else lambda: click.echo("mock-server: stepping", err=True)
+            rep = drive(session, script, on_ready=said)
             session.bye("run complete")
         if not quiet:
             click.echo(f"mock-server: {rep.summary()}", err=True)

@@ -405,15 +405,17 @@ def test_server_process_killed_mid_run(worker_cmd, worker_fluid, tmp_path):
 
 
 def _wait_running(server: PeerProcess, worker: PeerProcess) -> None:
-    """Give the pair time to get into the step loop (the server is quiet until done)."""
-    deadline = time.monotonic() + TIMEOUT
-    while time.monotonic() < deadline:
+    """Wait until the pair is in the step loop (the mock server says "stepping" once READY
+    is in; a worker's first SETUP may compile its kernels for minutes on a cold cache)."""
+    deadline = time.monotonic() + 5 * TIMEOUT
+    while True:
         assert server.proc.poll() is None, f"server exited early:\n{server.stderr}"
         assert worker.proc.poll() is None, f"worker exited early:\n{worker.stderr}"
-        if any("listening" in ln for ln in server.stderr_lines):
+        if any("stepping" in ln for ln in server.stderr_lines):
             break
+        assert time.monotonic() < deadline, "the pair did not start stepping in time"
         time.sleep(0.05)
-    time.sleep(1.5)
+    time.sleep(0.5)
     assert worker.proc.poll() is None, f"worker exited early:\n{worker.stderr}"
 
 
