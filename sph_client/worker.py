@@ -266,27 +266,15 @@ class SPHWorker(WorkerHandler):
     def _linearization(self, nn: int, mom, dsol) -> dict:
         """FORCES dfdv: the force fields' blocks (``mom``, the surface moments summed over the
         sub-steps), the traction correction's (constant) and the dummy solids' (``dsol``,
-        a (2 nn, 2 nn) matrix, summed), each divided by the number of sub-steps; blocks of the
-        same node pair added. Without dummy solids the pattern is fixed: it is merged once and
-        each step only scatters the force fields' scalars into it."""
+        their blocks of :meth:`_solid_blocks`, summed), each divided by the number of
+        sub-steps; blocks of the same node pair added. The pattern is fixed: it is merged
+        once, and each step only adds the values into it."""
         n = self.n_sub
         if mom is not None and n > 1:
             mom = mom / n
-        if dsol is None:
-            if self._lin is None:
-                self._lin = self._fixed_pattern(nn)
-            rows, cols, where, base = self._lin
-            blocks = base.copy()
-            if where is not None:
-                s = np.bincount(
-                    where, self.model.surfaces.linearization_scalars(mom), minlength=len(rows)
-                )
-                blocks[:, 0, 0] += s
-                blocks[:, 1, 1] += s
-            return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
         if self._lin is None:
-            self._lin = self._fixed_pattern(nn, solids=True)
-        rows, cols, where, base, where_sol = self._lin
+            self._lin = self._fixed_pattern(nn, solids=dsol is not None)
+        rows, cols, where, base = self._lin[:4]
         blocks = base.copy()
         if where is not None:
             s = np.bincount(
@@ -294,8 +282,8 @@ class SPHWorker(WorkerHandler):
             )
             blocks[:, 0, 0] += s
             blocks[:, 1, 1] += s
-        # the solids' pattern has no repeated pair: a plain indexed add
-        blocks[where_sol] += dsol / n
+        if dsol is not None:  # the solids' pattern has no repeated pair: a plain indexed add
+            blocks[self._lin[4]] += dsol / n
         return {"dfdv_rows": rows, "dfdv_cols": cols, "dfdv": blocks}
 
     def _solid_blocks(self) -> np.ndarray:

@@ -91,15 +91,16 @@ def _same_results(a: Path, b: Path) -> int:
 
 @pytest.mark.slow  # over 4 s: the fast tier stays under 90 s
 @pytest.mark.e2e
-def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path, write_case):
-    case = write_case(DISC)
+def _killed_and_resumed(tmp_path, case: Path, check_killed=None) -> tuple[Path, Path]:
+    """The uninterrupted run of ``case`` and the run killed after its second checkpoint
+    (``check_killed(file)`` then) and resumed: (reference file, resumed file)."""
     ref = tmp_path / "ref.h5"
     r = _server(case, ref)
     assert r.wait(timeout=120) == 0, r.communicate()
     out = tmp_path / "killed.h5"
     _kill_after_checkpoints(case, out, 2)
-    with h5py.File(out, "r", libver="latest", swmr=True) as f:
-        assert 400 <= f["step"][-1] < 1000  # killed mid-run, the file readable
+    if check_killed is not None:
+        check_killed(out)
     r = subprocess.run(
         [sys.executable, "-m", "mbs_server", "run", str(case), "--resume", str(out), "-q"],
         capture_output=True,
@@ -107,6 +108,16 @@ def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path, write_case):
         timeout=120,
     )
     assert r.returncode == 0, r.stderr
+    return ref, out
+
+
+def _killed_mid_run(out: Path) -> None:
+    with h5py.File(out, "r", libver="latest", swmr=True) as f:
+        assert 400 <= f["step"][-1] < 1000  # killed mid-run, the file readable
+
+
+def test_a_killed_run_resumes_to_the_uninterrupted_result(tmp_path, write_case):
+    ref, out = _killed_and_resumed(tmp_path, write_case(DISC), _killed_mid_run)
     assert _same_results(ref, out) >= 8
     with h5py.File(out, "r") as f:
         assert f.attrs["resumed_from_step"] >= 400
@@ -167,19 +178,7 @@ PLATE = {
 def test_a_plate_reusing_its_newton_matrix_resumes_bit_for_bit(tmp_path, write_case):
     """Newton's kept factors are not in a checkpoint: the run drops them at each one, so
     that the resumed and the uninterrupted run take the same iterations."""
-    case = write_case(PLATE)
-    ref = tmp_path / "ref.h5"
-    r = _server(case, ref)
-    assert r.wait(timeout=120) == 0, r.communicate()
-    out = tmp_path / "killed.h5"
-    _kill_after_checkpoints(case, out, 2)
-    r = subprocess.run(
-        [sys.executable, "-m", "mbs_server", "run", str(case), "--resume", str(out), "-q"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 0, r.stderr
+    ref, out = _killed_and_resumed(tmp_path, write_case(PLATE))
     assert _same_results(ref, out) >= 6
     with h5py.File(out, "r") as f:
         assert f.attrs["resumed_from_step"] >= 100
