@@ -337,9 +337,24 @@ def _inject(fault: str, server: Peer, worker: Peer | None, wpid: int, hosts) -> 
         if fault.endswith("server"):
             server.signal(sig)
         else:
-            os.kill(wpid, sig)
+            try:
+                os.kill(wpid, sig)
+            except ProcessLookupError:
+                raise RuntimeError(worker_gone_early(server)) from None
         return f"{sig.name} of the {fault.split('-')[1]}"
     return cut(hosts, fault)
+
+
+def worker_gone_early(server: Peer) -> str:
+    """What to say when the worker is gone before its fault: the server's state and lines
+    (a rare failure of the fault tests, not understood yet: the worker reported a lost
+    connection to a server that printed nothing)."""
+    time.sleep(1.0)
+    rc = server.proc.poll()
+    return (
+        f"the worker had exited before its fault was injected; the server's exit status: "
+        f"{rc!r} (None: still running); its output:\n{server.stderr}"
+    )
 
 
 def restore(hosts: Hosts, fault: str) -> None:

@@ -36,6 +36,7 @@ from benchmarks.fault_resume import (
     progress,
     reference,
     wait_until,
+    worker_gone_early,
     worker_of,
     write_case,
 )
@@ -183,7 +184,10 @@ def test_a_resumed_run_faulted_again_resumes_again(mock_reference, tmp_path):
     try:
         worker = worker_of(server)
         wait_until(lambda: progress(out)[2] >= 2 and progress(out)[1] > 450, "2 checkpoints")
-        os.kill(worker, signal.SIGKILL)
+        try:
+            os.kill(worker, signal.SIGKILL)
+        except ProcessLookupError:
+            pytest.fail(worker_gone_early(server))
         assert server.wait(60) == 1 and _continued_server_line(server.stderr), server.stderr
     finally:
         server.stop()
