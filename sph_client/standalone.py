@@ -110,6 +110,26 @@ def escaped(cfg: config.FluidConfig, x: np.ndarray, t: float) -> str | None:
     return None
 
 
+def snapshotter(cfg: config.FluidConfig, it, writer: SnapshotWriter | None, counts: list):
+    """A function taking one snapshot of the integrator ``it``: the finite particles counted
+    into ``counts``, a particle that left the box refused (:func:`escaped`), the fields written
+    by ``writer`` (None: not written; on MPI ranks other than 0)."""
+    idx = 0
+
+    def snap() -> None:
+        nonlocal idx
+        state = it.ordered()
+        counts.append(int(np.isfinite(state["x"]).all(axis=1).sum()))
+        why = escaped(cfg, state["x"], it.t)
+        if why is not None:
+            raise FloatingPointError(f"particle lost: {why}")
+        if writer is not None:
+            writer.write(idx, it.steps, it.t, state)
+            idx += 1
+
+    return snap
+
+
 def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None, echo=print) -> dict:
     """Run a fluid-only case; return the summary (also written to ``outdir/run.json``)."""
     t0 = time.perf_counter()
@@ -123,18 +143,8 @@ def run_case(cfg: config.FluidConfig, run: dict, outdir: str | None, echo=print)
     )
     writer = SnapshotWriter(outdir) if outdir else None
     every = run["snapshot_every"]
-    idx = 0
 
-    def snap():
-        nonlocal idx
-        state = it.ordered()
-        counts.append(int(np.isfinite(state["x"]).all(axis=1).sum()))
-        why = escaped(cfg, state["x"], it.t)
-        if why is not None:
-            raise FloatingPointError(f"particle lost: {why}")
-        if writer is not None:
-            writer.write(idx, it.steps, it.t, state)
-            idx += 1
+    snap = snapshotter(cfg, it, writer, counts)
 
     snap()
     echo(f"sph: {it.n} particles, dt {it.dt:.4g} s, {steps} steps, {model.threads} threads")

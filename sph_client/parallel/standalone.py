@@ -17,7 +17,7 @@ import numpy as np
 from ..free_surface import FreeSurfaceTerms
 from ..model import FluidModel
 from ..snapshot import SnapshotWriter
-from ..standalone import escaped
+from ..standalone import snapshotter
 from .integrator import distribute, unsupported
 
 
@@ -51,19 +51,9 @@ def run_case_ranks(cfg, run: dict, outdir: str | None, comm, echo=print, imbalan
     )
     writer = SnapshotWriter(outdir) if outdir and rank0 else None
     every = run["snapshot_every"]
-    idx = 0
     counts = []
 
-    def snap():
-        nonlocal idx
-        state = it.ordered()
-        counts.append(int(np.isfinite(state["x"]).all(axis=1).sum()))
-        why = escaped(cfg, state["x"], it.t)
-        if why is not None:
-            raise FloatingPointError(f"particle lost: {why}")
-        if writer is not None:
-            writer.write(idx, it.steps, it.t, state)
-            idx += 1
+    snap = snapshotter(cfg, it, writer, counts)
 
     snap()
     if rank0:
